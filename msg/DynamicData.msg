@@ -1,0 +1,2 @@
+# One finger's capacitive dynamic reading.
+float64 value   # mV

@@ -1,0 +1,35 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>smach_recovery</name>
+  <version>0.1.0</version>
+  <description>
+    Introspection and recovery for SMACH manipulation tasks: DMP skill nodes, a
+    mock Baxter simulator, sHDP-VAR-HMM anomaly identification and classification
+    over a Redis rolling buffer, and a recovery critic that grows the task graph.
+  </description>
+  <maintainer email="maintainers@smach-recovery.org">smach_recovery maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+
+  <build_depend>message_generation</build_depend>
+  <build_depend>actionlib_msgs</build_depend>
+  <build_depend>geometry_msgs</build_depend>
+  <build_depend>sensor_msgs</build_depend>
+  <build_depend>std_msgs</build_depend>
+  <build_depend>std_srvs</build_depend>
+
+  <exec_depend>message_runtime</exec_depend>
+  <exec_depend>actionlib</exec_depend>
+  <exec_depend>actionlib_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rospy</exec_depend>
+  <exec_depend>roscpp</exec_depend>
+  <exec_depend>rosbag</exec_depend>
+  <exec_depend>tf2_ros</exec_depend>
+
+  <test_depend>rostest</test_depend>
+</package>
