@@ -1,0 +1,20 @@
+<launch>
+  <!-- The mock Baxter: simulation core + the real robot's topics, action, services and tf. -->
+  <arg name="config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
+  <arg name="seed" default="0"/>
+  <arg name="wrench_rate" default="1000"/>
+  <arg name="tactile_rate" default="1000"/>
+  <arg name="endpoint_rate" default="100"/>
+  <arg name="loop_rate" default="200"/>
+  <arg name="output" default="log"/>
+
+  <node pkg="smach_recovery" type="mock_baxter" name="mock_baxter" output="$(arg output)" required="true">
+    <param name="config" value="$(arg config)"/>
+    <param name="seed" value="$(arg seed)" type="int"/>
+    <param name="rates/wrench" value="$(arg wrench_rate)" type="int"/>
+    <param name="rates/tactile_static" value="$(arg tactile_rate)" type="int"/>
+    <param name="rates/tactile_dynamic" value="$(arg tactile_rate)" type="int"/>
+    <param name="rates/endpoint_state" value="$(arg endpoint_rate)" type="int"/>
+    <param name="loop_rate" value="$(arg loop_rate)" type="double"/>
+  </node>
+</launch>

@@ -1,0 +1,249 @@
+"""The mock Baxter: runs the simulation core against the wall clock and speaks
+the real robot's ROS interface.
+
+Parameters
+----------
+~config : str, default ``config/mock_baxter.yaml``
+    The simulation YAML (seed, rates, arm, gripper, world, co-worker, noise).
+~seed : int            overrides ``seed`` in the YAML
+~rates/<stream> : int  overrides a stream rate (endpoint_state, wrench, tactile_static, tactile_dynamic)
+~loop_rate : float, default 200   publication loop rate (Hz); samples are published in batches
+~tf_rate : float, default 30      rate of the ground-truth tf frames
+
+Publishes
+---------
+/robot/limb/right/endpoint_state (smach_recovery/EndpointState)
+/robotiq_force_torque_wrench (geometry_msgs/WrenchStamped)
+/TactileSensor4/StaticData (smach_recovery/StaticData), /TactileSensor4/Dynamic (smach_recovery/Dynamic)
+/robot/end_effector/right_gripper/state (smach_recovery/GripperState)
+tf: base -> object_<name>, base -> packaging_box, base -> right_gripper
+
+Provides
+--------
+/robot/limb/right/follow_cartesian_trajectory (action smach_recovery/FollowCartesianTrajectory)
+/robot/end_effector/right_gripper/command (smach_recovery/GripperCommand)
+/mock_baxter/world_summary (smach_recovery/WorldSummary)
+"""
+
+import json
+import threading
+import time
+
+import actionlib
+import numpy as np
+import rospy
+import tf2_ros
+from geometry_msgs.msg import TransformStamped, WrenchStamped
+
+from smach_recovery.msg import (Dynamic, DynamicData, EndpointState, FollowCartesianTrajectoryAction,
+                                FollowCartesianTrajectoryResult, FollowCartesianTrajectoryFeedback,
+                                GripperState, StaticData, TaxelArray)
+from smach_recovery.srv import GripperCommand, GripperCommandResponse, WorldSummary, WorldSummaryResponse
+
+from ..errors import SmachRecoveryError
+from ..sim import SimConfig, Simulator
+from . import names
+from .convert import msg_to_pose, pose_to_msg, pose_to_transform, twist_to_msg, wrench_to_msg
+from .params import load_node_config
+
+__all__ = ["MockBaxterNode", "main"]
+
+
+class MockBaxterNode:
+    def __init__(self, cfg: SimConfig, loop_rate=200.0, tf_rate=30.0, base_frame="base"):
+        self.sim = Simulator(cfg)
+        self.lock = threading.RLock()
+        self.loop_period = 1.0 / float(loop_rate)
+        self.tf_period = 1.0 / float(tf_rate)
+        self.base_frame = base_frame
+        self.t0 = None                      # ROS time of sim time 0
+        self.dropped_goals = 0
+        q = 200
+        self.pub_state = rospy.Publisher(names.ENDPOINT_STATE, EndpointState, queue_size=q)
+        self.pub_wrench = rospy.Publisher(names.WRENCH, WrenchStamped, queue_size=q * 5)
+        self.pub_static = rospy.Publisher(names.TACTILE_STATIC, StaticData, queue_size=q * 5)
+        self.pub_dynamic = rospy.Publisher(names.TACTILE_DYNAMIC, Dynamic, queue_size=q * 5)
+        self.pub_gripper = rospy.Publisher(names.GRIPPER_STATE, GripperState, queue_size=q)
+        self.tf = tf2_ros.TransformBroadcaster()
+        self.srv_gripper = rospy.Service(names.GRIPPER_COMMAND, GripperCommand, self._on_gripper)
+        self.srv_summary = rospy.Service(names.WORLD_SUMMARY, WorldSummary, self._on_summary)
+        self.action = actionlib.SimpleActionServer(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction,
+                                                   execute_cb=self._on_trajectory, auto_start=False)
+        self._msg_wrench = WrenchStamped()
+        self._msg_wrench.header.frame_id = "robotiq_ft_frame"
+        self._msg_static = StaticData()
+        self._msg_static.header.frame_id = "right_gripper"
+        self._msg_static.taxels = [TaxelArray(), TaxelArray()]
+        self._msg_dynamic = Dynamic()
+        self._msg_dynamic.data = [DynamicData(), DynamicData()]
+        self._msg_state = EndpointState()
+        self._msg_state.header.frame_id = base_frame
+        self._msg_grip = GripperState()
+
+    # ------------------------------------------------------------------ loop
+    def spin(self):
+        self.action.start()
+        self.t0 = rospy.Time.now().to_sec()
+        wall0 = time.monotonic()
+        next_tf = 0.0
+        while not rospy.is_shutdown():
+            target = time.monotonic() - wall0
+            with self.lock:
+                lag = target - self.sim.time
+                if lag > 0:
+                    batch = self.sim.advance(min(lag, 0.1))   # never jump more than 100 ms at once
+                else:
+                    batch = None
+            if batch is not None:
+                self._publish(batch)
+            if self.sim.time >= next_tf:
+                self._publish_tf()
+                next_tf = self.sim.time + self.tf_period
+            sleep = self.loop_period - ((time.monotonic() - wall0) - target)
+            if sleep > 0:
+                time.sleep(sleep)
+
+    def _stamp(self, t):
+        return rospy.Time.from_sec(self.t0 + float(t))
+
+    def _publish(self, b):
+        m = self._msg_wrench
+        for t, w in zip(b.wrench_t, b.wrench):
+            m.header.stamp = self._stamp(t)
+            wrench_to_msg(w, m.wrench)
+            self.pub_wrench.publish(m)
+        s = self._msg_static
+        for t, tax in zip(b.tactile_t, b.tactile):
+            s.header.stamp = self._stamp(t)
+            s.taxels[0].values = tax[0].tolist()
+            s.taxels[1].values = tax[1].tolist()
+            self.pub_static.publish(s)
+        d = self._msg_dynamic
+        for t, v in zip(b.dynamic_t, b.dynamic):
+            d.header.stamp = self._stamp(t)
+            d.data[0].value = float(v[0])
+            d.data[1].value = float(v[1])
+            self.pub_dynamic.publish(d)
+        e = self._msg_state
+        for t, p, tw, w in zip(b.endpoint_t, b.endpoint_pose, b.endpoint_twist, b.endpoint_wrench):
+            e.header.stamp = self._stamp(t)
+            pose_to_msg(p, e.pose)
+            twist_to_msg(tw, e.twist)
+            wrench_to_msg(w, e.wrench)
+            self.pub_state.publish(e)
+        if len(b.endpoint_t):
+            with self.lock:
+                g = self.sim.gripper_state()
+                max_width = self.sim.config.gripper.max_width
+            gm = self._msg_grip
+            gm.header.stamp = self._stamp(b.endpoint_t[-1])
+            gm.width, gm.max_width, gm.moving, gm.gripping = float(g.width), float(max_width), bool(g.moving), bool(g.gripping)
+            self.pub_gripper.publish(gm)
+
+    def _publish_tf(self):
+        with self.lock:
+            stamp = self._stamp(self.sim.time)
+            frames = {"object_" + n: p for n, p in self.sim.object_poses().items()}
+            frames["packaging_box"] = self.sim.box_pose()
+            frames["right_gripper"] = self.sim.endpoint_pose()
+        msgs = []
+        for name, pose in frames.items():
+            tf = TransformStamped()
+            tf.header.stamp = stamp
+            tf.header.frame_id = self.base_frame
+            tf.child_frame_id = name
+            pose_to_transform(pose, tf.transform)
+            msgs.append(tf)
+        self.tf.sendTransform(msgs)
+
+    # ------------------------------------------------------------ interfaces
+    def _on_trajectory(self, goal):
+        result = FollowCartesianTrajectoryResult()
+        times = np.asarray(goal.time_from_start, dtype=float)
+        try:
+            poses = np.array([msg_to_pose(p) for p in goal.poses], dtype=float).reshape(-1, 7)
+            if len(times) != len(poses) or len(times) == 0:
+                raise ValueError(f"{len(times)} times but {len(poses)} poses (need equal, non-zero)")
+            with self.lock:
+                self.sim.command_trajectory(times, poses)
+        except (SmachRecoveryError, ValueError) as exc:
+            self.dropped_goals += 1
+            result.error_code = -2 if "workspace" in str(exc).lower() else -1
+            result.error_string = f"rejected trajectory: {exc}"
+            rospy.logwarn("mock_baxter: %s", result.error_string)
+            with self.lock:
+                pose_to_msg(self.sim.endpoint_pose(), result.final_pose)
+            self.action.set_aborted(result, result.error_string)
+            return
+        duration = float(times[-1]) if len(times) else 0.0
+        start = time.monotonic()
+        feedback = FollowCartesianTrajectoryFeedback()
+        rate = rospy.Rate(50)
+        while not rospy.is_shutdown():
+            if self.action.is_preempt_requested():
+                with self.lock:
+                    self.sim.stop()
+                    pose_to_msg(self.sim.endpoint_pose(), result.final_pose)
+                result.error_code, result.error_string = -3, "preempted"
+                self.action.set_preempted(result, "preempted")
+                return
+            with self.lock:
+                active = self.sim.trajectory_active
+                pose = self.sim.endpoint_pose()
+            if not active:
+                break
+            feedback.progress = min(1.0, (time.monotonic() - start) / max(duration, 1e-6))
+            pose_to_msg(pose, feedback.pose)
+            self.action.publish_feedback(feedback)
+            rate.sleep()
+        pose_to_msg(pose, result.final_pose)
+        result.error_code, result.error_string = 0, ""
+        self.action.set_succeeded(result)
+
+    def _on_gripper(self, req):
+        try:
+            with self.lock:
+                self.sim.command_gripper(float(req.width))
+        except (SmachRecoveryError, ValueError) as exc:
+            with self.lock:
+                g = self.sim.gripper_state()
+            return GripperCommandResponse(False, float(g.width), bool(g.gripping), f"rejected: {exc}")
+        deadline = time.monotonic() + 5.0
+        time.sleep(0.02)
+        while req.wait and time.monotonic() < deadline and not rospy.is_shutdown():
+            with self.lock:
+                g = self.sim.gripper_state()
+            if not g.moving:
+                break
+            time.sleep(0.01)
+        with self.lock:
+            g = self.sim.gripper_state()
+        return GripperCommandResponse(True, float(g.width), bool(g.gripping), "")
+
+    def _on_summary(self, _req):
+        with self.lock:
+            summary = self.sim.world_summary()
+        return WorldSummaryResponse(json.dumps(summary, default=_json_default))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def main():
+    rospy.init_node("mock_baxter")
+    try:
+        data, path = load_node_config("mock_baxter.yaml", overlay_keys=(
+            "seed", "rates/endpoint_state", "rates/wrench", "rates/tactile_static", "rates/tactile_dynamic"))
+        cfg = SimConfig.from_dict(data)
+        loop_rate = float(rospy.get_param("~loop_rate", 200.0))
+        tf_rate = float(rospy.get_param("~tf_rate", 30.0))
+    except (SmachRecoveryError, ValueError, TypeError) as exc:
+        rospy.logfatal("mock_baxter: bad configuration: %s", exc)
+        raise SystemExit(2)
+    rospy.loginfo("mock_baxter: config %s, seed %s", path, cfg.seed)
+    MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate).spin()

@@ -1,0 +1,40 @@
+"""Reading a node's configuration: a YAML file (``~config``) overlaid by ``~params``."""
+
+import os
+
+import rospy
+
+from ..config import default_config_path, load_yaml
+from ..errors import ConfigError
+
+__all__ = ["load_node_config", "deep_update"]
+
+
+def deep_update(base, overlay):
+    for key, value in overlay.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            deep_update(base[key], value)
+        else:
+            base[key] = value
+    return base
+
+
+def load_node_config(default_file, overlay_keys=()):
+    """Load ``~config`` (default ``config/<default_file>``), overlay the private params in ``overlay_keys``.
+
+    Raises ConfigError naming the parameter if a value has the wrong type.
+    """
+    path = rospy.get_param("~config", default_config_path(default_file))
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"~config must be a file path string, got {path!r}")
+    data = load_yaml(os.path.expanduser(path))
+    for key in overlay_keys:
+        name = "~" + key
+        if rospy.has_param(name):
+            value = rospy.get_param(name)
+            node = data
+            parts = key.split("/")
+            for part in parts[:-1]:
+                node = node.setdefault(part, {})
+            node[parts[-1]] = value
+    return data, path

@@ -1,0 +1,529 @@
+"""Validated configuration of the mock Baxter (every tunable, with defaults).
+
+:class:`SimConfig` is a tree of frozen dataclasses.  :meth:`SimConfig.from_dict`
+checks every key of a plain dict (as loaded from ``config/mock_baxter.yaml``)
+and raises :class:`~smach_recovery.errors.ConfigError` naming the dotted key,
+the value it got and the type/range it expected.  Unknown keys are errors too
+(they are usually typos).  Vectors are stored as tuples so configs compare
+with ``==`` and are hashable; components turn them into arrays.
+
+Units: metres, seconds, kilograms, newtons, radians; rates in Hz.
+"""
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Tuple
+
+from ..errors import ConfigError
+
+__all__ = [
+    "SimConfig",
+    "RatesConfig",
+    "ArmConfig",
+    "GripperConfig",
+    "ContactConfig",
+    "WrenchNoiseConfig",
+    "EndpointNoiseConfig",
+    "TactileConfig",
+    "DynamicConfig",
+    "BoxConfig",
+    "WorldConfig",
+    "ObjectSpec",
+    "CoworkerConfig",
+    "DEFAULT_OBJECTS",
+]
+
+_INF = float("inf")
+
+
+# ----------------------------------------------------------------------------- checks
+def _number(value, key, lo=-_INF, hi=_INF, integer=False, lo_open=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{key}: expected {kind}, got {type(value).__name__} {value!r}")
+    if integer and float(value) != int(value):
+        raise ConfigError(f"{key}: expected an integer, got {value!r}")
+    value = int(value) if integer else float(value)
+    if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
+        left = "(" if lo_open else "["
+        raise ConfigError(f"{key}: expected a value in {left}{lo}, {hi}], got {value!r}")
+    return value
+
+
+def _vector(value, key, length, lo=-_INF, hi=_INF):
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise ConfigError(f"{key}: expected a list of {length} numbers, got {value!r}")
+    return tuple(_number(v, f"{key}[{i}]", lo, hi) for i, v in enumerate(value))
+
+
+def _interval(value, key, lo=-_INF, hi=_INF):
+    out = _vector(value, key, 2, lo, hi)
+    if out[0] > out[1]:
+        raise ConfigError(f"{key}: expected [low, high] with low <= high, got {list(value)!r}")
+    return out
+
+
+def _choice(value, key, choices):
+    if value not in choices:
+        raise ConfigError(f"{key}: expected one of {sorted(choices)}, got {value!r}")
+    return value
+
+
+def _boolean(value, key):
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}: expected true/false, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _identifier(value, key):
+    if not isinstance(value, str) or not value.isidentifier():
+        raise ConfigError(f"{key}: expected an identifier-like string (letters, digits, _), got {value!r}")
+    return value
+
+
+def _mapping(value, key):
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__} {value!r}")
+    return value
+
+
+class _Section:
+    """Mixin: build a dataclass from a dict using a per-field checker table ``_CHECKS``."""
+
+    _CHECKS = {}
+
+    @classmethod
+    def from_dict(cls, data, path):
+        data = _mapping({} if data is None else data, path)
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"{path}: unknown key(s) {unknown}; expected some of {sorted(names)}")
+        kwargs = {}
+        for name in names:
+            if name in data:
+                kwargs[name] = cls._CHECKS[name](data[name], f"{path}.{name}")
+        obj = cls(**kwargs)
+        obj._check(path)
+        return obj
+
+    def _check(self, path):
+        """Cross-field checks (override)."""
+
+    def to_dict(self):
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, _Section):
+                v = v.to_dict()
+            elif isinstance(v, tuple) and v and isinstance(v[0], _Section):
+                v = [x.to_dict() for x in v]
+            elif isinstance(v, tuple):
+                v = [list(x) if isinstance(x, tuple) else x for x in v]
+            out[f.name] = v
+        return out
+
+
+def _pos(lo_open=True, hi=_INF):
+    return lambda v, k: _number(v, k, 0.0, hi, lo_open=lo_open)
+
+
+def _nonneg(hi=_INF):
+    return lambda v, k: _number(v, k, 0.0, hi)
+
+
+# ----------------------------------------------------------------------------- sections
+@dataclass(frozen=True)
+class RatesConfig(_Section):
+    """Sample rates (Hz) of the published streams."""
+    endpoint_state: float = 100.0
+    wrench: float = 1000.0
+    tactile_static: float = 1000.0
+    tactile_dynamic: float = 1000.0
+    gripper_state: float = 100.0
+
+    _CHECKS = {n: (lambda v, k: _number(v, k, 0.0, 10000.0, lo_open=True))
+               for n in ("endpoint_state", "wrench", "tactile_static", "tactile_dynamic", "gripper_state")}
+
+
+@dataclass(frozen=True)
+class ArmConfig(_Section):
+    """Cartesian end-effector tracker of Baxter's right arm (see ``arm.py``)."""
+    home_pose: Tuple[float, ...] = (0.62, -0.30, 0.12, 0.0, 1.0, 0.0, 0.0)
+    workspace_min: Tuple[float, ...] = (0.20, -0.90, -0.26)
+    workspace_max: Tuple[float, ...] = (1.10, 0.60, 0.65)
+    time_constant: float = 0.05
+    velocity_feedforward: float = 0.8
+    max_linear_velocity: float = 1.0
+    max_linear_acceleration: float = 3.0
+    max_angular_velocity: float = 2.0
+    max_angular_acceleration: float = 8.0
+    effective_mass: float = 3.0
+    effective_inertia: float = 0.05
+    vibration_accel_std: float = 0.25
+    vibration_angular_accel_std: float = 0.4
+    vibration_time_constant: float = 0.02
+    settle_position_tolerance: float = 0.003
+    settle_orientation_tolerance: float = 0.02
+    settle_velocity_tolerance: float = 0.02
+
+    _CHECKS = {
+        "home_pose": lambda v, k: _vector(v, k, 7),
+        "workspace_min": lambda v, k: _vector(v, k, 3),
+        "workspace_max": lambda v, k: _vector(v, k, 3),
+        "time_constant": _pos(hi=2.0),
+        "velocity_feedforward": lambda v, k: _number(v, k, 0.0, 1.0),
+        "max_linear_velocity": _pos(hi=5.0),
+        "max_linear_acceleration": _pos(hi=50.0),
+        "max_angular_velocity": _pos(hi=10.0),
+        "max_angular_acceleration": _pos(hi=100.0),
+        "effective_mass": _pos(hi=100.0),
+        "effective_inertia": _pos(hi=10.0),
+        "vibration_accel_std": _nonneg(10.0),
+        "vibration_angular_accel_std": _nonneg(10.0),
+        "vibration_time_constant": _pos(hi=1.0),
+        "settle_position_tolerance": _pos(hi=0.1),
+        "settle_orientation_tolerance": _pos(hi=1.0),
+        "settle_velocity_tolerance": _pos(hi=1.0),
+    }
+
+    def _check(self, path):
+        for i, axis in enumerate("xyz"):
+            if self.workspace_min[i] >= self.workspace_max[i]:
+                raise ConfigError(f"{path}.workspace_min[{i}] must be < workspace_max[{i}] ({axis}), "
+                                  f"got {self.workspace_min[i]} >= {self.workspace_max[i]}")
+            if not self.workspace_min[i] <= self.home_pose[i] <= self.workspace_max[i]:
+                raise ConfigError(f"{path}.home_pose[{i}]={self.home_pose[i]} is outside the workspace "
+                                  f"[{self.workspace_min[i]}, {self.workspace_max[i]}] ({axis})")
+
+
+@dataclass(frozen=True)
+class GripperConfig(_Section):
+    """Baxter electric parallel gripper with tactile finger pads (see ``gripper.py``).
+
+    Tool frame: origin at the centre between the finger pads, x along the pad
+    width, y the closing axis, z the approach direction (out of the fingertips).
+    """
+    max_width: float = 0.10
+    speed: float = 0.10
+    grip_force: float = 30.0
+    force_time_constant: float = 0.03
+    pad_stiffness: float = 15000.0
+    pad_width: float = 0.020
+    pad_length: float = 0.035
+    finger_thickness: float = 0.012
+    tip_extension: float = 0.008
+    palm_half_size: Tuple[float, ...] = (0.035, 0.07)
+    palm_offset: float = 0.06
+    min_pad_overlap: float = 0.005
+    tool_mass: float = 0.9
+    tool_com: Tuple[float, ...] = (0.0, 0.0, -0.08)
+    sensor_offset: float = 0.14
+    release_clearance: float = 0.002
+
+    _CHECKS = {
+        "max_width": _pos(hi=0.3),
+        "speed": _pos(hi=2.0),
+        "grip_force": _pos(hi=200.0),
+        "force_time_constant": _pos(hi=1.0),
+        "pad_stiffness": _pos(),
+        "pad_width": _pos(hi=0.1),
+        "pad_length": _pos(hi=0.2),
+        "finger_thickness": _pos(hi=0.05),
+        "tip_extension": _nonneg(0.1),
+        "palm_half_size": lambda v, k: _vector(v, k, 2, 0.0, 0.5),
+        "palm_offset": _nonneg(0.5),
+        "min_pad_overlap": _nonneg(0.05),
+        "tool_mass": _nonneg(10.0),
+        "tool_com": lambda v, k: _vector(v, k, 3, -1.0, 1.0),
+        "sensor_offset": _nonneg(1.0),
+        "release_clearance": _nonneg(0.05),
+    }
+
+
+@dataclass(frozen=True)
+class ContactConfig(_Section):
+    """Penalty-spring contact between the tool/held object and the world."""
+    stiffness: float = 3000.0
+    damping: float = 40.0
+    friction: float = 0.3
+    tangential_damping: float = 200.0
+
+    _CHECKS = {
+        "stiffness": _pos(hi=1e6),
+        "damping": _nonneg(1e5),
+        "friction": _nonneg(5.0),
+        "tangential_damping": _nonneg(1e6),
+    }
+
+
+@dataclass(frozen=True)
+class WrenchNoiseConfig(_Section):
+    """Robotiq FT sensor: raw (not tared) output noise model."""
+    bias_force_std: float = 3.0
+    bias_torque_std: float = 0.15
+    drift_force: float = 0.02
+    drift_torque: float = 0.0008
+    force_std: float = 0.2
+    torque_std: float = 0.008
+    spike_rate: float = 0.3
+    spike_force: float = 2.0
+    spike_torque: float = 0.06
+
+    _CHECKS = {n: _nonneg() for n in ("bias_force_std", "bias_torque_std", "drift_force", "drift_torque",
+                                      "force_std", "torque_std", "spike_rate", "spike_force", "spike_torque")}
+
+
+@dataclass(frozen=True)
+class EndpointNoiseConfig(_Section):
+    """Baxter's endpoint wrench estimate (from joint torques) and pose read-out noise."""
+    force_std: float = 1.2
+    torque_std: float = 0.15
+    bias_force_std: float = 1.5
+    bias_torque_std: float = 0.1
+    filter_time_constant: float = 0.03
+    proximal_gain: float = 0.7
+    position_std: float = 0.00005
+    gripper_width_std: float = 0.0001
+
+    _CHECKS = {
+        "force_std": _nonneg(), "torque_std": _nonneg(), "bias_force_std": _nonneg(),
+        "bias_torque_std": _nonneg(), "filter_time_constant": _nonneg(1.0),
+        "proximal_gain": _nonneg(2.0), "position_std": _nonneg(0.01), "gripper_width_std": _nonneg(0.01),
+    }
+
+
+@dataclass(frozen=True)
+class TactileConfig(_Section):
+    """4x7 taxel pads (StaticData): offsets, pressure response and false contacts."""
+    baseline_mean: float = 1500.0
+    offset_std: float = 17.0
+    noise_std: float = 3.0
+    saturation: float = 4095.0
+    pressure_gain: float = 22.0
+    area_exponent: float = 0.5
+    texture_std: float = 0.25
+    edge_softness: float = 0.0015
+    line_width: float = 0.0035
+    false_contact_rate: float = 0.4
+    false_contact_accel_gain: float = 1.0
+    false_contact_duration: Tuple[float, float] = (0.004, 0.04)
+    false_contact_amplitude: Tuple[float, float] = (120.0, 900.0)
+    false_contact_taxels: Tuple[float, float] = (1, 4)
+
+    _CHECKS = {
+        "baseline_mean": _nonneg(), "offset_std": _nonneg(), "noise_std": _nonneg(),
+        "saturation": _pos(), "pressure_gain": _nonneg(), "area_exponent": lambda v, k: _number(v, k, 0.0, 1.0),
+        "texture_std": _nonneg(1.0), "edge_softness": _pos(hi=0.02), "line_width": _pos(hi=0.05),
+        "false_contact_rate": _nonneg(1000.0), "false_contact_accel_gain": _nonneg(),
+        "false_contact_duration": lambda v, k: _interval(v, k, 0.0, 10.0),
+        "false_contact_amplitude": lambda v, k: _interval(v, k, 0.0),
+        "false_contact_taxels": lambda v, k: tuple(int(x) for x in _interval(v, k, 1, 28)),
+    }
+
+
+@dataclass(frozen=True)
+class DynamicConfig(_Section):
+    """Capacitive dynamic channel (mV): high-passed pad force + vibration + noise."""
+    offset_mv: Tuple[float, float] = (12.0, -8.0)
+    offset_std: float = 3.0
+    noise_std: float = 1.5
+    force_gain: float = 6.0
+    vibration_gain: float = 2.0
+    highpass_time_constant: float = 0.04
+
+    _CHECKS = {
+        "offset_mv": lambda v, k: _vector(v, k, 2), "offset_std": _nonneg(), "noise_std": _nonneg(),
+        "force_gain": _nonneg(), "vibration_gain": _nonneg(), "highpass_time_constant": _pos(hi=10.0),
+    }
+
+
+@dataclass(frozen=True)
+class BoxConfig(_Section):
+    """Packaging box.  Its frame is the centre of the inner floor plane (z up)."""
+    position: Tuple[float, ...] = (0.60, -0.55)
+    yaw: float = 0.0
+    inner_size: Tuple[float, ...] = (0.30, 0.24)
+    wall_height: float = 0.11
+    wall_thickness: float = 0.008
+    floor_thickness: float = 0.004
+    slot_grid: Tuple[int, int] = (3, 2)
+
+    _CHECKS = {
+        "position": lambda v, k: _vector(v, k, 2),
+        "yaw": lambda v, k: _number(v, k, -math.pi, math.pi),
+        "inner_size": lambda v, k: _vector(v, k, 2, 0.01, 2.0),
+        "wall_height": _pos(hi=1.0),
+        "wall_thickness": _pos(hi=0.1),
+        "floor_thickness": _nonneg(0.1),
+        "slot_grid": lambda v, k: tuple(int(x) for x in _vector(v, k, 2, 1, 10)),
+    }
+
+
+@dataclass(frozen=True)
+class WorldConfig(_Section):
+    """Table, collection bin (a rectangle on the table) and packaging box."""
+    table_z: float = -0.20
+    bin_min: Tuple[float, ...] = (0.55, -0.10)
+    bin_max: Tuple[float, ...] = (0.85, 0.35)
+    box: BoxConfig = field(default_factory=BoxConfig)
+    tag_size: float = 0.06
+
+    _CHECKS = {
+        "table_z": lambda v, k: _number(v, k, -2.0, 2.0),
+        "bin_min": lambda v, k: _vector(v, k, 2),
+        "bin_max": lambda v, k: _vector(v, k, 2),
+        "box": lambda v, k: BoxConfig.from_dict(v, k),
+        "tag_size": _pos(hi=1.0),
+    }
+
+    def _check(self, path):
+        for i in range(2):
+            if self.bin_min[i] >= self.bin_max[i]:
+                raise ConfigError(f"{path}.bin_min[{i}] must be < bin_max[{i}], got "
+                                  f"{self.bin_min[i]} >= {self.bin_max[i]}")
+
+
+@dataclass(frozen=True)
+class ObjectSpec(_Section):
+    """One household object.  Its frame is its centroid, z up along its height.
+
+    ``size`` is (x, y, z) extents; for a bottle x = y = diameter.  The AprilTag
+    (36h11) sits on the top face, centred, tag frame z out of the face.
+    """
+    name: str = ""
+    tag_id: int = 0
+    shape: str = "box"
+    size: Tuple[float, ...] = (0.05, 0.05, 0.10)
+    mass: float = 0.1
+    friction: float = 0.5
+
+    _CHECKS = {
+        "name": lambda v, k: _identifier(v, k),
+        "tag_id": lambda v, k: _number(v, k, 0, 586, integer=True),
+        "shape": lambda v, k: _choice(v, k, {"box", "bottle"}),
+        "size": lambda v, k: _vector(v, k, 3, 0.005, 1.0),
+        "mass": _pos(hi=20.0),
+        "friction": _pos(hi=3.0),
+    }
+
+    def _check(self, path):
+        if not self.name:
+            raise ConfigError(f"{path}.name: required")
+        if self.shape == "bottle" and self.size[0] != self.size[1]:
+            raise ConfigError(f"{path}.size: a bottle needs size[0] == size[1] (diameter), got {self.size}")
+
+    @property
+    def volume(self):
+        x, y, z = self.size
+        return math.pi * (x / 2) ** 2 * z if self.shape == "bottle" else x * y * z
+
+    @property
+    def tag_pose(self):
+        """(7,) pose of the tag on the top face, in the object frame."""
+        return (0.0, 0.0, self.size[2] / 2.0, 1.0, 0.0, 0.0, 0.0)
+
+
+DEFAULT_OBJECTS = (
+    ObjectSpec("tea_box", 1, "box", (0.075, 0.062, 0.070), 0.031, 0.6),
+    ObjectSpec("cracker_box", 2, "box", (0.080, 0.060, 0.190), 0.210, 0.6),
+    ObjectSpec("juice_bottle", 3, "bottle", (0.079, 0.079, 0.204), 1.055, 0.35),
+    ObjectSpec("water_bottle", 4, "bottle", (0.065, 0.065, 0.210), 0.520, 0.4),
+    ObjectSpec("soap_box", 5, "box", (0.095, 0.065, 0.055), 0.135, 0.5),
+    ObjectSpec("spray_bottle", 6, "bottle", (0.068, 0.068, 0.230), 0.620, 0.45),
+)
+
+
+@dataclass(frozen=True)
+class CoworkerConfig(_Section):
+    """The simulated human who puts objects in the bin one at a time."""
+    enabled: bool = True
+    first_delay: Tuple[float, float] = (0.5, 2.0)
+    delay: Tuple[float, float] = (1.0, 6.0)
+    margin: float = 0.015
+    yaw_range: Tuple[float, float] = (-math.pi, math.pi)
+    max_attempts: int = 500
+
+    _CHECKS = {
+        "enabled": _boolean,
+        "first_delay": lambda v, k: _interval(v, k, 0.0),
+        "delay": lambda v, k: _interval(v, k, 0.0),
+        "margin": _nonneg(0.2),
+        "yaw_range": lambda v, k: _interval(v, k, -2 * math.pi, 2 * math.pi),
+        "max_attempts": lambda v, k: _number(v, k, 1, 100000, integer=True),
+    }
+
+
+def _objects(value, key):
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"{key}: expected a non-empty list of objects, got {value!r}")
+    specs = tuple(ObjectSpec.from_dict(v, f"{key}[{i}]") for i, v in enumerate(value))
+    for attr in ("name", "tag_id"):
+        seen = [getattr(s, attr) for s in specs]
+        dup = sorted({x for x in seen if seen.count(x) > 1})
+        if dup:
+            raise ConfigError(f"{key}: duplicate {attr} {dup}")
+    return specs
+
+
+@dataclass(frozen=True)
+class SimConfig(_Section):
+    """Root configuration of the mock Baxter."""
+    seed: int = 0
+    physics_dt: float = 0.001
+    rates: RatesConfig = field(default_factory=RatesConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    wrench_noise: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
+    endpoint_noise: EndpointNoiseConfig = field(default_factory=EndpointNoiseConfig)
+    tactile: TactileConfig = field(default_factory=TactileConfig)
+    dynamic: DynamicConfig = field(default_factory=DynamicConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    objects: Tuple[ObjectSpec, ...] = DEFAULT_OBJECTS
+    coworker: CoworkerConfig = field(default_factory=CoworkerConfig)
+
+    _CHECKS = {
+        "seed": lambda v, k: _number(v, k, 0, 2 ** 63 - 1, integer=True),
+        "physics_dt": lambda v, k: _number(v, k, 1e-5, 0.01),
+        "rates": lambda v, k: RatesConfig.from_dict(v, k),
+        "arm": lambda v, k: ArmConfig.from_dict(v, k),
+        "gripper": lambda v, k: GripperConfig.from_dict(v, k),
+        "contact": lambda v, k: ContactConfig.from_dict(v, k),
+        "wrench_noise": lambda v, k: WrenchNoiseConfig.from_dict(v, k),
+        "endpoint_noise": lambda v, k: EndpointNoiseConfig.from_dict(v, k),
+        "tactile": lambda v, k: TactileConfig.from_dict(v, k),
+        "dynamic": lambda v, k: DynamicConfig.from_dict(v, k),
+        "world": lambda v, k: WorldConfig.from_dict(v, k),
+        "objects": _objects,
+        "coworker": lambda v, k: CoworkerConfig.from_dict(v, k),
+    }
+
+    @classmethod
+    def from_dict(cls, data, path="mock_baxter"):
+        """Validate ``data`` (a dict, e.g. from YAML); missing keys take their defaults."""
+        return super().from_dict(data, path)
+
+    @classmethod
+    def from_yaml(cls, path):
+        """Load and validate a YAML file (top level = the keys of :class:`SimConfig`)."""
+        import yaml  # local: only this loader needs PyYAML
+        try:
+            with open(path, "r", encoding="utf-8") as handle:
+                data = yaml.safe_load(handle)
+        except FileNotFoundError:
+            raise ConfigError(f"mock Baxter config not found: {path}") from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"mock Baxter config {path} is not valid YAML: {exc}") from None
+        return cls.from_dict(data, path=str(path))
+
+    def _check(self, path):
+        too_wide = [o.name for o in self.objects
+                    if min(o.size[0], o.size[1]) > self.gripper.max_width - 0.005]
+        if too_wide:
+            raise ConfigError(f"{path}.objects: {too_wide} do not fit the gripper "
+                              f"(max_width {self.gripper.max_width} m)")
+        for name, rate in vars(self.rates).items():
+            if rate * self.physics_dt > 1.0 + 1e-9:
+                raise ConfigError(f"{path}.rates.{name}={rate} Hz is faster than 1/physics_dt "
+                                  f"({1.0 / self.physics_dt:g} Hz)")

@@ -1,0 +1,194 @@
+"""Goal setting (the paper's Visualization module), behind one interface.
+
+Rules (paper, "Goal Setting"):
+
+* ``pre_pick`` — the next object in queue order, right to left (smallest y
+  first), hovering ``hover_height`` above its grasp point;
+* ``pick`` — the grasp pose of the tracked object (looked up again: it may have moved);
+* ``post_pick`` — back to the hover pose above where the object was grasped;
+* ``box`` — above the centroid of the box's flat plane, clearing the walls;
+* ``place`` — the box slot chosen by how many objects are already packed.
+
+Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2
+frames of the mock world's ground truth today, AprilTag detections later.
+"""
+
+import time
+from abc import ABC, abstractmethod
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from ..geometry import DOWN_QUAT, pose_to_matrix, quat_from_axis_angle, quat_multiply, quat_to_matrix
+from .errors import GoalError
+
+__all__ = ["GoalRule", "PrePickGoal", "PickGoal", "PostPickGoal", "BoxGoal", "PlaceGoal",
+           "GoalProvider", "grasp_orientation", "default_rules"]
+
+
+def _yaw_of(quat):
+    m = quat_to_matrix(quat)
+    return float(np.arctan2(m[1, 0], m[0, 0]))
+
+
+def grasp_orientation(object_quat, size=None):
+    """Gripper-down orientation whose fingers close across the object's narrower side.
+
+    The fingers close along the tool y axis.  The yaw is wrapped into (-pi/2, pi/2]
+    because the parallel gripper is symmetric.
+    """
+    yaw = _yaw_of(object_quat)
+    if size is not None and size[0] < size[1]:
+        yaw += np.pi / 2
+    yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2
+    return quat_multiply(quat_from_axis_angle([0, 0, 1], yaw), DOWN_QUAT)
+
+
+class GoalRule(ABC):
+    name = "rule"
+
+    @abstractmethod
+    def goal(self, provider, ctx):
+        """Return the (7,) goal pose; may update ``ctx`` (e.g. the tracked object)."""
+
+
+class PrePickGoal(GoalRule):
+    name = "pre_pick"
+
+    def goal(self, provider, ctx):
+        name = provider.next_object()
+        ctx.current_object = name
+        grasp = provider.grasp_pose(name)
+        hover = grasp.copy()
+        hover[2] += provider.cell.hover_height
+        return hover
+
+
+class PickGoal(GoalRule):
+    name = "pick"
+
+    def goal(self, provider, ctx):
+        if ctx.current_object is None:
+            raise GoalError("pick goal: no object is being tracked (pre_pick has not chosen one)")
+        grasp = provider.grasp_pose(ctx.current_object)
+        ctx.grasp_pose = grasp
+        ctx.held_object_size = provider.cell.object_sizes.get(ctx.current_object)
+        return grasp
+
+
+class PostPickGoal(GoalRule):
+    name = "post_pick"
+
+    def goal(self, provider, ctx):
+        if ctx.grasp_pose is None:
+            raise GoalError("post_pick goal: no grasp pose recorded (pick has not run)")
+        hover = ctx.grasp_pose.copy()
+        hover[2] += provider.cell.hover_height
+        return hover
+
+
+class BoxGoal(GoalRule):
+    name = "box"
+
+    def goal(self, provider, ctx):
+        box = provider.frame(provider.cell.box_frame)
+        below = 0.0
+        if ctx.held_object_size is not None:
+            below = 0.5 * float(ctx.held_object_size[2])   # grasped at mid-height
+        goal = np.empty(7)
+        goal[:3] = box[:3]
+        goal[2] = box[2] + provider.cell.box_wall_height + provider.cell.box_hover_clearance + below
+        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:])), DOWN_QUAT)
+        return goal
+
+
+class PlaceGoal(GoalRule):
+    name = "place"
+
+    def goal(self, provider, ctx):
+        cell = provider.cell
+        slots = cell.box_slots
+        index = ctx.objects_packed
+        if index >= len(slots):
+            raise GoalError(f"place goal: {index} objects already packed but the box has only {len(slots)} slots")
+        box = provider.frame(cell.box_frame)
+        slot = pose_to_matrix(box) @ np.r_[slots[index], 1.0]
+        half = 0.5 * float(ctx.held_object_size[2]) if ctx.held_object_size is not None else 0.05
+        goal = np.empty(7)
+        goal[:3] = slot[:3]
+        goal[2] = slot[2] + half + cell.place_clearance
+        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:])), DOWN_QUAT)
+        return goal
+
+
+def default_rules():
+    return {r.name: r for r in (PrePickGoal(), PickGoal(), PostPickGoal(), BoxGoal(), PlaceGoal())}
+
+
+class GoalProvider:
+    """Computes goal poses by rule name from a FrameSource and the cell geometry.
+
+    ``wait_for_object`` seconds are spent polling for an object in the bin before
+    the pre-pick rule gives up (the co-worker may not have placed one yet).
+    """
+
+    def __init__(self, frames, cell, rules=None, wait_for_object=60.0,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
+                 poll_period=0.1):
+        self.frames = frames
+        self.cell = cell
+        self.rules: Dict[str, GoalRule] = dict(rules or default_rules())
+        self.wait_for_object = float(wait_for_object)
+        self._clock = clock
+        self._sleep = sleep
+        self._poll = poll_period
+
+    def rule_names(self):
+        return sorted(self.rules)
+
+    def goal(self, rule_name, ctx, what="goal"):
+        try:
+            rule = self.rules[rule_name]
+        except KeyError:
+            raise GoalError(f"{what}: unknown goal rule '{rule_name}'; known rules: {self.rule_names()}") from None
+        pose = np.asarray(rule.goal(self, ctx), dtype=float)
+        self.cell.workspace.check(pose, f"{what} (rule '{rule_name}')")
+        return pose
+
+    def frame(self, name):
+        try:
+            return np.asarray(self.frames.lookup(name), dtype=float)
+        except LookupError as exc:
+            raise GoalError(f"frame '{name}' is not available: {exc}") from None
+
+    def objects_in_bin(self):
+        """Object names in the bin, in queue order: right to left (ascending y)."""
+        found = []
+        for frame in self.frames.frames(self.cell.object_prefix):
+            try:
+                pose = self.frames.lookup(frame)
+            except LookupError:
+                continue
+            if self.cell.in_bin(pose[:3]):
+                found.append((float(pose[1]), frame[len(self.cell.object_prefix):]))
+        return [name for _, name in sorted(found)]
+
+    def next_object(self):
+        deadline = self._clock() + self.wait_for_object
+        while True:
+            queue = self.objects_in_bin()
+            if queue:
+                return queue[0]
+            if self._clock() >= deadline:
+                raise GoalError(f"pre_pick goal: no object appeared in the collection bin within "
+                                f"{self.wait_for_object:.1f} s (bin x,y in {self.cell.bin_lower.tolist()}.."
+                                f"{self.cell.bin_upper.tolist()})")
+            self._sleep(self._poll)
+
+    def grasp_pose(self, name):
+        pose = self.frame(self.cell.object_prefix + name)
+        goal = np.empty(7)
+        goal[:3] = pose[:3]
+        goal[2] += self.cell.grasp_offset_z
+        goal[3:] = grasp_orientation(pose[3:], self.cell.object_sizes.get(name))
+        return goal

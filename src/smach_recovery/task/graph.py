@@ -1,0 +1,153 @@
+"""The task graph as data: nodes, their skills, goal rules and successors.
+
+A graph is plain data (JSON on disk, schema-versioned, written atomically) so
+it can grow at run time — adaptive nodes are added by the recovery critic —
+and the SMACH machine is rebuilt from it (:func:`smach_recovery.task.machine.build_state_machine`).
+It checks itself before the robot moves (:meth:`TaskGraph.validate`).
+"""
+
+from dataclasses import asdict, dataclass, field
+from typing import Dict, Iterable, List, Optional
+
+from ..io import read_json, write_json
+from ..errors import ModelFileError
+from .errors import GraphError, UnknownNodeError
+
+__all__ = ["NodeSpec", "TaskGraph", "TASK_DONE", "TASK_FAILED", "GRAPH_SCHEMA_VERSION"]
+
+TASK_DONE = "task_done"
+TASK_FAILED = "task_failed"
+GRAPH_SCHEMA_VERSION = 1
+_GRIPPER_ACTIONS = (None, "open", "close")
+_SUCCESSOR_RULES = ("first", "until_all_packed")
+
+
+@dataclass
+class NodeSpec:
+    """One node of the task graph.
+
+    ``successors`` lists the node names (or ``task_done``) this node may hand
+    over to; ``successor_rule`` picks one at run time: ``first`` always takes
+    the first, ``until_all_packed`` takes the first until every object is
+    packed, then the second.
+    """
+
+    node_id: int
+    name: str
+    skill: str
+    goal_rule: str
+    successors: List[str]
+    behavior: int = 0                   # the paper's milestone number (1..4) for policy tables
+    kind: str = "nominal"               # nominal | adaptive
+    on_enter_gripper: Optional[str] = None
+    on_exit_gripper: Optional[str] = None
+    successor_rule: str = "first"
+    parent: Optional[str] = None        # adaptive nodes: the node whose anomaly created them
+    goal_transform: Optional[List[float]] = None  # adaptive nodes: pose of own goal in parent's goal frame
+    introspection_model: Optional[str] = None
+
+    def check(self):
+        where = f"node '{self.name}' (id {self.node_id})"
+        if not isinstance(self.node_id, int) or isinstance(self.node_id, bool) or self.node_id <= 0:
+            raise GraphError(f"{where}: node_id must be a positive integer, got {self.node_id!r}")
+        if self.on_enter_gripper not in _GRIPPER_ACTIONS or self.on_exit_gripper not in _GRIPPER_ACTIONS:
+            raise GraphError(f"{where}: gripper actions must be one of {_GRIPPER_ACTIONS}")
+        if self.successor_rule not in _SUCCESSOR_RULES:
+            raise GraphError(f"{where}: successor_rule must be one of {_SUCCESSOR_RULES}, got {self.successor_rule!r}")
+        need = 2 if self.successor_rule == "until_all_packed" else 1
+        if len(self.successors) < need:
+            raise GraphError(f"{where}: successor_rule '{self.successor_rule}' needs {need} successors, "
+                             f"got {self.successors}")
+        if self.kind not in ("nominal", "adaptive"):
+            raise GraphError(f"{where}: kind must be 'nominal' or 'adaptive', got {self.kind!r}")
+
+
+@dataclass
+class TaskGraph:
+    name: str
+    start: str
+    nodes: Dict[str, NodeSpec] = field(default_factory=dict)
+
+    @classmethod
+    def from_nodes(cls, name, start, nodes: Iterable[NodeSpec]):
+        graph = cls(name=name, start=start)
+        for spec in nodes:
+            graph.add(spec)
+        return graph
+
+    def add(self, spec: NodeSpec):
+        spec.check()
+        if spec.name in self.nodes:
+            raise GraphError(f"graph '{self.name}': a node named '{spec.name}' already exists")
+        if spec.name in (TASK_DONE, TASK_FAILED):
+            raise GraphError(f"graph '{self.name}': '{spec.name}' is reserved for the task's outcomes")
+        for other in self.nodes.values():
+            if other.node_id == spec.node_id:
+                raise GraphError(f"graph '{self.name}': node id {spec.node_id} of '{spec.name}' "
+                                 f"is already used by '{other.name}'")
+        self.nodes[spec.name] = spec
+
+    def node(self, key):
+        """A node by name or integer id."""
+        if isinstance(key, int) and not isinstance(key, bool):
+            for spec in self.nodes.values():
+                if spec.node_id == key:
+                    return spec
+            raise UnknownNodeError(f"graph '{self.name}' has no node with id {key}; "
+                                   f"ids: {sorted(s.node_id for s in self.nodes.values())}")
+        try:
+            return self.nodes[key]
+        except KeyError:
+            raise UnknownNodeError(f"graph '{self.name}' has no node named {key!r}; "
+                                   f"nodes: {sorted(self.nodes)}") from None
+
+    def next_node_id(self):
+        return max((s.node_id for s in self.nodes.values()), default=0) + 1
+
+    def validate(self, skills: Optional[Iterable[str]] = None, goal_rules: Optional[Iterable[str]] = None):
+        """Raise GraphError listing every problem (unknown successors, skills, rules)."""
+        problems = []
+        if self.start not in self.nodes:
+            problems.append(f"start node '{self.start}' does not exist")
+        targets = set(self.nodes) | {TASK_DONE}
+        skills = None if skills is None else set(skills)
+        goal_rules = None if goal_rules is None else set(goal_rules)
+        for spec in self.nodes.values():
+            for succ in spec.successors:
+                if succ not in targets:
+                    problems.append(f"node '{spec.name}' names unknown successor '{succ}'")
+            if skills is not None and spec.skill not in skills:
+                problems.append(f"node '{spec.name}' needs skill '{spec.skill}', which the skill library lacks")
+            if goal_rules is not None and spec.goal_rule not in goal_rules:
+                problems.append(f"node '{spec.name}' uses unknown goal rule '{spec.goal_rule}'")
+            if spec.parent is not None and spec.parent not in self.nodes:
+                problems.append(f"adaptive node '{spec.name}' names unknown parent '{spec.parent}'")
+        if problems:
+            raise GraphError(f"task graph '{self.name}' is invalid:\n  - " + "\n  - ".join(problems)
+                             + f"\n  nodes: {sorted(self.nodes)}; skills: {sorted(skills) if skills else '?'}")
+
+    # persistence -----------------------------------------------------------
+    def to_dict(self):
+        return {"schema_version": GRAPH_SCHEMA_VERSION, "name": self.name, "start": self.start,
+                "nodes": [asdict(s) for s in sorted(self.nodes.values(), key=lambda s: s.node_id)]}
+
+    @classmethod
+    def from_dict(cls, data, source="graph"):
+        if not isinstance(data, dict) or data.get("schema_version") != GRAPH_SCHEMA_VERSION:
+            got = data.get("schema_version") if isinstance(data, dict) else type(data).__name__
+            raise ModelFileError(f"{source}: unsupported graph schema_version {got!r} "
+                                 f"(this version reads {GRAPH_SCHEMA_VERSION})")
+        try:
+            nodes = [NodeSpec(**n) for n in data["nodes"]]
+            return cls.from_nodes(data["name"], data["start"], nodes)
+        except (KeyError, TypeError) as exc:
+            raise ModelFileError(f"{source}: malformed graph file ({type(exc).__name__}: {exc})") from None
+        except GraphError as exc:
+            raise ModelFileError(f"{source}: {exc}") from None
+
+    def save(self, path):
+        write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path):
+        return cls.from_dict(read_json(path, "task graph"), source=str(path))
