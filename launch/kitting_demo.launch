@@ -1,0 +1,29 @@
+<launch>
+  <!-- The nominal kitting task on the mock Baxter: 6 objects from the collection bin into the box. -->
+  <arg name="skills_dir"/>
+  <arg name="summary_path" default=""/>
+  <arg name="graph_path" default=""/>
+  <arg name="seed" default="0"/>
+  <arg name="objects_total" default="6"/>
+  <arg name="world_config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
+  <arg name="task_config" default="$(find smach_recovery)/config/task.yaml"/>
+  <arg name="wrench_rate" default="1000"/>
+  <arg name="tactile_rate" default="1000"/>
+  <arg name="endpoint_rate" default="100"/>
+
+  <include file="$(find smach_recovery)/launch/mock_baxter.launch">
+    <arg name="config" value="$(arg world_config)"/>
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="wrench_rate" value="$(arg wrench_rate)"/>
+    <arg name="tactile_rate" value="$(arg tactile_rate)"/>
+    <arg name="endpoint_rate" value="$(arg endpoint_rate)"/>
+  </include>
+
+  <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="true">
+    <param name="config" value="$(arg task_config)"/>
+    <param name="skills_dir" value="$(arg skills_dir)"/>
+    <param name="summary_path" value="$(arg summary_path)"/>
+    <param name="graph_path" value="$(arg graph_path)"/>
+    <param name="objects_total" value="$(arg objects_total)" type="int"/>
+  </node>
+</launch>

@@ -1,0 +1,226 @@
+r"""Forward, forward-backward and Viterbi recursions, and the online filter.
+
+Notation (used throughout :mod:`smach_recovery.hmm`): a sequence
+:math:`x_{1:T}`, states :math:`k = 1..K`, initial distribution :math:`\pi_0`,
+transition matrix :math:`\pi_{jk}`, per-step log emission :math:`\log b_k(x_t)`.
+
+The forward variables are kept in log space,
+
+.. math::
+
+    \log\alpha_1(k) = \log\pi_{0k} + \log b_k(x_1), \qquad
+    \log\alpha_t(k) = \log b_k(x_t) + \operatorname{logsumexp}_j
+                      \bigl(\log\alpha_{t-1}(j) + \log\pi_{jk}\bigr),
+
+and the per-step curve of the forward-gradient detector is
+:math:`L_t = \operatorname{logsumexp}_k \log\alpha_t(k) = \log p(x_{1:t})`,
+:math:`\nabla L_t = L_t - L_{t-1}` (Luo et al. 2018).
+
+Training uses :func:`forward_backward`, the equivalent *scaled* recursion
+(normalised :math:`\hat\alpha_t`, scale factors accumulated in log space,
+emissions shifted by their per-step maximum), run on all sequences of a batch
+at once so that the Python loop is over time steps only.  Transition and
+initial probabilities are floored at ``exp(LOG_FLOOR)`` so that a scaled step
+can never underflow to an all-zero vector.
+"""
+
+import numpy as np
+
+__all__ = [
+    "LOG_FLOOR",
+    "log_forward",
+    "forward_backward",
+    "viterbi",
+    "OnlineFilter",
+]
+
+#: log-probability floor for transition / initial probabilities (≈ 1e-278)
+LOG_FLOOR = -640.0
+
+
+def _lse_rows(a, axis):
+    m = np.max(a, axis=axis, keepdims=True)
+    out = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
+    return np.squeeze(out, axis=axis)
+
+
+def log_forward(log_startprob, log_transmat, log_b):
+    """Log-space forward pass of one sequence.
+
+    Parameters
+    ----------
+    log_startprob : ndarray, shape (K,)
+    log_transmat : ndarray, shape (K, K)
+        ``log_transmat[j, k] = log p(z_t = k | z_{t-1} = j)``.
+    log_b : ndarray, shape (T, K)
+        Log emission densities.
+
+    Returns
+    -------
+    log_alpha : ndarray, shape (T, K)
+        ``log p(x_{1:t}, z_t = k)``.
+    L : ndarray, shape (T,)
+        ``L_t = log p(x_{1:t})``; ``L[-1]`` is the sequence log-likelihood.
+    """
+    log_b = np.asarray(log_b, dtype=float)
+    T, K = log_b.shape
+    lP = np.maximum(log_transmat, LOG_FLOOR)
+    la = np.empty((T, K))
+    la[0] = np.maximum(log_startprob, LOG_FLOOR) + log_b[0]
+    for t in range(1, T):
+        la[t] = log_b[t] + _lse_rows(la[t - 1][:, None] + lP, axis=0)
+    return la, _lse_rows(la, axis=1)
+
+
+def viterbi(log_startprob, log_transmat, log_b):
+    """Most probable state path (log space).
+
+    Returns
+    -------
+    logprob : float
+    path : ndarray of int, shape (T,)
+    """
+    log_b = np.asarray(log_b, dtype=float)
+    T, K = log_b.shape
+    lP = np.maximum(log_transmat, LOG_FLOOR)
+    delta = np.maximum(log_startprob, LOG_FLOOR) + log_b[0]
+    back = np.zeros((T, K), dtype=int)
+    for t in range(1, T):
+        cand = delta[:, None] + lP
+        back[t] = np.argmax(cand, axis=0)
+        delta = cand[back[t], np.arange(K)] + log_b[t]
+    path = np.empty(T, dtype=int)
+    path[-1] = int(np.argmax(delta))
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return float(delta[path[-1]]), path
+
+
+def forward_backward(log_startprob, log_transmat, log_b, lengths):
+    """Scaled forward-backward on a padded batch of sequences.
+
+    Parameters
+    ----------
+    log_startprob : ndarray, shape (K,)
+    log_transmat : ndarray, shape (K, K)
+    log_b : ndarray, shape (N, Tmax, K)
+        Log emissions; entries at ``t >= lengths[n]`` are ignored.
+    lengths : ndarray of int, shape (N,)
+
+    Returns
+    -------
+    resp : ndarray, shape (N, Tmax, K)
+        ``q(z_t = k)`` (zero on padding).
+    trans : ndarray, shape (K, K)
+        Expected transition counts summed over the batch.
+    logZ : ndarray, shape (N,)
+        ``log p(x_{1:T_n})`` under the given potentials.
+    entropy : float
+        Entropy of ``q(z)`` summed over the batch, from the identity
+        :math:`H[q] = \\log Z - E_q[\\text{log potentials}]`.
+    """
+    lengths = np.asarray(lengths, dtype=int)
+    N, Tmax, K = log_b.shape
+    valid = np.arange(Tmax)[None, :] < lengths[:, None]            # (N, Tmax)
+    lb = np.where(valid[:, :, None], log_b, 0.0)
+    lP = np.maximum(log_transmat, LOG_FLOOR)
+    lpi = np.maximum(log_startprob, LOG_FLOOR)
+    P = np.exp(lP)
+    m = lb.max(axis=2)                                             # (N, Tmax)
+    b = np.exp(lb - m[:, :, None])
+    alpha = np.empty((N, Tmax, K))
+    c = np.empty((N, Tmax))
+    a = np.exp(lpi)[None, :] * b[:, 0]
+    s = a.sum(axis=1)
+    alpha[:, 0] = a / s[:, None]
+    c[:, 0] = s
+    for t in range(1, Tmax):
+        a = (alpha[:, t - 1] @ P) * b[:, t]
+        s = a.sum(axis=1)
+        alpha[:, t] = a / s[:, None]
+        c[:, t] = s
+    beta = np.ones((N, Tmax, K))
+    bc = np.empty((N, Tmax, K))                                    # b_t * beta_t / c_t
+    bc[:, Tmax - 1] = b[:, Tmax - 1] / c[:, Tmax - 1, None]
+    for t in range(Tmax - 2, -1, -1):
+        nxt = bc[:, t + 1] @ P.T
+        active = (t < lengths - 1)[:, None]
+        beta[:, t] = np.where(active, nxt, 1.0)
+        bc[:, t] = b[:, t] * beta[:, t] / c[:, t, None]
+    resp = alpha * beta
+    resp[~valid] = 0.0
+    # transitions t-1 -> t, valid when t < T_n
+    tv = valid[:, 1:]
+    A = alpha[:, :-1][tv]                                          # (M, K)
+    B = bc[:, 1:][tv]
+    trans = P * (A.T @ B)
+    logZ = np.where(valid, np.log(c) + m, 0.0).sum(axis=1)
+    expected = (np.sum(resp * lb) + np.sum(trans * lP) + np.sum(resp[:, 0] @ lpi))
+    entropy = float(np.sum(logZ) - expected)
+    return resp, trans, logZ, entropy
+
+
+class OnlineFilter:
+    """Forward filter that takes one observation at a time.
+
+    Constant memory, ``O(K^2 + K D^2)`` per step.  It gives the same ``L_t``
+    as :func:`log_forward` on the same point parameters (it runs the scaled
+    recursion: normalised belief, log scale factors accumulated in ``L``).
+
+    Parameters
+    ----------
+    log_startprob : ndarray, shape (K,)
+    transmat : ndarray, shape (K, K)
+    kernel : object
+        Point emission kernel with ``step_log_b(x, out)`` writing the K log
+        densities of the next observation (it keeps its own ``x_{t-1}``),
+        and ``reset()``.
+
+    Attributes
+    ----------
+    L : float
+        ``log p(x_{1:t})`` so far (``nan`` before the first step).
+    grad : float
+        ``L_t - L_{t-1}`` of the last step (``L_1`` after the first).
+    belief : ndarray, shape (K,)
+        Filtered ``p(z_t | x_{1:t})``.
+    t : int
+        Number of observations consumed.
+    """
+
+    def __init__(self, log_startprob, transmat, kernel):
+        self._pi0 = np.exp(np.maximum(np.asarray(log_startprob, float), LOG_FLOOR))
+        self._P = np.exp(np.maximum(np.log(np.asarray(transmat, float)), LOG_FLOOR))
+        self._kernel = kernel
+        K = self._pi0.shape[0]
+        self._lb = np.empty(K)
+        self._pred = np.empty(K)
+        self.belief = np.empty(K)
+        self.reset()
+
+    def reset(self):
+        """Forget the past; the next observation is ``x_1``."""
+        self._kernel.reset()
+        self.t = 0
+        self.L = float("nan")
+        self.grad = float("nan")
+        self.belief[:] = self._pi0
+
+    def step(self, x):
+        """Consume one observation; returns ``L_t``."""
+        lb = self._kernel.step_log_b(x, self._lb)
+        if self.t == 0:
+            pred = self._pi0
+        else:
+            pred = np.dot(self.belief, self._P, out=self._pred)
+        m = lb.max()
+        np.subtract(lb, m, out=lb)
+        np.exp(lb, out=lb)
+        np.multiply(lb, pred, out=self.belief)
+        s = self.belief.sum()
+        self.belief /= s
+        g = float(np.log(s) + m)
+        self.L = g if self.t == 0 else self.L + g
+        self.grad = g
+        self.t += 1
+        return self.L

@@ -1,0 +1,367 @@
+r"""Observation models: full-covariance Gaussian and first-order VAR Gaussian.
+
+Both are the same conjugate family, a linear-Gaussian regression with a
+matrix-normal inverse-Wishart (MNIW) prior; they differ only in the regressor
+:math:`u_t`:
+
+.. math::
+
+    x_t \mid z_t = k \sim \mathcal N(W_k u_t, \Sigma_k), \qquad
+    \Sigma_k \sim \mathcal{IW}(\nu_0, B_0), \qquad
+    W_k \mid \Sigma_k \sim \mathcal{MN}(M_0, \Sigma_k, V_0^{-1}),
+
+* :class:`GaussObs`: :math:`u_t = 1` (P = 1), i.e. the Normal-inverse-Wishart
+  prior with :math:`W_k = \mu_k`, :math:`V_0 = \kappa_0`;
+* :class:`AR1Obs`: :math:`u_t = x_{t-1}` (P = D), :math:`W_k = A_k`, the paper's
+  VAR(1) :math:`x_t = A_k x_{t-1} + e_t`, with :math:`M_0 = 0` and column
+  covariance :math:`K = V_0^{-1} = I`.  The first observation of a sequence has
+  no predecessor; it is scored by a state-independent Gaussian
+  :math:`\mathcal N(0, C)` (C = the floored pooled covariance), so it does not
+  change the state posterior but keeps totals comparable between models.
+
+Prior (the paper's): :math:`\nu_0 = D + 2` and :math:`E[\Sigma] = B_0/(\nu_0-D-1) = s_F C`
+with C the pooled empirical covariance of the training data (bnpy's
+``ECovMat='covdata'``), floored: :math:`C = \hat C + (\epsilon_{rel}\,\overline{\mathrm{diag}\,\hat C}
++ \epsilon_{abs}) I`, so constant dimensions never make a covariance singular.
+
+Posterior, from the sufficient statistics
+:math:`N_k=\sum_t r_{tk}`, :math:`S^{xx}_k=\sum_t r_{tk}x_tx_t^\top`,
+:math:`S^{xu}_k=\sum_t r_{tk}x_tu_t^\top`, :math:`S^{uu}_k=\sum_t r_{tk}u_tu_t^\top`:
+
+.. math::
+
+    V_k = V_0 + S^{uu}_k,\quad M_k = (M_0V_0 + S^{xu}_k)V_k^{-1},\quad
+    \nu_k = \nu_0 + N_k,\quad
+    B_k = B_0 + S^{xx}_k + M_0V_0M_0^\top - M_kV_kM_k^\top.
+
+Expected log-likelihood used by the VB local step:
+
+.. math::
+
+    E[\log\mathcal N(x_t\mid W_ku_t,\Sigma_k)] = -\tfrac D2\log 2\pi - \tfrac12 E[\log|\Sigma_k|]
+      - \tfrac12\bigl[\nu_k (x_t - M_ku_t)^\top B_k^{-1}(x_t - M_ku_t) + D\,u_t^\top V_k^{-1}u_t\bigr],
+
+    E[\log|\Sigma_k|] = \log|B_k| - D\log 2 - \textstyle\sum_{d=1}^D\psi\bigl(\tfrac{\nu_k+1-d}{2}\bigr).
+
+ELBO contribution (q(W, Σ) optimal for the statistics):
+:math:`\sum_k -\tfrac{N_kD}{2}\log 2\pi + \log Z(\nu_k,B_k,V_k) - \log Z(\nu_0,B_0,V_0)` with
+:math:`\log Z = \tfrac{\nu D}{2}\log 2 + \log\Gamma_D(\tfrac\nu2) - \tfrac\nu2\log|B| + \tfrac{DP}{2}\log 2\pi - \tfrac D2\log|V|`.
+
+Scoring uses point parameters: :math:`W_k = M_k`, :math:`\Sigma_k = B_k/(\nu_k-D-1)`.
+"""
+
+import numpy as np
+from scipy.special import digamma, multigammaln
+
+__all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel"]
+
+_LOG2PI = np.log(2.0 * np.pi)
+
+
+def _chol(S, what):
+    """Cholesky with a growing diagonal jitter for numerically semi-definite input."""
+    S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    try:
+        return np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        pass
+    scale = np.mean(np.abs(np.diagonal(S, axis1=-2, axis2=-1))) + 1e-300
+    for jit in (1e-12, 1e-10, 1e-8, 1e-6, 1e-4):
+        try:
+            return np.linalg.cholesky(S + jit * scale * np.eye(S.shape[-1]))
+        except np.linalg.LinAlgError:
+            continue
+    raise np.linalg.LinAlgError(f"{what} is not positive definite")
+
+
+def _tri_inv(L):
+    """Inverse of lower-triangular factors, shape (..., n, n)."""
+    eye = np.broadcast_to(np.eye(L.shape[-1]), L.shape)
+    return np.linalg.solve(L, eye)
+
+
+class MNIW:
+    """MNIW parameters for K states (or one prior, K = 1).
+
+    Attributes
+    ----------
+    nu : ndarray (K,)
+    B : ndarray (K, D, D)
+    M : ndarray (K, D, P)
+    V : ndarray (K, P, P)
+    """
+
+    def __init__(self, nu, B, M, V):
+        self.nu = np.atleast_1d(np.asarray(nu, float))
+        self.B = np.asarray(B, float)
+        self.M = np.asarray(M, float)
+        self.V = np.asarray(V, float)
+        self.K, self.D, self.P = self.M.shape
+        self.cholB = _chol(self.B, "posterior scale matrix B")
+        self.logdetB = 2.0 * np.sum(np.log(np.diagonal(self.cholB, axis1=1, axis2=2)), axis=1)
+        cholV = _chol(self.V, "column precision V")
+        self.logdetV = 2.0 * np.sum(np.log(np.diagonal(cholV, axis1=1, axis2=2)), axis=1)
+        self.Vinv = np.linalg.inv(self.V)
+
+    def log_normalizer(self):
+        """``log Z(nu, B, V)`` per state, shape (K,)."""
+        D, P = self.D, self.P
+        mg = np.array([multigammaln(0.5 * n, D) for n in self.nu])
+        return (0.5 * self.nu * D * np.log(2.0) + mg - 0.5 * self.nu * self.logdetB
+                + 0.5 * D * P * _LOG2PI - 0.5 * D * self.logdetV)
+
+    def expected_logdet_sigma(self):
+        d = np.arange(1, self.D + 1)
+        return (self.logdetB - self.D * np.log(2.0)
+                - np.sum(digamma(0.5 * (self.nu[:, None] + 1.0 - d[None, :])), axis=1))
+
+    def mean_sigma(self):
+        return self.B / (self.nu - self.D - 1.0)[:, None, None]
+
+    def take(self, idx):
+        idx = np.asarray(idx, dtype=int)
+        return MNIW(self.nu[idx], self.B[idx], self.M[idx], self.V[idx])
+
+
+def _whitened_sq(Y, G, K, D):
+    """Row-wise squared norms of the K whitened residuals: Y (T, E), G (K*D, E) -> (T, K)."""
+    W = Y @ G.T
+    W *= W
+    return W.reshape(Y.shape[0], K, D).sum(axis=2)
+
+
+class _LinearGaussObs:
+    """Shared maths of the MNIW regression family (see module docstring).
+
+    Parameters
+    ----------
+    sF : float, default 1.0
+        ``E[Sigma] = sF * pooled covariance``.
+    nu : float or None
+        Prior degrees of freedom; ``None`` -> ``D + 2`` (the paper).
+    cov_floor : float, default 1e-3
+        Relative floor: ``cov_floor * mean variance`` is added to the pooled covariance's diagonal.
+    abs_floor : float, default 1e-6
+        Absolute floor added as well.
+    """
+
+    name = None
+    first_step_modelled = True
+
+    def __init__(self, sF=1.0, nu=None, cov_floor=1e-3, abs_floor=1e-6):
+        self.sF = sF
+        self.nu = nu
+        self.cov_floor = cov_floor
+        self.abs_floor = abs_floor
+
+    def get_params(self):
+        return {"sF": self.sF, "nu": self.nu, "cov_floor": self.cov_floor, "abs_floor": self.abs_floor}
+
+    # --- hooks defined by the subclasses --------------------------------------
+    def n_regressors(self, D):
+        raise NotImplementedError
+
+    def regressors(self, X):
+        """(U, modelled): regressor rows (T, P) and which rows the states explain."""
+        raise NotImplementedError
+
+    def prior_M_V(self, D):
+        raise NotImplementedError
+
+    # --- prior ------------------------------------------------------------------
+    def pooled_cov(self, X):
+        """Floored pooled covariance of the (already standardised) training data, (D, D)."""
+        Xc = X - X.mean(axis=0)
+        C = (Xc.T @ Xc) / max(X.shape[0], 1)
+        C = 0.5 * (C + C.T)
+        eps = self.cov_floor * float(np.mean(np.diag(C))) + self.abs_floor
+        return C + eps * np.eye(C.shape[0])
+
+    def make_prior(self, X):
+        """Prior MNIW (K = 1) from the concatenated standardised data X (T, D)."""
+        D = X.shape[1]
+        nu0 = float(D + 2 if self.nu is None else self.nu)
+        if nu0 <= D + 1:
+            raise ValueError(f"prior degrees of freedom nu must exceed D + 1 = {D + 1}, got {nu0}")
+        C = self.pooled_cov(X)
+        B0 = self.sF * C * (nu0 - D - 1.0)
+        M0, V0 = self.prior_M_V(D)
+        return MNIW([nu0], B0[None], M0[None], V0[None]), C
+
+    # --- statistics --------------------------------------------------------------
+    def suff_stats(self, Y, R, D):
+        """Per-state (N, Sxx, Sxu, Suu) from joint rows Y = [x, u] (T, D+P), resp R (T, K)."""
+        N = R.sum(axis=0)
+        S = np.einsum("tk,te,tf->kef", R, Y, Y, optimize=True)
+        return N, S[:, :D, :D], S[:, :D, D:], S[:, D:, D:]
+
+    def posterior(self, prior, N, Sxx, Sxu, Suu):
+        nu0, B0, M0, V0 = prior.nu[0], prior.B[0], prior.M[0], prior.V[0]
+        V = V0[None] + Suu
+        MV0 = M0 @ V0
+        M = np.linalg.solve(V, np.swapaxes(MV0[None] + Sxu, 1, 2))  # V symmetric
+        M = np.swapaxes(M, 1, 2)
+        B = B0[None] + Sxx + (MV0 @ M0.T)[None] - M @ V @ np.swapaxes(M, 1, 2)
+        B = 0.5 * (B + np.swapaxes(B, 1, 2))
+        return MNIW(nu0 + N, B, M, V)
+
+    def elbo(self, prior, post, N):
+        return float(np.sum(-0.5 * N * post.D * _LOG2PI + post.log_normalizer()
+                            - prior.log_normalizer()[0]))
+
+    # --- local step ----------------------------------------------------------------
+    def expected_loglik(self, post, Y):
+        """E_q[log N(x_t | W_k u_t, Sigma_k)] for joint rows Y (T, D+P) -> (T, K)."""
+        K, D, P = post.K, post.D, post.P
+        Linv = _tri_inv(post.cholB)                                  # (K, D, D)
+        G = np.concatenate([Linv, -Linv @ post.M], axis=2).reshape(K * D, D + P)
+        maha = _whitened_sq(Y, G, K, D) * post.nu[None, :]
+        Q = _chol(post.Vinv, "V^-1")                                  # Vinv = Q Q^T
+        ut = _whitened_sq(Y[:, D:], np.swapaxes(Q, 1, 2).reshape(K * P, P), K, P)
+        const = -0.5 * D * _LOG2PI - 0.5 * post.expected_logdet_sigma()
+        return const[None, :] - 0.5 * (maha + D * ut)
+
+    # --- scoring ---------------------------------------------------------------------
+    def point_kernel(self, post, init_cov, shift, scale):
+        """Point-parameter emission kernel (raw-unit input) for scoring and filtering."""
+        return PointKernel(post.M, post.mean_sigma(), init_cov, shift, scale,
+                           ar=not self.first_step_modelled)
+
+
+class GaussObs(_LinearGaussObs):
+    """Full-covariance Gaussian emissions, Normal-inverse-Wishart prior.
+
+    Parameters
+    ----------
+    kappa0 : float, default 1e-4
+        Prior precision scale of the mean, ``mu | Sigma ~ N(0, Sigma / kappa0)``
+        (data standardised, so the prior mean is the pooled mean).
+    **kw
+        See :class:`_LinearGaussObs`.
+    """
+
+    name = "gauss"
+    first_step_modelled = True
+
+    def __init__(self, kappa0=1e-4, **kw):
+        super().__init__(**kw)
+        self.kappa0 = kappa0
+
+    def get_params(self):
+        return dict(super().get_params(), kappa0=self.kappa0)
+
+    def n_regressors(self, D):
+        return 1
+
+    def regressors(self, X):
+        return np.ones((X.shape[0], 1)), np.ones(X.shape[0], dtype=bool)
+
+    def prior_M_V(self, D):
+        return np.zeros((D, 1)), np.array([[float(self.kappa0)]])
+
+
+class AR1Obs(_LinearGaussObs):
+    """First-order vector-autoregressive Gaussian emissions, MNIW prior (M0 = 0, K = I).
+
+    Parameters
+    ----------
+    **kw
+        See :class:`_LinearGaussObs`.
+    """
+
+    name = "ar1"
+    first_step_modelled = False
+
+    def n_regressors(self, D):
+        return D
+
+    def regressors(self, X):
+        U = np.zeros_like(X)
+        U[1:] = X[:-1]
+        modelled = np.ones(X.shape[0], dtype=bool)
+        modelled[0] = False
+        return U, modelled
+
+    def prior_M_V(self, D):
+        return np.zeros((D, D)), np.eye(D)
+
+
+class PointKernel:
+    """Per-state log densities with point parameters, for raw-unit observations.
+
+    ``log b_k(x_t) = log N(s(x_t) | W_k u_t, Sigma_k) - sum_d log scale_d`` where
+    ``s(x) = (x - shift) / scale`` is the model's internal standardisation.
+    For VAR(1) (``ar=True``) ``u_t = s(x_{t-1})`` and the first step is scored by
+    the state-independent ``N(0, init_cov)``; for the Gaussian ``u_t = 1``.
+
+    All per-state constants (inverse Cholesky factors, log-determinants) are
+    precomputed; a filter step is one stacked matrix-vector product.
+    """
+
+    def __init__(self, W, Sigma, init_cov, shift, scale, ar):
+        K, D, P = W.shape
+        self.K, self.D, self.P, self.ar = K, D, P, bool(ar)
+        self.shift = np.asarray(shift, float)
+        self.inv_scale = 1.0 / np.asarray(scale, float)
+        logjac = -float(np.sum(np.log(scale)))
+        L = _chol(Sigma, "point covariance")
+        Linv = _tri_inv(L)
+        logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)
+        self.const = -0.5 * D * _LOG2PI - 0.5 * logdet + logjac
+        self.G = np.ascontiguousarray(
+            np.concatenate([Linv, -Linv @ W], axis=2).reshape(K * D, D + P))
+        L0 = _chol(np.asarray(init_cov, float)[None], "initial covariance")[0]
+        self.Linv0 = _tri_inv(L0[None])[0]
+        self.const0 = -0.5 * D * _LOG2PI - np.sum(np.log(np.diag(L0))) + logjac
+        self._z = np.empty(D + P)
+        self._w = np.empty(K * D)
+        self._w2 = np.empty((K, D))
+        self.reset()
+
+    def standardize(self, X):
+        return (np.asarray(X, float) - self.shift) * self.inv_scale
+
+    def log_b(self, X):
+        """Log densities of one raw sequence X (T, D) -> (T, K)."""
+        Xs = self.standardize(X)
+        T = Xs.shape[0]
+        out = np.empty((T, self.K))
+        if self.ar:
+            w0 = Xs[0] @ self.Linv0.T
+            out[0] = self.const0 - 0.5 * np.dot(w0, w0)
+            if T > 1:
+                Y = np.concatenate([Xs[1:], Xs[:-1]], axis=1)
+                out[1:] = self.const[None, :] - 0.5 * _whitened_sq(Y, self.G, self.K, self.D)
+        else:
+            Y = np.concatenate([Xs, np.ones((T, 1))], axis=1)
+            out[:] = self.const[None, :] - 0.5 * _whitened_sq(Y, self.G, self.K, self.D)
+        return out
+
+    # --- online use -------------------------------------------------------------
+    def reset(self):
+        self._first = True
+        if not self.ar:
+            self._z[self.D:] = 1.0
+
+    def step_log_b(self, x, out):
+        """Write the K log densities of the next raw observation ``x`` (D,) into ``out``."""
+        D = self.D
+        z = self._z
+        if self.ar and not self._first:
+            z[D:] = z[:D]                                  # previous standardised x
+        np.subtract(x, self.shift, out=z[:D])
+        np.multiply(z[:D], self.inv_scale, out=z[:D])
+        if self.ar and self._first:
+            w0 = self.Linv0 @ z[:D]
+            out[:] = self.const0 - 0.5 * np.dot(w0, w0)
+        else:
+            np.dot(self.G, z, out=self._w)
+            w2 = self._w.reshape(self.K, D)
+            np.multiply(w2, w2, out=self._w2)
+            np.sum(self._w2, axis=1, out=out)
+            out *= -0.5
+            out += self.const
+        if not np.isfinite(out[0]):
+            raise ValueError(f"observation is not finite: {x!r}")
+        self._first = False
+        return out

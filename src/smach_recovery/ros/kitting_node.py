@@ -1,0 +1,104 @@
+"""Runs the kitting task graph as a SMACH state machine against a (mock) Baxter.
+
+Parameters
+----------
+~config : str, default ``config/task.yaml``   task YAML (cell geometry, speeds, goal rules)
+~skills_dir : str          skill library directory (required)
+~summary_path : str        where to write the run summary JSON (default: none)
+~graph_path : str          a stored task graph JSON (default: the nominal kitting graph)
+~objects_total : int       objects to pack before the task is done (default from YAML)
+~wait_for_object : float   seconds pre-pick waits for an object in the bin
+
+Uses: the trajectory action, the gripper service, /robot/limb/right/endpoint_state,
+tf2 object frames; publishes /smach_recovery/skill_tag.
+"""
+
+import json
+import os
+import time
+
+import rospy
+import smach
+
+from smach_recovery.srv import WorldSummary
+
+from ..config import ConfigReader
+from ..errors import SmachRecoveryError
+from ..io import write_json
+from ..skills import SkillLibrary
+from ..task.context import TaskContext
+from ..task.geometry_config import CellGeometry
+from ..task.goals import GoalProvider
+from ..task.graph import TASK_DONE, TaskGraph
+from ..task.kitting import kitting_graph
+from ..task.machine import NodeRuntime, build_state_machine
+from . import names
+from .logbridge import bridge_logging
+from .params import load_node_config
+from .robot_client import RosRobot
+from .tf_frames import TfFrameSource
+from .topic_monitor import TopicRateMonitor
+
+__all__ = ["main", "run_kitting"]
+
+
+def run_kitting(cfg, skills_dir, graph_path=None):
+    r = ConfigReader(cfg, "task config")
+    cell = CellGeometry.from_reader(r.sub("cell"))
+    objects_total = r.int("objects_total", min=1)
+    skills = SkillLibrary(skills_dir)
+    graph = TaskGraph.load(graph_path) if graph_path else kitting_graph()
+    monitor = TopicRateMonitor(names.SENSOR_TOPICS + (names.GRIPPER_STATE,))
+    robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
+    frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
+    goals = GoalProvider(frames, cell, wait_for_object=r.float("wait_for_object", 60.0, min=0.0),
+                         clock=rospy.get_time, sleep=rospy.sleep)
+    runtime = NodeRuntime(
+        robot=robot, goals=goals, skills=skills,
+        gripper_open_width=r.float("gripper.open_width", 0.1, min=0.0),
+        gripper_close_width=r.float("gripper.close_width", 0.0, min=0.0),
+        max_linear_speed=r.float("trajectory.max_linear_speed", 0.5, min=0.01),
+        dt=r.float("trajectory.dt", 0.01, min=0.001),
+        clock=rospy.get_time, shutdown_requested=rospy.is_shutdown)
+    sm = build_state_machine(graph, runtime)
+    ctx = TaskContext(objects_total=objects_total)
+    ud = smach.UserData()
+    ud.context = ctx
+    wall0 = time.monotonic()
+    outcome = sm.execute(ud)
+    wall = time.monotonic() - wall0
+    summary = ctx.summary()
+    summary.update({"outcome": outcome, "task_seconds": round(wall, 2), "graph": graph.name,
+                    "topic_rates": monitor.rates()})
+    monitor.close()
+    try:
+        rospy.wait_for_service(names.WORLD_SUMMARY, timeout=2.0)
+        world = json.loads(rospy.ServiceProxy(names.WORLD_SUMMARY, WorldSummary)().json)
+        summary["world"] = world
+    except (rospy.ROSException, rospy.ServiceException, ValueError):
+        summary["world"] = None       # a real robot has no ground truth
+    return summary
+
+
+def main():
+    rospy.init_node("kitting_task")
+    bridge_logging()
+    try:
+        cfg, path = load_node_config("task.yaml", overlay_keys=("objects_total", "wait_for_object"))
+        skills_dir = rospy.get_param("~skills_dir")
+        summary_path = rospy.get_param("~summary_path", "")
+        graph_path = rospy.get_param("~graph_path", "") or None
+        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path)
+    except KeyError as exc:
+        rospy.logfatal("kitting_task: missing required parameter %s", exc)
+        raise SystemExit(2)
+    except (SmachRecoveryError, RuntimeError) as exc:
+        rospy.logfatal("kitting_task: %s", exc)
+        raise SystemExit(2)
+    if summary_path:
+        write_json(os.path.expanduser(summary_path), summary)
+    rospy.loginfo("kitting_task: %s — packed %d/%d objects in %.1f s",
+                  summary["outcome"], summary["objects_packed"], summary["objects_total"], summary["task_seconds"])
+    print(json.dumps({k: summary[k] for k in ("outcome", "objects_total", "objects_packed", "task_seconds")}),
+          flush=True)
+    raise SystemExit(0 if summary["outcome"] == TASK_DONE else 1)

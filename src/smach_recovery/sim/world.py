@@ -1,0 +1,250 @@
+"""The static and movable world: table, collection bin, packaging box, objects.
+
+Frames (all in Baxter's ``base`` frame, x forward, y left, z up):
+
+* the table top is the plane ``z = world.table_z``;
+* the collection bin is the rectangle ``bin_min..bin_max`` (x, y) on the table;
+* the packaging box frame is the centre of its inner floor plane, z up, rotated
+  by ``box.yaw`` about z; its walls are thin boxes around ``inner_size``;
+* an object frame is the object's centroid, z up along its height.
+
+Collision geometry is a list of oriented boxes (OBBs; a bottle is approximated
+by its square bounding prism).  Objects change status as the co-worker places
+them and the robot moves them::
+
+    pending -> bin -> held -> falling -> box | bin | table
+    any placed status -> removed          (later anomaly injection)
+"""
+
+import math
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+import numpy as np
+
+from .config import ObjectSpec
+
+__all__ = [
+    "ObjectState",
+    "World",
+    "PENDING", "IN_BIN", "HELD", "FALLING", "IN_BOX", "ON_TABLE", "REMOVED",
+    "yaw_quat",
+    "quat_yaw",
+]
+
+PENDING, IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE, REMOVED = (
+    "pending", "bin", "held", "falling", "box", "table", "removed")
+_RESTING = (IN_BIN, IN_BOX, ON_TABLE)
+GRAVITY = 9.81
+
+
+def yaw_quat(yaw):
+    """Quaternion [qw qx qy qz] of a rotation by ``yaw`` about z."""
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def quat_yaw(q):
+    """Yaw (rad) of the x axis of rotation ``q`` projected on the xy plane."""
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _rotz(yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class ObjectState:
+    """Mutable state of one object.  ``pose`` is valid for every status but pending/removed
+    (for a held object it is refreshed by the simulator)."""
+    spec: ObjectSpec
+    status: str = PENDING
+    pose: Optional[np.ndarray] = None
+    fall_start: float = 0.0           # sim time the fall started
+    fall_z0: float = 0.0              # centroid z at release
+    fall_duration: float = 0.0
+    fall_target: Optional[np.ndarray] = None   # pose once landed
+    fall_status: str = ON_TABLE       # status once landed
+
+
+class World:
+    """Table, bin, box and the objects' states; answers collision and landing queries.
+
+    Parameters
+    ----------
+    world_cfg : WorldConfig
+    objects : sequence of ObjectSpec
+    """
+
+    def __init__(self, world_cfg, objects):
+        self.cfg = world_cfg
+        self.table_z = float(world_cfg.table_z)
+        self.bin_min = np.array(world_cfg.bin_min, dtype=float)
+        self.bin_max = np.array(world_cfg.bin_max, dtype=float)
+        box = world_cfg.box
+        self.box_yaw = float(box.yaw)
+        self.box_R = _rotz(self.box_yaw)
+        self.box_origin = np.array([box.position[0], box.position[1], self.table_z + box.floor_thickness])
+        self.box_inner = np.array(box.inner_size, dtype=float)
+        self.box_wall_height = float(box.wall_height)
+        self.objects: Dict[str, ObjectState] = {s.name: ObjectState(spec=s) for s in objects}
+        self.version = 0              # bumped whenever the set of obstacles changes
+        self._static = self._box_obbs(box)
+        self._cache_version = -1
+        self._cache = None
+
+    # ------------------------------------------------------------------ box
+    def box_pose(self):
+        """(7,) pose of the packaging box frame (centre of its inner floor plane)."""
+        return np.concatenate([self.box_origin, yaw_quat(self.box_yaw)])
+
+    def box_slots(self):
+        """(S, 3) slot positions in the box frame, a ``slot_grid`` (nx, ny) grid on the floor.
+
+        Slot ``k`` is ``(i, j) = (k // ny, k % ny)``: i along the box x axis (far to near
+        is not implied), j along y (right to left, i.e. increasing y).
+        """
+        nx, ny = self.cfg.box.slot_grid
+        ix, iy = self.box_inner
+        slots = [((i + 0.5) * ix / nx - ix / 2, (j + 0.5) * iy / ny - iy / 2, 0.0)
+                 for i in range(nx) for j in range(ny)]
+        return np.array(slots)
+
+    def _box_obbs(self, box):
+        ix, iy = box.inner_size
+        t, h, ft = box.wall_thickness, box.wall_height, box.floor_thickness
+        local = [  # (centre in box frame, half extents)
+            ((+(ix + t) / 2, 0.0, h / 2), (t / 2, iy / 2 + t, h / 2)),
+            ((-(ix + t) / 2, 0.0, h / 2), (t / 2, iy / 2 + t, h / 2)),
+            ((0.0, +(iy + t) / 2, h / 2), (ix / 2 + t, t / 2, h / 2)),
+            ((0.0, -(iy + t) / 2, h / 2), (ix / 2 + t, t / 2, h / 2)),
+        ]
+        if ft > 0:
+            local.append(((0.0, 0.0, -ft / 2), (ix / 2 + t, iy / 2 + t, ft / 2)))
+        centres = np.array([self.box_origin + self.box_R @ np.array(c) for c, _ in local])
+        halves = np.array([hh for _, hh in local])
+        rots = np.repeat(self.box_R[None], len(local), axis=0)
+        return centres, rots, halves, ["box_wall"] * 4 + ["box_floor"] * (len(local) - 4)
+
+    def in_box_footprint(self, xy, outer=True):
+        """True if base-frame point ``xy`` is inside the box (outer walls or inner floor)."""
+        d = self.box_R[:2, :2].T @ (np.asarray(xy[:2]) - self.box_origin[:2])
+        half = self.box_inner / 2 + (self.cfg.box.wall_thickness if outer else 0.0)
+        return bool(np.all(np.abs(d) <= half))
+
+    def in_bin(self, xy):
+        return bool(np.all(xy[:2] >= self.bin_min) and np.all(xy[:2] <= self.bin_max))
+
+    # ------------------------------------------------------------------ objects
+    def placed(self, statuses=None):
+        """Names of objects currently in the world (optionally only the given statuses)."""
+        keep = statuses or (IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE)
+        return [n for n, o in self.objects.items() if o.status in keep]
+
+    def set_status(self, name, status, pose=None):
+        obj = self.objects[name]
+        obj.status = status
+        if pose is not None:
+            obj.pose = np.asarray(pose, dtype=float).copy()
+        self.version += 1
+
+    def footprint_half(self, spec, yaw):
+        """Half extents (x, y) of the axis-aligned box around an upright object at ``yaw``."""
+        c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+        sx, sy = spec.size[0] / 2, spec.size[1] / 2
+        if spec.shape == "bottle":
+            return np.array([sx, sy])
+        return np.array([c * sx + s * sy, s * sx + c * sy])
+
+    def obstacles(self):
+        """Collision OBBs: (centres (B,3), rotations (B,3,3), half extents (B,3), names list)."""
+        if self._cache_version != self.version:
+            centres, rots, halves, names = [list(x) for x in self._static]
+            for name, obj in self.objects.items():
+                if obj.status in _RESTING:
+                    centres.append(obj.pose[:3])
+                    rots.append(_rotz(quat_yaw(obj.pose[3:])))
+                    halves.append(np.array(obj.spec.size) / 2)
+                    names.append(name)
+            self._cache = (np.array(centres), np.array(rots), np.array(halves), names)
+            self._cache_version = self.version
+        return self._cache
+
+    # ------------------------------------------------------------------ falling
+    def release(self, name, pose, t):
+        """Let go of ``name`` at ``pose`` (sim time ``t``): it falls upright and settles.
+
+        Above the box it lands inside the walls on the floor or on objects already in
+        the box, at the release x, y (clamped so its footprint fits); elsewhere on the
+        table (or on top of whatever object is below it).
+        """
+        obj = self.objects[name]
+        spec = obj.spec
+        yaw = quat_yaw(pose[3:])
+        xy = np.array(pose[:2], dtype=float)
+        half = self.footprint_half(spec, yaw - (self.box_yaw if self.in_box_footprint(xy) else 0.0))
+        if self.in_box_footprint(xy):
+            local = self.box_R[:2, :2].T @ (xy - self.box_origin[:2])
+            room = np.maximum(self.box_inner / 2 - half, 0.0)
+            local = np.clip(local, -room, room)
+            xy = self.box_origin[:2] + self.box_R[:2, :2] @ local
+            support = self._support(xy, half, self.box_origin[2], (IN_BOX,), name)
+            status = IN_BOX
+        else:
+            support = self._support(xy, half, self.table_z, (IN_BIN, ON_TABLE), name)
+            status = IN_BIN if self.in_bin(xy) else ON_TABLE
+        z_land = support + spec.size[2] / 2
+        z0 = float(pose[2])
+        obj.pose = np.asarray(pose, dtype=float).copy()
+        obj.fall_start = t
+        obj.fall_z0 = max(z0, z_land)
+        obj.fall_duration = math.sqrt(2 * max(z0 - z_land, 0.0) / GRAVITY)
+        obj.fall_target = np.concatenate([[xy[0], xy[1], z_land], yaw_quat(yaw)])
+        obj.fall_status = status
+        self.set_status(name, FALLING)
+
+    def _support(self, xy, half, base_z, statuses, exclude):
+        top = base_z
+        for other, o in self.objects.items():
+            if other == exclude or o.status not in statuses:
+                continue
+            oh = self.footprint_half(o.spec, quat_yaw(o.pose[3:]))
+            if np.all(np.abs(o.pose[:2] - xy) < oh + half):
+                top = max(top, o.pose[2] + o.spec.size[2] / 2)
+        return top
+
+    def update_falling(self, t):
+        """Advance falling objects to sim time ``t``; returns True if any landed."""
+        landed = False
+        for name, obj in self.objects.items():
+            if obj.status != FALLING:
+                continue
+            tau = t - obj.fall_start
+            if tau >= obj.fall_duration:
+                self.set_status(name, obj.fall_status, obj.fall_target)
+                landed = True
+            else:
+                frac = tau / obj.fall_duration if obj.fall_duration > 0 else 1.0
+                pose = obj.fall_target.copy()
+                pose[:2] = obj.pose[:2] + frac * (obj.fall_target[:2] - obj.pose[:2])
+                pose[2] = obj.fall_z0 - 0.5 * GRAVITY * tau * tau
+                obj.pose = pose
+        return landed
+
+    def any_falling(self):
+        return any(o.status == FALLING for o in self.objects.values())
+
+    def summary(self, placed_by_coworker):
+        names = lambda st: sorted(n for n, o in self.objects.items() if o.status == st)
+        return {
+            "objects_total": len(self.objects),
+            "objects_placed_by_coworker": int(placed_by_coworker),
+            "objects_in_box": names(IN_BOX),
+            "objects_in_bin": names(IN_BIN),
+            "objects_dropped": sorted(n for n, o in self.objects.items()
+                                      if o.status == ON_TABLE
+                                      or (o.status == FALLING and o.fall_status == ON_TABLE)),
+            "objects_held": names(HELD),
+            "objects_removed": names(REMOVED),
+        }

@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+
+from smach_recovery.geometry import quat_to_matrix
+from smach_recovery.task.context import TaskContext
+from smach_recovery.task.errors import GoalError, WorkspaceViolation
+from smach_recovery.task.goals import GoalProvider, grasp_orientation
+
+from .helpers import DictFrames, cell, pose
+
+
+def make(frames, **kw):
+    clock = [0.0]
+
+    def sleep(dt):
+        clock[0] += dt
+
+    return GoalProvider(frames, cell(**kw), wait_for_object=1.0, clock=lambda: clock[0], sleep=sleep)
+
+
+def world():
+    return DictFrames({
+        "object_a": pose(0.70, 0.20, -0.14, [1, 0, 0, 0]),
+        "object_b": pose(0.65, -0.05, -0.10, [1, 0, 0, 0]),
+        "object_c": pose(0.60, -0.55, -0.15, [1, 0, 0, 0]),   # already in the box: not in the bin
+        "packaging_box": pose(0.60, -0.55, -0.20, [1, 0, 0, 0]),
+    })
+
+
+def test_pre_pick_takes_objects_right_to_left_and_hovers():
+    frames = world()
+    goals = make(frames)
+    ctx = TaskContext(objects_total=6)
+    assert goals.objects_in_bin() == ["b", "a"]
+    g = goals.goal("pre_pick", ctx)
+    assert ctx.current_object == "b"
+    np.testing.assert_allclose(g[:3], [0.65, -0.05, -0.10 + 0.15])
+    # gripper points down
+    np.testing.assert_allclose(quat_to_matrix(g[3:])[:, 2], [0, 0, -1], atol=1e-9)
+
+
+def test_pick_tracks_the_object_where_it_is_now():
+    frames = world()
+    goals = make(frames)
+    ctx = TaskContext(objects_total=6)
+    goals.goal("pre_pick", ctx)
+    frames.poses["object_b"][:3] = [0.66, -0.04, -0.10]
+    g = goals.goal("pick", ctx)
+    np.testing.assert_allclose(g[:3], [0.66, -0.04, -0.10])
+    post = goals.goal("post_pick", ctx)
+    np.testing.assert_allclose(post[:3], [0.66, -0.04, 0.05])
+
+
+def test_place_slot_follows_packed_count():
+    goals = make(world())
+    ctx = TaskContext(objects_total=6, held_object_size=np.array([0.06, 0.1, 0.12]))
+    first = goals.goal("place", ctx)
+    ctx.objects_packed = 4
+    fifth = goals.goal("place", ctx)
+    np.testing.assert_allclose(first[:2], [0.60 - 0.08, -0.55 - 0.06])
+    np.testing.assert_allclose(fifth[:2], [0.60 + 0.0, -0.55 + 0.06])
+    np.testing.assert_allclose(first[2], -0.20 + 0.06 + 0.02)
+    ctx.objects_packed = 6
+    with pytest.raises(GoalError, match="only 6 slots"):
+        goals.goal("place", ctx)
+
+
+def test_box_goal_clears_the_wall():
+    goals = make(world())
+    ctx = TaskContext(objects_total=6, held_object_size=np.array([0.07, 0.07, 0.20]))
+    g = goals.goal("box", ctx)
+    assert g[2] >= -0.20 + 0.10 + 0.10   # wall top + half the held object
+    np.testing.assert_allclose(g[:2], [0.60, -0.55])
+
+
+def test_goal_outside_workspace_names_the_value():
+    frames = world()
+    frames.poses["object_b"][:3] = [0.65, -0.05, 0.9]   # in the bin's x,y but far too high
+    goals = make(frames)
+    with pytest.raises(WorkspaceViolation, match=r"outside the workspace"):
+        goals.goal("pre_pick", TaskContext(objects_total=6))
+
+
+def test_no_object_times_out_with_a_clear_error():
+    goals = make(DictFrames({"packaging_box": pose(0.6, -0.55, -0.2, [1, 0, 0, 0])}))
+    with pytest.raises(GoalError, match="no object appeared in the collection bin"):
+        goals.goal("pre_pick", TaskContext(objects_total=6))
+
+
+def test_unknown_rule():
+    with pytest.raises(GoalError, match="unknown goal rule 'fly'"):
+        make(world()).goal("fly", TaskContext(objects_total=1))
+
+
+def test_grasp_closes_across_the_narrow_side():
+    # object long along its y axis (0.06 x 0.10): fingers (tool y) must close along object x
+    q = grasp_orientation([1, 0, 0, 0], np.array([0.06, 0.10, 0.1]))
+    tool_y = quat_to_matrix(q)[:, 1]
+    assert abs(tool_y[0]) == pytest.approx(1.0, abs=1e-9)
+    q = grasp_orientation([1, 0, 0, 0], np.array([0.10, 0.06, 0.1]))
+    assert abs(quat_to_matrix(q)[:, 1][1]) == pytest.approx(1.0, abs=1e-9)
