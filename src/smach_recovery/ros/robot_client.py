@@ -71,6 +71,10 @@ class RosRobot:
         resp = self._gripper(width=float(width), wait=True)
         return GripperResult(resp.width, resp.gripping, resp.message)
 
+    def tag_listeners(self):
+        """How many subscribers (e.g. a rosbag recorder) listen to the skill-tag topic."""
+        return self._tag_pub.get_num_connections()
+
     def set_active_tag(self, tag, name=""):
         msg = SkillTag()
         msg.header.stamp = rospy.Time.now()

@@ -208,7 +208,12 @@ class SkillLibrary:
         with self._lock():
             index = self._read_index(missing_ok=True)
             old = index["skills"].get(name)
-            if old is not None and os.path.exists(os.path.join(self.path, old["file"])):
+            old_path = None if old is None else os.path.join(self.path, old["file"])
+            if old is not None and os.path.exists(old_path):
+                if old.get("pending_sha256"):  # an earlier overwrite was interrupted
+                    with open(old_path, "rb") as handle:
+                        if sha256_bytes(handle.read()) == old["pending_sha256"]:
+                            old = dict(old, sha256=old["pending_sha256"])
                 index["skills"][name] = dict(old, pending_sha256=digest)
                 write_json(self.index_path, index)
             atomic_write_bytes(os.path.join(self.path, filename), data)

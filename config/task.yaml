@@ -1,0 +1,47 @@
+# The kitting task's configuration (rosparam YAML, loaded by kitting_task / teach_skills).
+# `cell` is what the task knows about the work cell. With the mock Baxter it must agree
+# with config/mock_baxter.yaml (test/unit/task/test_config_consistency.py checks it);
+# on a real robot, measure it.
+objects_total: 6
+base_frame: base
+connect_timeout: 30.0      # s to wait for the robot's action/service/topics
+wait_for_object: 60.0      # s pre-pick waits for the co-worker to put an object in the bin
+
+trajectory:
+  dt: 0.01                 # s between trajectory points sent to the arm
+  max_linear_speed: 0.45   # m/s: a skill's duration is stretched so its rollout stays below this
+
+gripper:
+  open_width: 0.10         # m
+  close_width: 0.0         # m (closing stops on the object)
+
+cell:
+  workspace:
+    lower: [0.20, -0.90, -0.26]
+    upper: [1.10, 0.60, 0.65]
+  bin:
+    lower: [0.55, -0.10]   # x, y of the collection bin on the table
+    upper: [0.85, 0.35]
+  box:
+    frame: packaging_box   # tf frame at the centre of the box's inner floor
+    wall_height: 0.11
+    # slot centres in the box frame: 3 x 2 grid over the 0.30 x 0.24 inner floor
+    slots:
+      - [-0.10, -0.06, 0.0]
+      - [0.00, -0.06, 0.0]
+      - [0.10, -0.06, 0.0]
+      - [-0.10, 0.06, 0.0]
+      - [0.00, 0.06, 0.0]
+      - [0.10, 0.06, 0.0]
+  object_prefix: object_
+  hover_height: 0.15       # pre-pick: m above the grasp point
+  grasp_offset_z: 0.0      # grasp point relative to the object centroid
+  box_hover_clearance: 0.10  # move-to-box: m the held object's bottom clears the wall top
+  place_clearance: 0.015   # place: m between the object's bottom and the floor at release
+  objects:                 # the object catalogue (extents in m): grasp across the narrow side
+    - {name: tea_box, size: [0.075, 0.062, 0.070]}
+    - {name: cracker_box, size: [0.080, 0.060, 0.190]}
+    - {name: juice_bottle, size: [0.079, 0.079, 0.204]}
+    - {name: water_bottle, size: [0.065, 0.065, 0.210]}
+    - {name: soap_box, size: [0.095, 0.065, 0.055]}
+    - {name: spray_bottle, size: [0.068, 0.068, 0.230]}

@@ -1,0 +1,34 @@
+"""Reading recordings (real rosbags) into arrays; needs the rosbag library, not a roscore."""
+
+import numpy as np
+import rosbag
+
+from ..errors import DataError, ModelFileError
+from . import names
+
+__all__ = ["read_endpoint_and_tags"]
+
+
+def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=names.SKILL_TAG):
+    """(stamps (N,), poses (N,7), tag_stamps (M,), tags (M,)) from a bag, by header stamp."""
+    try:
+        bag = rosbag.Bag(path, "r")
+    except (OSError, rosbag.ROSBagException) as exc:
+        raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+    stamps, poses, tag_stamps, tags = [], [], [], []
+    with bag:
+        info = bag.get_type_and_topic_info().topics
+        for topic in (endpoint_topic, tag_topic):
+            if topic not in info:
+                raise DataError(f"bag {path} has no topic {topic}; it has {sorted(info)}")
+        for topic, msg, _t in bag.read_messages(topics=[endpoint_topic, tag_topic]):
+            if topic == endpoint_topic:
+                p, q = msg.pose.position, msg.pose.orientation
+                stamps.append(msg.header.stamp.to_sec())
+                poses.append((p.x, p.y, p.z, q.w, q.x, q.y, q.z))
+            else:
+                tag_stamps.append(msg.header.stamp.to_sec())
+                tags.append(msg.tag)
+    order = np.argsort(stamps, kind="stable")
+    return (np.asarray(stamps)[order], np.asarray(poses, dtype=float).reshape(-1, 7)[order],
+            np.asarray(tag_stamps), np.asarray(tags, dtype=int))

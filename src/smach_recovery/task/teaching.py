@@ -1,0 +1,38 @@
+"""Kinesthetic teaching through the task graph itself.
+
+:class:`TeacherSkills` looks like a skill library, but each "skill" it hands
+out is a fresh demonstration by a (scripted) teacher.  Running the ordinary
+kitting machine with it makes the teacher perform every node once, with the
+same goal rules, gripper actions and skill tags as autonomous execution — so
+the recording segments cleanly by tag and the learned DMPs match the nodes.
+"""
+
+__all__ = ["TeacherSkills"]
+
+
+class _DemonstratedSkill:
+    def __init__(self, teacher, name, context):
+        self.teacher = teacher
+        self.name = name
+        self.context = context
+        self.duration = 1.0          # nominal only: the teacher chooses its own timing
+
+    def generate(self, start, goal, duration=None, dt=0.01):
+        return self.teacher.demonstrate(self.name, start, goal, **self.context)
+
+
+class TeacherSkills:
+    """A skill source whose skills are the teacher's demonstrations."""
+
+    def __init__(self, teacher, skill_names, context=None):
+        self.teacher = teacher
+        self._names = list(skill_names)
+        self.context = dict(context or {})
+
+    def names(self):
+        return list(self._names)
+
+    def load(self, name):
+        if name not in self._names:
+            raise KeyError(f"the teacher has no demonstration for skill {name!r}; it knows {self._names}")
+        return _DemonstratedSkill(self.teacher, name, self.context)
