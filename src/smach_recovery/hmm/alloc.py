@@ -20,7 +20,7 @@ The allocation part of the ELBO (with q(pi) optimal for the counts) is
 .. math::
 
     \mathcal L_{alloc} = \sum_{j=0}^{K}\bigl[\log B(\theta_j) - \log B(a_j)\bigr]
-        \;(+ \textstyle\sum_k \log\mathrm{Beta}(u_k\mid 1,\gamma)\ \text{for the HDP}),
+        \;(+ \textstyle\sum_k (\gamma-1)\log(1-u_k)\ \text{for the HDP}),
     \qquad \log B(a) = \sum_k\log\Gamma(a_k) - \log\Gamma(\sum_k a_k).
 
 The HDP's :math:`\beta` is a point estimate (MAP): each global step maximises
@@ -203,7 +203,7 @@ class StickyHDPHMM(_DirichletAllocation):
         n0 = np.zeros_like(ps)
         n0[:K] = start
         f = (np.sum(gammaln(pr + n) - gammaln(pr)) + np.sum(gammaln(ps + n0) - gammaln(ps))
-             + np.sum(np.log(self.gamma) + (self.gamma - 1.0) * np.log1p(-u)))
+             + np.sum((self.gamma - 1.0) * np.log1p(-u)))
         g_beta = (self.alpha * np.sum(digamma(pr + n) - digamma(pr), axis=0)
                   + self.start_alpha * (digamma(ps + n0) - digamma(ps)))
         # d beta_k / d u_m: beta_k = u_k c_k ; for k > m (incl. rest): -beta_k / (1 - u_m)
@@ -213,8 +213,11 @@ class StickyHDPHMM(_DirichletAllocation):
         return -f, -(g_u * u * (1.0 - u))
 
     def log_prior_u(self, beta):
+        """Stick term ``sum_k (gamma - 1) log(1 - u_k)``: the Beta(1, gamma) log-density
+        without its ``log gamma`` constant, so an empty stick (u = 0) costs nothing and
+        bounds with different K are comparable."""
         u = self._u_from_beta(beta)
-        return float(np.sum(np.log(self.gamma) + (self.gamma - 1.0) * np.log1p(-u)))
+        return float(np.sum((self.gamma - 1.0) * np.log1p(-u)))
 
     def global_step(self, K, trans, start, beta=None, maxiter=30):
         if beta is None or beta.shape[0] != K + 1:

@@ -133,7 +133,10 @@ class SuffStats:
         out = SuffStats(self.K + J)
         for name, arr in self._arrays.items():
             n = self._naxes[name]
-            pad = [(0, J)] * n + [(0, 0)] * (arr.ndim - n)
+            if n == 0:
+                out.set(name, arr.copy(), 0)
+                continue
+            pad = [(0, int(J))] * n + [(0, 0)] * (arr.ndim - n)
             out.set(name, np.pad(arr, pad), n)
         return out
 

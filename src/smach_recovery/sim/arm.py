@@ -22,7 +22,6 @@ import math
 import numpy as np
 
 from ..errors import DataError
-from ..geometry import quat_slerp
 
 __all__ = ["WorkspaceError", "Trajectory", "CartesianArm", "validate_trajectory",
            "quat_to_rotvec", "quat_exp_step"]
@@ -33,15 +32,8 @@ class WorkspaceError(DataError):
 
 
 def quat_to_rotvec(q):
-    """Rotation vector (axis * angle, rad) of unit quaternion ``q`` (shortest way)."""
-    w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    if w < 0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return np.array([2 * x, 2 * y, 2 * z])
-    k = 2 * math.atan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
+    """Rotation vector (3,) (axis * angle, rad) of unit quaternion ``q`` (shortest way)."""
+    return np.array(_rotvec([float(x) for x in q]))
 
 
 def _qmul(a, b):
@@ -54,14 +46,8 @@ def _qmul(a, b):
 
 
 def quat_exp_step(q, w, dt):
-    """Integrate orientation ``q`` by base-frame angular velocity ``w`` over ``dt``."""
-    wx, wy, wz = float(w[0]) * dt, float(w[1]) * dt, float(w[2]) * dt
-    ang = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if ang < 1e-12:
-        return np.array(q, dtype=float)
-    s = math.sin(ang / 2) / ang
-    out = np.array(_qmul((math.cos(ang / 2), wx * s, wy * s, wz * s), q))
-    return out / math.sqrt(float(out @ out))
+    """Integrate orientation ``q`` (4,) by base-frame angular velocity ``w`` (3,) over ``dt``."""
+    return np.array(_exp_step([float(x) for x in q], [float(x) for x in w], dt))
 
 
 def validate_trajectory(times, poses, ws_min, ws_max):
@@ -137,23 +123,28 @@ class Trajectory:
             rel = _qmul(q[i + 1], (qi[0], -qi[1], -qi[2], -qi[3]))
             self.w[i] = quat_to_rotvec(rel) / dt
         self.t_end = self.t[-1]
+        self._lists = (self.p.tolist(), self.q.tolist(), self.v.tolist(), self.w.tolist())
         self.final_pose = np.concatenate([self.p[-1], q[-1]])
 
     def sample(self, t):
-        """Reference (position (3,), quaternion (4,), velocity (3,), angular velocity (3,)) at ``t``."""
+        """Reference (position, quaternion, velocity, angular velocity; lists of floats) at ``t``."""
+        L = self._lists
         if t >= self.t_end:
-            return self.p[-1], self.q[-1], self.v[-1], self.w[-1]
+            return L[0][-1], L[1][-1], L[2][-1], L[3][-1]
         i = bisect.bisect_right(self.t, t) - 1
         if i < 0:
-            return self.p[0], self.q[0], self.v[-1], self.w[-1]
+            return L[0][0], L[1][0], L[2][-1], L[3][-1]
         s = (t - self.t[i]) / (self.t[i + 1] - self.t[i])
-        p = self.p[i] + s * (self.p[i + 1] - self.p[i])
-        q = quat_slerp(self.q[i], self.q[i + 1], s)
-        return p, q, self.v[i], self.w[i]
+        a, b = L[0][i], L[0][i + 1]
+        p = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2])]
+        return p, _slerp(L[1][i], L[1][i + 1], s), L[2][i], L[3][i]
 
 
 class CartesianArm:
     """End-effector state and its servo towards a :class:`Trajectory` (or a held pose).
+
+    The state is kept in Python floats (the step is called 1000 times per sim
+    second); :attr:`p`, :attr:`q`, :attr:`v`, :attr:`w`, :attr:`a` return arrays.
 
     Parameters
     ----------
@@ -166,35 +157,45 @@ class CartesianArm:
         self.cfg = cfg
         self.dt = float(dt)
         home = np.asarray(cfg.home_pose, dtype=float)
-        self.p = home[:3].copy()
-        self.q = home[3:] / np.linalg.norm(home[3:])
-        self.v = np.zeros(3)
-        self.w = np.zeros(3)
-        self.a = np.zeros(3)                 # last linear acceleration (m/s^2)
+        self._p = home[:3].tolist()
+        self._q = (home[3:] / np.linalg.norm(home[3:])).tolist()
+        self._v = [0.0, 0.0, 0.0]
+        self._w = [0.0, 0.0, 0.0]
+        self._a = [0.0, 0.0, 0.0]
         self.trajectory = None
-        self.hold_p = self.p.copy()
-        self.hold_q = self.q.copy()
+        self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
         self.omega = 1.0 / cfg.time_constant
         self._disturbance = np.zeros(6)
         self._phi = math.exp(-dt / cfg.vibration_time_constant)
         self._dist_scale = math.sqrt(1 - self._phi ** 2) * np.array(
             [cfg.vibration_accel_std] * 3 + [cfg.vibration_angular_accel_std] * 3)
 
+    p = property(lambda self: np.array(self._p), doc="(3,) position (m)")
+    q = property(lambda self: np.array(self._q), doc="(4,) orientation [qw qx qy qz]")
+    v = property(lambda self: np.array(self._v), doc="(3,) linear velocity (m/s)")
+    w = property(lambda self: np.array(self._w), doc="(3,) angular velocity (rad/s), base frame")
+    a = property(lambda self: np.array(self._a), doc="(3,) linear acceleration of the last step (m/s^2)")
+
+    def state_list(self):
+        """[p(3), q(4), v(3), w(3), a(3)] as one list of 16 floats (the record row layout)."""
+        return self._p + self._q + self._v + self._w + self._a
+
     def pose(self):
-        return np.concatenate([self.p, self.q])
+        return np.array(self._p + self._q)
 
     def twist(self):
-        return np.concatenate([self.v, self.w])
+        return np.array(self._v + self._w)
 
     def command(self, trajectory):
         """Track ``trajectory`` (replaces any running one); ``None`` holds the current pose."""
         self.trajectory = trajectory
         if trajectory is None:
-            self.hold_p, self.hold_q = self.p.copy(), self.q.copy()
+            self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
 
     def reference(self, t):
+        """(position, quaternion, velocity, angular velocity) lists of the reference at ``t``."""
         if self.trajectory is None:
-            return self.hold_p, self.hold_q, np.zeros(3), np.zeros(3)
+            return self._hold
         return self.trajectory.sample(t)
 
     def settled(self, t):
@@ -209,11 +210,12 @@ class CartesianArm:
             return False
         c = self.cfg
         err_p = np.linalg.norm(traj.p[-1] - self.p)
-        err_q = np.linalg.norm(quat_to_rotvec(_qmul(traj.q[-1], (self.q[0], -self.q[1], -self.q[2], -self.q[3]))))
+        q = self._q
+        err_q = np.linalg.norm(quat_to_rotvec(_qmul(traj.q[-1], (q[0], -q[1], -q[2], -q[3]))))
         if (err_p < c.settle_position_tolerance and err_q < c.settle_orientation_tolerance
-                and np.linalg.norm(self.v) < c.settle_velocity_tolerance):
+                and np.linalg.norm(self._v) < c.settle_velocity_tolerance):
             self.trajectory = None
-            self.hold_p, self.hold_q = traj.p[-1].copy(), traj.q[-1].copy()
+            self._hold = (traj.p[-1].tolist(), traj.q[-1].tolist(), [0.0] * 3, [0.0] * 3)
             return True
         return False
 
@@ -222,34 +224,70 @@ class CartesianArm:
         return rng.standard_normal((n, 6)) * self._dist_scale
 
     def step(self, t, force, torque, innovation):
-        """Advance one physics step from time ``t`` under external ``force``/``torque`` (base frame)."""
+        """Advance one physics step from time ``t`` under external ``force``/``torque``
+        (base frame, sequences of 3 floats) with disturbance ``innovation`` (6,)."""
         c, dt, om = self.cfg, self.dt, self.omega
         p_r, q_r, v_r, w_r = self.reference(t)
         d = self._disturbance = self._phi * self._disturbance + innovation
-        # translation
-        a = om * om * (p_r - self.p) + 2 * om * (c.velocity_feedforward * v_r - self.v)
-        na = math.sqrt(float(a @ a))
-        if na > c.max_linear_acceleration:
-            a *= c.max_linear_acceleration / na
-        a += force / c.effective_mass + d[:3]
-        v = self.v + a * dt
-        nv = math.sqrt(float(v @ v))
-        if nv > c.max_linear_velocity:
-            v *= c.max_linear_velocity / nv
-        self.a = (v - self.v) / dt
-        self.v = v
-        self.p = self.p + v * dt
-        # rotation
-        q = self.q
-        err = quat_to_rotvec(_qmul(q_r, (q[0], -q[1], -q[2], -q[3])))
-        al = om * om * err + 2 * om * (c.velocity_feedforward * w_r - self.w)
-        nal = math.sqrt(float(al @ al))
-        if nal > c.max_angular_acceleration:
-            al *= c.max_angular_acceleration / nal
-        al += torque / c.effective_inertia + d[3:]
-        w = self.w + al * dt
-        nw = math.sqrt(float(w @ w))
-        if nw > c.max_angular_velocity:
-            w *= c.max_angular_velocity / nw
-        self.w = w
-        self.q = quat_exp_step(q, w, dt)
+        d = d.tolist()
+        kp, kd, ff = om * om, 2 * om, c.velocity_feedforward
+        p, v = self._p, self._v
+        # translation: saturated servo + compliance + vibration
+        a = _clip_norm([kp * (p_r[i] - p[i]) + kd * (ff * v_r[i] - v[i]) for i in range(3)],
+                       c.max_linear_acceleration)
+        m = c.effective_mass
+        v_new = _clip_norm([v[i] + (a[i] + force[i] / m + d[i]) * dt for i in range(3)], c.max_linear_velocity)
+        self._a = [(v_new[i] - v[i]) / dt for i in range(3)]
+        self._v = v_new
+        self._p = [p[i] + v_new[i] * dt for i in range(3)]
+        # rotation: same on the rotation-vector error
+        q, w = self._q, self._w
+        err = _rotvec(_qmul(q_r, (q[0], -q[1], -q[2], -q[3])))
+        al = _clip_norm([kp * err[i] + kd * (ff * w_r[i] - w[i]) for i in range(3)], c.max_angular_acceleration)
+        inertia = c.effective_inertia
+        w_new = _clip_norm([w[i] + (al[i] + torque[i] / inertia + d[3 + i]) * dt for i in range(3)],
+                           c.max_angular_velocity)
+        self._w = w_new
+        self._q = _exp_step(q, w_new, dt)
+
+
+def _rotvec(q):
+    w, x, y, z = q
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return [2 * x, 2 * y, 2 * z]
+    k = 2 * math.atan2(s, w) / s
+    return [k * x, k * y, k * z]
+
+
+def _exp_step(q, w, dt):
+    wx, wy, wz = w[0] * dt, w[1] * dt, w[2] * dt
+    ang = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if ang < 1e-12:
+        return list(q)
+    s = math.sin(ang / 2) / ang
+    out = _qmul((math.cos(ang / 2), wx * s, wy * s, wz * s), q)
+    n = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
+    return [out[0] / n, out[1] / n, out[2] / n, out[3] / n]
+
+
+def _slerp(a, b, s):
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]    # same hemisphere (see Trajectory)
+    if d > 0.9995:
+        q = [a[i] + s * (b[i] - a[i]) for i in range(4)]
+    else:
+        th = math.acos(max(-1.0, min(1.0, d)))
+        sa, sb = math.sin((1 - s) * th), math.sin(s * th)
+        q = [sa * a[i] + sb * b[i] for i in range(4)]
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return [x / n for x in q]
+
+
+def _clip_norm(vec, limit):
+    n = math.sqrt(vec[0] * vec[0] + vec[1] * vec[1] + vec[2] * vec[2])
+    if n > limit:
+        k = limit / n
+        return [vec[0] * k, vec[1] * k, vec[2] * k]
+    return vec

@@ -128,7 +128,7 @@ class Gripper:
 
     # ------------------------------------------------------------------ fingers
     def step_fingers(self, p, R, resting_objects):
-        """Move the fingers one step.  Returns ``'grasp'`` when a new object was gripped,
+        """Move the fingers one step; ``resting_objects()`` lists (name, spec, pose) candidates.  Returns ``'grasp'`` when a new object was gripped,
         ``'release'`` when the held object was let go, else None."""
         c, dt = self.cfg, self.dt
         held = self.held
@@ -153,7 +153,7 @@ class Gripper:
             self.width = min(self.target, self.width + c.speed * dt)
         else:
             self.width = max(self.target, self.width - c.speed * dt)
-            found = self.find_between(p, R, resting_objects)
+            found = self.find_between(p, R, resting_objects())
             if found is not None:
                 self.grasp(*found)
                 self.moving = True

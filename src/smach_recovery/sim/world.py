@@ -167,9 +167,23 @@ class World:
                     rots.append(_rotz(quat_yaw(obj.pose[3:])))
                     halves.append(np.array(obj.spec.size) / 2)
                     names.append(name)
-            self._cache = (np.array(centres), np.array(rots), np.array(halves), names)
+            centres, rots, halves = np.array(centres), np.array(rots), np.array(halves)
+            reach = np.einsum("bij,bj->bi", np.abs(rots), halves)        # AABB half extents
+            self._cache = (centres, rots, halves, names)
+            self._aabb = (centres - reach, centres + reach)
+            self._top = max(self.table_z, float(self._aabb[1][:, 2].max()))
             self._cache_version = self.version
         return self._cache
+
+    def top_z(self):
+        """Highest point of the table and every obstacle (contact quick-exit bound)."""
+        self.obstacles()
+        return self._top
+
+    def obstacle_aabbs(self):
+        """Axis-aligned bounds (min (B,3), max (B,3)) of :meth:`obstacles`, same order."""
+        self.obstacles()
+        return self._aabb
 
     # ------------------------------------------------------------------ falling
     def release(self, name, pose, t):

@@ -5,7 +5,7 @@ Pure Python (numpy + movement_primitives); no rospy.
 """
 
 from .adaptive import AdaptiveGoal
-from .demonstration import resample, segment_by_tag, trim_standstill, validate_demonstration
+from .demonstration import resample, segment_by_tag, smooth, trim_standstill, validate_demonstration
 from .dmp import CartesianSkill
 from .library import SCHEMA_VERSION, SkillLibrary
 from .teacher import KITTING_SKILLS, ScriptedTeacher, gripper_down_quat, object_yaw
@@ -22,5 +22,6 @@ __all__ = [
     "segment_by_tag",
     "trim_standstill",
     "resample",
+    "smooth",
     "validate_demonstration",
 ]

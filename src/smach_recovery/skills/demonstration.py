@@ -11,12 +11,13 @@ import numpy as np
 
 from ..errors import DataError
 from ..geometry import quat_conjugate, quat_multiply
-from ._quat import make_continuous, quat_log, slerp_batch
+from ._quat import make_continuous, quat_exp, quat_log, slerp_batch
 
 __all__ = [
     "validate_demonstration",
     "resample",
     "trim_standstill",
+    "smooth",
     "segment_by_tag",
 ]
 
@@ -81,6 +82,30 @@ def resample(times, poses, dt):
     return grid, np.hstack([pos, make_continuous(quat)])
 
 
+def smooth(times, poses, sigma):
+    """Gaussian smoothing (std ``sigma`` s) of a uniformly sampled trajectory.
+
+    Positions are filtered directly; orientations as rotation vectors relative
+    to the first sample (fine for the small rotations of one skill, < pi).
+    The ends are padded with the first / last sample, so a trajectory that
+    starts and ends at rest keeps its start and goal.
+    """
+    times, poses = validate_demonstration(times, poses, min_samples=2, what="smooth input")
+    if sigma <= 0:
+        return times, poses
+    dt = float(np.median(np.diff(times)))
+    k = max(1, int(round(3.0 * sigma / dt)))
+    kernel = np.exp(-0.5 * (np.arange(-k, k + 1) * dt / sigma) ** 2)
+    kernel /= kernel.sum()
+    ref = poses[0, 3:]
+    rotvec = quat_log(quat_multiply(quat_conjugate(ref), poses[:, 3:]))
+    data = np.hstack([poses[:, :3], rotvec])
+    padded = np.vstack([np.repeat(data[:1], k, axis=0), data, np.repeat(data[-1:], k, axis=0)])
+    out = np.stack([np.convolve(padded[:, d], kernel, mode="valid") for d in range(6)], axis=1)
+    quat = quat_multiply(ref, quat_exp(out[:, 3:]))
+    return times, np.hstack([out[:, :3], make_continuous(quat)])
+
+
 def _speeds(times, poses, window):
     """Linear (m/s) and angular (rad/s) speed from central differences over ±window s."""
     n = len(times)
@@ -96,18 +121,22 @@ def _speeds(times, poses, window):
 
 
 def trim_standstill(times, poses, speed_threshold=0.005, angular_threshold=0.03,
-                    window=0.05, pad=0.05):
+                    window=0.05, pad=0.05, relative_threshold=0.03):
     """Drop the leading and trailing samples where the arm stands still.
 
-    A sample moves when its windowed linear speed exceeds ``speed_threshold``
-    (m/s) or its angular speed exceeds ``angular_threshold`` (rad/s).  ``pad``
+    Speeds are central differences over +-``window`` s (robust to sensor
+    noise).  A sample moves when its linear speed exceeds
+    ``max(speed_threshold, relative_threshold * peak linear speed)`` (m/s) or
+    its angular speed exceeds ``max(angular_threshold, relative_threshold *
+    peak angular speed)`` (rad/s).  ``pad``
     seconds of standstill are kept on either side so the motion onset is
     preserved.  Returns ``(times, poses)``; raises :class:`DataError` if the
     trajectory never moves.
     """
     times, poses = validate_demonstration(times, poses, min_samples=3, what="trim_standstill input")
     lin, ang = _speeds(times, poses, window)
-    moving = (lin > speed_threshold) | (ang > angular_threshold)
+    moving = ((lin > max(speed_threshold, relative_threshold * lin.max()))
+              | (ang > max(angular_threshold, relative_threshold * ang.max())))
     if not np.any(moving):
         raise DataError(f"trim_standstill: the arm never moves (max speed {lin.max():.4f} m/s, "
                         f"{ang.max():.4f} rad/s; thresholds {speed_threshold} m/s, {angular_threshold} rad/s)")

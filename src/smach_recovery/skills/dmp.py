@@ -31,6 +31,8 @@ Deviations from the library defaults (measured; see ``docs/skills.md``):
   the shift -- and then remove the remaining sub-millimetre residual with a
   minimum-jerk blend over the rollout (``converge=True``), so the trajectory
   ends exactly on the requested goal at exactly ``t = duration``.
+* **Noise.** Weights are fitted to the demonstration's second derivative;
+  ``learn`` smooths the demonstration (Gaussian, 20 ms) first.
 """
 
 import math
@@ -44,7 +46,7 @@ from ..errors import DataError
 from ..geometry import as_pose, quat_conjugate, quat_multiply
 from ._quat import make_continuous, quat_angles, quat_exp, quat_log
 from .adaptive import AdaptiveGoal
-from .demonstration import resample, validate_demonstration
+from .demonstration import resample, smooth, validate_demonstration
 
 __all__ = ["CartesianSkill", "FORMAT_VERSION"]
 
@@ -53,6 +55,18 @@ FORMAT_VERSION = 1
 
 _POSITION_STEP = "euler-cython" if "euler-cython" in DMP_STEP_FUNCTIONS else "euler"
 _RBF_OVERLAP = 0.8  # the library's value
+
+
+class _ForcingTerm(ForcingTerm):
+    """The library's forcing term with a faster path for the scalar phase the
+    integrators query every ``int_dt`` (same formula; the generic path costs
+    ~25 us per call in numpy broadcasting overhead)."""
+
+    def forcing_term(self, z):
+        if isinstance(z, float) or np.ndim(z) == 0:
+            act = np.exp(-self.widths * (z - self.centers) ** 2)
+            return (z / act.sum()) * self.weights_.dot(act)[:, None]
+        return super().forcing_term(z)
 
 
 class _PhaseCartesianDMP(CartesianDMP):
@@ -68,9 +82,9 @@ class _PhaseCartesianDMP(CartesianDMP):
 
     def _init_forcing_term(self):
         alpha_z = canonical_system_alpha(self.goal_phase, self.execution_time_, 0.0)
-        self.forcing_term_pos = ForcingTerm(
+        self.forcing_term_pos = _ForcingTerm(
             3, self.n_weights_per_dim, self.execution_time_, 0.0, _RBF_OVERLAP, alpha_z)
-        self.forcing_term_rot = ForcingTerm(
+        self.forcing_term_rot = _ForcingTerm(
             3, self.n_weights_per_dim, self.execution_time_, 0.0, _RBF_OVERLAP, alpha_z)
 
 
@@ -149,7 +163,7 @@ class CartesianSkill:
     @classmethod
     def learn(cls, name, times, poses, n_weights_per_dim=30, alpha_y=25.0, beta_y=None,
               goal_phase=1e-3, int_dt=1e-3, regularization=0.0, resample_dt=0.01,
-              min_samples=20, max_gap=0.1, adaptive_goal=None):
+              smoothing=0.02, min_samples=20, max_gap=0.1, adaptive_goal=None):
         """Learn a skill from ONE demonstration.
 
         Parameters
@@ -173,6 +187,12 @@ class CartesianSkill:
         resample_dt : float or None, default 0.01
             The demonstration is resampled to this uniform step first (the
             library's finite differences assume uniform sampling).
+        smoothing : float, default 0.02
+            Std (s) of a Gaussian smoothing of the resampled demonstration
+            (0 disables it; start and goal are then the raw first/last pose).
+            The weights are fitted to the demonstration's second derivative,
+            so white sensor noise of sigma_n on the positions costs roughly
+            5 * sigma_n of reproduction RMSE; 0.02-0.03 s removes most of it.
         min_samples, max_gap :
             Validation: fewer samples or a larger gap (s) raise :class:`DataError`.
         """
@@ -182,6 +202,8 @@ class CartesianSkill:
         times = times - times[0]
         if resample_dt is not None:
             times, poses = resample(times, poses, resample_dt)
+        if smoothing:
+            times, poses = smooth(times, poses, float(smoothing))
         n_weights_per_dim = int(n_weights_per_dim)
         if n_weights_per_dim < 2:
             raise DataError(f"{what}: n_weights_per_dim must be >= 2, got {n_weights_per_dim}")

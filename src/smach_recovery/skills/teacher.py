@@ -22,6 +22,11 @@ kitting skills are usually built with :func:`gripper_down_quat` /
 ``wall_top_z``
     Height (base z, m) of the top of the box wall; lateral skills then arc so
     that the tool (and what hangs below it) clears the wall.
+``wall_height`` (+ ``box_pose`` or ``box_z``)
+    Alternative: wall height (m) above the box floor, whose base z is
+    ``box_pose[2]`` / ``box_z``.  Given ``wall_height`` without the floor
+    height, the arc keeps the tool at least as high as the higher of start
+    and goal while over the wall (the over-box pose already clears it).
 ``clearance`` (default 0.04)
     Margin (m) above the wall.
 ``object_hang`` (default 0)
@@ -156,6 +161,21 @@ class ScriptedTeacher:
             return max(0.0, u[edges[0]] - 0.1), min(1.0, u[edges[-1] + 1] + 0.1)
         return (0.3, 0.9) if skill_name == "move_to_box" else (0.05, 0.6)
 
+    @staticmethod
+    def _clear_z(p0, p1, context):
+        """Base z the tool must keep over the wall, or None without a wall."""
+        margin = float(context.get("clearance", 0.04)) + float(context.get("object_hang", 0.0))
+        if context.get("wall_top_z") is not None:
+            return float(context["wall_top_z"]) + margin
+        if context.get("wall_height") is not None:
+            floor = context.get("box_z")
+            if floor is None and context.get("box_pose") is not None:
+                floor = np.asarray(context["box_pose"], dtype=float)[2]
+            if floor is None:
+                return max(float(p0[2]), float(p1[2]))
+            return float(floor) + float(context["wall_height"]) + margin
+        return None
+
     def _path(self, skill_name, p0, p1, u, context):
         """Positions (N,3) along the skill's path at progress ``u`` (N,)."""
         rng = self._rng
@@ -172,9 +192,8 @@ class ScriptedTeacher:
             path += np.outer(bump * rng.normal(0.0, 0.025) * dist, side)
             # arc: lift over the via point above the middle of the path (and the wall)
             height = rng.uniform(0.02, 0.05) * min(1.0, dist / 0.3)
-            if context.get("wall_top_z") is not None:
-                clear_z = (float(context["wall_top_z"]) + float(context.get("clearance", 0.04))
-                           + float(context.get("object_hang", 0.0)))
+            clear_z = self._clear_z(p0, p1, context)
+            if clear_z is not None:
                 u0, u1 = self._crossing(skill_name, p0, p1, context)
                 grid = np.linspace(u0, u1, 201)
                 z_lin = p0[2] + grid * delta[2]
@@ -195,11 +214,15 @@ class ScriptedTeacher:
         return path
 
     # ------------------------------------------------------------- demonstrate
-    def demonstrate(self, skill_name, start_pose, goal_pose, context=None):
-        """One demonstration ``(times (N,), poses (N, 7))`` sampled at ``rate``."""
+    def demonstrate(self, skill_name, start_pose, goal_pose, context=None, **context_items):
+        """One demonstration ``(times (N,), poses (N, 7))`` sampled at ``rate``.
+
+        ``context`` (a dict) and/or keyword arguments give the context keys
+        listed in the module docstring; unknown keys are ignored.
+        """
         if skill_name not in KITTING_SKILLS:
             raise DataError(f"unknown kitting skill {skill_name!r}; expected one of {list(KITTING_SKILLS)}")
-        context = dict(context or {})
+        context = dict(context or {}, **context_items)
         start = as_pose(start_pose, f"{skill_name} start pose")
         goal = as_pose(goal_pose, f"{skill_name} goal pose")
         if np.dot(start[3:], goal[3:]) < 0:

@@ -1,0 +1,146 @@
+"""``python -m smach_recovery hmm …``: fit and score introspection HMMs (numpy/scipy only).
+
+* ``hmm fit --data TRAIN.npz --out MODEL_DIR [--alloc shdp|hmm] [--obs ar1|gauss]
+  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 3] [--seed S]`` — Algorithm 1
+  (k-fold × restarts, best held-out log-likelihood); writes the model
+  (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
+  iterations, active states, per-fold report).
+* ``hmm score --model MODEL_DIR --data TEST.npz [--per-step]`` — one JSON object
+  per line and sequence: ``key``, ``T``, ``loglik`` (and ``L``, the list of
+  ``L_t = log p(x_1:t)``, with ``--per-step``).
+
+An .npz holds one 2-D float array (T_i × D) per key; sequences are taken in
+sorted key order.  Bad input (wrong shapes, NaN, mismatched D, corrupt model)
+prints ``error: …`` and exits with code 2.
+"""
+
+import json
+import os
+import sys
+
+__all__ = ["add_parser", "run", "load_sequences"]
+
+
+def add_parser(sub):
+    p = sub.add_parser("hmm", help="fit and score sticky HDP-HMM / HMM models")
+    s = p.add_subparsers(dest="hmm_command", metavar="SUBCOMMAND", required=True)
+    f = s.add_parser("fit", help="fit a model to the sequences of an .npz (Algorithm 1)")
+    f.add_argument("--data", required=True, help=".npz with one (T_i, D) float array per key")
+    f.add_argument("--out", required=True, help="model directory (created if missing)")
+    f.add_argument("--alloc", choices=("shdp", "hmm"), default="shdp")
+    f.add_argument("--obs", choices=("ar1", "gauss"), default="ar1")
+    f.add_argument("--algo", choices=("memovb", "vb"), default="memovb")
+    f.add_argument("--K", type=int, default=10, help="initial/truncation number of states (default 10)")
+    f.add_argument("--restarts", type=int, default=1, help="restarts per fold (default 1)")
+    f.add_argument("--folds", type=int, default=3, help="k of the k-fold split (default 3; 1 = no split)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--max-iter", type=int, default=100, help="laps / iterations per fit (default 100)")
+    f.add_argument("--verbose", action="store_true")
+    c = s.add_parser("score", help="log-likelihood of each sequence of an .npz")
+    c.add_argument("--model", required=True, help="model directory written by `hmm fit`")
+    c.add_argument("--data", required=True)
+    c.add_argument("--per-step", action="store_true", help="also output L_t for t = 1..T")
+    return p
+
+
+def load_sequences(path):
+    """(keys, arrays) of an .npz in sorted key order, validated (DataError otherwise)."""
+    import numpy as np
+
+    from ..errors import DataError, ModelFileError
+    from ..io import read_npz
+
+    try:
+        data = read_npz(path, what="data file")
+    except ModelFileError as exc:
+        raise DataError(str(exc)) from None
+    if not data:
+        raise DataError(f"data file {path} holds no arrays")
+    keys = sorted(data)
+    seqs, D = [], None
+    for k in keys:
+        a = data[k]
+        if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
+            raise DataError(f"data file {path}: {k!r} must be a non-empty 2-D array (T, D), got shape {a.shape}")
+        if a.dtype.kind not in "fiu":
+            raise DataError(f"data file {path}: {k!r} must be numeric, got dtype {a.dtype}")
+        a = a.astype(float)
+        if not np.all(np.isfinite(a)):
+            r, col = np.argwhere(~np.isfinite(a))[0]
+            raise DataError(f"data file {path}: {k!r} has a non-finite value at row {r}, column {col}")
+        if D is None:
+            D = a.shape[1]
+        elif a.shape[1] != D:
+            raise DataError(f"data file {path}: {k!r} has {a.shape[1]} features, {keys[0]!r} has {D}")
+        seqs.append(a)
+    return keys, seqs
+
+
+def run(args):
+    from ..errors import SmachRecoveryError
+    try:
+        if args.hmm_command == "fit":
+            return _fit(args)
+        return _score(args)
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _fit(args):
+    import time
+
+    from ..errors import ConfigError
+    from ..io import write_json
+    from ..hmm.train import fit_algorithm1
+
+    if args.K < 1 or args.restarts < 1 or args.folds < 1:
+        raise ConfigError(f"--K, --restarts and --folds must be >= 1 (got {args.K}, {args.restarts}, {args.folds})")
+    keys, seqs = load_sequences(args.data)
+    t0 = time.perf_counter()
+    params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
+              "max_iter": args.max_iter}
+    log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
+    model, report = fit_algorithm1(seqs, params, k_splits=args.folds, n_restarts=args.restarts,
+                                   seed=args.seed, log=log)
+    wall = time.perf_counter() - t0
+    model.save(args.out)
+    summary = {
+        "schema_version": 1,
+        "data": os.path.abspath(args.data),
+        "n_sequences": len(seqs),
+        "n_features": int(seqs[0].shape[1]),
+        "alloc": args.alloc, "obs": args.obs, "algo": args.algo, "K": args.K,
+        "restarts": args.restarts, "folds": report["k_splits"], "seed": args.seed,
+        "wall_time": wall,
+        "final_elbo": float(model.elbo_),
+        "iterations": int(model.n_iter_),
+        "n_states": int(model.n_states_),
+        "chosen_fit_time": float(model.fit_time_),
+        "heldout_loglik_per_step": report["best_heldout_loglik_per_step"],
+        "moves_accepted": getattr(model, "moves_accepted_", {}),
+        "folds_report": report["folds"],
+    }
+    write_json(os.path.join(args.out, "fit.json"), summary)
+    print(f"fitted {args.alloc}/{args.obs}/{args.algo} on {len(seqs)} sequences in {wall:.2f} s: "
+          f"{model.n_states_} active states, ELBO {model.elbo_:.3f}; model in {args.out}")
+    return 0
+
+
+def _score(args):
+    from ..hmm.model import IntrospectionHMM
+
+    model = IntrospectionHMM.load(args.model)
+    keys, seqs = load_sequences(args.data)
+    if seqs[0].shape[1] != model.n_features_in_:
+        from ..errors import DataError
+        raise DataError(f"data file {args.data}: {seqs[0].shape[1]} features per step, "
+                        f"model {args.model} expects {model.n_features_in_}")
+    curves = model.loglik_curve(seqs)
+    out = sys.stdout
+    for k, s, L in zip(keys, seqs, curves):
+        rec = {"key": k, "T": int(s.shape[0]), "loglik": float(L[-1])}
+        if args.per_step:
+            rec["L"] = [float(v) for v in L]
+        out.write(json.dumps(rec) + "\n")
+    return 0

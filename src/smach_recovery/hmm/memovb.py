@@ -1,0 +1,319 @@
+r"""Memoized variational inference with birth, merge and delete moves.
+
+After Hughes, Stephenson & Sudderth (NIPS 2015), "Scalable adaptation of state
+complexity for nonparametric hidden Markov models".
+
+The data are split into batches; the statistics of each batch's latest local
+step are cached, the global statistics are their sum, and visiting a batch
+replaces its statistics (subtract old, add new) followed by a global step.
+Because every cached q(z_b) is a valid distribution, the ELBO of the summed
+statistics is a valid bound at every point and each visit raises it.
+
+After every lap the moves are proposed; each builds candidate global
+parameters, refines them with full local/global steps over all batches and is
+accepted only if the resulting ELBO is higher than the current one:
+
+* **birth** — the window of ``birth_window`` steps worst explained by its
+  assigned states (lowest mean expected log-likelihood) is fitted alone by a
+  small VB run with ``birth_states`` fresh states (contiguous-chunk start);
+  the fresh states that keep mass are appended to the model with their
+  statistics and the window's entry/exit transitions;
+* **merge** — pairs ranked by the exact gain of the observation part of the
+  bound when their statistics are pooled (duplicates gain the Occam factor of
+  one parameter set); the best untried pairs are proposed;
+* **delete** — the state with the least mass (below ``delete_frac`` of an
+  average state) is removed and its data reassigned by the local step.
+"""
+
+import numpy as np
+
+from .vb import ELBOMonitor, SeqBatch, total
+
+__all__ = ["MemoVB"]
+
+
+class MemoVB:
+    """Memoized VB driver over a :class:`~smach_recovery.hmm.vb.Composite`.
+
+    Parameters
+    ----------
+    comp : Composite
+    batches : list of SeqBatch
+    rng : numpy.random.Generator
+    moves : tuple of str, subset of ("birth", "merge", "delete")
+    max_laps : int
+    tol : float
+        Convergence threshold on the ELBO gain per time step per lap.
+    max_states : int
+        Births never grow the model beyond this.
+    birth_states : int, default 3
+        Fresh states fitted to the target window (those that keep mass are kept).
+    birth_window : int or None
+        Window length; ``None`` -> ``max(6 * D, 100)``.
+    birth_local_iters : int, default 8
+        VB iterations of the fresh states on the window alone.
+    birth_refine : int, default 6
+        At most this many full local/global passes refine a birth proposal;
+        refinement stops early once the proposal beats the current bound or its
+        gain stalls (below a tenth of the remaining gap).
+    n_merge : int, default 2
+        Merge proposals per lap.
+    delete_frac : float, default 0.2
+    log : callable or None
+        ``log(str)`` for move messages.
+    """
+
+    def __init__(self, comp, batches, rng, moves=("birth", "merge", "delete"), max_laps=100,
+                 tol=1e-5, max_states=10, birth_states=3, birth_window=None, birth_refine=6,
+                 birth_local_iters=8,
+                 n_merge=2, delete_frac=0.2, log=None):
+        self.comp = comp
+        self.batches = batches
+        self.rng = rng
+        self.moves = tuple(moves) if comp.allocation.supports_moves else ()
+        self.max_laps = max_laps
+        self.tol = tol
+        self.max_states = max_states
+        self.birth_states = birth_states
+        D = batches[0].D
+        self.birth_window = birth_window or max(6 * D, 100)
+        self.birth_local_iters = birth_local_iters
+        self.birth_refine = birth_refine
+        self.n_merge = n_merge
+        self.delete_frac = delete_frac
+        self.log = log or (lambda msg: None)
+        self.n_steps = sum(b.n_steps for b in batches)
+        self.accepted = {"birth": 0, "merge": 0, "delete": 0}
+        self.proposed = {"birth": 0, "merge": 0, "delete": 0}
+
+    # ------------------------------------------------------------------ core
+    def _full_pass(self, glob, n_refine):
+        """n_refine × (local step on every batch, global step) -> (elbo, glob, stats, resp)."""
+        for _ in range(n_refine):
+            out = [self.comp.local_step(b, glob, return_resp=True) for b in self.batches]
+            stats = [o[0] for o in out]
+            resp = [o[1] for o in out]
+            ss = total(stats)
+            glob = self.comp.global_step(ss, glob.alloc.beta)
+        return self.comp.elbo(ss, glob), glob, stats, resp
+
+    def run(self, glob, stats):
+        """Run memoized VB from globals ``glob`` and per-batch statistics ``stats``.
+
+        Returns
+        -------
+        glob : Globals
+        monitor : ELBOMonitor
+        stats : list of SuffStats
+        """
+        mon = ELBOMonitor(self.tol, self.n_steps)
+        self.stats = list(stats)
+        self.resp = [None] * len(self.batches)
+        self._tried_merge = set()
+        self._tried_delete = set()
+        self._birth_fail = 0
+        self._tried_windows = set()
+        self.n_laps = 0
+        for lap in range(self.max_laps):
+            for i, b in enumerate(self.batches):
+                self.stats[i], self.resp[i] = self.comp.local_step(b, glob, return_resp=True)
+                glob = self.comp.global_step(total(self.stats), glob.alloc.beta)
+            L = self.comp.elbo(total(self.stats), glob)
+            mon.report(L)
+            self.n_laps = lap + 1
+            changed = False
+            if self.moves and lap >= 1:
+                glob, L, changed = self._moves(glob, L, mon)
+            if not changed and mon.converged and not self._pending():
+                break
+        return glob, mon, self.stats
+
+    def _pending(self):
+        """Whether a move could still be proposed (keeps the loop alive)."""
+        return False
+
+    def _accept(self, name, L_new, glob, stats, resp, mon):
+        self.stats, self.resp = stats, resp
+        self.accepted[name] += 1
+        self._tried_merge.clear()
+        self._tried_delete.clear()
+        self._birth_fail = 0
+        mon.report(L_new)
+        return glob, L_new
+
+    def _moves(self, glob, L, mon):
+        changed = False
+        for name in ("delete", "merge", "birth"):
+            if name not in self.moves:
+                continue
+            fn = getattr(self, "_try_" + name)
+            res = fn(glob, L)
+            if res is not None:
+                L_new, g_new, st, rp, what = res
+                if L_new > L:
+                    self.log(f"accepted {name} {what}: K {glob.K} -> {g_new.K}, "
+                             f"ELBO {L:.3f} -> {L_new:.3f}")
+                    glob, L = self._accept(name, L_new, g_new, st, rp, mon)
+                    changed = True
+                else:
+                    self.log(f"rejected {name} {what}: ELBO {L:.3f} vs {L_new:.3f}")
+                    if name == "birth":
+                        self._birth_fail += 1
+        return glob, L, changed
+
+    # ---------------------------------------------------------------- delete
+    def _try_delete(self, glob, L):
+        ss = total(self.stats)
+        K = ss.K
+        if K <= 1:
+            return None
+        N = ss["N"]
+        order = [k for k in np.argsort(N) if (int(k), K) not in self._tried_delete]
+        if not order:
+            return None
+        k = int(order[0])
+        if N[k] > self.delete_frac * self.n_steps / K:
+            return None
+        self._tried_delete.add((k, K))
+        self.proposed["delete"] += 1
+        beta = self.comp.allocation.beta_delete(glob.alloc.beta, [k]) if glob.alloc.beta is not None else None
+        cand = self.comp.global_step(ss.remove_states([k]), beta)
+        L_new, g, st, rp = self._full_pass(cand, 1)
+        return L_new, g, st, rp, f"state {k} (N={N[k]:.1f})"
+
+    # ----------------------------------------------------------------- merge
+    def _merge_gain(self, ss, k, l):
+        obs, prior = self.comp.observation, self.comp.obs_prior
+        idx = [k, l]
+        sub = {n: ss[n][idx] for n in ("N", "Sxx", "Sxu", "Suu")}
+        sep = obs.elbo(prior, obs.posterior(prior, sub["N"], sub["Sxx"], sub["Sxu"], sub["Suu"]), sub["N"])
+        mer = {n: v.sum(axis=0, keepdims=True) for n, v in sub.items()}
+        one = obs.elbo(prior, obs.posterior(prior, mer["N"], mer["Sxx"], mer["Sxu"], mer["Suu"]), mer["N"])
+        return one - sep
+
+    def _try_merge(self, glob, L):
+        ss = total(self.stats)
+        K = ss.K
+        if K <= 1:
+            return None
+        best = None
+        cands = []
+        for k in range(K):
+            for l in range(k + 1, K):
+                if (k, l, K) in self._tried_merge:
+                    continue
+                cands.append((self._merge_gain(ss, k, l), k, l))
+        cands.sort(reverse=True)
+        for gain, k, l in cands[: self.n_merge]:
+            self._tried_merge.add((k, l, K))
+            self.proposed["merge"] += 1
+            beta = (self.comp.allocation.beta_merge(glob.alloc.beta, k, l)
+                    if glob.alloc.beta is not None else None)
+            cand = self.comp.global_step(ss.merge_states(k, l), beta)
+            L_new, g, st, rp = self._full_pass(cand, 1)
+            res = (L_new, g, st, rp, f"({k}, {l}) obs-gain {gain:.1f}")
+            if best is None or L_new > best[0]:
+                best = res
+            if L_new > L:
+                break
+        return best
+
+    # ----------------------------------------------------------------- birth
+    def _worst_window(self, glob):
+        """(batch index, flat start, length) of the worst-explained window."""
+        W = self.birth_window
+        best = None
+        for i, b in enumerate(self.batches):
+            E = self.comp.observation.expected_loglik(glob.obs, b.Y)
+            s = np.sum(E * self.resp[i], axis=1)
+            s[~b.modelled] = 0.0
+            for start, T in zip(b.starts, b.lengths):
+                w = min(W, int(T))
+                if w < 3:
+                    continue
+                c = np.concatenate([[0.0], np.cumsum(s[start:start + T])])
+                means = (c[w:] - c[:-w]) / w
+                for j in np.argsort(means)[:3]:
+                    key = (i, int(start + j) // max(w // 2, 1))
+                    if key in self._tried_windows:
+                        continue
+                    cand = (means[j], i, int(start + j), w, key)
+                    if best is None or cand[0] < best[0]:
+                        best = cand
+                    break
+        return best
+
+    def _embed(self, ss_loc, K):
+        """Statistics of K empty states followed by the J states of ``ss_loc``."""
+        J = ss_loc.K
+        out = total(self.stats).append_states(J)
+        for name in ("N", "Sxx", "Sxu", "Suu", "start"):
+            a = np.zeros_like(out[name])
+            a[K:] = ss_loc[name]
+            out.set(name, a, 1)
+        tr = np.zeros((K + J, K + J))
+        tr[K:, K:] = ss_loc["trans"]
+        out.set("trans", tr, 2)
+        return out
+
+    def _try_birth(self, glob, L):
+        K = glob.K
+        J = min(self.birth_states, self.max_states - K)
+        if J <= 0 or self._birth_fail >= 3:
+            return None
+        win = self._worst_window(glob)
+        if win is None:
+            return None
+        _, i, s0, w, key = win
+        self._tried_windows.add(key)
+        self.proposed["birth"] += 1
+        b = self.batches[i]
+        comp = self.comp
+        # 1. a small VB fit of J fresh states to the target window alone
+        sub = SeqBatch([b.X[s0:s0 + w]], comp.observation, 0.0, np.eye(b.D))
+        labels = np.minimum((np.arange(w) * J) // w, J - 1)
+        ss_loc = comp.hard_stats(sub, labels, J)
+        g_loc = comp.global_step(ss_loc, comp.allocation.init_beta(J))
+        for _ in range(self.birth_local_iters):
+            ss_loc, R_loc = comp.local_step(sub, g_loc, return_resp=True)
+            g_loc = comp.global_step(ss_loc, g_loc.alloc.beta)
+        keep = np.flatnonzero(ss_loc["N"] + ss_loc["start"] > 1.0)
+        if keep.size == 0:
+            return None
+        ss_loc = ss_loc.remove_states([k for k in range(J) if k not in set(keep.tolist())])
+        J = ss_loc.K
+        # 2. embed them next to the current states (with entry / exit transitions)
+        ss = self._embed(ss_loc, K)
+        R = self.resp[i]
+        seq = int(np.searchsorted(b.starts, s0, side="right") - 1)
+        seq_start, seq_end = b.starts[seq], b.starts[seq] + b.lengths[seq]
+        zl = np.argmax(R_loc[:, keep], axis=1)
+        tr = ss["trans"].copy()
+        if s0 > seq_start:
+            tr[int(np.argmax(R[s0 - 1])), K + zl[0]] += 1.0
+        if s0 + w < seq_end:
+            tr[K + zl[-1], int(np.argmax(R[s0 + w]))] += 1.0
+        base = total(self.stats)
+        tr[:K, :K] += base["trans"]
+        ss.set("trans", tr, 2)
+        for name in ("N", "Sxx", "Sxu", "Suu", "start"):
+            a = ss[name].copy()
+            a[:K] += base[name]
+            ss.set(name, a, 1)
+        beta = comp.allocation.beta_birth(glob.alloc.beta, J)
+        cand = comp.global_step(ss, beta)
+        # 3. refine on all data until the bound beats the current one, stalls, or
+        #    birth_refine passes are spent
+        prev = -np.inf
+        for _ in range(self.birth_refine):
+            L_new, cand, st, rp = self._full_pass(cand, 1)
+            alive = np.sum(total(st)["N"][K:]) >= 1.0
+            if not alive:                        # the fresh states died: nothing was born
+                self._birth_fail += 1
+                self.log(f"rejected birth from window [{s0}, {s0 + w}) of batch {i}: fresh states emptied")
+                return None
+            if L_new > L or (L_new - prev) < 0.1 * (L - L_new):
+                break
+            prev = L_new
+        g = cand
+        return L_new, g, st, rp, f"{J} states from window [{s0}, {s0 + w}) of batch {i}"

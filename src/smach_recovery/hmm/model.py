@@ -1,0 +1,381 @@
+r"""The estimator: sticky HDP-HMM / finite HMM with VAR(1) or Gaussian emissions.
+
+hmmlearn / scikit-learn contract: ``__init__`` stores hyperparameters only,
+learned attributes end in ``_``, ``fit(X, lengths)`` returns ``self``.  Many
+sequences are either one concatenated ``(sum T_n, D)`` array plus ``lengths``
+or a list of ``(T_n, D)`` arrays.
+
+Scale handling lives inside the model: every dimension is standardised with
+the training data's pooled mean and standard deviation (a dimension that is
+constant in the training data keeps scale 1) and all log-likelihoods include
+the log-Jacobian, so they are densities of the raw input and comparable
+between models fitted on different data.
+
+Scoring (``score``, ``loglik_curve``, ``predict``, the online filter) uses
+point parameters: the posterior means of W (A or mu), Sigma and of the
+transition rows / initial distribution.
+"""
+
+import time
+
+import numpy as np
+
+from ..errors import DataError, ConfigError
+from .alloc import FiniteHMM, StickyHDPHMM
+from .forward import OnlineFilter, log_forward, viterbi
+from .memovb import MemoVB
+from .obs import AR1Obs, GaussObs
+from .vb import Composite, SeqBatch, run_vb, total
+
+__all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
+
+ALLOCATIONS = {"shdp": StickyHDPHMM, "hmm": FiniteHMM}
+OBSERVATIONS = {"ar1": AR1Obs, "gauss": GaussObs}
+ALGORITHMS = ("memovb", "vb")
+
+
+def check_sequences(X, lengths=None, n_features=None, what="X"):
+    """Validate input and return a list of float (T_n, D) arrays.
+
+    Raises
+    ------
+    DataError
+        Wrong dimensionality, empty sequences, NaN/inf, lengths that do not add
+        up, or a feature count different from ``n_features``.
+    """
+    if isinstance(X, (list, tuple)):
+        if lengths is not None:
+            raise DataError(f"{what}: give either a list of sequences or an array plus lengths, not both")
+        seqs = [np.asarray(s, dtype=float) for s in X]
+    else:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise DataError(f"{what}: expected a 2-D array (T, D), got shape {X.shape}")
+        if lengths is None:
+            seqs = [X]
+        else:
+            lengths = np.asarray(lengths, dtype=int)
+            if lengths.ndim != 1 or np.any(lengths < 1) or lengths.sum() != X.shape[0]:
+                raise DataError(f"{what}: lengths must be positive and sum to {X.shape[0]} rows, got {lengths.tolist()}")
+            seqs = np.split(X, np.cumsum(lengths)[:-1])
+    if not seqs:
+        raise DataError(f"{what}: no sequences")
+    for i, s in enumerate(seqs):
+        if s.ndim != 2 or s.shape[0] < 1 or s.shape[1] < 1:
+            raise DataError(f"{what}: sequence {i} must be a non-empty 2-D array (T, D), got shape {s.shape}")
+        if not np.all(np.isfinite(s)):
+            bad = np.argwhere(~np.isfinite(s))[0]
+            raise DataError(f"{what}: sequence {i} has a non-finite value at row {bad[0]}, column {bad[1]}")
+    D = seqs[0].shape[1]
+    for i, s in enumerate(seqs):
+        if s.shape[1] != D:
+            raise DataError(f"{what}: sequence {i} has {s.shape[1]} features, sequence 0 has {D}")
+    if n_features is not None and D != n_features:
+        raise DataError(f"{what}: model expects {n_features} features per step, got {D}")
+    return seqs
+
+
+def _standardizer(X):
+    mu = X.mean(axis=0)
+    sd = X.std(axis=0)
+    thresh = 1e-9 * (np.abs(mu) + np.max(sd) + 1e-300)
+    scale = np.where(sd > thresh, sd, 1.0)
+    return mu, scale
+
+
+class IntrospectionHMM:
+    """Sticky HDP-HMM (or finite HMM) with VAR(1) or Gaussian emissions.
+
+    Parameters
+    ----------
+    alloc : {"shdp", "hmm"} or allocation object, default "shdp"
+    obs : {"ar1", "gauss"} or observation object, default "ar1"
+    algo : {"memovb", "vb"}, default "memovb"
+    n_states : int, default 10
+        Initial number of states (the truncation level K).
+    max_states : int or None
+        Births never exceed this; ``None`` -> ``max(n_states, 10)``.
+    alpha, gamma, kappa, start_alpha : float or None
+        Allocation hyperparameters; ``None`` -> the allocation model's default
+        (sHDP: alpha 0.1, gamma 10, kappa 50).
+    sF : float, default 1.0
+    nu : float or None (-> D + 2)
+    cov_floor : float, default 1e-3
+    n_batches : int, default 2
+        Batches of memoized VB.
+    max_iter : int, default 100
+        Laps (memoVB) or iterations (VB).
+    tol : float, default 1e-5
+        Convergence: ELBO gain per time step.
+    moves : tuple of str, default ("birth", "merge", "delete")
+    standardize : bool, default True
+    random_state : int, Generator or None
+    verbose : bool
+
+    Attributes
+    ----------
+    n_states_ : int
+        Active states (expected occupancy >= 1 step).
+    startprob_ : ndarray (K,)
+    transmat_ : ndarray (K, K)
+    elbo_ : float
+    elbo_history_ : list of float
+    n_iter_ : int
+    fit_time_ : float
+    n_features_in_ : int
+    """
+
+    def __init__(self, alloc="shdp", obs="ar1", algo="memovb", n_states=10, max_states=None,
+                 alpha=None, gamma=None, kappa=None, start_alpha=None, sF=1.0, nu=None,
+                 cov_floor=1e-3, n_batches=2, max_iter=100, tol=1e-5,
+                 moves=("birth", "merge", "delete"), standardize=True, random_state=None,
+                 verbose=False):
+        self.alloc = alloc
+        self.obs = obs
+        self.algo = algo
+        self.n_states = n_states
+        self.max_states = max_states
+        self.alpha = alpha
+        self.gamma = gamma
+        self.kappa = kappa
+        self.start_alpha = start_alpha
+        self.sF = sF
+        self.nu = nu
+        self.cov_floor = cov_floor
+        self.n_batches = n_batches
+        self.max_iter = max_iter
+        self.tol = tol
+        self.moves = moves
+        self.standardize = standardize
+        self.random_state = random_state
+        self.verbose = verbose
+
+    def get_params(self):
+        return {k: getattr(self, k) for k in (
+            "alloc", "obs", "algo", "n_states", "max_states", "alpha", "gamma", "kappa",
+            "start_alpha", "sF", "nu", "cov_floor", "n_batches", "max_iter", "tol", "moves",
+            "standardize", "random_state", "verbose")}
+
+    # ------------------------------------------------------------ building
+    def _make_allocation(self):
+        if not isinstance(self.alloc, str):
+            return self.alloc
+        if self.alloc not in ALLOCATIONS:
+            raise ConfigError(f"alloc must be one of {sorted(ALLOCATIONS)}, got {self.alloc!r}")
+        kw = {k: getattr(self, k) for k in ("alpha", "gamma", "kappa", "start_alpha")
+              if getattr(self, k) is not None}
+        if self.alloc == "hmm":
+            kw.pop("gamma", None)
+        return ALLOCATIONS[self.alloc](**kw)
+
+    def _make_observation(self):
+        if not isinstance(self.obs, str):
+            return self.obs
+        if self.obs not in OBSERVATIONS:
+            raise ConfigError(f"obs must be one of {sorted(OBSERVATIONS)}, got {self.obs!r}")
+        return OBSERVATIONS[self.obs](sF=self.sF, nu=self.nu, cov_floor=self.cov_floor)
+
+    def _check_hyper(self):
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        if int(self.n_states) < 1:
+            raise ConfigError(f"n_states must be >= 1, got {self.n_states}")
+        for m in self.moves:
+            if m not in ("birth", "merge", "delete"):
+                raise ConfigError(f"unknown move {m!r}; expected birth, merge or delete")
+
+    # ------------------------------------------------------------ fitting
+    def _init_labels(self, seqs, K, rng):
+        """Random contiguous blocks, each given a random state."""
+        out = []
+        for s in seqs:
+            T = s.shape[0]
+            mean_len = max(10.0, T / max(K, 1))
+            z = np.empty(T, dtype=int)
+            t = 0
+            while t < T:
+                n = int(rng.geometric(1.0 / mean_len))
+                z[t:t + n] = rng.integers(K)
+                t += n
+            out.append(z)
+        return out
+
+    def fit(self, X, lengths=None):
+        """Fit by memoized VB (with moves) or plain VB from a random block initialisation.
+
+        Returns
+        -------
+        self
+        """
+        self._check_hyper()
+        t0 = time.perf_counter()
+        seqs = check_sequences(X, lengths)
+        rng = np.random.default_rng(self.random_state)
+        allocation = self._make_allocation()
+        observation = self._make_observation()
+        Xall = np.concatenate(seqs, axis=0)
+        if self.standardize:
+            shift, scale = _standardizer(Xall)
+        else:
+            shift, scale = np.zeros(Xall.shape[1]), np.ones(Xall.shape[1])
+        std = [(s - shift) / scale for s in seqs]
+        prior, C = observation.make_prior(np.concatenate(std, axis=0))
+        comp = Composite(allocation, observation, prior)
+        logjac = -float(np.sum(np.log(scale)))
+        n_b = max(1, min(int(self.n_batches), len(std)))
+        if self.algo == "vb":
+            n_b = 1
+        order = np.argsort([-s.shape[0] for s in std], kind="stable")
+        groups = [[std[j] for j in order[i::n_b]] for i in range(n_b)]
+        batches = [SeqBatch(g, observation, logjac, C) for g in groups]
+        K = int(self.n_states)
+        max_states = int(self.max_states) if self.max_states is not None else max(K, 10)
+        labels = self._init_labels([s for g in groups for s in g], K, rng)
+        stats, pos = [], 0
+        for b, g in zip(batches, groups):
+            lab = np.concatenate(labels[pos:pos + len(g)])
+            pos += len(g)
+            stats.append(comp.hard_stats(b, lab, K))
+        glob = comp.global_step(total(stats), allocation.init_beta(K))
+        log = print if self.verbose else None
+        if self.algo == "memovb":
+            driver = MemoVB(comp, batches, rng, moves=self.moves, max_laps=int(self.max_iter),
+                            tol=self.tol, max_states=max_states, log=log)
+            glob, mon, stats = driver.run(glob, stats)
+            self.n_iter_ = driver.n_laps
+            self.moves_accepted_ = dict(driver.accepted)
+            self.moves_proposed_ = dict(driver.proposed)
+        else:
+            glob, mon, stats = run_vb(comp, batches, glob, max_iter=int(self.max_iter), tol=self.tol)
+            self.n_iter_ = len(mon.history)
+            self.moves_accepted_ = {}
+            self.moves_proposed_ = {}
+        ss = total(stats)
+        counts = ss["N"] + ss["start"]
+        empty = np.flatnonzero(counts < 1e-6)
+        if allocation.supports_moves and 0 < empty.size < ss.K:
+            # states with no mass left: drop them (changes the bound by ~0)
+            beta = allocation.beta_delete(glob.alloc.beta, empty)
+            ss = ss.remove_states(empty)
+            glob = comp.global_step(ss, beta)
+            mon.report(comp.elbo(ss, glob), allow_drop=True)
+        self.allocation_ = allocation
+        self.observation_ = observation
+        self.obs_prior_ = prior
+        self.init_cov_ = C
+        self.shift_ = shift
+        self.scale_ = scale
+        self.globals_ = glob
+        self.state_counts_ = ss["N"].copy() if observation.first_step_modelled else ss["N"] + ss["start"]
+        self.elbo_ = float(mon.history[-1])
+        self.elbo_history_ = list(mon.history)
+        self.n_features_in_ = int(Xall.shape[1])
+        self.fit_time_ = time.perf_counter() - t0
+        self._set_point()
+        return self
+
+    def _set_point(self):
+        g = self.globals_
+        self.startprob_, self.transmat_ = self.allocation_.point(g.alloc)
+        self.n_states_ = int(np.sum(self.state_counts_ >= 1.0))
+        self._kernel = self.observation_.point_kernel(g.obs, self.init_cov_, self.shift_, self.scale_)
+
+    def _check_fitted(self):
+        if not hasattr(self, "globals_"):
+            raise ConfigError("this IntrospectionHMM is not fitted yet; call fit() or load() first")
+
+    # ------------------------------------------------------------ learned parameters
+    @property
+    def means_(self):
+        """Regression matrices W_k in raw units: A_k (K, D, D) for VAR(1), mu_k (K, D) for Gauss."""
+        self._check_fitted()
+        M = self.globals_.obs.M
+        s = self.scale_
+        if self.observation_.first_step_modelled:
+            return self.shift_[None, :] + M[:, :, 0] * s[None, :]
+        return M * s[None, :, None] / s[None, None, :]
+
+    @property
+    def covars_(self):
+        """Posterior-mean noise covariances in raw units (K, D, D)."""
+        self._check_fitted()
+        S = self.globals_.obs.mean_sigma()
+        return S * self.scale_[None, :, None] * self.scale_[None, None, :]
+
+    # ------------------------------------------------------------ scoring
+    def _log_b(self, seq):
+        return self._kernel.log_b(seq)
+
+    def _prepare(self, X, lengths):
+        self._check_fitted()
+        return check_sequences(X, lengths, n_features=self.n_features_in_)
+
+    def loglik_curve(self, X, lengths=None):
+        """Per-step curves ``L_t = log p(x_{1:t})``, one array (T_n,) per sequence."""
+        lpi = np.log(self.startprob_)
+        lP = np.log(self.transmat_)
+        return [log_forward(lpi, lP, self._log_b(s))[1] for s in self._prepare(X, lengths)]
+
+    def forward_gradient(self, X, lengths=None):
+        """``grad L_t = L_t - L_{t-1}`` (with ``L_0 = 0``), one array per sequence."""
+        return [np.diff(L, prepend=0.0) for L in self.loglik_curve(X, lengths)]
+
+    def score_sequences(self, X, lengths=None):
+        """Log-likelihood of each sequence, shape (N,)."""
+        return np.array([L[-1] for L in self.loglik_curve(X, lengths)])
+
+    def score(self, X, lengths=None):
+        """Total log-likelihood ``sum_n log p(x^(n))``."""
+        return float(np.sum(self.score_sequences(X, lengths)))
+
+    def score_samples(self, X, lengths=None):
+        """hmmlearn-style: (total log-likelihood, posteriors (sum T, K))."""
+        lpi = np.log(self.startprob_)
+        lP = np.log(self.transmat_)
+        total_ll, post = 0.0, []
+        for s in self._prepare(X, lengths):
+            lb = self._log_b(s)
+            la, L = log_forward(lpi, lP, lb)
+            # backward pass in log space
+            T, K = lb.shape
+            lbeta = np.zeros((T, K))
+            for t in range(T - 2, -1, -1):
+                a = np.maximum(lP, -640.0) + (lb[t + 1] + lbeta[t + 1])[None, :]
+                m = a.max(axis=1, keepdims=True)
+                lbeta[t] = (m + np.log(np.exp(a - m).sum(axis=1, keepdims=True)))[:, 0]
+            g = la + lbeta - L[-1]
+            post.append(np.exp(g))
+            total_ll += L[-1]
+        return float(total_ll), np.concatenate(post, axis=0)
+
+    def decode(self, X, lengths=None):
+        """Viterbi: (log-probability of the best paths, concatenated state path)."""
+        lpi = np.log(self.startprob_)
+        lP = np.log(self.transmat_)
+        lp, paths = 0.0, []
+        for s in self._prepare(X, lengths):
+            v, p = viterbi(lpi, lP, self._log_b(s))
+            lp += v
+            paths.append(p)
+        return lp, np.concatenate(paths)
+
+    def predict(self, X, lengths=None):
+        """Viterbi state path, concatenated over sequences."""
+        return self.decode(X, lengths)[1]
+
+    def online_filter(self):
+        """A fresh :class:`~smach_recovery.hmm.forward.OnlineFilter` on this model."""
+        self._check_fitted()
+        kernel = self.observation_.point_kernel(self.globals_.obs, self.init_cov_, self.shift_, self.scale_)
+        return OnlineFilter(np.log(self.startprob_), self.transmat_, kernel)
+
+    # ------------------------------------------------------------ files
+    def save(self, directory):
+        """Write ``model.npz`` + ``model.json`` (schema-versioned, no pickle)."""
+        from .files import save_model
+        save_model(self, directory)
+
+    @classmethod
+    def load(cls, directory):
+        from .files import load_model
+        return load_model(directory)

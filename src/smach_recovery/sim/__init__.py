@@ -1,0 +1,31 @@
+"""The mock Baxter's simulation core (pure Python + numpy, no ROS).
+
+Flat API::
+
+    from smach_recovery.sim import SimConfig, Simulator, SensorBatch, SimRobot, SimFrames
+    cfg = SimConfig.from_yaml("config/mock_baxter.yaml")
+    sim = Simulator(cfg)
+    batch = sim.advance(0.5)
+
+See ``docs/mock_baxter.md`` for the models, frames and units.
+"""
+
+from .arm import WorkspaceError
+from .batch import SimFrames, SimRobot
+from .config import ObjectSpec, SimConfig
+from .contact import ExternalForce
+from .gripper import GripperState
+from .simulator import Simulator
+from .streams import SensorBatch
+
+__all__ = [
+    "SimConfig",
+    "Simulator",
+    "SensorBatch",
+    "SimRobot",
+    "SimFrames",
+    "WorkspaceError",
+    "ObjectSpec",
+    "GripperState",
+    "ExternalForce",
+]

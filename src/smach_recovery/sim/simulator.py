@@ -1,0 +1,341 @@
+"""The mock Baxter: physics loop at ``physics_dt`` plus vectorised sensor streams.
+
+:meth:`Simulator.advance` integrates the arm, gripper, held object, contacts,
+falling objects and the co-worker step by step (Python loop, state only), writing
+one row of a record table per step; afterwards every sensor stream samples that
+table at its own rate (interpolation + vectorised noise).  Randomness: one
+``SeedSequence(seed)`` spawns a child stream per component in the fixed order of
+:data:`RNG_STREAMS` (new components are appended, so existing streams -- and the
+world -- do not change).  The same seed and the same sequence of calls give
+bit-identical batches.
+"""
+
+import math
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..geometry import matrix_to_pose, pose_to_matrix
+from .arm import CartesianArm, Trajectory, validate_trajectory
+from .config import SimConfig
+from .contact import ARM, HELD_OBJECT, TOOL, ContactModel, ExternalForce
+from .coworker import Coworker
+from .gripper import Gripper, _quat_matrix
+from .streams import SensorBatch, StreamClock, interp_index, interp_rows, quats_to_matrices
+from .tactile import DynamicModel, TactileModel
+from .world import HELD, IN_BIN, IN_BOX, ON_TABLE, REMOVED, World
+from .wrench import EndpointWrenchModel, FTSensor
+
+__all__ = ["Simulator", "RNG_STREAMS"]
+
+RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "gripper")
+
+# record table columns
+POS, QUAT, VEL, ANG, ACC = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13), slice(13, 16)
+F_DIST, T_DIST = slice(16, 19), slice(19, 22)        # distal load on the tool (all but tool weight)
+F_PROX, T_PROX = slice(22, 25), slice(25, 28)        # forces on the arm links (not at the FT sensor)
+WIDTH, GFORCE, MOVING, GRIPPING, CX, CZ, HX, HZ, GRASP = range(28, 37)
+N_COLS = 37
+
+
+class Simulator:
+    """Deterministic mock Baxter (see the package docs for the API contract).
+
+    Parameters
+    ----------
+    config : SimConfig
+    """
+
+    def __init__(self, config):
+        if not isinstance(config, SimConfig):
+            raise ConfigError(f"Simulator needs a SimConfig, got {type(config).__name__}")
+        self.cfg = config
+        self.dt = float(config.physics_dt)
+        seqs = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS))
+        self.rngs = {name: np.random.default_rng(s) for name, s in zip(RNG_STREAMS, seqs)}
+        self.world = World(config.world, config.objects)
+        self.arm = CartesianArm(config.arm, self.dt)
+        self.gripper = Gripper(config.gripper, self.dt)
+        self.contact = ContactModel(config.contact, config.gripper, self.world)
+        self.coworker = Coworker(config.coworker, self.world, self.rngs["coworker"])
+        self.ft = FTSensor(config.wrench_noise, config.gripper, self.rngs["wrench"])
+        self.endpoint_model = EndpointWrenchModel(config.endpoint_noise, self.rngs["endpoint"])
+        self.tactile = TactileModel(config.tactile, config.gripper, self.rngs["tactile"])
+        self.dynamic = DynamicModel(config.dynamic, self.dt, self.rngs["dynamic"])
+        r = config.rates
+        self.clocks = {"endpoint": StreamClock(r.endpoint_state), "wrench": StreamClock(r.wrench),
+                       "tactile": StreamClock(r.tactile_static), "dynamic": StreamClock(r.tactile_dynamic),
+                       "gripper": StreamClock(r.gripper_state)}
+        self.external_forces = []
+        self._steps = 0
+        self._pending = 0.0                  # requested time not yet integrated (< dt)
+        self._last_row = self._row_now(np.zeros(12))
+
+    # ------------------------------------------------------------------ time
+    @property
+    def time(self):
+        """Sim seconds since start (a multiple of ``physics_dt``)."""
+        return self._steps * self.dt
+
+    def advance(self, duration):
+        """Integrate ``duration`` seconds and return the :class:`SensorBatch` of that interval.
+
+        Durations that are not multiples of ``physics_dt`` are honoured on average: the
+        remainder is carried to the next call (so wall-clock driven callers do not drift).
+        """
+        duration = float(duration)
+        if not math.isfinite(duration) or duration < 0:
+            raise DataError(f"advance duration must be a finite number >= 0 s, got {duration!r}")
+        self._pending += duration
+        n = int(math.floor(self._pending / self.dt + 1e-9))
+        self._pending = max(0.0, self._pending - n * self.dt)
+        t0 = self.time
+        rows = np.empty((n + 1, N_COLS))
+        rows[0] = self._last_row
+        if n:
+            innovations = self.arm.noise(self.rngs["arm"], n)
+            for i in range(n):
+                rows[i + 1] = self._step(innovations[i])
+            self._last_row = rows[n].copy()
+        self._refresh_held_pose()
+        return self._sensors(t0, rows)
+
+    # ------------------------------------------------------------------ commands
+    def command_trajectory(self, times, poses):
+        """Track ``poses`` (N, 7) at ``times`` (N,) seconds from now (replaces any running one).
+
+        Raises
+        ------
+        DataError, WorkspaceError
+        """
+        a = self.cfg.arm
+        times, poses = validate_trajectory(times, poses, a.workspace_min, a.workspace_max)
+        self.arm.command(Trajectory(self.time, self.arm.pose(), times, poses))
+
+    def stop(self):
+        """Hold the current pose."""
+        self.arm.command(None)
+
+    @property
+    def trajectory_active(self):
+        """True until the last waypoint is due, reached within tolerance and the arm is still."""
+        return not self.arm.settled(self.time)
+
+    def command_gripper(self, width):
+        """Move the fingers to ``width`` m in ``[0, max_width]`` (closing stops on an object)."""
+        width = float(width)
+        if not math.isfinite(width) or not 0.0 <= width <= self.cfg.gripper.max_width + 1e-12:
+            raise DataError(f"gripper width must be in [0, {self.cfg.gripper.max_width}] m, got {width!r}")
+        self.gripper.command(width)
+
+    def add_external_force(self, force):
+        """Apply an :class:`ExternalForce` (anomaly injection); expired ones are dropped."""
+        if not isinstance(force, ExternalForce):
+            raise DataError(f"add_external_force needs an ExternalForce, got {type(force).__name__}")
+        self.external_forces.append(force)
+
+    def remove_object(self, name):
+        """Take object ``name`` out of the world (e.g. the co-worker grabs it back)."""
+        obj = self._object(name)
+        if self.gripper.held is not None and self.gripper.held.name == name:
+            self.gripper.drop_held()
+        if name in self.coworker.order:
+            self.coworker.order.remove(name)
+        self.world.set_status(name, REMOVED)
+        obj.pose = None
+
+    # ------------------------------------------------------------------ queries
+    def gripper_state(self):
+        return self.gripper.state()
+
+    def endpoint_pose(self):
+        return self.arm.pose()
+
+    def endpoint_twist(self):
+        return self.arm.twist()
+
+    def object_poses(self):
+        """Dict name -> (7,) pose of every object currently in the world."""
+        self._refresh_held_pose()
+        return {n: self.world.objects[n].pose.copy() for n in self.world.placed()}
+
+    def object_info(self, name):
+        return self._object(name).spec
+
+    def box_pose(self):
+        return self.world.box_pose()
+
+    def box_slots(self):
+        """(6, 3) slot positions in the box frame (see :meth:`World.box_slots`)."""
+        return self.world.box_slots()
+
+    def world_summary(self):
+        return self.world.summary(len(self.coworker.placed))
+
+    def _object(self, name):
+        if name not in self.world.objects:
+            raise DataError(f"unknown object {name!r}; objects are {sorted(self.world.objects)}")
+        return self.world.objects[name]
+
+    # ------------------------------------------------------------------ physics step
+    def _refresh_held_pose(self):
+        held = self.gripper.held
+        if held is not None:
+            self.world.objects[held.name].pose = self._held_world_pose(held)
+
+    def _held_world_pose(self, held):
+        rel = np.eye(4)
+        rel[:3, :3] = held.R_rel
+        rel[:3, 3] = held.p_rel
+        return matrix_to_pose(pose_to_matrix(self.arm.pose()) @ rel)
+
+    def _resting(self):
+        w = self.world
+        return [(n, w.objects[n].spec, w.objects[n].pose) for n in w.placed((IN_BIN, IN_BOX, ON_TABLE))]
+
+    def _external(self, t, R):
+        """Sum active external forces: (prox f, prox tau, tool f, tool tau, object f, object tau)."""
+        out = np.zeros((3, 2, 3))
+        keep = []
+        for ef in self.external_forces:
+            if t < ef.end:
+                keep.append(ef)
+            s = ef.scale(t)
+            if s == 0.0:
+                continue
+            f = s * ef.force
+            lever = R @ ef.point
+            k = {ARM: 0, TOOL: 1, HELD_OBJECT: 2}[ef.link]
+            if k == 2 and self.gripper.held is None:
+                continue
+            out[k, 0] += f
+            out[k, 1] += np.cross(lever, f)
+        self.external_forces = keep
+        return out
+
+    def _step(self, innovation):
+        t = self._steps * self.dt
+        arm, grip, world = self.arm, self.gripper, self.world
+        if t >= self.coworker.next_time:
+            self.coworker.update(t)
+        if world.any_falling():
+            world.update_falling(t)
+        R = _quat_matrix(arm.state_list()[3:7])
+        ext = self._external(t, R) if self.external_forces else None
+        event = grip.step_fingers(arm.p, R, self._resting) if (grip.moving or grip.held) else None
+        if event == "grasp":
+            held = grip.held
+            world.set_status(held.name, HELD, self._held_world_pose(held))
+        elif event == "release":
+            self._release(t)
+        f_tool, t_tool, f_sup, t_sup = self.contact.compute(arm.p, R, arm.v, arm.w, grip.width, grip.held)
+        f_dist, t_dist = f_tool, t_tool
+        f_arm, t_arm = f_tool + f_sup, t_tool + t_sup       # payload weight is gravity-compensated
+        held = grip.held
+        if held is not None:
+            f_obj_ext = ext[2, 0] if ext is not None else np.zeros(3)
+            f_held, status = grip.held_force(R, arm.a, f_obj_ext, f_sup)
+            r_com = R @ held.p_rel
+            t_held = np.cross(r_com, f_held - f_sup) + t_sup
+            f_dist, t_dist = f_tool + f_held, t_tool + t_held
+            if status == "slipped_out":
+                self._release(t)
+        if ext is not None:
+            f_dist = f_dist + ext[1, 0] + ext[2, 0]
+            t_dist = t_dist + ext[1, 1] + ext[2, 1]
+            f_arm = f_arm + ext.sum(axis=0)[0]
+            t_arm = t_arm + ext.sum(axis=0)[1]
+        arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation)
+        self._steps += 1
+        dist = np.concatenate([f_dist, t_dist])
+        prox = ext[0].ravel() if ext is not None else np.zeros(6)
+        return self._row_now(np.concatenate([dist, prox]))
+
+    def _release(self, t):
+        held = self.gripper.held
+        pose = self._held_world_pose(held)
+        self.gripper.drop_held()
+        self.world.release(held.name, pose, t)
+
+    def _row_now(self, loads):
+        arm, grip = self.arm, self.gripper
+        row = np.empty(N_COLS)
+        row[0:16] = arm.state_list()
+        row[16:28] = loads
+        row[WIDTH] = grip.width
+        row[GFORCE] = grip.force
+        row[MOVING] = grip.moving
+        held = grip.held
+        row[GRIPPING] = held is not None
+        if held is not None:
+            ext, bottle = held.extents, held.spec.shape == "bottle"
+            axis = held.R_rel[:, 2]
+            lw = self.cfg.tactile.line_width / 2
+            vertical = abs(axis[2]) >= abs(axis[0])
+            row[CX], row[CZ] = held.p_rel[0], held.p_rel[2]
+            row[HX] = lw if bottle and vertical else ext[0]
+            row[HZ] = lw if bottle and not vertical else ext[2]
+            row[GRASP] = held.grasp_id
+        else:
+            row[CX:GRASP + 1] = 0.0
+        return row
+
+    # ------------------------------------------------------------------ sensors
+    def _sensors(self, t0, rows):
+        t1 = self.time
+        dt = self.dt
+        n_steps = len(rows) - 1
+        takes = {k: c.take(t1) for k, c in self.clocks.items()}
+        if n_steps == 0:                      # nothing integrated: only samples at exactly t0
+            rows = np.vstack([rows, rows])
+        # rotation matrices (9 columns) and, for the dynamic channel, its high-passed input
+        R_rows = quats_to_matrices(rows[:, QUAT])
+        previous = self.dynamic.last_output()
+        if n_steps:
+            acc_y = np.einsum("mi,mi->m", rows[1:, ACC], R_rows[1:, :, 1])
+            resp = np.vstack([previous, self.dynamic.filter(rows[1:, GFORCE], acc_y)])
+        else:
+            resp = np.vstack([previous, previous])
+        table = np.hstack([rows, R_rows.reshape(-1, 9), resp])
+        cache = {}
+
+        def at(stream):
+            ts = takes[stream]
+            key = self.clocks[stream].rate
+            if key not in cache:
+                i, f = interp_index(ts, t0, dt, len(table))
+                cache[key] = interp_rows(table, i, f)
+            return ts, cache[key]
+
+        # wrist FT
+        ts, r = at("wrench")
+        R = r[:, N_COLS:N_COLS + 9].reshape(-1, 3, 3)
+        wrench = self.ft.sample(ts, R, r[:, ACC], r[:, F_DIST], r[:, T_DIST])
+        # endpoint state
+        te, r = at("endpoint")
+        pose = r[:, 0:7].copy()
+        if len(te):
+            pose[:, 3:] /= np.sqrt((pose[:, 3:] ** 2).sum(axis=1))[:, None]
+            pose[:, :3] += self.rngs["endpoint"].standard_normal((len(te), 3)) * self.cfg.endpoint_noise.position_std
+        twist = np.hstack([r[:, VEL], r[:, ANG]])
+        ep_wrench = self.endpoint_model.sample(te, r[:, 16:22], r[:, 22:28])
+        # tactile static
+        tt, r = at("tactile")
+        acc_norm = np.sqrt((r[:, ACC] ** 2).sum(axis=1))
+        tactile = self.tactile.sample(tt, t1 - t0, r[:, GFORCE] * (r[:, GRIPPING] > 0.5), r[:, CX], r[:, CZ],
+                                      r[:, HX], r[:, HZ], np.round(r[:, GRASP]), acc_norm)
+        # dynamic
+        td, r = at("dynamic")
+        dynamic = self.dynamic.sample(r[:, N_COLS + 9:N_COLS + 11])
+        # gripper state
+        tg, r = at("gripper")
+        width = r[:, WIDTH] + self.rngs["gripper"].standard_normal(len(tg)) * self.cfg.endpoint_noise.gripper_width_std
+        return SensorBatch(
+            t_start=t0, t_end=t1,
+            endpoint_t=te, endpoint_pose=pose, endpoint_twist=twist, endpoint_wrench=ep_wrench,
+            wrench_t=ts, wrench=wrench,
+            tactile_t=tt, tactile=tactile,
+            dynamic_t=td, dynamic=dynamic,
+            gripper_t=tg, gripper_width=np.maximum(width, 0.0), gripper_force=r[:, GFORCE],
+            gripper_moving=r[:, MOVING] > 0.5, gripper_gripping=r[:, GRIPPING] > 0.5,
+        )

@@ -1,0 +1,197 @@
+"""Finger-pad tactile sensors: 4x7 static taxels and the dynamic (capacitive) channel.
+
+Static taxels (``/TactileSensor4/StaticData``)
+    Each pad is a 4 (columns, along tool x) by 7 (rows, along tool z) grid of
+    ``pad_width/4`` x ``pad_length/7`` taxels; taxel ``4 * row + col``, row 0 at
+    the fingertip.  Finger 1 faces finger 0, so its columns are mirrored.
+    A reading is ``offset + pressure + noise`` in raw units (rounded, clipped to
+    ``[0, saturation]``):
+
+    * per-taxel offsets, fixed per sensor, scaled so their standard deviation
+      over a pad is exactly ``offset_std`` (the real pads read ~16-18 at rest);
+    * the contact pressure of a held object: the overlap of each taxel with the
+      contact patch -- a box face gives a broad patch (its extent on the pad), a
+      bottle a stripe ``line_width`` wide along its axis -- times the grip
+      force, divided by the patch area to the power ``area_exponent``, times a
+      per-grasp surface texture (``texture_std``) and a finger-deflection
+      gradient (fingers bend, so pressure grows towards the palm); the patch
+      moves with where the object sits between the pads (and when it slips);
+    * "false contacts" from loose electronics: bursts of ``false_contact_taxels``
+      random taxels on one pad, ``false_contact_duration`` long, flickering at
+      up to ``false_contact_amplitude``; they arrive as a Poisson process whose
+      rate grows with the end-effector acceleration
+      (``rate * (1 + accel_gain * |a|)``).
+
+Dynamic channel (``/TactileSensor4/Dynamic``)
+    One reading per finger (mV): a first-order high-pass of
+    ``force_gain * pad force + vibration_gain * (acceleration along the closing
+    axis)`` -- transients at contact onsets/releases and with vibration -- plus
+    an offset and white noise.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ["TactileModel", "DynamicModel", "N_TAXELS", "contact_coverage"]
+
+N_ROWS, N_COLS = 7, 4
+N_TAXELS = N_ROWS * N_COLS
+DEFLECTION_GRADIENT = 0.6
+
+
+def _overlap(lo, hi, a, b):
+    """Length of the overlap of intervals [lo, hi] (taxels) and [a, b] (patch), broadcast."""
+    return np.clip(np.minimum(hi, b) - np.maximum(lo, a), 0.0, None)
+
+
+def contact_coverage(cx, cz, hx, hz, pad_width, pad_length):
+    """Fraction (m, 28) of each taxel covered by rectangular patches.
+
+    ``cx, cz`` (m,) patch centres and ``hx, hz`` (m,) half sizes, pad coordinates (tool x, z).
+    """
+    px, pz = pad_width / N_COLS, pad_length / N_ROWS
+    col_x = (np.arange(N_COLS) - (N_COLS - 1) / 2) * px
+    row_z = ((N_ROWS - 1) / 2 - np.arange(N_ROWS)) * pz          # row 0 at the tip (+z)
+    X = np.tile(col_x, N_ROWS)
+    Z = np.repeat(row_z, N_COLS)
+    cov_x = _overlap(X - px / 2, X + px / 2, (cx - hx)[:, None], (cx + hx)[:, None]) / px
+    cov_z = _overlap(Z - pz / 2, Z + pz / 2, (cz - hz)[:, None], (cz + hz)[:, None]) / pz
+    return cov_x * cov_z
+
+
+class TactileModel:
+    """Static taxel readings of both pads.
+
+    Parameters
+    ----------
+    cfg : TactileConfig
+    gripper_cfg : GripperConfig
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, cfg, gripper_cfg, rng):
+        self.cfg = cfg
+        self.g = gripper_cfg
+        self.rng = rng
+        z = rng.standard_normal((2, N_TAXELS))
+        z = (z - z.mean(axis=1, keepdims=True)) / z.std(axis=1, keepdims=True)
+        self.offsets = cfg.baseline_mean + cfg.offset_std * z
+        row_z = np.repeat(((N_ROWS - 1) / 2 - np.arange(N_ROWS)) / ((N_ROWS - 1) / 2), N_COLS)
+        self.deflection = 1.0 - DEFLECTION_GRADIENT * row_z               # higher towards the palm
+        self._textures = {}
+        self._bursts = []                 # [start, end, finger, taxel indices, amplitude]
+
+    def texture(self, grasp_id):
+        """Per-grasp multiplicative surface texture (2, 28), drawn once per grasp."""
+        tex = self._textures.get(grasp_id)
+        if tex is None:
+            tex = np.clip(1.0 + self.cfg.texture_std * self.rng.standard_normal((2, N_TAXELS)), 0.05, None)
+            self._textures = {grasp_id: tex}          # only the current grasp is needed
+        return tex
+
+    def pressure(self, force, cx, cz, hx, hz, grasp_id):
+        """Contact pressure (m, 2, 28) for a grip ``force`` (m,) on patches (pad coords)."""
+        c = self.cfg
+        m = len(force)
+        out = np.zeros((m, 2, N_TAXELS))
+        on = force > 1e-6
+        if not on.any():
+            return out
+        for finger, mirror in ((0, 1.0), (1, -1.0)):
+            cov = contact_coverage(mirror * cx[on], cz[on], hx[on], hz[on], self.g.pad_width, self.g.pad_length)
+            area = np.maximum(cov.sum(axis=1), 0.5)
+            amp = c.pressure_gain * force[on] / area ** c.area_exponent
+            out[on, finger] = amp[:, None] * cov * self.deflection * self.texture(grasp_id)[finger]
+        return out
+
+    def sample(self, ts, span, force, cx, cz, hx, hz, grasp_id, accel_norm):
+        """Raw readings (k, 2, 28) at stamps ``ts`` (k,) of an interval ``span`` s long;
+        the other arguments are (k,) per stamp."""
+        c, rng = self.cfg, self.rng
+        k = len(ts)
+        if k == 0:
+            return np.zeros((0, 2, N_TAXELS))
+        out = self.offsets[None] + rng.standard_normal((k, 2, N_TAXELS)) * c.noise_std
+        if np.any(force > 1e-6):
+            gid = int(grasp_id[np.argmax(force)])
+            out += self.pressure(force, cx, cz, hx, hz, gid)
+        self._new_bursts(ts, span, accel_norm)
+        keep = []
+        for burst in self._bursts:
+            start, end, finger, taxels, amp = burst
+            mask = (ts >= start) & (ts < end)
+            if mask.any():
+                flicker = amp * rng.uniform(0.3, 1.0, (int(mask.sum()), len(taxels)))
+                out[np.ix_(np.nonzero(mask)[0], [finger], taxels)] += flicker[:, None, :]
+            if end > ts[-1]:
+                keep.append(burst)
+        self._bursts = keep
+        return np.clip(np.round(out), 0.0, c.saturation)
+
+    def _new_bursts(self, ts, span, accel_norm):
+        c, rng = self.cfg, self.rng
+        if c.false_contact_rate <= 0 or span <= 0:
+            return
+        gain = 1.0 + c.false_contact_accel_gain * accel_norm
+        lam_max = c.false_contact_rate * float(gain.max())
+        n = rng.poisson(lam_max * span)
+        for _ in range(n):
+            j = int(rng.integers(0, len(ts)))
+            if rng.uniform() * lam_max > c.false_contact_rate * gain[j]:
+                continue                              # thinning: rate follows the acceleration
+            lo, hi = c.false_contact_taxels
+            taxels = rng.choice(N_TAXELS, int(rng.integers(lo, hi + 1)), replace=False)
+            start = float(ts[j])
+            self._bursts.append([start, start + rng.uniform(*c.false_contact_duration), int(rng.integers(0, 2)),
+                                 taxels, rng.uniform(*c.false_contact_amplitude)])
+
+
+class DynamicModel:
+    """Capacitive dynamic channel, one per finger (see module docstring).
+
+    Parameters
+    ----------
+    cfg : DynamicConfig
+    dt : float
+        Physics step of the input records (s).
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, cfg, dt, rng):
+        self.cfg = cfg
+        self.rng = rng
+        self.alpha = cfg.highpass_time_constant / (cfg.highpass_time_constant + dt)
+        self.offset = np.asarray(cfg.offset_mv, dtype=float) + rng.normal(0.0, cfg.offset_std, 2)
+        self._x = None
+        self._y = [0.0, 0.0]
+
+    def filter(self, pad_force, accel_y):
+        """High-passed response (n, 2) to physics-step records ``pad_force`` (n,), ``accel_y`` (n,)."""
+        c = self.cfg
+        n = len(pad_force)
+        inputs = [c.force_gain * pad_force + c.vibration_gain * accel_y,
+                  c.force_gain * pad_force - c.vibration_gain * accel_y]
+        out = np.empty((n, 2))
+        if self._x is None:
+            self._x = [float(inputs[0][0]), float(inputs[1][0])]
+        a = self.alpha
+        for f in (0, 1):
+            x_prev, y = self._x[f], self._y[f]
+            col = inputs[f].tolist()
+            res = [0.0] * n
+            for i, x in enumerate(col):
+                y = a * (y + x - x_prev)
+                x_prev = x
+                res[i] = y
+            out[:, f] = res
+            self._x[f], self._y[f] = x_prev, y
+        return out
+
+    def last_output(self):
+        """(2,) high-passed response at the last filtered step."""
+        return np.array(self._y)
+
+    def sample(self, response):
+        """Readings (j, 2) from the interpolated high-passed response (j, 2)."""
+        return self.offset + response + self.rng.standard_normal(response.shape) * self.cfg.noise_std

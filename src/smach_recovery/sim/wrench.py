@@ -1,0 +1,134 @@
+"""Force/torque read-outs: the wrist Robotiq FT sensor and Baxter's endpoint wrench estimate.
+
+Robotiq FT sensor (``/robotiq_force_torque_wrench``)
+    Mounted between the wrist and the gripper.  **Sensor frame**: same axes as
+    the tool frame (z along the approach direction, out of the fingers; x along
+    the pad width; y the closing axis), origin on the tool axis
+    ``gripper.sensor_offset`` metres behind the end-effector origin.  It reports
+    the wrench that everything distal to it (gripper, fingers, held object)
+    exerts on it, about its origin, in its own frame: the tool's weight and
+    inertia ``m_t (g - a)``, the held object's load (weight, inertia, and
+    whatever supports it), contact forces on fingers/palm/object and external
+    forces on the tool.  Like the real sensor it is **not tared**: a constant
+    random offset (``bias_*_std``), a slow random-walk drift, white noise and
+    occasional single-sample spikes are added.
+
+Endpoint wrench (``/robot/limb/right/endpoint_state``)
+    Baxter estimates the external wrench at the end effector from joint
+    torques; its own gripper's mass is compensated.  Base frame, torques about
+    the end-effector origin, sign as the FT sensor (load on the robot).  It sees
+    forces on the arm links too (``proximal_gain``), is low-pass filtered,
+    biased and much noisier.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ["FTSensor", "EndpointWrenchModel", "GRAVITY_VEC"]
+
+GRAVITY_VEC = np.array([0.0, 0.0, -9.81])
+
+
+def _cross(a, b):
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+class FTSensor:
+    """Raw 6-axis wrench samples from interpolated physics records.
+
+    Parameters
+    ----------
+    noise : WrenchNoiseConfig
+    gripper_cfg : GripperConfig
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, noise, gripper_cfg, rng):
+        self.noise = noise
+        self.rng = rng
+        self.offset = np.array([0.0, 0.0, -gripper_cfg.sensor_offset])    # sensor origin, tool frame
+        self.tool_mass = float(gripper_cfg.tool_mass)
+        self.tool_com = np.asarray(gripper_cfg.tool_com, dtype=float)
+        self.bias = np.concatenate([rng.normal(0.0, noise.bias_force_std, 3),
+                                    rng.normal(0.0, noise.bias_torque_std, 3)])
+        self.drift = np.zeros(6)
+        self._last_t = 0.0
+
+    def true_wrench(self, R, acc, force_ee, torque_ee):
+        """Noise-free sensor-frame wrench (m, 6).
+
+        ``force_ee``/``torque_ee`` (m, 3): everything distal except the tool's own
+        weight/inertia, base frame, torque about the end-effector origin.
+        """
+        f_tool = self.tool_mass * (GRAVITY_VEC - acc)
+        r_tool = R @ (self.tool_com - self.offset)                 # sensor origin -> tool COM
+        lever = R @ (-self.offset)                                 # sensor origin -> EE origin
+        force = force_ee + f_tool
+        torque = torque_ee + _cross(lever, force_ee) + _cross(r_tool, f_tool)
+        f_s = np.einsum("mji,mj->mi", R, force)                    # R^T f
+        t_s = np.einsum("mji,mj->mi", R, torque)
+        return np.hstack([f_s, t_s])
+
+    def sample(self, ts, R, acc, force_ee, torque_ee):
+        """Raw sensor samples (m, 6) at stamps ``ts`` (m,)."""
+        m = len(ts)
+        if m == 0:
+            return np.zeros((0, 6))
+        nz, rng = self.noise, self.rng
+        true = self.true_wrench(R, acc, force_ee, torque_ee)
+        dt = np.diff(np.concatenate([[self._last_t], ts]))
+        step_std = np.array([nz.drift_force] * 3 + [nz.drift_torque] * 3)
+        walk = np.cumsum(rng.standard_normal((m, 6)) * step_std * np.sqrt(dt)[:, None], axis=0) + self.drift
+        self.drift = walk[-1].copy()
+        self._last_t = float(ts[-1])
+        white = rng.standard_normal((m, 6)) * np.array([nz.force_std] * 3 + [nz.torque_std] * 3)
+        out = true + self.bias + walk + white
+        span = float(ts[-1] - ts[0]) + (float(dt[-1]) if m else 0.0)
+        n_spikes = rng.poisson(nz.spike_rate * span)
+        if n_spikes:
+            where = rng.integers(0, m, n_spikes)
+            amp = rng.standard_normal((n_spikes, 6)) * np.array([nz.spike_force] * 3 + [nz.spike_torque] * 3)
+            np.add.at(out, where, amp)
+        return out
+
+
+class EndpointWrenchModel:
+    """Baxter's endpoint wrench estimate (see module docstring).
+
+    Parameters
+    ----------
+    noise : EndpointNoiseConfig
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, noise, rng):
+        self.noise = noise
+        self.rng = rng
+        self.bias = np.concatenate([rng.normal(0.0, noise.bias_force_std, 3),
+                                    rng.normal(0.0, noise.bias_torque_std, 3)])
+        self.state = None
+        self._last_t = 0.0
+
+    def sample(self, ts, wrench_distal, wrench_proximal):
+        """Estimated wrench (n, 6) at stamps ``ts`` from base-frame true wrenches (n, 6)."""
+        n = len(ts)
+        if n == 0:
+            return np.zeros((0, 6))
+        nz = self.noise
+        x = wrench_distal + nz.proximal_gain * wrench_proximal
+        x = x + self.rng.standard_normal((n, 6)) * np.array([nz.force_std] * 3 + [nz.torque_std] * 3)
+        out = np.empty_like(x)
+        y = x[0].copy() if self.state is None else self.state
+        tau = nz.filter_time_constant
+        last = self._last_t
+        for i in range(n):                       # first-order low-pass (n is small: 100 Hz)
+            alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-(ts[i] - last) / tau)
+            y = y + alpha * (x[i] - y)
+            out[i] = y
+            last = ts[i]
+        self.state = y.copy()
+        self._last_t = float(ts[-1])
+        return out + self.bias

@@ -1,0 +1,67 @@
+"""Shared helpers of the sim tests: a scripted pick-and-place on the mock Baxter."""
+
+import numpy as np
+
+from smach_recovery.geometry import DOWN_QUAT, quat_multiply
+from smach_recovery.sim.world import quat_yaw, yaw_quat
+
+__all__ = ["grasp_pose", "above", "wait_for_object", "pick", "move_over_box_and_release"]
+
+
+def grasp_pose(sim, name, depth=0.03):
+    """Gripper pose to grasp ``name`` across its y side: pads ``depth`` below its top."""
+    pose = sim.object_poses()[name]
+    spec = sim.object_info(name)
+    q = quat_multiply(yaw_quat(quat_yaw(pose[3:])), DOWN_QUAT)
+    g = sim.cfg.gripper
+    top = pose[2] + spec.size[2] / 2
+    z = max(top - depth, sim.cfg.world.table_z + g.pad_length / 2 + g.tip_extension + 0.008)
+    return np.concatenate([[pose[0], pose[1], z], q])
+
+
+def above(pose, dz):
+    out = np.array(pose, dtype=float)
+    out[2] += dz
+    return out
+
+
+def wait_for_object(robot, timeout=20.0):
+    """Wait until the co-worker has put something in the bin; returns its name."""
+    sim = robot.sim
+    end = sim.time + timeout
+    while sim.time < end:
+        bin_objects = sim.world_summary()["objects_in_bin"]
+        if bin_objects:
+            return bin_objects[0]
+        robot.wait(0.1)
+    raise AssertionError("no object placed in the bin")
+
+
+def pick(robot, name, lift=0.15):
+    """Open, go above, descend, close, lift.  Returns the TrajectoryResults and GripperResult."""
+    sim = robot.sim
+    g = grasp_pose(sim, name)
+    robot.set_gripper(sim.cfg.gripper.max_width)
+    r1 = robot.execute_trajectory([1.5], [above(g, lift)])
+    r2 = robot.execute_trajectory([1.0], [g])
+    gr = robot.set_gripper(0.0)
+    r3 = robot.execute_trajectory([1.0], [above(g, lift)])
+    return (r1, r2, r3), gr
+
+
+def move_over_box_and_release(robot, slot=0, height=0.02):
+    """Carry the held object over box slot ``slot`` (object bottom ``height`` above the floor) and open."""
+    sim = robot.sim
+    held = sim.gripper.held
+    box = sim.box_pose()
+    xyz = box[:3] + sim.box_slots()[slot]
+    ee = sim.endpoint_pose()
+    bottom_below_ee = ee[2] - (sim.object_poses()[held.name][2] - held.spec.size[2] / 2)
+    target = np.concatenate([[xyz[0], xyz[1], box[2] + height + bottom_below_ee], ee[3:]])
+    high = above(target, 0.0)
+    high[2] = max(ee[2], box[2] + sim.cfg.world.box.wall_height + bottom_below_ee + 0.05)
+    r1 = robot.execute_trajectory([2.0], [high])
+    r2 = robot.execute_trajectory([1.0], [target])
+    gr = robot.set_gripper(sim.cfg.gripper.max_width)
+    robot.wait(0.5)
+    return (r1, r2), gr
