@@ -18,7 +18,6 @@ import os
 import time
 
 import rospy
-import smach
 
 from smach_recovery.srv import WorldSummary
 
@@ -26,12 +25,9 @@ from ..config import ConfigReader
 from ..errors import SmachRecoveryError
 from ..io import write_json
 from ..skills import SkillLibrary
-from ..task.context import TaskContext
-from ..task.geometry_config import CellGeometry
-from ..task.goals import GoalProvider
 from ..task.graph import TASK_DONE, TaskGraph
 from ..task.kitting import kitting_graph
-from ..task.machine import NodeRuntime, build_state_machine
+from ..task.runner import run_graph, runtime_from_config
 from . import names
 from .logbridge import bridge_logging
 from .params import load_node_config
@@ -42,34 +38,22 @@ from .topic_monitor import TopicRateMonitor
 __all__ = ["main", "run_kitting"]
 
 
-def run_kitting(cfg, skills_dir, graph_path=None):
+def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
     r = ConfigReader(cfg, "task config")
-    cell = CellGeometry.from_reader(r.sub("cell"))
-    objects_total = r.int("objects_total", min=1)
     skills = SkillLibrary(skills_dir)
     graph = TaskGraph.load(graph_path) if graph_path else kitting_graph()
     monitor = TopicRateMonitor(names.SENSOR_TOPICS + (names.GRIPPER_STATE,))
     robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
     frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
-    goals = GoalProvider(frames, cell, wait_for_object=r.float("wait_for_object", 60.0, min=0.0),
-                         clock=rospy.get_time, sleep=rospy.sleep)
-    runtime = NodeRuntime(
-        robot=robot, goals=goals, skills=skills,
-        gripper_open_width=r.float("gripper.open_width", 0.1, min=0.0),
-        gripper_close_width=r.float("gripper.close_width", 0.0, min=0.0),
-        max_linear_speed=r.float("trajectory.max_linear_speed", 0.5, min=0.01),
-        dt=r.float("trajectory.dt", 0.01, min=0.001),
-        clock=rospy.get_time, shutdown_requested=rospy.is_shutdown)
-    sm = build_state_machine(graph, runtime)
-    ctx = TaskContext(objects_total=objects_total)
-    ud = smach.UserData()
-    ud.context = ctx
+    runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
+                                                sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
     wall0 = time.monotonic()
-    outcome = sm.execute(ud)
+    outcome, ctx = run_graph(graph, runtime, objects_total or total)
     wall = time.monotonic() - wall0
     summary = ctx.summary()
     summary.update({"outcome": outcome, "task_seconds": round(wall, 2), "graph": graph.name,
-                    "topic_rates": monitor.rates()})
+                    "topic_rates": monitor.rates(),
+                    "history": [vars(h) for h in ctx.history]})
     monitor.close()
     try:
         rospy.wait_for_service(names.WORLD_SUMMARY, timeout=2.0)
@@ -84,15 +68,16 @@ def main():
     rospy.init_node("kitting_task")
     bridge_logging()
     try:
-        cfg, path = load_node_config("task.yaml", overlay_keys=("objects_total", "wait_for_object"))
+        cfg, path = load_node_config("task.yaml", overlay_keys=("wait_for_object",))
         skills_dir = rospy.get_param("~skills_dir")
         summary_path = rospy.get_param("~summary_path", "")
         graph_path = rospy.get_param("~graph_path", "") or None
-        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path)
+        objects_total = rospy.get_param("~objects_total", None)
+        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total)
     except KeyError as exc:
         rospy.logfatal("kitting_task: missing required parameter %s", exc)
         raise SystemExit(2)
-    except (SmachRecoveryError, RuntimeError) as exc:
+    except (SmachRecoveryError, RuntimeError, LookupError) as exc:
         rospy.logfatal("kitting_task: %s", exc)
         raise SystemExit(2)
     if summary_path:

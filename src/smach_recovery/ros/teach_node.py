@@ -14,17 +14,12 @@ Parameters
 
 import numpy as np
 import rospy
-import smach
 
-from ..config import ConfigReader
 from ..errors import SmachRecoveryError
 from ..skills import ScriptedTeacher
-from ..task.context import TaskContext
-from ..task.geometry_config import CellGeometry
-from ..task.goals import GoalProvider
 from ..task.graph import TASK_DONE
 from ..task.kitting import KITTING_SKILLS, kitting_graph
-from ..task.machine import NodeRuntime, build_state_machine
+from ..task.runner import run_graph, runtime_from_config
 from ..task.teaching import TeacherSkills
 from . import names
 from .logbridge import bridge_logging
@@ -40,24 +35,19 @@ def main():
     bridge_logging()
     try:
         cfg, _ = load_node_config("task.yaml")
-        r = ConfigReader(cfg, "task config")
-        cell = CellGeometry.from_reader(r.sub("cell"))
         seed = rospy.get_param("~seed", 7)
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise SmachRecoveryError(f"~seed must be an integer, got {seed!r}")
         robot = RosRobot(connect_timeout=30.0)
         frames = TfFrameSource()
-        goals = GoalProvider(frames, cell, wait_for_object=r.float("wait_for_object", 60.0),
-                             clock=rospy.get_time, sleep=rospy.sleep)
         teacher = ScriptedTeacher(np.random.default_rng(seed))
-        context = {"wall_height": cell.box_wall_height}
-        runtime = NodeRuntime(robot=robot, goals=goals, skills=TeacherSkills(teacher, KITTING_SKILLS, context),
-                              gripper_open_width=r.float("gripper.open_width", 0.1),
-                              gripper_close_width=r.float("gripper.close_width", 0.0),
-                              max_linear_speed=10.0, clock=rospy.get_time,
-                              shutdown_requested=rospy.is_shutdown)
-        sm = build_state_machine(kitting_graph(), runtime)
-    except SmachRecoveryError as exc:
+        skills = TeacherSkills(teacher, KITTING_SKILLS)
+        runtime, cell, _ = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
+                                               sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
+        box = frames.lookup(cell.box_frame, timeout=10.0)
+        skills.context = {"wall_height": cell.box_wall_height, "box_z": float(box[2])}
+        runtime.max_linear_speed = 10.0      # the teacher sets its own pace
+    except (SmachRecoveryError, RuntimeError, LookupError) as exc:
         rospy.logfatal("teacher: %s", exc)
         raise SystemExit(2)
     # wait until the recorder listens, or the first demonstration would be lost
@@ -65,10 +55,7 @@ def main():
     while robot.tag_listeners() == 0 and rospy.get_time() < deadline and not rospy.is_shutdown():
         rospy.sleep(0.1)
     rospy.sleep(1.0)
-    ctx = TaskContext(objects_total=1)
-    ud = smach.UserData()
-    ud.context = ctx
-    outcome = sm.execute(ud)
+    outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=1)
     rospy.sleep(1.0)   # let the recorder flush the last messages
     if outcome != TASK_DONE:
         rospy.logfatal("teacher: demonstration failed: %s", ctx.error)

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError, DataError
-from ..geometry import matrix_to_pose, pose_to_matrix
+from ..geometry import as_pose, matrix_to_pose, pose_to_matrix
 from .arm import CartesianArm, Trajectory, validate_trajectory
 from .config import SimConfig
 from .contact import ARM, HELD_OBJECT, TOOL, ContactModel, ExternalForce
@@ -36,6 +36,14 @@ F_DIST, T_DIST = slice(16, 19), slice(19, 22)        # distal load on the tool (
 F_PROX, T_PROX = slice(22, 25), slice(25, 28)        # forces on the arm links (not at the FT sensor)
 WIDTH, GFORCE, MOVING, GRIPPING, CX, CZ, HX, HZ, GRASP = range(28, 37)
 N_COLS = 37
+
+
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
+
+
+def _cross3(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class Simulator:
@@ -69,7 +77,7 @@ class Simulator:
         self.external_forces = []
         self._steps = 0
         self._pending = 0.0                  # requested time not yet integrated (< dt)
-        self._last_row = self._row_now(np.zeros(12))
+        self._last_row = self._row_now((_ZERO6[:3], _ZERO6[:3], _ZERO6))
 
     # ------------------------------------------------------------------ time
     @property
@@ -144,6 +152,22 @@ class Simulator:
         self.world.set_status(name, REMOVED)
         obj.pose = None
 
+    def place_object(self, name, pose):
+        """Put object ``name`` at ``pose`` (7,) resting (e.g. a co-worker moving it, or a test setup).
+
+        Its status becomes bin/box/table from where it is; a held object is let go first.
+        """
+        obj = self._object(name)
+        pose = as_pose(pose, f"pose of {name}")
+        if self.gripper.held is not None and self.gripper.held.name == name:
+            self.gripper.drop_held()
+        if name in self.coworker.order:
+            self.coworker.order.remove(name)
+        w = self.world
+        status = IN_BOX if w.in_box_footprint(pose[:2]) else (IN_BIN if w.in_bin(pose[:2]) else ON_TABLE)
+        w.set_status(name, status, pose)
+        return obj
+
     # ------------------------------------------------------------------ queries
     def gripper_state(self):
         return self.gripper.state()
@@ -209,7 +233,7 @@ class Simulator:
             if k == 2 and self.gripper.held is None:
                 continue
             out[k, 0] += f
-            out[k, 1] += np.cross(lever, f)
+            out[k, 1] += _cross3(lever, f)
         self.external_forces = keep
         return out
 
@@ -233,10 +257,10 @@ class Simulator:
         f_arm, t_arm = f_tool + f_sup, t_tool + t_sup       # payload weight is gravity-compensated
         held = grip.held
         if held is not None:
-            f_obj_ext = ext[2, 0] if ext is not None else np.zeros(3)
+            f_obj_ext = ext[2, 0] if ext is not None else _ZERO6[:3]
             f_held, status = grip.held_force(R, arm.a, f_obj_ext, f_sup)
             r_com = R @ held.p_rel
-            t_held = np.cross(r_com, f_held - f_sup) + t_sup
+            t_held = _cross3(r_com, f_held - f_sup) + t_sup
             f_dist, t_dist = f_tool + f_held, t_tool + t_held
             if status == "slipped_out":
                 self._release(t)
@@ -247,9 +271,8 @@ class Simulator:
             t_arm = t_arm + ext.sum(axis=0)[1]
         arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation)
         self._steps += 1
-        dist = np.concatenate([f_dist, t_dist])
-        prox = ext[0].ravel() if ext is not None else np.zeros(6)
-        return self._row_now(np.concatenate([dist, prox]))
+        prox = ext[0].ravel() if ext is not None else _ZERO6
+        return self._row_now((f_dist, t_dist, prox))
 
     def _release(self, t):
         held = self.gripper.held
@@ -261,7 +284,7 @@ class Simulator:
         arm, grip = self.arm, self.gripper
         row = np.empty(N_COLS)
         row[0:16] = arm.state_list()
-        row[16:28] = loads
+        row[16:19], row[19:22], row[22:28] = loads
         row[WIDTH] = grip.width
         row[GFORCE] = grip.force
         row[MOVING] = grip.moving

@@ -1,0 +1,44 @@
+"""Building a runtime from the task config and running a graph to its end.
+
+Shared by the ROS kitting node and the batch simulator, so both execute the
+same machine with the same settings.
+"""
+
+import time
+
+import smach
+
+from ..config import ConfigReader
+from .context import TaskContext
+from .geometry_config import CellGeometry
+from .goals import GoalProvider
+from .machine import NodeRuntime, build_state_machine
+
+__all__ = ["runtime_from_config", "run_graph"]
+
+
+def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, sleep=time.sleep,
+                        shutdown_requested=lambda: False, source="task config"):
+    """(NodeRuntime, CellGeometry, objects_total) from the task YAML dict."""
+    r = ConfigReader(task_cfg, source)
+    cell = CellGeometry.from_reader(r.sub("cell"))
+    goals = GoalProvider(frames, cell, wait_for_object=r.float("wait_for_object", 60.0, min=0.0),
+                         clock=clock, sleep=sleep)
+    runtime = NodeRuntime(
+        robot=robot, goals=goals, skills=skills,
+        gripper_open_width=r.float("gripper.open_width", 0.1, min=0.0),
+        gripper_close_width=r.float("gripper.close_width", 0.0, min=0.0),
+        max_linear_speed=r.float("trajectory.max_linear_speed", 0.5, min=0.01),
+        dt=r.float("trajectory.dt", 0.01, min=0.001),
+        clock=clock, shutdown_requested=shutdown_requested)
+    return runtime, cell, r.int("objects_total", 6, min=1)
+
+
+def run_graph(graph, runtime, objects_total):
+    """Execute ``graph`` once; returns (outcome, TaskContext)."""
+    sm = build_state_machine(graph, runtime)
+    ctx = TaskContext(objects_total=objects_total)
+    ud = smach.UserData()
+    ud.context = ctx
+    outcome = sm.execute(ud)
+    return outcome, ctx
