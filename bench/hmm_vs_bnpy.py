@@ -59,7 +59,7 @@ def _bnpy_shims():
         inspect.getargspec = getargspec
 
 
-def bnpy_worker(data_path, out_path, n_lap, n_batch, seed):
+def bnpy_worker(data_path, out_path, n_lap, n_batch, seed, repeat=1):
     _bnpy_shims()
     import bnpy
     z = np.load(data_path, allow_pickle=False)
@@ -73,8 +73,10 @@ def bnpy_worker(data_path, out_path, n_lap, n_batch, seed):
         doc_range = np.concatenate([[0], np.cumsum([s.shape[0] - 1 for s in seqs])])
         Data = bnpy.data.GroupXData(X=X, Xprev=Xprev, doc_range=doc_range)
         D = X.shape[1]
-        t0 = time.perf_counter()
-        hmodel, info = bnpy.run(
+        times = []
+        for _ in range(repeat):
+          t0 = time.perf_counter()
+          hmodel, info = bnpy.run(
             Data, "HDPHMM", "AutoRegGauss", "memoVB",
             nLap=n_lap, nBatch=n_batch, K=10, initname="randcontigblocks",
             transAlpha=0.1, gamma=10.0, hmmKappa=50.0, startAlpha=1.0,
@@ -83,7 +85,8 @@ def bnpy_worker(data_path, out_path, n_lap, n_batch, seed):
             output_path=tempfile.mkdtemp(prefix="bnpy_"), taskID=1, jobname="bench",
             dataorderseed=seed, seed=seed + c, printEvery=0, saveEvery=0, traceEvery=1,
             convergeThrELBO=1e-5)
-        t = time.perf_counter() - t0
+          times.append(time.perf_counter() - t0)
+        t = min(times)
         post = hmodel.obsModel.Post
         am = hmodel.allocModel
         K = int(post.K)
@@ -91,8 +94,10 @@ def bnpy_worker(data_path, out_path, n_lap, n_batch, seed):
         arrays[f"c{c}_Sigma"] = np.asarray(post.B) / (np.asarray(post.nu) - D - 1.0)[:, None, None]
         arrays[f"c{c}_transTheta"] = np.asarray(am.transTheta)
         arrays[f"c{c}_startTheta"] = np.asarray(am.startTheta)
-        res.append({"class": c, "fit_time": t, "K": K, "laps": float(info.get("lapTrace", [np.nan])[-1]),
-                    "elbo_per_step": float(info.get("loss", np.nan)) * -1.0})
+        res.append({"class": c, "fit_time": t, "fit_times": times, "K": K,
+                    "laps": float(np.asarray(info.get("lap_history", [np.nan]))[-1]),
+                    "elbo_per_step": -float(np.asarray(info.get("loss_history", [np.nan]))[-1]),
+                    "status": str(info.get("status", ""))})
         print(f"bnpy class {c}: {t:.1f} s, K={K}", file=sys.stderr)
     np.savez(out_path, **arrays)
     with open(out_path + ".json", "w") as f:
@@ -154,16 +159,19 @@ def main(argv=None):
     ap.add_argument("--laps", type=int, default=100)
     ap.add_argument("--batches", type=int, default=2)
     ap.add_argument("--out", default="/tmp/hmm_bench.json")
+    ap.add_argument("--repeat", type=int, default=3, help="time each fit this often, keep the fastest")
     ap.add_argument("--skip-bnpy", action="store_true")
     ap.add_argument("--bnpy-worker", nargs=2, metavar=("DATA", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.bnpy_worker:
-        bnpy_worker(args.bnpy_worker[0], args.bnpy_worker[1], args.laps, args.batches, args.seed)
+        bnpy_worker(args.bnpy_worker[0], args.bnpy_worker[1], args.laps, args.batches, args.seed,
+                    args.repeat)
         return 0
 
     from smach_recovery.hmm import IntrospectionHMM
     classes = make_data(args)
     summary = {"config": {k: v for k, v in vars(args).items() if k != "bnpy_worker"},
+               "loadavg_start": os.getloadavg(),
                "n_train": [len(c["train"]) for c in classes],
                "train_steps": [int(sum(len(s) for s in c["train"])) for c in classes]}
     print(f"data: {args.classes} classes, D={args.D}, train seqs {summary['n_train']}, "
@@ -183,13 +191,17 @@ def main(argv=None):
     t0 = time.perf_counter()
     models = []
     for c, cl in enumerate(classes):
-        m = IntrospectionHMM(n_states=10, max_iter=args.laps, n_batches=args.batches,
-                             random_state=args.seed + c).fit(cl["train"])
+        times = []
+        for _ in range(args.repeat):
+            m = IntrospectionHMM(n_states=10, max_iter=args.laps, n_batches=args.batches,
+                                 random_state=args.seed + c).fit(cl["train"])
+            times.append(m.fit_time_)
+        m.fit_time_ = min(times)
         models.append(m)
-        ours.append({"class": c, "fit_time": m.fit_time_, "K": m.n_states_, "laps": m.n_iter_,
-                     "moves_accepted": m.moves_accepted_})
+        ours.append({"class": c, "fit_time": m.fit_time_, "fit_times": times, "K": m.n_states_,
+                     "laps": m.n_iter_, "moves_accepted": m.moves_accepted_})
         print(f"ours class {c}: {m.fit_time_:.2f} s, K={m.n_states_}, laps={m.n_iter_}, moves {m.moves_accepted_}")
-    t_ours = time.perf_counter() - t0
+    t_ours = sum(r["fit_time"] for r in ours)
     acc, ll = evaluate(lambda mi, x: models[mi].score(x))
     summary["ours"] = {"fit_time_total": t_ours, "accuracy": acc, "heldout_loglik_per_step": ll,
                        "per_class": ours}
@@ -209,7 +221,8 @@ def main(argv=None):
         env = dict(os.environ, PYTHONPATH=bpath + os.pathsep + os.path.join(HERE, "..", "src"),
                    OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "2"))
         t0 = time.perf_counter()
-        subprocess.run([py, os.path.abspath(__file__), "--laps", str(args.laps), "--batches",
+        subprocess.run([py, os.path.abspath(__file__), "--laps", str(args.laps), "--repeat",
+                        str(args.repeat), "--batches",
                         str(args.batches), "--seed", str(args.seed), "--bnpy-worker",
                         os.path.join(tmp, "data.npz"), os.path.join(tmp, "bnpy.npz")],
                        env=env, check=True)
@@ -235,6 +248,7 @@ def main(argv=None):
         print(f"speed-up (bnpy fit time / ours): {t_b / t_ours:.1f}x")
 
     summary["filter"] = filter_speed(D=args.D)
+    summary["loadavg_end"] = os.getloadavg()
     print(f"online filter K={summary['filter']['K']} D={args.D}: median "
           f"{summary['filter']['median_us']:.1f} us/step (p90 {summary['filter']['p90_us']:.1f}), "
           f"max |L_online - L_batch| = {summary['filter']['max_abs_diff_vs_batch']:.2e}")

@@ -9,10 +9,11 @@ ROOT="${BNPY_BENCH_DIR:-$HOME/.cache/smach_recovery_bench}"
 PY=/usr/bin/python3
 mkdir -p "$ROOT"
 if [ ! -x "$ROOT/venv/bin/python" ]; then
-  "$PY" -m venv --system-site-packages "$ROOT/venv"
+  "$PY" -m venv "$ROOT/venv"
 fi
-# numpy/scipy come from Debian (system site packages); the rest from PyPI.
-"$ROOT/venv/bin/python" -m pip install -q scikit-learn pandas six numexpr joblib munkres
+# An isolated venv: Debian's compiled packages (matplotlib, scipy) would break against the
+# NumPy 2 that scikit-learn pulls in, so everything comes from PyPI here.
+"$ROOT/venv/bin/python" -m pip install -q numpy scipy scikit-learn pandas six numexpr joblib munkres psutil matplotlib
 if [ ! -d "$ROOT/bnpy-0.1.7" ]; then
   (cd "$ROOT" && "$ROOT/venv/bin/python" -m pip download -q --no-deps --no-binary :all: bnpy==0.1.7 \
      && tar xzf bnpy-0.1.7.tar.gz)

@@ -36,6 +36,8 @@ __all__ = [
 
 #: log-probability floor for transition / initial probabilities (≈ 1e-278)
 LOG_FLOOR = -640.0
+#: posterior probabilities below this are set to 0 (changes nothing measurable)
+TINY = 1e-150
 
 
 def _lse_rows(a, axis):
@@ -118,45 +120,66 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
     entropy : float
         Entropy of ``q(z)`` summed over the batch, from the identity
         :math:`H[q] = \\log Z - E_q[\\text{log potentials}]`.
+
+    Notes
+    -----
+    Internally time-major and sorted by decreasing length, so step ``t``
+    touches only the ``n_t`` sequences still running (a prefix): a handful
+    of numpy calls per time step for the whole batch.
     """
     lengths = np.asarray(lengths, dtype=int)
     N, Tmax, K = log_b.shape
-    valid = np.arange(Tmax)[None, :] < lengths[:, None]            # (N, Tmax)
-    lb = np.where(valid[:, :, None], log_b, 0.0)
+    order = np.argsort(-lengths, kind="stable")
+    Ls = lengths[order]
+    valid = np.arange(Tmax)[:, None] < Ls[None, :]                  # (Tmax, N)
+    lb = np.where(valid[:, :, None], np.swapaxes(log_b[order], 0, 1), 0.0)
     lP = np.maximum(log_transmat, LOG_FLOOR)
     lpi = np.maximum(log_startprob, LOG_FLOOR)
     P = np.exp(lP)
-    m = lb.max(axis=2)                                             # (N, Tmax)
+    PT = np.ascontiguousarray(P.T)
+    m = lb.max(axis=2)                                               # (Tmax, N)
     b = np.exp(lb - m[:, :, None])
-    alpha = np.empty((N, Tmax, K))
-    c = np.empty((N, Tmax))
-    a = np.exp(lpi)[None, :] * b[:, 0]
-    s = a.sum(axis=1)
-    alpha[:, 0] = a / s[:, None]
-    c[:, 0] = s
+    n_run = valid.sum(axis=1)                                        # sequences alive at t
+    alpha = np.zeros((Tmax, N, K))
+    c = np.ones((Tmax, N))
+    a0 = np.exp(lpi)[None, :] * b[0]
+    c[0] = a0.sum(axis=1)
+    alpha[0] = a0 / c[0][:, None]
     for t in range(1, Tmax):
-        a = (alpha[:, t - 1] @ P) * b[:, t]
-        s = a.sum(axis=1)
-        alpha[:, t] = a / s[:, None]
-        c[:, t] = s
-    beta = np.ones((N, Tmax, K))
-    bc = np.empty((N, Tmax, K))                                    # b_t * beta_t / c_t
-    bc[:, Tmax - 1] = b[:, Tmax - 1] / c[:, Tmax - 1, None]
+        n = n_run[t]
+        at = alpha[t, :n]
+        np.dot(alpha[t - 1, :n], P, out=at)
+        at *= b[t, :n]
+        s = at.sum(axis=1)
+        c[t, :n] = s
+        at /= s[:, None]
+    cinv = 1.0 / c
+    beta = np.ones((Tmax, N, K))
+    bc = b * cinv[:, :, None]                                        # b_t beta_t / c_t, beta = 1
+    n_back = (np.arange(Tmax)[:, None] < (Ls - 1)[None, :]).sum(axis=1)
     for t in range(Tmax - 2, -1, -1):
-        nxt = bc[:, t + 1] @ P.T
-        active = (t < lengths - 1)[:, None]
-        beta[:, t] = np.where(active, nxt, 1.0)
-        bc[:, t] = b[:, t] * beta[:, t] / c[:, t, None]
+        n = n_back[t]
+        if n == 0:
+            continue
+        bt = beta[t, :n]
+        np.dot(bc[t + 1, :n], PT, out=bt)
+        np.multiply(b[t, :n], bt, out=bc[t, :n])
+        bc[t, :n] *= cinv[t, :n, None]
     resp = alpha * beta
     resp[~valid] = 0.0
-    # transitions t-1 -> t, valid when t < T_n
-    tv = valid[:, 1:]
-    A = alpha[:, :-1][tv]                                          # (M, K)
-    B = bc[:, 1:][tv]
+    resp[resp < TINY] = 0.0                   # no denormals downstream (they are ~100x slower)
+    tv = valid[1:]
+    A = alpha[:-1][tv]                                               # (M, K)
+    B = bc[1:][tv]
     trans = P * (A.T @ B)
-    logZ = np.where(valid, np.log(c) + m, 0.0).sum(axis=1)
-    expected = (np.sum(resp * lb) + np.sum(trans * lP) + np.sum(resp[:, 0] @ lpi))
-    entropy = float(np.sum(logZ) - expected)
+    trans[trans < TINY] = 0.0
+    logZs = np.where(valid, np.log(c) + m, 0.0).sum(axis=0)
+    expected = np.sum(resp * lb) + np.sum(trans * lP) + np.sum(resp[0] @ lpi)
+    entropy = float(np.sum(logZs) - expected)
+    inv = np.empty_like(order)
+    inv[order] = np.arange(N)
+    resp = np.swapaxes(resp, 0, 1)[inv]
+    logZ = logZs[inv]
     return resp, trans, logZ, entropy
 
 
@@ -190,7 +213,8 @@ class OnlineFilter:
 
     def __init__(self, log_startprob, transmat, kernel):
         self._pi0 = np.exp(np.maximum(np.asarray(log_startprob, float), LOG_FLOOR))
-        self._P = np.exp(np.maximum(np.log(np.asarray(transmat, float)), LOG_FLOOR))
+        with np.errstate(divide="ignore"):
+            self._P = np.exp(np.maximum(np.log(np.asarray(transmat, float)), LOG_FLOOR))
         self._kernel = kernel
         K = self._pi0.shape[0]
         self._lb = np.empty(K)

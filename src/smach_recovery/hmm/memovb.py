@@ -20,12 +20,16 @@ accepted only if the resulting ELBO is higher than the current one:
   statistics and the window's entry/exit transitions;
 * **merge** — pairs ranked by the exact gain of the observation part of the
   bound when their statistics are pooled (duplicates gain the Occam factor of
-  one parameter set); the best untried pairs are proposed;
+  one parameter set); the best untried pairs are proposed.  A merge needs no
+  data pass: relabelling l as k makes the statistics exact sums, and the
+  entropy of the relabelled q(z) is bounded below from the cached marginals,
+  so the compared value is a lower bound on a valid ELBO;
 * **delete** — the state with the least mass (below ``delete_frac`` of an
   average state) is removed and its data reassigned by the local step.
 """
 
 import numpy as np
+from scipy.special import xlogy
 
 from .vb import ELBOMonitor, SeqBatch, total
 
@@ -46,27 +50,33 @@ class MemoVB:
         Convergence threshold on the ELBO gain per time step per lap.
     max_states : int
         Births never grow the model beyond this.
-    birth_states : int, default 3
+    birth_states : int, default 1
         Fresh states fitted to the target window (those that keep mass are kept).
+        One is best in practice: each new VAR state pays an Occam cost of
+        ~D^2/2 log N nats, so several fresh states on one window rarely pay off.
     birth_window : int or None
-        Window length; ``None`` -> ``max(6 * D, 100)``.
+        Window length; ``None`` -> ``max(10 * D, 200)`` (shorter sequences: all of it).
     birth_local_iters : int, default 8
         VB iterations of the fresh states on the window alone.
     birth_refine : int, default 6
         At most this many full local/global passes refine a birth proposal;
         refinement stops early once the proposal beats the current bound or its
         gain stalls (below a tenth of the remaining gap).
-    n_merge : int, default 2
-        Merge proposals per lap.
+    n_merge : int, default 4
+        Candidate pairs examined per merge attempt.
+    max_merges_per_lap : int, default 4
+        Merge attempts per lap (they need no data pass).
     delete_frac : float, default 0.2
+    moves_start_lap : int, default 2
+        Moves are proposed after this many laps.
     log : callable or None
         ``log(str)`` for move messages.
     """
 
     def __init__(self, comp, batches, rng, moves=("birth", "merge", "delete"), max_laps=100,
-                 tol=1e-5, max_states=10, birth_states=3, birth_window=None, birth_refine=6,
+                 tol=1e-5, max_states=10, birth_states=1, birth_window=None, birth_refine=6,
                  birth_local_iters=8,
-                 n_merge=2, delete_frac=0.2, log=None):
+                 n_merge=4, max_merges_per_lap=4, delete_frac=0.2, moves_start_lap=2, log=None):
         self.comp = comp
         self.batches = batches
         self.rng = rng
@@ -76,11 +86,13 @@ class MemoVB:
         self.max_states = max_states
         self.birth_states = birth_states
         D = batches[0].D
-        self.birth_window = birth_window or max(6 * D, 100)
+        self.birth_window = birth_window or max(10 * D, 200)
         self.birth_local_iters = birth_local_iters
         self.birth_refine = birth_refine
         self.n_merge = n_merge
+        self.max_merges_per_lap = max_merges_per_lap
         self.delete_frac = delete_frac
+        self.moves_start_lap = moves_start_lap
         self.log = log or (lambda msg: None)
         self.n_steps = sum(b.n_steps for b in batches)
         self.accepted = {"birth": 0, "merge": 0, "delete": 0}
@@ -122,15 +134,12 @@ class MemoVB:
             mon.report(L)
             self.n_laps = lap + 1
             changed = False
-            if self.moves and lap >= 1:
+            if self.moves and lap + 1 >= self.moves_start_lap:
                 glob, L, changed = self._moves(glob, L, mon)
-            if not changed and mon.converged and not self._pending():
+            if (not changed and mon.converged
+                    and (not self.moves or lap + 1 >= self.moves_start_lap)):
                 break
         return glob, mon, self.stats
-
-    def _pending(self):
-        """Whether a move could still be proposed (keeps the loop alive)."""
-        return False
 
     def _accept(self, name, L_new, glob, stats, resp, mon):
         self.stats, self.resp = stats, resp
@@ -142,23 +151,27 @@ class MemoVB:
         return glob, L_new
 
     def _moves(self, glob, L, mon):
+        """One round of proposals: a delete, up to ``max_merges_per_lap`` merges, a birth."""
         changed = False
-        for name in ("delete", "merge", "birth"):
-            if name not in self.moves:
+        plan = ["delete"] + ["merge"] * self.max_merges_per_lap + ["birth"]
+        merge_failed = False
+        for name in plan:
+            if name not in self.moves or (name == "merge" and merge_failed):
                 continue
-            fn = getattr(self, "_try_" + name)
-            res = fn(glob, L)
-            if res is not None:
-                L_new, g_new, st, rp, what = res
-                if L_new > L:
-                    self.log(f"accepted {name} {what}: K {glob.K} -> {g_new.K}, "
-                             f"ELBO {L:.3f} -> {L_new:.3f}")
-                    glob, L = self._accept(name, L_new, g_new, st, rp, mon)
-                    changed = True
-                else:
-                    self.log(f"rejected {name} {what}: ELBO {L:.3f} vs {L_new:.3f}")
-                    if name == "birth":
-                        self._birth_fail += 1
+            res = getattr(self, "_try_" + name)(glob, L)
+            if res is None:
+                merge_failed = merge_failed or name == "merge"
+                continue
+            L_new, g_new, st, rp, what = res
+            if L_new > L:
+                self.log(f"accepted {name} {what}: K {glob.K} -> {g_new.K}, "
+                         f"ELBO {L:.3f} -> {L_new:.3f}")
+                glob, L = self._accept(name, L_new, g_new, st, rp, mon)
+                changed = True
+            else:
+                self.log(f"rejected {name} {what}: ELBO {L:.3f} vs {L_new:.3f}")
+                self._birth_fail += name == "birth"
+                merge_failed = merge_failed or name == "merge"
         return glob, L, changed
 
     # ---------------------------------------------------------------- delete
@@ -182,36 +195,71 @@ class MemoVB:
         return L_new, g, st, rp, f"state {k} (N={N[k]:.1f})"
 
     # ----------------------------------------------------------------- merge
-    def _merge_gain(self, ss, k, l):
+    def _merge_gains(self, ss, pairs):
+        """Exact change of the observation bound when each pair's statistics are pooled."""
         obs, prior = self.comp.observation, self.comp.obs_prior
-        idx = [k, l]
-        sub = {n: ss[n][idx] for n in ("N", "Sxx", "Sxu", "Suu")}
-        sep = obs.elbo(prior, obs.posterior(prior, sub["N"], sub["Sxx"], sub["Sxu"], sub["Suu"]), sub["N"])
-        mer = {n: v.sum(axis=0, keepdims=True) for n, v in sub.items()}
-        one = obs.elbo(prior, obs.posterior(prior, mer["N"], mer["Sxx"], mer["Sxu"], mer["Suu"]), mer["N"])
-        return one - sep
+        names = ("N", "Sxx", "Sxu", "Suu")
+        post = obs.posterior(prior, *(ss[n] for n in names))
+        per_state = (-0.5 * ss["N"] * post.D * np.log(2 * np.pi) + post.log_normalizer()
+                     - prior.log_normalizer()[0])
+        k, l = np.array(pairs).T
+        mer = [ss[n][k] + ss[n][l] for n in names]
+        pm = obs.posterior(prior, *mer)
+        merged = (-0.5 * mer[0] * pm.D * np.log(2 * np.pi) + pm.log_normalizer()
+                  - prior.log_normalizer()[0])
+        return merged - per_state[k] - per_state[l]
+
+    def _merge_entropy_drop(self, k, l):
+        """Per-batch upper bounds on the entropy lost by relabelling l as k.
+
+        For the relabelled q'(z) = q(f(z)), H[q'] = H[q] - H[z | f(z)] and
+        H[z | f(z)] <= sum_t H[z_t | f(z_t)] = sum_t -(r_k log(r_k/m) + r_l log(r_l/m)),
+        m = r_k + r_l; so H[q] minus this is a lower bound on H[q']."""
+        out = []
+        for R in self.resp:
+            rk, rl = R[:, k], R[:, l]
+            m = rk + rl
+            with np.errstate(divide="ignore", invalid="ignore"):
+                h = -(xlogy(rk, rk / m) + xlogy(rl, rl / m))
+            out.append(float(np.sum(np.where(m > 0, h, 0.0))))
+        return out
 
     def _try_merge(self, glob, L):
+        """Best untried pair whose merged bound beats L (no extra data pass).
+
+        The merged statistics are exact sums (relabelling); the entropy uses the
+        lower bound of :meth:`_merge_entropy_drop`, so the value compared is a
+        lower bound on the ELBO of a valid q(z): accepting it never lowers the ELBO."""
         ss = total(self.stats)
         K = ss.K
         if K <= 1:
             return None
+        pairs = [(k, l) for k in range(K) for l in range(k + 1, K) if (k, l, K) not in self._tried_merge]
+        if not pairs:
+            return None
+        gains = self._merge_gains(ss, pairs)
+        cands = sorted(((float(g), k, l) for g, (k, l) in zip(gains, pairs)), reverse=True)
         best = None
-        cands = []
-        for k in range(K):
-            for l in range(k + 1, K):
-                if (k, l, K) in self._tried_merge:
-                    continue
-                cands.append((self._merge_gain(ss, k, l), k, l))
-        cands.sort(reverse=True)
         for gain, k, l in cands[: self.n_merge]:
             self._tried_merge.add((k, l, K))
             self.proposed["merge"] += 1
+            drops = self._merge_entropy_drop(k, l)
+            stats = []
+            for st, d in zip(self.stats, drops):
+                m = st.merge_states(k, l)
+                m.set("entropy", float(st["entropy"]) - d, 0)
+                stats.append(m)
+            ss_m = total(stats)
             beta = (self.comp.allocation.beta_merge(glob.alloc.beta, k, l)
                     if glob.alloc.beta is not None else None)
-            cand = self.comp.global_step(ss.merge_states(k, l), beta)
-            L_new, g, st, rp = self._full_pass(cand, 1)
-            res = (L_new, g, st, rp, f"({k}, {l}) obs-gain {gain:.1f}")
+            g = self.comp.global_step(ss_m, beta)
+            L_new = self.comp.elbo(ss_m, g)
+            resp = []
+            for R in self.resp:
+                Rm = np.delete(R, l, axis=1)
+                Rm[:, k if k < l else k - 1] = R[:, k] + R[:, l]
+                resp.append(Rm)
+            res = (L_new, g, stats, resp, f"({k}, {l}) obs-gain {gain:.1f}")
             if best is None or L_new > best[0]:
                 best = res
             if L_new > L:
@@ -273,10 +321,13 @@ class MemoVB:
         sub = SeqBatch([b.X[s0:s0 + w]], comp.observation, 0.0, np.eye(b.D))
         labels = np.minimum((np.arange(w) * J) // w, J - 1)
         ss_loc = comp.hard_stats(sub, labels, J)
-        g_loc = comp.global_step(ss_loc, comp.allocation.init_beta(J))
-        for _ in range(self.birth_local_iters):
-            ss_loc, R_loc = comp.local_step(sub, g_loc, return_resp=True)
-            g_loc = comp.global_step(ss_loc, g_loc.alloc.beta)
+        R_loc = np.zeros((w, J))
+        R_loc[np.arange(w), labels] = 1.0
+        if J > 1:
+            g_loc = comp.global_step(ss_loc, comp.allocation.init_beta(J))
+            for _ in range(self.birth_local_iters):
+                ss_loc, R_loc = comp.local_step(sub, g_loc, return_resp=True)
+                g_loc = comp.global_step(ss_loc, g_loc.alloc.beta)
         keep = np.flatnonzero(ss_loc["N"] + ss_loc["start"] > 1.0)
         if keep.size == 0:
             return None

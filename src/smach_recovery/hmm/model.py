@@ -5,11 +5,13 @@ learned attributes end in ``_``, ``fit(X, lengths)`` returns ``self``.  Many
 sequences are either one concatenated ``(sum T_n, D)`` array plus ``lengths``
 or a list of ``(T_n, D)`` arrays.
 
-Scale handling lives inside the model: every dimension is standardised with
-the training data's pooled mean and standard deviation (a dimension that is
-constant in the training data keeps scale 1) and all log-likelihoods include
-the log-Jacobian, so they are densities of the raw input and comparable
-between models fitted on different data.
+Scale handling lives inside the model: every dimension is divided by a scale
+from the training data (VAR(1): the pooled root-mean-square, no shift, so the
+model is still exactly x_t = A x_{t-1} + e_t; Gaussian: centred on the pooled
+mean, divided by the standard deviation); a dimension without spread (a dead
+sensor) keeps scale 1.  All log-likelihoods include the log-Jacobian, so they
+are densities of the raw input and comparable between models fitted on
+different data.
 
 Scoring (``score``, ``loglik_curve``, ``predict``, the online filter) uses
 point parameters: the posterior means of W (A or mu), Sigma and of the
@@ -22,7 +24,7 @@ import numpy as np
 
 from ..errors import DataError, ConfigError
 from .alloc import FiniteHMM, StickyHDPHMM
-from .forward import OnlineFilter, log_forward, viterbi
+from .forward import LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
 from .obs import AR1Obs, GaussObs
 from .vb import Composite, SeqBatch, run_vb, total
@@ -73,14 +75,6 @@ def check_sequences(X, lengths=None, n_features=None, what="X"):
     if n_features is not None and D != n_features:
         raise DataError(f"{what}: model expects {n_features} features per step, got {D}")
     return seqs
-
-
-def _standardizer(X):
-    mu = X.mean(axis=0)
-    sd = X.std(axis=0)
-    thresh = 1e-9 * (np.abs(mu) + np.max(sd) + 1e-300)
-    scale = np.where(sd > thresh, sd, 1.0)
-    return mu, scale
 
 
 class IntrospectionHMM:
@@ -215,7 +209,7 @@ class IntrospectionHMM:
         observation = self._make_observation()
         Xall = np.concatenate(seqs, axis=0)
         if self.standardize:
-            shift, scale = _standardizer(Xall)
+            shift, scale = observation.standardizer(Xall)
         else:
             shift, scale = np.zeros(Xall.shape[1]), np.ones(Xall.shape[1])
         std = [(s - shift) / scale for s in seqs]
@@ -340,7 +334,7 @@ class IntrospectionHMM:
             T, K = lb.shape
             lbeta = np.zeros((T, K))
             for t in range(T - 2, -1, -1):
-                a = np.maximum(lP, -640.0) + (lb[t + 1] + lbeta[t + 1])[None, :]
+                a = np.maximum(lP, LOG_FLOOR) + (lb[t + 1] + lbeta[t + 1])[None, :]
                 m = a.max(axis=1, keepdims=True)
                 lbeta[t] = (m + np.log(np.exp(a - m).sum(axis=1, keepdims=True)))[:, 0]
             g = la + lbeta - L[-1]

@@ -51,7 +51,7 @@ Scoring uses point parameters: :math:`W_k = M_k`, :math:`\Sigma_k = B_k/(\nu_k-D
 """
 
 import numpy as np
-from scipy.special import digamma, multigammaln
+from scipy.special import digamma, gammaln
 
 __all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel"]
 
@@ -72,6 +72,12 @@ def _chol(S, what):
         except np.linalg.LinAlgError:
             continue
     raise np.linalg.LinAlgError(f"{what} is not positive definite")
+
+
+def _safe_scale(spread, level):
+    """Per-dimension scale; a dimension without spread (constant, e.g. a dead sensor) keeps 1."""
+    thresh = 1e-9 * (level + np.max(spread) + 1e-300)
+    return np.where(spread > thresh, spread, 1.0)
 
 
 def _tri_inv(L):
@@ -106,7 +112,8 @@ class MNIW:
     def log_normalizer(self):
         """``log Z(nu, B, V)`` per state, shape (K,)."""
         D, P = self.D, self.P
-        mg = np.array([multigammaln(0.5 * n, D) for n in self.nu])
+        j = np.arange(D)
+        mg = 0.25 * D * (D - 1) * np.log(np.pi) + np.sum(gammaln(0.5 * self.nu[:, None] - 0.5 * j), axis=1)
         return (0.5 * self.nu * D * np.log(2.0) + mg - 0.5 * self.nu * self.logdetB
                 + 0.5 * D * P * _LOG2PI - 0.5 * D * self.logdetV)
 
@@ -158,6 +165,10 @@ class _LinearGaussObs:
         return {"sF": self.sF, "nu": self.nu, "cov_floor": self.cov_floor, "abs_floor": self.abs_floor}
 
     # --- hooks defined by the subclasses --------------------------------------
+    def standardizer(self, X):
+        """(shift, scale) of the internal standardisation from raw training data X (T, D)."""
+        raise NotImplementedError
+
     def n_regressors(self, D):
         raise NotImplementedError
 
@@ -192,7 +203,10 @@ class _LinearGaussObs:
     def suff_stats(self, Y, R, D):
         """Per-state (N, Sxx, Sxu, Suu) from joint rows Y = [x, u] (T, D+P), resp R (T, K)."""
         N = R.sum(axis=0)
-        S = np.einsum("tk,te,tf->kef", R, Y, Y, optimize=True)
+        T, E = Y.shape
+        K = R.shape[1]
+        S = ((R[:, :, None] * Y[:, None, :]).reshape(T, K * E).T @ Y).reshape(K, E, E)
+        S = 0.5 * (S + np.swapaxes(S, 1, 2))
         return N, S[:, :D, :D], S[:, :D, D:], S[:, D:, D:]
 
     def posterior(self, prior, N, Sxx, Sxu, Suu):
@@ -253,6 +267,11 @@ class GaussObs(_LinearGaussObs):
     def n_regressors(self, D):
         return 1
 
+    def standardizer(self, X):
+        """Centre on the pooled mean, divide by the pooled standard deviation."""
+        mu = X.mean(axis=0)
+        return mu, _safe_scale(X.std(axis=0), np.abs(mu))
+
     def regressors(self, X):
         return np.ones((X.shape[0], 1)), np.ones(X.shape[0], dtype=bool)
 
@@ -274,6 +293,13 @@ class AR1Obs(_LinearGaussObs):
 
     def n_regressors(self, D):
         return D
+
+    def standardizer(self, X):
+        """The paper's scaling: divide by the training maximum of ``|x_d|`` so every
+        dimension lies in [-1, 1]; no shift, so the model stays exactly
+        :math:`x_t = A x_{t-1} + e_t` (in raw units :math:`A_{raw} = S A S^{-1}`) and the
+        prior's column covariance ``K = I`` refers to these units."""
+        return np.zeros(X.shape[1]), _safe_scale(np.max(np.abs(X), axis=0), 0.0)
 
     def regressors(self, X):
         U = np.zeros_like(X)
@@ -335,6 +361,8 @@ class PointKernel:
         else:
             Y = np.concatenate([Xs, np.ones((T, 1))], axis=1)
             out[:] = self.const[None, :] - 0.5 * _whitened_sq(Y, self.G, self.K, self.D)
+        with np.errstate(over="ignore", invalid="ignore"):
+            np.maximum(out, -1e300, out=out)     # absurd inputs: very unlikely, never -inf/NaN
         return out
 
     # --- online use -------------------------------------------------------------
@@ -362,6 +390,8 @@ class PointKernel:
             out *= -0.5
             out += self.const
         if not np.isfinite(out[0]):
-            raise ValueError(f"observation is not finite: {x!r}")
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"observation is not finite: {x!r}")
+            np.maximum(np.nan_to_num(out, nan=-1e300, neginf=-1e300), -1e300, out=out)
         self._first = False
         return out

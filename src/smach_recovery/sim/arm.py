@@ -1,19 +1,29 @@
-"""Baxter's right arm as a compliant Cartesian end-effector tracker.
+r"""Baxter's right arm as a compliant Cartesian end-effector tracker.
 
-The commanded timed waypoints are interpolated in time (linear position, slerp
-orientation; before the first waypoint from the pose at command time).  The
-end effector follows that reference with a critically damped second-order servo
+Two layers, as on the robot (a limited trajectory controller under a compliant
+joint impedance):
 
-.. math::
+1. **Set-point.**  The commanded timed waypoints are interpolated in time
+   (linear position, slerp orientation; before the first waypoint from the pose
+   at command time).  A critically damped second-order filter follows that
+   reference with lag ``time_constant`` and saturations
 
-    \\ddot x = \\operatorname{sat}_{a_{max}}\\big(\\omega^2 (x_r - x) + 2\\omega (k_{ff} \\dot x_r - \\dot x)\\big)
-               + F_{ext} / m + d(t), \\qquad \\omega = 1/\\tau,
+   .. math::
 
-with the speed clipped to ``max_linear_velocity`` (and the same on SO(3) with
-the rotation-vector error, ``effective_inertia`` and the angular limits).  The
-servo's stiffness :math:`m\\omega^2` is the arm's Cartesian compliance: contact
-forces push the end effector off its reference.  :math:`d(t)` is a small
-coloured (AR(1)) acceleration disturbance giving sub-millimetre vibration.
+       \ddot x_c = \operatorname{sat}_{a_{max}}\big(\omega^2 (x_r - x_c)
+                    + 2\omega (k_{ff} \dot x_r - \dot x_c)\big),
+       \qquad \|\dot x_c\| \le v_{max}, \qquad \omega = 1/\tau,
+
+   and the same on SO(3) with the rotation-vector error and the angular limits.
+2. **Compliance.**  The end effector is the set-point plus a deflection
+   :math:`x_d` obeying a critically damped impedance of mass ``effective_mass``
+   and stiffness :math:`k = m / \tau_c^2` (``compliance_time_constant``):
+   :math:`m \ddot x_d = -k x_d - 2 m \dot x_d / \tau_c + F_{ext} + m\,d(t)`
+   (rotation: ``effective_inertia`` with the external torque).  Contacts and
+   pushes deflect the arm; an obstacle keeps it from its goal.  :math:`d(t)`
+   is a coloured (AR(1)) acceleration disturbance: sub-millimetre vibration.
+
+The payload weight is gravity-compensated (it does not deflect the arm).
 """
 
 import bisect
@@ -24,7 +34,7 @@ import numpy as np
 from ..errors import DataError
 
 __all__ = ["WorkspaceError", "Trajectory", "CartesianArm", "validate_trajectory",
-           "quat_to_rotvec", "quat_exp_step"]
+           "quat_to_rotvec", "quat_exp_step", "quat_matrix"]
 
 
 class WorkspaceError(DataError):
@@ -48,6 +58,16 @@ def _qmul(a, b):
 def quat_exp_step(q, w, dt):
     """Integrate orientation ``q`` (4,) by base-frame angular velocity ``w`` (3,) over ``dt``."""
     return np.array(_exp_step([float(x) for x in q], [float(x) for x in w], dt))
+
+
+def quat_matrix(q):
+    """(3, 3) rotation matrix of one unit quaternion [qw qx qy qz] (fast, no normalisation)."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 def validate_trajectory(times, poses, ws_min, ws_max):
@@ -157,14 +177,22 @@ class CartesianArm:
         self.cfg = cfg
         self.dt = float(dt)
         home = np.asarray(cfg.home_pose, dtype=float)
-        self._p = home[:3].tolist()
-        self._q = (home[3:] / np.linalg.norm(home[3:])).tolist()
+        self._pc = home[:3].tolist()                 # set-point
+        self._qc = (home[3:] / np.linalg.norm(home[3:])).tolist()
+        self._vc = [0.0, 0.0, 0.0]
+        self._wc = [0.0, 0.0, 0.0]
+        self._xd = [0.0, 0.0, 0.0]                   # compliant deflection (position, rotation vector)
+        self._vd = [0.0, 0.0, 0.0]
+        self._th = [0.0, 0.0, 0.0]
+        self._thd = [0.0, 0.0, 0.0]
+        self._p, self._q = list(self._pc), list(self._qc)   # end effector
         self._v = [0.0, 0.0, 0.0]
         self._w = [0.0, 0.0, 0.0]
         self._a = [0.0, 0.0, 0.0]
         self.trajectory = None
         self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
         self.omega = 1.0 / cfg.time_constant
+        self.omega_c = 1.0 / cfg.compliance_time_constant
         self._disturbance = np.zeros(6)
         self._phi = math.exp(-dt / cfg.vibration_time_constant)
         self._dist_scale = math.sqrt(1 - self._phi ** 2) * np.array(
@@ -187,9 +215,17 @@ class CartesianArm:
         return np.array(self._v + self._w)
 
     def command(self, trajectory):
-        """Track ``trajectory`` (replaces any running one); ``None`` holds the current pose."""
+        """Track ``trajectory`` (replaces any running one).
+
+        ``None`` holds the current (measured) pose, like Baxter's position hold: the
+        set-point jumps to the end effector, so a deflection (e.g. pressing on an
+        obstacle) is released, and the remaining motion is braked.
+        """
         self.trajectory = trajectory
         if trajectory is None:
+            self._pc, self._qc = list(self._p), list(self._q)
+            self._vc, self._wc = list(self._v), list(self._w)
+            self._xd, self._vd, self._th, self._thd = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
             self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
 
     def reference(self, t):
@@ -231,24 +267,34 @@ class CartesianArm:
         d = self._disturbance = self._phi * self._disturbance + innovation
         d = d.tolist()
         kp, kd, ff = om * om, 2 * om, c.velocity_feedforward
-        p, v = self._p, self._v
-        # translation: saturated servo + compliance + vibration
-        a = _clip_norm([kp * (p_r[i] - p[i]) + kd * (ff * v_r[i] - v[i]) for i in range(3)],
+        # 1. set-point filter (saturated)
+        pc, vc = self._pc, self._vc
+        a = _clip_norm([kp * (p_r[i] - pc[i]) + kd * (ff * v_r[i] - vc[i]) for i in range(3)],
                        c.max_linear_acceleration)
-        m = c.effective_mass
-        v_new = _clip_norm([v[i] + (a[i] + force[i] / m + d[i]) * dt for i in range(3)], c.max_linear_velocity)
-        self._a = [(v_new[i] - v[i]) / dt for i in range(3)]
-        self._v = v_new
-        self._p = [p[i] + v_new[i] * dt for i in range(3)]
-        # rotation: same on the rotation-vector error
-        q, w = self._q, self._w
-        err = _rotvec(_qmul(q_r, (q[0], -q[1], -q[2], -q[3])))
-        al = _clip_norm([kp * err[i] + kd * (ff * w_r[i] - w[i]) for i in range(3)], c.max_angular_acceleration)
-        inertia = c.effective_inertia
-        w_new = _clip_norm([w[i] + (al[i] + torque[i] / inertia + d[3 + i]) * dt for i in range(3)],
-                           c.max_angular_velocity)
-        self._w = w_new
-        self._q = _exp_step(q, w_new, dt)
+        vc = self._vc = _clip_norm([vc[i] + a[i] * dt for i in range(3)], c.max_linear_velocity)
+        pc = self._pc = [pc[i] + vc[i] * dt for i in range(3)]
+        qc, wc = self._qc, self._wc
+        err = _rotvec(_qmul(q_r, (qc[0], -qc[1], -qc[2], -qc[3])))
+        al = _clip_norm([kp * err[i] + kd * (ff * w_r[i] - wc[i]) for i in range(3)], c.max_angular_acceleration)
+        wc = self._wc = _clip_norm([wc[i] + al[i] * dt for i in range(3)], c.max_angular_velocity)
+        qc = self._qc = _exp_step(qc, wc, dt)
+        # 2. compliant deflection (semi-implicit Euler)
+        oc = self.omega_c
+        kc, dc = oc * oc, 2 * oc
+        m, inertia = c.effective_mass, c.effective_inertia
+        xd, vd, th, thd = self._xd, self._vd, self._th, self._thd
+        vd = self._vd = [vd[i] + (force[i] / m - kc * xd[i] - dc * vd[i] + d[i]) * dt for i in range(3)]
+        xd = self._xd = [xd[i] + vd[i] * dt for i in range(3)]
+        thd = self._thd = [thd[i] + (torque[i] / inertia - kc * th[i] - dc * thd[i] + d[3 + i]) * dt
+                           for i in range(3)]
+        th = self._th = [th[i] + thd[i] * dt for i in range(3)]
+        # 3. end effector = set-point + deflection
+        v_old = self._v
+        self._v = [vc[i] + vd[i] for i in range(3)]
+        self._a = [(self._v[i] - v_old[i]) / dt for i in range(3)]
+        self._p = [pc[i] + xd[i] for i in range(3)]
+        self._w = [wc[i] + thd[i] for i in range(3)]
+        self._q = _exp_step(qc, th, 1.0)
 
 
 def _rotvec(q):

@@ -87,13 +87,14 @@ class SimRobot:
         """Track the trajectory; block (in sim time) until it settles or ``timeout`` s pass."""
         times = np.asarray(times, dtype=float)
         self.sim.command_trajectory(times, poses)
-        limit = self.sim.time + (float(timeout) if timeout is not None else float(times[-1]) + self.settle_timeout)
+        budget = float(timeout) if timeout is not None else float(times[-1]) + self.settle_timeout
+        limit = self.sim.time + budget
         while self.sim.trajectory_active:
             if self.sim.time >= limit - 1e-9:
                 self.sim.stop()
                 return TrajectoryResult(ABORTED, self.sim.endpoint_pose(),
-                                        f"trajectory not completed within {limit - self.sim.time:.3f} s budget "
-                                        f"(sim time {self.sim.time:.3f} s)")
+                                        f"trajectory did not reach its last waypoint within {budget:.3f} s "
+                                        f"(stopped at sim time {self.sim.time:.3f} s)")
             self._advance(min(self.chunk, limit - self.sim.time))
         return TrajectoryResult(SUCCEEDED, self.sim.endpoint_pose(), "")
 

@@ -81,6 +81,12 @@ def _identifier(value, key):
     return value
 
 
+def _slots(value, key):
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"{key}: expected a non-empty list of [x, y, z] slot positions, got {value!r}")
+    return tuple(_vector(v, f"{key}[{i}]", 3) for i, v in enumerate(value))
+
+
 def _mapping(value, key):
     if not isinstance(value, dict):
         raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__} {value!r}")
@@ -158,9 +164,10 @@ class ArmConfig(_Section):
     max_linear_acceleration: float = 3.0
     max_angular_velocity: float = 2.0
     max_angular_acceleration: float = 8.0
+    compliance_time_constant: float = 0.04
     effective_mass: float = 3.0
     effective_inertia: float = 0.05
-    vibration_accel_std: float = 0.25
+    vibration_accel_std: float = 0.3
     vibration_angular_accel_std: float = 0.4
     vibration_time_constant: float = 0.02
     settle_position_tolerance: float = 0.003
@@ -177,6 +184,7 @@ class ArmConfig(_Section):
         "max_linear_acceleration": _pos(hi=50.0),
         "max_angular_velocity": _pos(hi=10.0),
         "max_angular_acceleration": _pos(hi=100.0),
+        "compliance_time_constant": _pos(hi=1.0),
         "effective_mass": _pos(hi=100.0),
         "effective_inertia": _pos(hi=10.0),
         "vibration_accel_std": _nonneg(10.0),
@@ -300,10 +308,10 @@ class TactileConfig(_Section):
     offset_std: float = 17.0
     noise_std: float = 3.0
     saturation: float = 4095.0
-    pressure_gain: float = 22.0
+    pressure_gain: float = 70.0
     area_exponent: float = 0.5
     texture_std: float = 0.25
-    edge_softness: float = 0.0015
+    deflection_gradient: float = 0.6
     line_width: float = 0.0035
     false_contact_rate: float = 0.4
     false_contact_accel_gain: float = 1.0
@@ -314,7 +322,7 @@ class TactileConfig(_Section):
     _CHECKS = {
         "baseline_mean": _nonneg(), "offset_std": _nonneg(), "noise_std": _nonneg(),
         "saturation": _pos(), "pressure_gain": _nonneg(), "area_exponent": lambda v, k: _number(v, k, 0.0, 1.0),
-        "texture_std": _nonneg(1.0), "edge_softness": _pos(hi=0.02), "line_width": _pos(hi=0.05),
+        "texture_std": _nonneg(1.0), "deflection_gradient": lambda v, k: _number(v, k, 0.0, 1.0), "line_width": _pos(hi=0.05),
         "false_contact_rate": _nonneg(1000.0), "false_contact_accel_gain": _nonneg(),
         "false_contact_duration": lambda v, k: _interval(v, k, 0.0, 10.0),
         "false_contact_amplitude": lambda v, k: _interval(v, k, 0.0),
@@ -340,14 +348,20 @@ class DynamicConfig(_Section):
 
 @dataclass(frozen=True)
 class BoxConfig(_Section):
-    """Packaging box.  Its frame is the centre of the inner floor plane (z up)."""
+    """Packaging box.  Its frame is the centre of the inner floor plane (z up).
+
+    ``slots`` are place targets (x, y, z) in the box frame, by default a 3 (x) by 2 (y)
+    grid over the floor, slot ``k = 2 * i + j``.
+    """
     position: Tuple[float, ...] = (0.60, -0.55)
     yaw: float = 0.0
     inner_size: Tuple[float, ...] = (0.30, 0.24)
     wall_height: float = 0.11
     wall_thickness: float = 0.008
     floor_thickness: float = 0.004
-    slot_grid: Tuple[int, int] = (3, 2)
+    slots: Tuple[Tuple[float, ...], ...] = (
+        (-0.10, -0.06, 0.0), (-0.10, 0.06, 0.0), (0.0, -0.06, 0.0),
+        (0.0, 0.06, 0.0), (0.10, -0.06, 0.0), (0.10, 0.06, 0.0))
 
     _CHECKS = {
         "position": lambda v, k: _vector(v, k, 2),
@@ -356,8 +370,14 @@ class BoxConfig(_Section):
         "wall_height": _pos(hi=1.0),
         "wall_thickness": _pos(hi=0.1),
         "floor_thickness": _nonneg(0.1),
-        "slot_grid": lambda v, k: tuple(int(x) for x in _vector(v, k, 2, 1, 10)),
+        "slots": lambda v, k: _slots(v, k),
     }
+
+    def _check(self, path):
+        for i, s in enumerate(self.slots):
+            if abs(s[0]) > self.inner_size[0] / 2 or abs(s[1]) > self.inner_size[1] / 2:
+                raise ConfigError(f"{path}.slots[{i}]={list(s)} is outside the box interior "
+                                  f"(half sizes {self.inner_size[0] / 2}, {self.inner_size[1] / 2})")
 
 
 @dataclass(frozen=True)

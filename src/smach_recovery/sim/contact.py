@@ -8,6 +8,9 @@ probe inside the table half-space or inside a world OBB (box walls/floor, restin
 objects) gets a normal force ``k d - c v_n`` (never pulling) along the nearest
 face normal and a friction force ``-min(mu F_n, c_t |v_t|)`` against its sliding.
 Forces and torques (about the end-effector origin) are summed in the base frame.
+``stiffness``/``damping`` are per contacting part: the probes of one fingertip,
+of the palm or of the held object's bottom share them (e.g. each of the three
+fingertip probes has a third), a held object's side probe has them whole.
 
 The held object's bottom probes carry a preload ``m g / k``: when the object is
 gripped while resting on a surface, that surface still carries its weight, and
@@ -120,15 +123,16 @@ class ContactModel:
         self._held_preload = np.zeros(0)
 
     def _probes(self, width, held):
-        """Probe points (P, 3) in the tool frame, their depth preloads (P,) and the
-        largest preload (cached per width and held-object pose)."""
+        """Probe points (P, 3) in the tool frame, their depth preloads (P,), the largest
+        preload and their stiffness shares (P,) (cached per width and held-object pose)."""
         hp, preload = self._held(held)
         key = (width, self._held_key)
         if key != self._probe_key:
             fingers = self._fingers.copy()
             fingers[:, 1] *= width / 2 + self._finger_y
             pre = np.concatenate([np.zeros(10), preload])
-            self._probe_cache = (np.vstack([fingers, self._palm, hp]), pre, float(pre.max()))
+            share = np.array([1 / 3] * 6 + [1 / 4] * 4 + ([1 / 4] * 4 + [1.0] * 4 if len(hp) else []))
+            self._probe_cache = (np.vstack([fingers, self._palm, hp]), pre, float(pre.max()), share)
             self._probe_key = key
         return self._probe_cache
 
@@ -137,7 +141,7 @@ class ContactModel:
         if held is None:
             self._held_key = None
             return np.zeros((0, 3)), np.zeros(0)
-        key = (held.grasp_id, tuple(held.p_rel))
+        key = (held.grasp_id, held.moves)
         if key != self._held_key:
             hx, hy, hz = np.asarray(held.spec.size) / 2
             if held.spec.shape == "bottle":
@@ -146,7 +150,7 @@ class ContactModel:
             local = np.array([[sx * hx, sy * hy, -hz] for sx in (-1, 1) for sy in (-1, 1)]
                              + [[hx, 0, 0], [-hx, 0, 0], [0, hy, 0], [0, -hy, 0]])
             self._held_probes = held.p_rel + local @ held.R_rel.T
-            self._held_preload = np.array([held.spec.mass * GRAVITY / (4 * self.k)] * 4 + [0.0] * 4)
+            self._held_preload = np.array([held.spec.mass * GRAVITY / self.k] * 4 + [0.0] * 4)
             self._held_key = key
         return self._held_probes, self._held_preload
 
@@ -159,7 +163,7 @@ class ContactModel:
         ``held`` is the :class:`~smach_recovery.sim.gripper.HeldObject` or None.
         """
         zeros = _ZEROS
-        local, pre, margin = self._probes(width, held)
+        local, pre, margin, share = self._probes(width, held)
         n_tool = 10
         r = local @ R.T                               # lever arms (base frame)
         pts = r + p
@@ -205,7 +209,7 @@ class ContactModel:
         rr = r[ii]
         vel = v + _cross(w[None, :], rr)
         vn = (vel * nrm).sum(axis=1)
-        fn = np.maximum(self.k * dep - self.c * vn, 0.0)
+        fn = np.maximum((self.k * dep - self.c * vn) * share[ii], 0.0)
         vt = vel - vn[:, None] * nrm
         svt = np.sqrt((vt * vt).sum(axis=1))
         scale = np.minimum(self.mu * fn, self.ct * svt) / np.maximum(svt, 1e-12)

@@ -22,6 +22,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from .arm import quat_matrix
+
 __all__ = ["GripperState", "HeldObject", "Gripper", "tool_extents"]
 
 GRAVITY_VEC = np.array([0.0, 0.0, -9.81])
@@ -58,6 +60,7 @@ class HeldObject:
     grip_width: float
     grasp_id: int
     slip_v: Optional[np.ndarray] = None      # (3,) relative sliding velocity (tool frame) or None
+    moves: int = 0                           # bumped whenever p_rel changes (cache key)
 
 
 class Gripper:
@@ -105,7 +108,7 @@ class Gripper:
             if d @ d > 0.09:                  # farther than 0.3 m: cannot be between the pads
                 continue
             centre = R.T @ d
-            R_obj = _quat_matrix(pose[3:])
+            R_obj = quat_matrix(pose[3:])
             R_rel = R.T @ R_obj
             ext = tool_extents(spec, R_rel)
             if abs(centre[1]) >= self.width / 2 or 2 * ext[1] < self.width:
@@ -128,8 +131,11 @@ class Gripper:
 
     # ------------------------------------------------------------------ fingers
     def step_fingers(self, p, R, resting_objects):
-        """Move the fingers one step; ``resting_objects()`` lists (name, spec, pose) candidates.  Returns ``'grasp'`` when a new object was gripped,
-        ``'release'`` when the held object was let go, else None."""
+        """Move the fingers one step; ``resting_objects()`` lists (name, spec, pose) candidates.
+
+        Returns ``'grasp'`` when a new object was gripped, ``'release'`` when the held
+        object was let go, else None.
+        """
         c, dt = self.cfg, self.dt
         held = self.held
         if held is not None:
@@ -209,6 +215,7 @@ class Gripper:
             return -need, None
         held.slip_v = new_v
         held.p_rel = held.p_rel + new_v * self.dt
+        held.moves += 1
         supplied = R @ np.array([friction[0], need_t[1], friction[2]])
         c = self.cfg
         top = min(c.pad_length / 2 + c.tip_extension, held.p_rel[2] + held.extents[2])
@@ -217,12 +224,3 @@ class Gripper:
         if top - bottom < 0.5 * c.min_pad_overlap or out_x:
             return -supplied, "slipped_out"
         return -supplied, None
-
-
-def _quat_matrix(q):
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])

@@ -16,11 +16,11 @@ import numpy as np
 
 from ..errors import ConfigError, DataError
 from ..geometry import as_pose, matrix_to_pose, pose_to_matrix
-from .arm import CartesianArm, Trajectory, validate_trajectory
+from .arm import CartesianArm, Trajectory, quat_matrix, validate_trajectory
 from .config import SimConfig
 from .contact import ARM, HELD_OBJECT, TOOL, ContactModel, ExternalForce
 from .coworker import Coworker
-from .gripper import Gripper, _quat_matrix
+from .gripper import Gripper
 from .streams import SensorBatch, StreamClock, interp_index, interp_rows, quats_to_matrices
 from .tactile import DynamicModel, TactileModel
 from .world import HELD, IN_BIN, IN_BOX, ON_TABLE, REMOVED, World
@@ -33,7 +33,7 @@ RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "g
 # record table columns
 POS, QUAT, VEL, ANG, ACC = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13), slice(13, 16)
 F_DIST, T_DIST = slice(16, 19), slice(19, 22)        # distal load on the tool (all but tool weight)
-F_PROX, T_PROX = slice(22, 25), slice(25, 28)        # forces on the arm links (not at the FT sensor)
+DIST, PROX = slice(16, 22), slice(22, 28)            # distal wrench; wrench on the arm links (not at the FT)
 WIDTH, GFORCE, MOVING, GRIPPING, CX, CZ, HX, HZ, GRASP = range(28, 37)
 N_COLS = 37
 
@@ -244,7 +244,7 @@ class Simulator:
             self.coworker.update(t)
         if world.any_falling():
             world.update_falling(t)
-        R = _quat_matrix(arm.state_list()[3:7])
+        R = quat_matrix(arm.state_list()[3:7])
         ext = self._external(t, R) if self.external_forces else None
         event = grip.step_fingers(arm.p, R, self._resting) if (grip.moving or grip.held) else None
         if event == "grasp":
@@ -258,17 +258,20 @@ class Simulator:
         held = grip.held
         if held is not None:
             f_obj_ext = ext[2, 0] if ext is not None else _ZERO6[:3]
-            f_held, status = grip.held_force(R, arm.a, f_obj_ext, f_sup)
+            f_held, status = grip.held_force(R, arm.a, f_obj_ext, f_sup)   # includes support and f_obj_ext
             r_com = R @ held.p_rel
-            t_held = _cross3(r_com, f_held - f_sup) + t_sup
+            t_held = _cross3(r_com, f_held - f_sup - f_obj_ext) + t_sup
+            if ext is not None:
+                t_held = t_held + ext[2, 1]
             f_dist, t_dist = f_tool + f_held, t_tool + t_held
             if status == "slipped_out":
                 self._release(t)
-        if ext is not None:
-            f_dist = f_dist + ext[1, 0] + ext[2, 0]
-            t_dist = t_dist + ext[1, 1] + ext[2, 1]
-            f_arm = f_arm + ext.sum(axis=0)[0]
-            t_arm = t_arm + ext.sum(axis=0)[1]
+        if ext is not None:                                 # (the held-object part is in f_held)
+            f_dist = f_dist + ext[1, 0]
+            t_dist = t_dist + ext[1, 1]
+            total = ext.sum(axis=0)
+            f_arm = f_arm + total[0]
+            t_arm = t_arm + total[1]
         arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation)
         self._steps += 1
         prox = ext[0].ravel() if ext is not None else _ZERO6
@@ -284,7 +287,7 @@ class Simulator:
         arm, grip = self.arm, self.gripper
         row = np.empty(N_COLS)
         row[0:16] = arm.state_list()
-        row[16:19], row[19:22], row[22:28] = loads
+        row[F_DIST], row[T_DIST], row[PROX] = loads
         row[WIDTH] = grip.width
         row[GFORCE] = grip.force
         row[MOVING] = grip.moving
@@ -341,7 +344,7 @@ class Simulator:
             pose[:, 3:] /= np.sqrt((pose[:, 3:] ** 2).sum(axis=1))[:, None]
             pose[:, :3] += self.rngs["endpoint"].standard_normal((len(te), 3)) * self.cfg.endpoint_noise.position_std
         twist = np.hstack([r[:, VEL], r[:, ANG]])
-        ep_wrench = self.endpoint_model.sample(te, r[:, 16:22], r[:, 22:28])
+        ep_wrench = self.endpoint_model.sample(te, r[:, DIST], r[:, PROX])
         # tactile static
         tt, r = at("tactile")
         acc_norm = np.sqrt((r[:, ACC] ** 2).sum(axis=1))

@@ -29,15 +29,12 @@ Dynamic channel (``/TactileSensor4/Dynamic``)
     an offset and white noise.
 """
 
-import math
-
 import numpy as np
 
 __all__ = ["TactileModel", "DynamicModel", "N_TAXELS", "contact_coverage"]
 
 N_ROWS, N_COLS = 7, 4
 N_TAXELS = N_ROWS * N_COLS
-DEFLECTION_GRADIENT = 0.6
 
 
 def _overlap(lo, hi, a, b):
@@ -78,7 +75,7 @@ class TactileModel:
         z = (z - z.mean(axis=1, keepdims=True)) / z.std(axis=1, keepdims=True)
         self.offsets = cfg.baseline_mean + cfg.offset_std * z
         row_z = np.repeat(((N_ROWS - 1) / 2 - np.arange(N_ROWS)) / ((N_ROWS - 1) / 2), N_COLS)
-        self.deflection = 1.0 - DEFLECTION_GRADIENT * row_z               # higher towards the palm
+        self.deflection = 1.0 - cfg.deflection_gradient * row_z               # higher towards the palm
         self._textures = {}
         self._bursts = []                 # [start, end, finger, taxel indices, amplitude]
 

@@ -90,6 +90,7 @@ class World:
         self.box_wall_height = float(box.wall_height)
         self.objects: Dict[str, ObjectState] = {s.name: ObjectState(spec=s) for s in objects}
         self.version = 0              # bumped whenever the set of obstacles changes
+        self._n_falling = 0
         self._static = self._box_obbs(box)
         self._cache_version = -1
         self._cache = None
@@ -100,16 +101,8 @@ class World:
         return np.concatenate([self.box_origin, yaw_quat(self.box_yaw)])
 
     def box_slots(self):
-        """(S, 3) slot positions in the box frame, a ``slot_grid`` (nx, ny) grid on the floor.
-
-        Slot ``k`` is ``(i, j) = (k // ny, k % ny)``: i along the box x axis (far to near
-        is not implied), j along y (right to left, i.e. increasing y).
-        """
-        nx, ny = self.cfg.box.slot_grid
-        ix, iy = self.box_inner
-        slots = [((i + 0.5) * ix / nx - ix / 2, (j + 0.5) * iy / ny - iy / 2, 0.0)
-                 for i in range(nx) for j in range(ny)]
-        return np.array(slots)
+        """(S, 3) slot positions in the box frame (``world.box.slots``)."""
+        return np.array(self.cfg.box.slots, dtype=float)
 
     def _box_obbs(self, box):
         ix, iy = box.inner_size
@@ -144,6 +137,7 @@ class World:
 
     def set_status(self, name, status, pose=None):
         obj = self.objects[name]
+        self._n_falling += (status == FALLING) - (obj.status == FALLING)
         obj.status = status
         if pose is not None:
             obj.pose = np.asarray(pose, dtype=float).copy()
@@ -247,7 +241,7 @@ class World:
         return landed
 
     def any_falling(self):
-        return any(o.status == FALLING for o in self.objects.values())
+        return self._n_falling > 0
 
     def summary(self, placed_by_coworker):
         names = lambda st: sorted(n for n, o in self.objects.items() if o.status == st)

@@ -59,3 +59,24 @@ def test_invalid_input_is_a_data_error(fitted):
         fitted.score(np.zeros(4))
     with pytest.raises(DataError, match="lengths"):
         fitted.score(np.zeros((4, 3)), lengths=[2, 3])
+
+
+def test_only_single_step_sequences_and_absurd_values():
+    seqs = [np.array([[float(i), 1.0]]) for i in range(4)]
+    m = IntrospectionHMM(random_state=0, max_iter=5).fit(seqs)
+    assert np.isfinite(m.elbo_)
+    x = np.array([[1e200, 0.0], [0.0, -1e200], [1.0, 1.0]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        L = m.loglik_curve(x)[0]
+    assert not np.any(np.isnan(L))
+    f = m.online_filter()
+    with np.errstate(over="ignore", invalid="ignore"):
+        Lo = [f.step(v) for v in x]
+    assert not np.any(np.isnan(Lo))
+    with pytest.raises(ValueError, match="not finite"):
+        f.step(np.array([np.nan, 0.0]))
+
+
+def test_more_states_than_steps():
+    m = IntrospectionHMM(n_states=10, random_state=0, max_iter=5).fit([np.random.default_rng(0).normal(size=(4, 2))])
+    assert np.isfinite(m.elbo_) and 1 <= m.n_states_ <= 10

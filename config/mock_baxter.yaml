@@ -1,0 +1,136 @@
+# Mock Baxter simulation core (smach_recovery.sim): every tunable.
+# Loaded by SimConfig.from_yaml / the mock_baxter node (rosparam).  Units: m, s, kg, N, rad, Hz.
+# Frames: base (x forward, y left, z up).  Poses [x y z qw qx qy qz].  See docs/mock_baxter.md.
+seed: 0
+physics_dt: 0.001                 # physics step (s); every stream rate must be <= 1/physics_dt
+rates:                            # published stream rates (Hz)
+  endpoint_state: 100.0           # /robot/limb/right/endpoint_state
+  wrench: 1000.0                  # /robotiq_force_torque_wrench
+  tactile_static: 1000.0          # /TactileSensor4/StaticData
+  tactile_dynamic: 1000.0         # /TactileSensor4/Dynamic
+  gripper_state: 100.0            # /robot/end_effector/right_gripper/state
+
+arm:                              # Baxter right arm as a compliant Cartesian tracker
+  home_pose: [0.62, -0.30, 0.12, 0.0, 1.0, 0.0, 0.0]   # above, front-right of the table, pointing down
+  workspace_min: [0.20, -0.90, -0.26]                  # commanded waypoints must lie in this box
+  workspace_max: [1.10, 0.60, 0.65]
+  time_constant: 0.05             # set-point filter (critically damped), omega = 1/time_constant
+  velocity_feedforward: 0.8       # 1 = no lag on constant-velocity segments
+  max_linear_velocity: 1.0        # m/s   (set-point limits)
+  max_linear_acceleration: 3.0    # m/s^2
+  max_angular_velocity: 2.0       # rad/s
+  max_angular_acceleration: 8.0   # rad/s^2
+  compliance_time_constant: 0.04  # impedance around the set-point: stiffness = mass / tc^2
+  effective_mass: 3.0             # kg -> 1875 N/m Cartesian stiffness
+  effective_inertia: 0.05         # kg m^2 -> 31 N m/rad
+  vibration_accel_std: 0.3        # AR(1) acceleration disturbance -> ~0.1 mm position jitter
+  vibration_angular_accel_std: 0.4
+  vibration_time_constant: 0.02
+  settle_position_tolerance: 0.003     # trajectory done when within these of the last point
+  settle_orientation_tolerance: 0.02
+  settle_velocity_tolerance: 0.02
+
+gripper:                          # Baxter electric parallel gripper with tactile pads
+  max_width: 0.10
+  speed: 0.10                     # m/s (fully closes in 1 s)
+  grip_force: 30.0                # N squeeze once in contact
+  force_time_constant: 0.03
+  pad_stiffness: 15000.0          # N/m pad compression
+  pad_width: 0.020                # 4 taxel columns (tool x)
+  pad_length: 0.035               # 7 taxel rows (tool z); tool origin = pad centre
+  finger_thickness: 0.012
+  tip_extension: 0.008            # fingertip beyond the pad
+  palm_half_size: [0.035, 0.07]   # gripper body (tool x, y) half sizes
+  palm_offset: 0.06               # palm plane distance behind the pads' top edge
+  min_pad_overlap: 0.005          # object/pad overlap needed to grip
+  tool_mass: 0.9                  # gripper + fingers distal to the FT sensor
+  tool_com: [0.0, 0.0, -0.08]     # tool frame
+  sensor_offset: 0.14             # FT sensor origin at tool z = -sensor_offset
+  release_clearance: 0.002        # opening beyond the grip width that lets go
+
+contact:                          # penalty springs: fingers, palm, held object vs table/box/objects
+  stiffness: 3000.0               # N/m
+  damping: 40.0                   # N s/m
+  friction: 0.3
+  tangential_damping: 200.0
+
+wrench_noise:                     # Robotiq FT (raw, not tared)
+  bias_force_std: 3.0             # constant offset per sensor (N)
+  bias_torque_std: 0.15
+  drift_force: 0.02               # random walk, N/sqrt(s)
+  drift_torque: 0.0008
+  force_std: 0.2                  # white noise
+  torque_std: 0.008
+  spike_rate: 0.3                 # single-sample spikes per second
+  spike_force: 2.0
+  spike_torque: 0.06
+
+endpoint_noise:                   # Baxter endpoint_state
+  force_std: 1.2                  # joint-torque wrench estimate noise
+  torque_std: 0.15
+  bias_force_std: 1.5
+  bias_torque_std: 0.1
+  filter_time_constant: 0.03
+  proximal_gain: 0.7              # share of arm-link forces that appears in the estimate
+  position_std: 5.0e-05
+  gripper_width_std: 0.0001
+
+tactile:                          # StaticData: 2 x 28 taxels, raw units
+  baseline_mean: 1500.0
+  offset_std: 17.0                # std over a pad at rest (real: ~16-18)
+  noise_std: 3.0
+  saturation: 4095.0
+  pressure_gain: 70.0             # calibrated: std over a pad while holding ~170-240
+  area_exponent: 0.5
+  texture_std: 0.25               # per-grasp surface unevenness
+  deflection_gradient: 0.6        # pressure grows towards the palm (finger bending)
+  line_width: 0.0035              # bottle line-contact width (m)
+  false_contact_rate: 0.4         # loose-electronics bursts per second (at rest)
+  false_contact_accel_gain: 1.0   # rate x (1 + gain |a|)
+  false_contact_duration: [0.004, 0.04]
+  false_contact_amplitude: [120.0, 900.0]
+  false_contact_taxels: [1, 4]
+
+dynamic:                          # Dynamic: capacitive mV per finger
+  offset_mv: [12.0, -8.0]
+  offset_std: 3.0
+  noise_std: 1.5
+  force_gain: 6.0                 # mV per N of pad-force change
+  vibration_gain: 2.0             # mV per m/s^2 along the closing axis
+  highpass_time_constant: 0.04
+
+world:
+  table_z: -0.20                  # table top
+  bin_min: [0.55, -0.10]          # collection bin rectangle (x, y) in front of the robot
+  bin_max: [0.85, 0.35]
+  box:                            # packaging box, to the robot's right
+    position: [0.60, -0.55]       # centre (x, y); its frame is the inner floor centre
+    yaw: 0.0
+    inner_size: [0.30, 0.24]
+    wall_height: 0.11
+    wall_thickness: 0.008
+    floor_thickness: 0.004
+    slots:                        # place targets in the box frame (3 x 2 grid)
+      - [-0.10, -0.06, 0.0]
+      - [-0.10, 0.06, 0.0]
+      - [0.0, -0.06, 0.0]
+      - [0.0, 0.06, 0.0]
+      - [0.10, -0.06, 0.0]
+      - [0.10, 0.06, 0.0]
+  tag_size: 0.06                  # AprilTag 36h11 edge (m), one per object on its top face
+
+objects:                          # frame = centroid, z up; size (x, y, z), bottle: x = y = diameter
+  - {name: tea_box, tag_id: 1, shape: box, size: [0.075, 0.062, 0.070], mass: 0.031, friction: 0.6}
+  - {name: cracker_box, tag_id: 2, shape: box, size: [0.080, 0.060, 0.190], mass: 0.210, friction: 0.6}
+  - {name: juice_bottle, tag_id: 3, shape: bottle, size: [0.079, 0.079, 0.204], mass: 1.055, friction: 0.35}
+  - {name: water_bottle, tag_id: 4, shape: bottle, size: [0.065, 0.065, 0.210], mass: 0.520, friction: 0.4}
+  - {name: soap_box, tag_id: 5, shape: box, size: [0.095, 0.065, 0.055], mass: 0.135, friction: 0.5}
+  - {name: spray_bottle, tag_id: 6, shape: bottle, size: [0.068, 0.068, 0.230], mass: 0.620, friction: 0.45}
+
+coworker:                         # the human placing objects in the bin
+  enabled: true
+  first_delay: [0.5, 2.0]         # s after start, uniform
+  delay: [1.0, 6.0]               # s between placements, uniform
+  margin: 0.015                   # min gap between footprints
+  yaw_range: [-3.141592653589793, 3.141592653589793]
+  max_attempts: 500

@@ -1,0 +1,456 @@
+"""The introspection feature vector, one library for the offline dataset code and the online node.
+
+Pipeline (identical in batch and streaming use)::
+
+    raw samples --accept--> per-stream buffer --ZOH (+ causal raw average)--> sampled
+    streams at each tick t_k = k / rate --feature blocks--> row --causal output average--> row
+
+The default feature set is the paper's (Exp. 1), D = 17::
+
+    force (3), torque (3)            wrist FT sensor  (/robotiq_force_torque_wrench)
+    linear, angular velocity (3+3)   endpoint twist   (/robot/limb/right/endpoint_state)
+    |force| |torque| |v| |w| (4)     l2 norms of the above
+    max(sigma_l, sigma_r) (1)        per-finger std over the 28 taxels, max over the fingers
+
+:func:`compute_features` (whole arrays) is :class:`FeatureStream` fed once, so the
+two cannot drift apart; the code is written so that chunking does not change a
+single bit of the result (see :mod:`.resample`).
+"""
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from .resample import StreamBuffer, first_tick_at_or_after, last_tick_at_or_before, tick_times
+
+__all__ = [
+    "STREAMS",
+    "SOURCES",
+    "Components",
+    "Norm",
+    "TactileStd",
+    "FeatureSpec",
+    "FeatureRows",
+    "FeatureStream",
+    "compute_features",
+    "features_from_batch",
+    "default_spec",
+    "default_blocks",
+]
+
+#: raw streams and the width of one sample (endpoint = pose 7 + twist 6 + wrench 6)
+STREAMS = {"endpoint": 19, "wrench": 6, "tactile": 56, "dynamic": 2}
+
+#: named signals: (stream, first column, last column + 1, component labels)
+SOURCES = {
+    "force": ("wrench", 0, 3, ("x", "y", "z")),
+    "torque": ("wrench", 3, 6, ("x", "y", "z")),
+    "position": ("endpoint", 0, 3, ("x", "y", "z")),
+    "orientation": ("endpoint", 3, 7, ("qw", "qx", "qy", "qz")),
+    "linear_velocity": ("endpoint", 7, 10, ("x", "y", "z")),
+    "angular_velocity": ("endpoint", 10, 13, ("x", "y", "z")),
+    "endpoint_force": ("endpoint", 13, 16, ("x", "y", "z")),
+    "endpoint_torque": ("endpoint", 16, 19, ("x", "y", "z")),
+    "tactile": ("tactile", 0, 56, tuple(f"f{f}_{i}" for f in range(2) for i in range(28))),
+    "dynamic": ("dynamic", 0, 2, ("f0", "f1")),
+}
+
+
+def _source(name):
+    if name not in SOURCES:
+        raise ConfigError(f"unknown feature source {name!r}; expected one of {sorted(SOURCES)}")
+    return SOURCES[name]
+
+
+@dataclass(frozen=True)
+class Components:
+    """The components of a source signal as they are (e.g. force -> 3 dims)."""
+    source: str
+    name: str = ""
+
+    kind = "components"
+
+    def __post_init__(self):
+        _source(self.source)
+        if not self.name:
+            object.__setattr__(self, "name", self.source)
+
+    @property
+    def stream(self):
+        return SOURCES[self.source][0]
+
+    @property
+    def names(self):
+        return [f"{self.name}_{c}" for c in SOURCES[self.source][3]]
+
+    def compute(self, sampled):
+        _, a, b, _ = SOURCES[self.source]
+        return sampled[self.stream][:, a:b]
+
+
+@dataclass(frozen=True)
+class Norm:
+    """The l2 norm of a source signal (1 dim)."""
+    source: str
+    name: str = ""
+
+    kind = "norm"
+
+    def __post_init__(self):
+        _source(self.source)
+        if not self.name:
+            object.__setattr__(self, "name", f"{self.source}_norm")
+
+    @property
+    def stream(self):
+        return SOURCES[self.source][0]
+
+    @property
+    def names(self):
+        return [self.name]
+
+    def compute(self, sampled):
+        _, a, b, _ = SOURCES[self.source]
+        x = sampled[self.stream]
+        total = x[:, a] * x[:, a]
+        for c in range(a + 1, b):  # explicit fixed-order sum: chunk-invariant
+            total = total + x[:, c] * x[:, c]
+        return np.sqrt(total)[:, None]
+
+
+@dataclass(frozen=True)
+class TactileStd:
+    """Per-finger population std over the 28 taxels; ``reduce='max'`` keeps the larger (1 dim,
+    the paper's ``max_sigma[sigma_l, sigma_r]``), ``reduce='none'`` keeps both (2 dims)."""
+    reduce: str = "max"
+    name: str = ""
+
+    kind = "tactile_std"
+    stream = "tactile"
+
+    def __post_init__(self):
+        if self.reduce not in ("max", "none"):
+            raise ConfigError(f"tactile_std.reduce must be 'max' or 'none', got {self.reduce!r}")
+        if not self.name:
+            object.__setattr__(self, "name", "tactile_std_max" if self.reduce == "max" else "tactile_std")
+
+    @property
+    def names(self):
+        return [self.name] if self.reduce == "max" else [f"{self.name}_f0", f"{self.name}_f1"]
+
+    def compute(self, sampled):
+        taxels = sampled["tactile"].reshape(-1, 2, 28)
+        sigma = taxels.std(axis=2)
+        return sigma.max(axis=1)[:, None] if self.reduce == "max" else sigma
+
+
+_BLOCK_KINDS = {cls.kind: cls for cls in (Components, Norm, TactileStd)}
+
+
+def default_blocks():
+    """The paper's D = 17 feature set (Exp. 1)."""
+    sig = ("force", "torque", "linear_velocity", "angular_velocity")
+    return tuple([Components(s) for s in sig] + [Norm(s) for s in sig] + [TactileStd("max")])
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    """What to compute: blocks, output rate and the two optional causal smoothers.
+
+    Parameters
+    ----------
+    blocks : sequence of Components / Norm / TactileStd
+    rate : float, output ticks per second (default 200)
+    raw_average : dict stream -> int, causal moving average over that many raw
+        samples before zero-order hold (1 = none; e.g. ``{"wrench": 5}``)
+    output_average : int, causal moving average over that many output rows (1 = none;
+        the original kitting data used 5)
+    max_buffer_seconds : float, a stream whose samples pile up this long ahead of the
+        slowest stream starts losing its oldest samples (counted as ``overflow``); converted
+        to a sample count with the mock Baxter's nominal rates (100 Hz endpoint, 1 kHz others)
+    """
+    blocks: tuple = None
+    rate: float = 200.0
+    raw_average: tuple = ()
+    output_average: int = 1
+    max_buffer_seconds: float = 30.0
+
+    def __post_init__(self):
+        blocks = default_blocks() if self.blocks is None else tuple(self.blocks)
+        if not blocks:
+            raise ConfigError("FeatureSpec needs at least one feature block")
+        for b in blocks:
+            if not isinstance(b, tuple(_BLOCK_KINDS.values())):
+                raise ConfigError(f"feature block must be Components, Norm or TactileStd, got {b!r}")
+        object.__setattr__(self, "blocks", blocks)
+        names = self.feature_names
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"feature names must be unique, got duplicates {dup}")
+        if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) or not self.rate > 0:
+            raise ConfigError(f"feature rate must be a positive number (Hz), got {self.rate!r}")
+        object.__setattr__(self, "rate", float(self.rate))
+        raw = dict(self.raw_average)
+        for s, w in raw.items():
+            if s not in STREAMS:
+                raise ConfigError(f"raw_average: unknown stream {s!r}; expected one of {sorted(STREAMS)}")
+            if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+                raise ConfigError(f"raw_average[{s!r}] must be an integer >= 1, got {w!r}")
+        object.__setattr__(self, "raw_average", tuple(sorted(raw.items())))
+        w = self.output_average
+        if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+            raise ConfigError(f"output_average must be an integer >= 1, got {w!r}")
+        if not self.max_buffer_seconds > 0:
+            raise ConfigError(f"max_buffer_seconds must be > 0, got {self.max_buffer_seconds!r}")
+
+    @property
+    def feature_names(self):
+        return [n for b in self.blocks for n in b.names]
+
+    @property
+    def dim(self):
+        return len(self.feature_names)
+
+    @property
+    def streams(self):
+        """The raw streams this spec needs, in a fixed order."""
+        used = {b.stream for b in self.blocks}
+        return tuple(s for s in STREAMS if s in used)
+
+    def average_of(self, stream):
+        return dict(self.raw_average).get(stream, 1)
+
+    def to_dict(self):
+        blocks = []
+        for b in self.blocks:
+            d = {"kind": b.kind, "name": b.name}
+            d.update({"source": b.source} if hasattr(b, "source") else {"reduce": b.reduce})
+            blocks.append(d)
+        return {"rate": self.rate, "alignment": "zero_order_hold", "blocks": blocks,
+                "raw_average": dict(self.raw_average), "output_average": self.output_average,
+                "max_buffer_seconds": self.max_buffer_seconds, "feature_names": self.feature_names}
+
+    @classmethod
+    def from_dict(cls, d, source="features"):
+        """Build from a plain mapping (YAML / rosparam / a manifest's ``to_dict``)."""
+        if not isinstance(d, dict):
+            raise ConfigError(f"{source} must be a mapping, got {type(d).__name__}")
+        known = {"rate", "alignment", "blocks", "raw_average", "output_average",
+                 "max_buffer_seconds", "feature_names"}
+        extra = sorted(set(d) - known)
+        if extra:
+            raise ConfigError(f"{source}: unknown keys {extra}; expected a subset of {sorted(known)}")
+        if d.get("alignment", "zero_order_hold") != "zero_order_hold":
+            raise ConfigError(f"{source}.alignment must be 'zero_order_hold', got {d['alignment']!r}")
+        blocks = None
+        if "blocks" in d:
+            blocks = []
+            for i, b in enumerate(d["blocks"]):
+                if not isinstance(b, dict) or b.get("kind") not in _BLOCK_KINDS:
+                    raise ConfigError(f"{source}.blocks[{i}] must be a mapping with kind in "
+                                      f"{sorted(_BLOCK_KINDS)}, got {b!r}")
+                args = {k: v for k, v in b.items() if k != "kind"}
+                try:
+                    blocks.append(_BLOCK_KINDS[b["kind"]](**args))
+                except TypeError as exc:
+                    raise ConfigError(f"{source}.blocks[{i}]: {exc}") from None
+        spec = cls(blocks=blocks, rate=d.get("rate", 200.0), raw_average=d.get("raw_average", {}) or {},
+                   output_average=d.get("output_average", 1),
+                   max_buffer_seconds=d.get("max_buffer_seconds", 30.0))
+        if "feature_names" in d and list(d["feature_names"]) != spec.feature_names:
+            raise ConfigError(f"{source}.feature_names {d['feature_names']} do not match the blocks "
+                              f"({spec.feature_names})")
+        return spec
+
+
+def default_spec(rate=200.0):
+    return FeatureSpec(rate=rate)
+
+
+class FeatureRows(NamedTuple):
+    """Aligned feature rows: ``t (T,)`` tick stamps and ``X (T, D)``."""
+    t: np.ndarray
+    X: np.ndarray
+
+
+_RATES = {"endpoint": 100.0, "wrench": 1000.0, "tactile": 1000.0, "dynamic": 1000.0}
+
+
+class FeatureStream:
+    """Streaming feature extraction: push raw samples as they arrive, :meth:`poll` rows.
+
+    A tick ``t_k`` is complete (and emitted by :meth:`poll`) once every stream the
+    spec needs has an accepted sample with stamp ``>= t_k`` (so no later sample can
+    change its zero-order-hold value), or once :meth:`advance_to` declared it done.
+    Output starts at the first tick at which every needed stream has a sample.
+
+    Dropped (and counted in :attr:`stats`): samples with a non-finite stamp or value,
+    samples not later than the previous accepted one of the same stream, samples at
+    or before a tick already emitted through :meth:`advance_to`.
+    """
+
+    def __init__(self, spec=None):
+        self.spec = default_spec() if spec is None else spec
+        self._buffers = {s: StreamBuffer(s, STREAMS[s],
+                                         max_samples=int(self.spec.max_buffer_seconds * _RATES[s]) + 64)
+                         for s in self.spec.streams}
+        self._k_next = None        # next tick to emit
+        self._horizon = -np.inf    # every tick <= horizon has been emitted (advance_to)
+        self._carry = np.empty((0, self.spec.dim))  # last output_average - 1 unsmoothed rows
+        self.ticks_emitted = 0
+        self._uses_endpoint_wrench = bool({"endpoint_force", "endpoint_torque"}
+                                          & {getattr(b, "source", None) for b in self.spec.blocks})
+
+    # ------------------------------------------------------------------ input
+    def _push(self, stream, stamps, values):
+        buf = self._buffers.get(stream)
+        stamps = np.asarray(stamps, dtype=np.float64).reshape(-1)
+        values = np.asarray(values, dtype=np.float64)
+        width = STREAMS[stream]
+        if values.ndim == 1 and len(stamps) == 1 and values.size == width:
+            values = values.reshape(1, width)
+        if values.ndim < 2 or values.shape[0] != len(stamps) or int(np.prod(values.shape[1:])) != width:
+            raise DataError(f"{stream} samples: expected stamps (n,) and values (n, {width}) worth "
+                            f"{width} numbers per sample, got stamps {stamps.shape} and values {values.shape}")
+        if buf is None:
+            return 0
+        return buf.push(stamps, values.reshape(len(stamps), width), self._horizon)
+
+    def push_wrench(self, stamps, wrench):
+        """Wrist FT samples: stamps (m,), wrench (m, 6) [fx fy fz tx ty tz]."""
+        return self._push("wrench", stamps, wrench)
+
+    def push_endpoint(self, stamps, pose, twist, wrench=None):
+        """Endpoint state: stamps (n,), pose (n, 7), twist (n, 6), wrench (n, 6) or None (zeros)."""
+        stamps = np.asarray(stamps, dtype=np.float64).reshape(-1)
+        n = len(stamps)
+        parts = [np.asarray(pose, dtype=np.float64).reshape(n, -1) if n else np.empty((0, 7)),
+                 np.asarray(twist, dtype=np.float64).reshape(n, -1) if n else np.empty((0, 6))]
+        if wrench is None:
+            if self._uses_endpoint_wrench:
+                raise DataError("push_endpoint: this feature spec uses the endpoint wrench, got wrench=None")
+            parts.append(np.zeros((n, 6)))
+        else:
+            parts.append(np.asarray(wrench, dtype=np.float64).reshape(n, -1) if n else np.empty((0, 6)))
+        if [p.shape[1] for p in parts] != [7, 6, 6]:
+            raise DataError(f"push_endpoint: expected pose (n, 7), twist (n, 6), wrench (n, 6), got "
+                            f"{[p.shape for p in parts]}")
+        return self._push("endpoint", stamps, np.concatenate(parts, axis=1))
+
+    def push_tactile(self, stamps, taxels):
+        """Static tactile data: stamps (k,), taxels (k, 2, 28) or (k, 56)."""
+        return self._push("tactile", stamps, taxels)
+
+    def push_dynamic(self, stamps, dynamic):
+        """Dynamic tactile data: stamps (j,), values (j, 2)."""
+        return self._push("dynamic", stamps, dynamic)
+
+    def push_batch(self, batch):
+        """Push every stream of a :class:`smach_recovery.sim.SensorBatch` (or any object with
+        the same array attributes)."""
+        self.push_endpoint(batch.endpoint_t, batch.endpoint_pose, batch.endpoint_twist,
+                           batch.endpoint_wrench)
+        self.push_wrench(batch.wrench_t, batch.wrench)
+        self.push_tactile(batch.tactile_t, batch.tactile)
+        self.push_dynamic(batch.dynamic_t, batch.dynamic)
+
+    def reset(self):
+        """Forget every sample, counter and the tick position (e.g. after the ROS clock jumped
+        back when a bag restarts: later samples would otherwise all be dropped as out of order)."""
+        self.__init__(self.spec)
+
+    def advance_to(self, t):
+        """Declare that no sample with stamp ``<= t`` will arrive any more: ticks up to ``t``
+        become complete (zero-order hold of what has arrived); later samples with stamps
+        ``<= t`` are dropped as late.  For an online node driven by a clock
+        (``advance_to(now - max_latency)``) so one silent sensor cannot stall the output."""
+        self._horizon = max(self._horizon, float(t))
+
+    # ----------------------------------------------------------------- output
+    @property
+    def stats(self):
+        """Per-stream counters plus ``ticks_emitted``."""
+        out = {s: dict(b.stats) for s, b in self._buffers.items()}
+        out["ticks_emitted"] = self.ticks_emitted
+        return out
+
+    def poll(self):
+        """Rows for every tick completed since the last call (possibly none)."""
+        rate = self.spec.rate
+        bufs = self._buffers.values()
+        if self._k_next is None:
+            if any(b.first_stamp is None for b in bufs):
+                return self._empty()
+            self._k_next = first_tick_at_or_after(max(b.first_stamp for b in bufs), rate)
+        watermark = max(min(b.last_stamp for b in bufs), self._horizon)
+        k_last = last_tick_at_or_before(watermark, rate)
+        if k_last < self._k_next:
+            return self._empty()
+        ticks = tick_times(self._k_next, k_last, rate)
+        sampled = {}
+        for name, buf in self._buffers.items():
+            sampled[name], last_idx = buf.sample(ticks, self.spec.average_of(name))
+            buf.discard_before(last_idx - (self.spec.average_of(name) - 1))
+        raw = np.concatenate([b.compute(sampled) for b in self.spec.blocks], axis=1)
+        X = self._smooth(raw)
+        self._k_next = k_last + 1
+        self.ticks_emitted += len(ticks)
+        return FeatureRows(ticks, X)
+
+    def _smooth(self, raw):
+        w = self.spec.output_average
+        if w == 1:
+            return raw
+        ext = np.concatenate([self._carry, raw], axis=0)
+        c = len(self._carry)
+        n = len(raw)
+        total = ext[c:c + n].copy()
+        # tick number of each new row since the first emitted one
+        seq = self.ticks_emitted + np.arange(n)
+        for j in range(1, w):
+            valid = seq - j >= 0
+            rows = ext[np.maximum(np.arange(c, c + n) - j, 0)]
+            rows[~valid] = 0.0
+            total += rows
+        X = total / np.minimum(seq + 1, w).astype(np.float64)[:, None]
+        self._carry = ext[-(w - 1):].copy()
+        return X
+
+    def _empty(self):
+        return FeatureRows(np.empty(0), np.empty((0, self.spec.dim)))
+
+
+def compute_features(spec=None, *, wrench=None, endpoint=None, tactile=None, dynamic=None, t_end=None):
+    """Feature rows from whole recordings (the batch path = one streaming push).
+
+    Each stream is a tuple of arrays: ``wrench=(t, wrench)``, ``endpoint=(t, pose, twist[, wrench])``,
+    ``tactile=(t, taxels)``, ``dynamic=(t, values)``; streams the spec does not use may be
+    omitted.  ``t_end``: also emit the ticks up to ``t_end`` that are not covered by every
+    stream (zero-order hold of the last samples) — as :meth:`FeatureStream.advance_to`.
+    """
+    fs = FeatureStream(spec)
+    if endpoint is not None:
+        fs.push_endpoint(*endpoint)
+    if wrench is not None:
+        fs.push_wrench(*wrench)
+    if tactile is not None:
+        fs.push_tactile(*tactile)
+    if dynamic is not None:
+        fs.push_dynamic(*dynamic)
+    missing = [s for s in fs.spec.streams if fs._buffers[s].first_stamp is None]
+    if missing:
+        raise DataError(f"compute_features: the spec needs streams {list(fs.spec.streams)}; "
+                        f"no valid samples for {missing}")
+    if t_end is not None:
+        fs.advance_to(t_end)
+    return fs.poll()
+
+
+def features_from_batch(batch, spec=None, t_end=None):
+    """:func:`compute_features` of a :class:`smach_recovery.sim.SensorBatch`."""
+    return compute_features(
+        spec, endpoint=(batch.endpoint_t, batch.endpoint_pose, batch.endpoint_twist, batch.endpoint_wrench),
+        wrench=(batch.wrench_t, batch.wrench), tactile=(batch.tactile_t, batch.tactile),
+        dynamic=(batch.dynamic_t, batch.dynamic), t_end=t_end)
