@@ -31,16 +31,27 @@ BNPY_ROOT = os.environ.get("BNPY_BENCH_DIR", os.path.expanduser("~/.cache/smach_
 
 # ----------------------------------------------------------------------------- data
 def make_data(args):
+    """Classes of switching VAR(1) processes that share structure: class c's regime k is
+    ``(1 - mix) * A_base[k] + mix * A_c[k]`` (stable: a convex mix of symmetric matrices
+    with spectra in [-0.95, 0.95]), so that classification is not trivial."""
     from smach_recovery.hmm.synth import random_var_params, sample_switching_var
     rng = np.random.default_rng(args.seed)
+    A0, S0 = random_var_params(args.regimes, args.D, rng, radius=0.95, noise=(0.05, 0.3))
     classes = []
     for c in range(args.classes):
-        A, S = random_var_params(args.regimes, args.D, rng, radius=0.95, noise=(0.05, 0.3))
+        Ac, Sc = random_var_params(args.regimes, args.D, rng, radius=0.95, noise=(0.05, 0.3))
+        A = (1.0 - args.mix) * A0 + args.mix * Ac
+        S = (1.0 - args.mix) * S0 + args.mix * Sc
         n = int(rng.integers(args.seqs[0], args.seqs[1] + 1))
         seqs = [sample_switching_var(A, S, int(rng.integers(args.length[0], args.length[1] + 1)), rng,
                                      p_stay=0.99)[0] for _ in range(n)]
         classes.append({"train": seqs[2:], "test": seqs[:2]})
     return classes
+
+
+def windows(x, w):
+    """Non-overlapping windows of w steps (the classification units, like anomaly windows)."""
+    return [x[i:i + w] for i in range(0, len(x) - w + 1, w)]
 
 
 # --------------------------------------------------------------------------- bnpy worker
@@ -105,7 +116,11 @@ def bnpy_worker(data_path, out_path, n_lap, n_batch, seed, repeat=1):
 
 
 # ------------------------------------------------------------------------------- main
-def score_bnpy(arrays, c, train, test):
+def score_bnpy(arrays, c, train, test, scale):
+    """Log-likelihoods of raw test sequences under bnpy's fitted class-c model (point
+    parameters, our forward code).  bnpy saw ``x / scale``; the kernel applies the same
+    scaling and its log-Jacobian.  bnpy conditions on x_1, so the first step is scored by
+    the pooled Gaussian of the (scaled) training data, as in our model."""
     from smach_recovery.hmm.forward import log_forward
     from smach_recovery.hmm.obs import PointKernel
     M, Sigma = arrays[f"c{c}_M"], arrays[f"c{c}_Sigma"]
@@ -113,18 +128,10 @@ def score_bnpy(arrays, c, train, test):
     th = arrays[f"c{c}_transTheta"][:, :K]
     P = th / th.sum(axis=1, keepdims=True)
     st = arrays[f"c{c}_startTheta"][:K]
-    Xall = np.concatenate(train)
-    C = np.cov(Xall.T, bias=True) + 1e-6 * np.eye(Xall.shape[1])
-    kern = PointKernel(M, Sigma, C, Xall.mean(axis=0), np.ones(Xall.shape[1]), ar=True)
-    # the first step: N(mean, C) in raw units (shift = pooled mean)
-    out = []
-    for x in test:
-        lb = kern.log_b(x)
-        # kern standardises by the mean for the AR part too; redo the AR part unshifted
-        kern0 = PointKernel(M, Sigma, C, np.zeros(x.shape[1]), np.ones(x.shape[1]), ar=True)
-        lb[1:] = kern0.log_b(x)[1:]
-        out.append(log_forward(np.log(st / st.sum()), np.log(P), lb)[1][-1])
-    return np.array(out)
+    Xs = np.concatenate(train) / scale
+    C = np.cov(Xs.T, bias=True) + 1e-6 * np.eye(Xs.shape[1])
+    kern = PointKernel(M, Sigma, C, np.zeros(Xs.shape[1]), scale, ar=True)
+    return np.array([log_forward(np.log(st / st.sum()), np.log(P), kern.log_b(x))[1][-1] for x in test])
 
 
 def filter_speed(D=17, K=10, steps=5000, seed=0):
@@ -132,7 +139,7 @@ def filter_speed(D=17, K=10, steps=5000, seed=0):
     from smach_recovery.hmm.synth import random_var_params, sample_switching_var
     rng = np.random.default_rng(seed)
     A, S = random_var_params(4, D, rng)
-    m = IntrospectionHMM(n_states=K, max_iter=3, moves=(), random_state=0).fit(
+    m = IntrospectionHMM(alloc="hmm", n_states=K, algo="vb", max_iter=3, random_state=0).fit(
         [sample_switching_var(A, S, 300, rng)[0] for _ in range(4)])
     f = m.online_filter()
     X = sample_switching_var(A, S, steps, rng)[0]
@@ -155,11 +162,18 @@ def main(argv=None):
     ap.add_argument("--seqs", type=int, nargs=2, default=(7, 10))
     ap.add_argument("--length", type=int, nargs=2, default=(200, 1000))
     ap.add_argument("--D", type=int, default=17)
+    ap.add_argument("--mix", type=float, default=0.1, help="how different the classes are (0..1)")
+    ap.add_argument("--window", type=int, default=80, help="classification window (steps)")
+    ap.add_argument("--bnpy-input", choices=("scaled", "raw"), default="scaled",
+                    help="scaled: bnpy gets each class's training data divided by its max |x| "
+                         "(the paper's preprocessing; ours does this internally); raw: as generated")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--laps", type=int, default=100)
     ap.add_argument("--batches", type=int, default=2)
     ap.add_argument("--out", default="/tmp/hmm_bench.json")
     ap.add_argument("--repeat", type=int, default=3, help="time each fit this often, keep the fastest")
+    ap.add_argument("--bnpy-threads", type=int, default=1,
+                    help="BLAS threads for bnpy (ours uses 1 inside fit; 1 is also bnpy's fastest here)")
     ap.add_argument("--skip-bnpy", action="store_true")
     ap.add_argument("--bnpy-worker", nargs=2, metavar=("DATA", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -177,14 +191,19 @@ def main(argv=None):
     print(f"data: {args.classes} classes, D={args.D}, train seqs {summary['n_train']}, "
           f"steps {summary['train_steps']}")
     tests = [(c, x) for c, cl in enumerate(classes) for x in cl["test"]]
+    wins = [(c, w) for c, x in tests for w in windows(x, args.window)]
     n_test_steps = sum(len(x) for _, x in tests)
+    summary["n_test_sequences"] = len(tests)
+    summary["n_test_windows"] = len(wins)
 
     def evaluate(score_fn):
-        S = np.array([[score_fn(m, x) for m in range(args.classes)] for _, x in tests])
         truth = np.array([c for c, _ in tests])
-        acc = float(np.mean(np.argmax(S, axis=1) == truth))
+        S = np.array([[score_fn(m, x) for m in range(args.classes)] for _, x in tests])
         ll = float(S[np.arange(len(tests)), truth].sum() / n_test_steps)
-        return acc, ll
+        acc_seq = float(np.mean(np.argmax(S, axis=1) == truth))
+        W = np.array([[score_fn(m, x) for m in range(args.classes)] for _, x in wins])
+        acc_win = float(np.mean(np.argmax(W, axis=1) == np.array([c for c, _ in wins])))
+        return acc_win, acc_seq, ll
 
     # ours
     ours = []
@@ -202,10 +221,11 @@ def main(argv=None):
                      "laps": m.n_iter_, "moves_accepted": m.moves_accepted_})
         print(f"ours class {c}: {m.fit_time_:.2f} s, K={m.n_states_}, laps={m.n_iter_}, moves {m.moves_accepted_}")
     t_ours = sum(r["fit_time"] for r in ours)
-    acc, ll = evaluate(lambda mi, x: models[mi].score(x))
-    summary["ours"] = {"fit_time_total": t_ours, "accuracy": acc, "heldout_loglik_per_step": ll,
-                       "per_class": ours}
-    print(f"ours: fit {t_ours:.2f} s, held-out loglik/step {ll:.4f}, accuracy {acc:.3f}")
+    acc, acc_seq, ll = evaluate(lambda mi, x: models[mi].score(x))
+    summary["ours"] = {"fit_time_total": t_ours, "accuracy_windows": acc, "accuracy_sequences": acc_seq,
+                       "heldout_loglik_per_step": ll, "per_class": ours}
+    print(f"ours: fit {t_ours:.2f} s, held-out loglik/step {ll:.4f}, accuracy {acc:.3f} "
+          f"({len(wins)} windows of {args.window}), {acc_seq:.3f} (whole sequences)")
 
     if not args.skip_bnpy:
         py = os.path.join(BNPY_ROOT, "venv", "bin", "python")
@@ -214,12 +234,16 @@ def main(argv=None):
             raise SystemExit(f"bnpy venv not found at {py}; run: bash bench/install_bnpy.sh")
         tmp = tempfile.mkdtemp(prefix="hmm_bench_")
         arrays = {"n_classes": np.array(args.classes)}
+        scales = []
         for c, cl in enumerate(classes):
-            for i, s in enumerate(cl["train"]):
-                arrays[f"c{c}_train_{i:03d}"] = s
+            sc = (np.max(np.abs(np.concatenate(cl["train"])), axis=0) if args.bnpy_input == "scaled"
+                  else np.ones(args.D))
+            scales.append(sc)
+            for i, x in enumerate(cl["train"]):
+                arrays[f"c{c}_train_{i:03d}"] = x / sc
         np.savez(os.path.join(tmp, "data.npz"), **arrays)
         env = dict(os.environ, PYTHONPATH=bpath + os.pathsep + os.path.join(HERE, "..", "src"),
-                   OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "2"))
+                   OMP_NUM_THREADS=str(args.bnpy_threads), OPENBLAS_NUM_THREADS=str(args.bnpy_threads))
         t0 = time.perf_counter()
         subprocess.run([py, os.path.abspath(__file__), "--laps", str(args.laps), "--repeat",
                         str(args.repeat), "--batches",
@@ -236,15 +260,16 @@ def main(argv=None):
         def bscore(mi, x):
             key = (mi, id(x))
             if key not in cache:
-                cache[key] = score_bnpy(barr, mi, classes[mi]["train"], [x])[0]
+                cache[key] = score_bnpy(barr, mi, classes[mi]["train"], [x], scales[mi])[0]
             return cache[key]
-        acc_b, ll_b = evaluate(bscore)
+        acc_b, acc_seq_b, ll_b = evaluate(bscore)
         t_b = sum(r["fit_time"] for r in bres)
-        summary["bnpy"] = {"fit_time_total": t_b, "process_time": t_proc, "accuracy": acc_b,
-                           "heldout_loglik_per_step": ll_b, "per_class": bres}
+        summary["bnpy"] = {"fit_time_total": t_b, "process_time": t_proc, "accuracy_windows": acc_b,
+                           "accuracy_sequences": acc_seq_b, "heldout_loglik_per_step": ll_b,
+                           "input": args.bnpy_input, "per_class": bres}
         summary["speedup"] = t_b / t_ours
-        print(f"bnpy: fit {t_b:.2f} s, held-out loglik/step {ll_b:.4f}, accuracy {acc_b:.3f}, "
-              f"K {[r['K'] for r in bres]}")
+        print(f"bnpy ({args.bnpy_input} input): fit {t_b:.2f} s, held-out loglik/step {ll_b:.4f}, "
+              f"accuracy {acc_b:.3f} (windows), {acc_seq_b:.3f} (sequences), K {[r['K'] for r in bres]}")
         print(f"speed-up (bnpy fit time / ours): {t_b / t_ours:.1f}x")
 
     summary["filter"] = filter_speed(D=args.D)

@@ -22,7 +22,9 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   max_angular_acceleration: 8.0   # rad/s^2
   compliance_time_constant: 0.04  # impedance around the set-point: stiffness = mass / tc^2
   effective_mass: 3.0             # kg -> 1875 N/m Cartesian stiffness
-  effective_inertia: 0.05         # kg m^2 -> 31 N m/rad
+  effective_inertia: 0.2          # kg m^2 -> 125 N m/rad
+  max_force: 60.0                 # N: most the arm pushes against an obstacle (joint torque limits)
+  max_torque: 10.0                # N m
   vibration_accel_std: 0.3        # AR(1) acceleration disturbance -> ~0.1 mm position jitter
   vibration_angular_accel_std: 0.4
   vibration_time_constant: 0.02
@@ -109,13 +111,14 @@ world:
     inner_size: [0.30, 0.24]
     wall_height: 0.11
     wall_thickness: 0.008
+    wall_collision_thickness: 0.06  # walls collide as slabs this thick (outwards): no tunnelling
     floor_thickness: 0.004
-    slots:                        # place targets in the box frame (3 x 2 grid)
+    slots:                        # place targets in the box frame (3 x 2 grid, as in task.yaml)
       - [-0.10, -0.06, 0.0]
-      - [-0.10, 0.06, 0.0]
-      - [0.0, -0.06, 0.0]
-      - [0.0, 0.06, 0.0]
+      - [0.00, -0.06, 0.0]
       - [0.10, -0.06, 0.0]
+      - [-0.10, 0.06, 0.0]
+      - [0.00, 0.06, 0.0]
       - [0.10, 0.06, 0.0]
   tag_size: 0.06                  # AprilTag 36h11 edge (m), one per object on its top face
 

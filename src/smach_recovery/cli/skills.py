@@ -32,37 +32,33 @@ def run(args):
 
 def _learn(args):
     from ..ros.bagio import read_endpoint_and_tags
-    from ..skills import CartesianSkill, SkillLibrary
-    from ..skills.demonstration import segment_by_tag
+    from ..skills import SkillLibrary
     from ..task.graph import TaskGraph
     from ..task.kitting import kitting_graph
+    from ..task.teaching import learn_skills_from_recording
 
     graph = TaskGraph.load(args.graph) if args.graph else kitting_graph()
     stamps, poses, tag_stamps, tags = read_endpoint_and_tags(args.bag)
-    segments = segment_by_tag(stamps, poses, tag_stamps, tags)
-    library = SkillLibrary(args.out)
     kwargs = {} if args.n_weights is None else {"n_weights_per_dim": args.n_weights}
-    learned = 0
-    for tag, demos in sorted(segments.items()):
-        spec = graph.node(int(tag))
-        times, demo = demos[-1]          # the latest demonstration of this skill
-        skill = CartesianSkill.learn(spec.skill, times - times[0], demo, **kwargs)
-        library.save(skill, source_bag=args.bag)
-        err = skill.reproduction_error(times - times[0], demo)
-        print(f"learned {spec.skill:18s} (node {spec.node_id}) from {len(times)} samples, "
-              f"{times[-1] - times[0]:.2f} s; reproduction error {_fmt(err)}")
-        learned += 1
-    missing = sorted(set(s.skill for s in graph.nodes.values()) - set(library.names()))
+    report, missing = learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph,
+                                                  SkillLibrary(args.out), source=args.bag, **kwargs)
+    print_report(report)
     if missing:
-        print(f"error: the bag holds no demonstration for {missing}", file=sys.stderr)
+        print(f"error: the recording holds no demonstration for {missing}", file=sys.stderr)
         return 2
-    print(f"skill library {args.out}: {learned} skills learned from {args.bag}")
+    print(f"skill library {args.out}: {len(report)} skills learned from {args.bag}")
     return 0
+
+
+def print_report(report):
+    for name, node_id, n, seconds, err in report:
+        print(f"learned {name:18s} (node {node_id}) from {n} samples, {seconds:.2f} s; "
+              f"reproduction error {_fmt(err)}")
 
 
 def _fmt(err):
     if isinstance(err, dict):
-        return ", ".join(f"{k} {v:.4g}" for k, v in err.items())
+        return f"pos rmse {err['pos_rmse'] * 1000:.2f} mm, rot rmse {err['rot_rmse'] * 1000:.2f} mrad"
     return str(err)
 
 

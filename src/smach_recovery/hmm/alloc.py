@@ -219,7 +219,7 @@ class StickyHDPHMM(_DirichletAllocation):
         u = self._u_from_beta(beta)
         return float(np.sum((self.gamma - 1.0) * np.log1p(-u)))
 
-    def global_step(self, K, trans, start, beta=None, maxiter=30):
+    def global_step(self, K, trans, start, beta=None, maxiter=15):
         if beta is None or beta.shape[0] != K + 1:
             beta = self.init_beta(K)
         u0 = self._u_from_beta(beta)

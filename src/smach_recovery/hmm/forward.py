@@ -145,12 +145,13 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
     a0 = np.exp(lpi)[None, :] * b[0]
     c[0] = a0.sum(axis=1)
     alpha[0] = a0 / c[0][:, None]
+    matmul, multiply, add_reduce = np.matmul, np.multiply, np.add.reduce
     for t in range(1, Tmax):
         n = n_run[t]
         at = alpha[t, :n]
-        np.dot(alpha[t - 1, :n], P, out=at)
-        at *= b[t, :n]
-        s = at.sum(axis=1)
+        matmul(alpha[t - 1, :n], P, out=at)
+        multiply(at, b[t, :n], out=at)
+        s = add_reduce(at, 1)
         c[t, :n] = s
         at /= s[:, None]
     cinv = 1.0 / c
@@ -162,9 +163,10 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
         if n == 0:
             continue
         bt = beta[t, :n]
-        np.dot(bc[t + 1, :n], PT, out=bt)
-        np.multiply(b[t, :n], bt, out=bc[t, :n])
-        bc[t, :n] *= cinv[t, :n, None]
+        matmul(bc[t + 1, :n], PT, out=bt)
+        bct = bc[t, :n]
+        multiply(b[t, :n], bt, out=bct)
+        bct *= cinv[t, :n, None]
     resp = alpha * beta
     resp[~valid] = 0.0
     resp[resp < TINY] = 0.0                   # no denormals downstream (they are ~100x slower)

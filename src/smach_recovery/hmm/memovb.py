@@ -9,15 +9,16 @@ replaces its statistics (subtract old, add new) followed by a global step.
 Because every cached q(z_b) is a valid distribution, the ELBO of the summed
 statistics is a valid bound at every point and each visit raises it.
 
-After every lap the moves are proposed; each builds candidate global
-parameters, refines them with full local/global steps over all batches and is
-accepted only if the resulting ELBO is higher than the current one:
+After every lap (from ``moves_start_lap`` on) the moves are proposed; each
+builds a candidate and is accepted only if its ELBO (or a lower bound on it)
+is higher than the current ELBO:
 
 * **birth** — the window of ``birth_window`` steps worst explained by its
-  assigned states (lowest mean expected log-likelihood) is fitted alone by a
-  small VB run with ``birth_states`` fresh states (contiguous-chunk start);
-  the fresh states that keep mass are appended to the model with their
-  statistics and the window's entry/exit transitions;
+  assigned states (lowest mean expected log-likelihood) seeds ``birth_states``
+  fresh states (one by default: its statistics; with more, a small VB run on
+  the window), appended with the window's entry/exit transitions; the
+  candidate is pre-checked on the window alone, then refined by full
+  local/global passes over all batches;
 * **merge** — pairs ranked by the exact gain of the observation part of the
   bound when their statistics are pooled (duplicates gain the Occam factor of
   one parameter set); the best untried pairs are proposed.  A merge needs no
@@ -25,7 +26,9 @@ accepted only if the resulting ELBO is higher than the current one:
   entropy of the relabelled q(z) is bounded below from the cached marginals,
   so the compared value is a lower bound on a valid ELBO;
 * **delete** — the state with the least mass (below ``delete_frac`` of an
-  average state) is removed and its data reassigned by the local step.
+  average state) is removed: first by giving its mass to the best partner
+  (the pass-free bound of a merge), else by removing it and letting a full
+  local step reassign its data.
 """
 
 import numpy as np
@@ -43,7 +46,6 @@ class MemoVB:
     ----------
     comp : Composite
     batches : list of SeqBatch
-    rng : numpy.random.Generator
     moves : tuple of str, subset of ("birth", "merge", "delete")
     max_laps : int
     tol : float
@@ -73,13 +75,12 @@ class MemoVB:
         ``log(str)`` for move messages.
     """
 
-    def __init__(self, comp, batches, rng, moves=("birth", "merge", "delete"), max_laps=100,
+    def __init__(self, comp, batches, moves=("birth", "merge", "delete"), max_laps=100,
                  tol=1e-5, max_states=10, birth_states=1, birth_window=None, birth_refine=6,
                  birth_local_iters=8,
                  n_merge=4, max_merges_per_lap=4, delete_frac=0.2, moves_start_lap=2, log=None):
         self.comp = comp
         self.batches = batches
-        self.rng = rng
         self.moves = tuple(moves) if comp.allocation.supports_moves else ()
         self.max_laps = max_laps
         self.tol = tol
@@ -189,6 +190,14 @@ class MemoVB:
             return None
         self._tried_delete.add((k, K))
         self.proposed["delete"] += 1
+        # (a) no data pass: give the state's mass to the partner that absorbs it best
+        others = [j for j in range(K) if j != k]
+        gains = self._merge_gains(ss, [(j, k) for j in others])
+        j = others[int(np.argmax(gains))]
+        L_new, g, st, rp = self._relabel(glob, j, k)
+        if L_new > L:
+            return L_new, g, st, rp, f"state {k} (N={N[k]:.1f}) into {j}"
+        # (b) remove it and let a local step reassign its data freely
         beta = self.comp.allocation.beta_delete(glob.alloc.beta, [k]) if glob.alloc.beta is not None else None
         cand = self.comp.global_step(ss.remove_states([k]), beta)
         L_new, g, st, rp = self._full_pass(cand, 1)
@@ -224,6 +233,28 @@ class MemoVB:
             out.append(float(np.sum(np.where(m > 0, h, 0.0))))
         return out
 
+    def _relabel(self, glob, k, l):
+        """Candidate where state l's mass is given to k: exact summed statistics, entropy
+        lowered by the bound of :meth:`_merge_entropy_drop`, globals re-optimised.
+
+        Returns (lower bound on its ELBO, globals, per-batch stats, per-batch resp)."""
+        drops = self._merge_entropy_drop(k, l)
+        stats = []
+        for st, d in zip(self.stats, drops):
+            m = st.merge_states(k, l)
+            m.set("entropy", float(st["entropy"]) - d, 0)
+            stats.append(m)
+        ss_m = total(stats)
+        beta = (self.comp.allocation.beta_merge(glob.alloc.beta, k, l)
+                if glob.alloc.beta is not None else None)
+        g = self.comp.global_step(ss_m, beta)
+        resp = []
+        for R in self.resp:
+            Rm = np.delete(R, l, axis=1)
+            Rm[:, k if k < l else k - 1] = R[:, k] + R[:, l]
+            resp.append(Rm)
+        return self.comp.elbo(ss_m, g), g, stats, resp
+
     def _try_merge(self, glob, L):
         """Best untried pair whose merged bound beats L (no extra data pass).
 
@@ -243,22 +274,7 @@ class MemoVB:
         for gain, k, l in cands[: self.n_merge]:
             self._tried_merge.add((k, l, K))
             self.proposed["merge"] += 1
-            drops = self._merge_entropy_drop(k, l)
-            stats = []
-            for st, d in zip(self.stats, drops):
-                m = st.merge_states(k, l)
-                m.set("entropy", float(st["entropy"]) - d, 0)
-                stats.append(m)
-            ss_m = total(stats)
-            beta = (self.comp.allocation.beta_merge(glob.alloc.beta, k, l)
-                    if glob.alloc.beta is not None else None)
-            g = self.comp.global_step(ss_m, beta)
-            L_new = self.comp.elbo(ss_m, g)
-            resp = []
-            for R in self.resp:
-                Rm = np.delete(R, l, axis=1)
-                Rm[:, k if k < l else k - 1] = R[:, k] + R[:, l]
-                resp.append(Rm)
+            L_new, g, stats, resp = self._relabel(glob, k, l)
             res = (L_new, g, stats, resp, f"({k}, {l}) obs-gain {gain:.1f}")
             if best is None or L_new > best[0]:
                 best = res
@@ -353,6 +369,11 @@ class MemoVB:
             ss.set(name, a, 1)
         beta = comp.allocation.beta_birth(glob.alloc.beta, J)
         cand = comp.global_step(ss, beta)
+        # cheap pre-check on the window alone: the fresh states must win some of it
+        if comp.local_step(sub, cand)["N"][K:].sum() < 1.0:
+            self._birth_fail += 1
+            self.log(f"rejected birth from window [{s0}, {s0 + w}) of batch {i}: loses its own window")
+            return None
         # 3. refine on all data until the bound beats the current one, stalls, or
         #    birth_refine passes are spent
         prev = -np.inf

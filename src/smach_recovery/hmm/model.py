@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from ..errors import DataError, ConfigError
+from ._blas import single_threaded_blas
 from .alloc import FiniteHMM, StickyHDPHMM
 from .forward import LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
@@ -194,6 +195,12 @@ class IntrospectionHMM:
             out.append(z)
         return out
 
+    @staticmethod
+    def _batches(seqs, n_b):
+        """Deal the sequences, longest first, round-robin into n_b similar batches."""
+        order = np.argsort([-s.shape[0] for s in seqs], kind="stable")
+        return [[seqs[j] for j in order[i::n_b]] for i in range(n_b)]
+
     def fit(self, X, lengths=None):
         """Fit by memoized VB (with moves) or plain VB from a random block initialisation.
 
@@ -201,6 +208,10 @@ class IntrospectionHMM:
         -------
         self
         """
+        with single_threaded_blas():
+            return self._fit(X, lengths)
+
+    def _fit(self, X, lengths):
         self._check_hyper()
         t0 = time.perf_counter()
         seqs = check_sequences(X, lengths)
@@ -219,8 +230,7 @@ class IntrospectionHMM:
         n_b = max(1, min(int(self.n_batches), len(std)))
         if self.algo == "vb":
             n_b = 1
-        order = np.argsort([-s.shape[0] for s in std], kind="stable")
-        groups = [[std[j] for j in order[i::n_b]] for i in range(n_b)]
+        groups = self._batches(std, n_b)
         batches = [SeqBatch(g, observation, logjac, C) for g in groups]
         K = int(self.n_states)
         max_states = int(self.max_states) if self.max_states is not None else max(K, 10)
@@ -233,7 +243,7 @@ class IntrospectionHMM:
         glob = comp.global_step(total(stats), allocation.init_beta(K))
         log = print if self.verbose else None
         if self.algo == "memovb":
-            driver = MemoVB(comp, batches, rng, moves=self.moves, max_laps=int(self.max_iter),
+            driver = MemoVB(comp, batches, moves=self.moves, max_laps=int(self.max_iter),
                             tol=self.tol, max_states=max_states, log=log)
             glob, mon, stats = driver.run(glob, stats)
             self.n_iter_ = driver.n_laps

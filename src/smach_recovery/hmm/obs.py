@@ -205,7 +205,14 @@ class _LinearGaussObs:
         N = R.sum(axis=0)
         T, E = Y.shape
         K = R.shape[1]
-        S = ((R[:, :, None] * Y[:, None, :]).reshape(T, K * E).T @ Y).reshape(K, E, E)
+        S = np.zeros((K, E, E))
+        for k in range(K):
+            # responsibilities below 1e-12 add nothing measurable; skipping them makes the
+            # scatter cost ~T E^2 in total instead of K T E^2 once states are well separated
+            rows = np.flatnonzero(R[:, k] > 1e-12)
+            if rows.size:
+                Yk = Y[rows]
+                S[k] = (Yk * R[rows, k, None]).T @ Yk
         S = 0.5 * (S + np.swapaxes(S, 1, 2))
         return N, S[:, :D, :D], S[:, :D, D:], S[:, D:, D:]
 

@@ -18,9 +18,11 @@ joint impedance):
 2. **Compliance.**  The end effector is the set-point plus a deflection
    :math:`x_d` obeying a critically damped impedance of mass ``effective_mass``
    and stiffness :math:`k = m / \tau_c^2` (``compliance_time_constant``):
-   :math:`m \ddot x_d = -k x_d - 2 m \dot x_d / \tau_c + F_{ext} + m\,d(t)`
-   (rotation: ``effective_inertia`` with the external torque).  Contacts and
-   pushes deflect the arm; an obstacle keeps it from its goal.  :math:`d(t)`
+   :math:`m \ddot x_d = -\operatorname{sat}_{F_{max}}(k x_d) - 2 m \dot x_d / \tau_c + F_{ext} + m\,d(t)`
+   (rotation: ``effective_inertia``, the external torque and ``max_torque``).  The
+   saturation stands for the joint torque limits: pushing on an obstacle the arm
+   exerts at most ``max_force``.  Contacts and pushes deflect the arm; an
+   obstacle keeps it from its goal.  :math:`d(t)`
    is a coloured (AR(1)) acceleration disturbance: sub-millimetre vibration.
 
 The payload weight is gravity-compensated (it does not deflect the arm).
@@ -283,9 +285,11 @@ class CartesianArm:
         kc, dc = oc * oc, 2 * oc
         m, inertia = c.effective_mass, c.effective_inertia
         xd, vd, th, thd = self._xd, self._vd, self._th, self._thd
-        vd = self._vd = [vd[i] + (force[i] / m - kc * xd[i] - dc * vd[i] + d[i]) * dt for i in range(3)]
+        spring = _clip_norm([kc * xd[i] for i in range(3)], c.max_force / m)         # joint torque limits
+        vd = self._vd = [vd[i] + (force[i] / m - spring[i] - dc * vd[i] + d[i]) * dt for i in range(3)]
         xd = self._xd = [xd[i] + vd[i] * dt for i in range(3)]
-        thd = self._thd = [thd[i] + (torque[i] / inertia - kc * th[i] - dc * thd[i] + d[3 + i]) * dt
+        spring = _clip_norm([kc * th[i] for i in range(3)], c.max_torque / inertia)
+        thd = self._thd = [thd[i] + (torque[i] / inertia - spring[i] - dc * thd[i] + d[3 + i]) * dt
                            for i in range(3)]
         th = self._th = [th[i] + thd[i] * dt for i in range(3)]
         # 3. end effector = set-point + deflection

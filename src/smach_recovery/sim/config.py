@@ -166,7 +166,9 @@ class ArmConfig(_Section):
     max_angular_acceleration: float = 8.0
     compliance_time_constant: float = 0.04
     effective_mass: float = 3.0
-    effective_inertia: float = 0.05
+    effective_inertia: float = 0.2
+    max_force: float = 60.0
+    max_torque: float = 10.0
     vibration_accel_std: float = 0.3
     vibration_angular_accel_std: float = 0.4
     vibration_time_constant: float = 0.02
@@ -187,6 +189,8 @@ class ArmConfig(_Section):
         "compliance_time_constant": _pos(hi=1.0),
         "effective_mass": _pos(hi=100.0),
         "effective_inertia": _pos(hi=10.0),
+        "max_force": _pos(hi=1000.0),
+        "max_torque": _pos(hi=200.0),
         "vibration_accel_std": _nonneg(10.0),
         "vibration_angular_accel_std": _nonneg(10.0),
         "vibration_time_constant": _pos(hi=1.0),
@@ -351,17 +355,19 @@ class BoxConfig(_Section):
     """Packaging box.  Its frame is the centre of the inner floor plane (z up).
 
     ``slots`` are place targets (x, y, z) in the box frame, by default a 3 (x) by 2 (y)
-    grid over the floor, slot ``k = 2 * i + j``.
+    grid over the floor, slot ``k = 3 * j + i`` (i along x, j along y; the same list as
+    ``box.slots`` in ``config/task.yaml``).
     """
     position: Tuple[float, ...] = (0.60, -0.55)
     yaw: float = 0.0
     inner_size: Tuple[float, ...] = (0.30, 0.24)
     wall_height: float = 0.11
     wall_thickness: float = 0.008
+    wall_collision_thickness: float = 0.06
     floor_thickness: float = 0.004
     slots: Tuple[Tuple[float, ...], ...] = (
-        (-0.10, -0.06, 0.0), (-0.10, 0.06, 0.0), (0.0, -0.06, 0.0),
-        (0.0, 0.06, 0.0), (0.10, -0.06, 0.0), (0.10, 0.06, 0.0))
+        (-0.10, -0.06, 0.0), (0.0, -0.06, 0.0), (0.10, -0.06, 0.0),
+        (-0.10, 0.06, 0.0), (0.0, 0.06, 0.0), (0.10, 0.06, 0.0))
 
     _CHECKS = {
         "position": lambda v, k: _vector(v, k, 2),
@@ -369,6 +375,7 @@ class BoxConfig(_Section):
         "inner_size": lambda v, k: _vector(v, k, 2, 0.01, 2.0),
         "wall_height": _pos(hi=1.0),
         "wall_thickness": _pos(hi=0.1),
+        "wall_collision_thickness": _nonneg(0.5),
         "floor_thickness": _nonneg(0.1),
         "slots": lambda v, k: _slots(v, k),
     }

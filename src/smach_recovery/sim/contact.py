@@ -8,9 +8,8 @@ probe inside the table half-space or inside a world OBB (box walls/floor, restin
 objects) gets a normal force ``k d - c v_n`` (never pulling) along the nearest
 face normal and a friction force ``-min(mu F_n, c_t |v_t|)`` against its sliding.
 Forces and torques (about the end-effector origin) are summed in the base frame.
-``stiffness``/``damping`` are per contacting part: the probes of one fingertip,
-of the palm or of the held object's bottom share them (e.g. each of the three
-fingertip probes has a third), a held object's side probe has them whole.
+``stiffness``/``damping`` are per fingertip and per palm (their three/four probes
+share them) and per probe of the held object (each corner or side contact).
 
 The held object's bottom probes carry a preload ``m g / k``: when the object is
 gripped while resting on a surface, that surface still carries its weight, and
@@ -131,7 +130,7 @@ class ContactModel:
             fingers = self._fingers.copy()
             fingers[:, 1] *= width / 2 + self._finger_y
             pre = np.concatenate([np.zeros(10), preload])
-            share = np.array([1 / 3] * 6 + [1 / 4] * 4 + ([1 / 4] * 4 + [1.0] * 4 if len(hp) else []))
+            share = np.array([1 / 3] * 6 + [1 / 4] * 4 + [1.0] * len(hp))
             self._probe_cache = (np.vstack([fingers, self._palm, hp]), pre, float(pre.max()), share)
             self._probe_key = key
         return self._probe_cache
@@ -144,13 +143,11 @@ class ContactModel:
         key = (held.grasp_id, held.moves)
         if key != self._held_key:
             hx, hy, hz = np.asarray(held.spec.size) / 2
-            if held.spec.shape == "bottle":
-                r = hx / math.sqrt(2)
-                hx = hy = r
-            local = np.array([[sx * hx, sy * hy, -hz] for sx in (-1, 1) for sy in (-1, 1)]
-                             + [[hx, 0, 0], [-hx, 0, 0], [0, hy, 0], [0, -hy, 0]])
+            cx, cy = (hx / math.sqrt(2), hy / math.sqrt(2)) if held.spec.shape == "bottle" else (hx, hy)
+            local = np.array([[sx * cx, sy * cy, -hz] for sx in (-1, 1) for sy in (-1, 1)]     # bottom rim
+                             + [[hx, 0, 0], [-hx, 0, 0], [0, hy, 0], [0, -hy, 0]])            # sides
             self._held_probes = held.p_rel + local @ held.R_rel.T
-            self._held_preload = np.array([held.spec.mass * GRAVITY / self.k] * 4 + [0.0] * 4)
+            self._held_preload = np.array([held.spec.mass * GRAVITY / (4 * self.k)] * 4 + [0.0] * 4)
             self._held_key = key
         return self._held_probes, self._held_preload
 

@@ -18,7 +18,7 @@ from .world import IN_BIN, ON_TABLE, yaw_quat, quat_yaw
 __all__ = ["Coworker", "footprints_overlap"]
 
 
-def _corners_axes(centre, yaw, half):
+def _rect_frame(centre, yaw, half):
     c, s = math.cos(yaw), math.sin(yaw)
     ax = np.array([[c, s], [-s, c]])
     return np.asarray(centre, dtype=float), ax, np.asarray(half, dtype=float)
@@ -30,8 +30,8 @@ def footprints_overlap(a, b, margin=0.0):
     True if they are closer than ``margin`` along every axis (i.e. overlap once
     each is grown by ``margin / 2``).
     """
-    ca, axa, ha = _corners_axes(*a)
-    cb, axb, hb = _corners_axes(*b)
+    ca, axa, ha = _rect_frame(*a)
+    cb, axb, hb = _rect_frame(*b)
     d = cb - ca
     for n in (axa[0], axa[1], axb[0], axb[1]):
         ra = ha[0] * abs(axa[0] @ n) + ha[1] * abs(axa[1] @ n)

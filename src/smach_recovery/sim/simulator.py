@@ -57,7 +57,8 @@ class Simulator:
     def __init__(self, config):
         if not isinstance(config, SimConfig):
             raise ConfigError(f"Simulator needs a SimConfig, got {type(config).__name__}")
-        self.cfg = config
+        self.config = config
+        self.cfg = config                    # short alias
         self.dt = float(config.physics_dt)
         seqs = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS))
         self.rngs = {name: np.random.default_rng(s) for name, s in zip(RNG_STREAMS, seqs)}
@@ -190,7 +191,7 @@ class Simulator:
         return self.world.box_pose()
 
     def box_slots(self):
-        """(6, 3) slot positions in the box frame (see :meth:`World.box_slots`)."""
+        """(S, 3) place slots in the box frame (``world.box.slots``; 6 by default)."""
         return self.world.box_slots()
 
     def world_summary(self):

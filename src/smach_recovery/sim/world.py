@@ -106,7 +106,10 @@ class World:
 
     def _box_obbs(self, box):
         ix, iy = box.inner_size
-        t, h, ft = box.wall_thickness, box.wall_height, box.floor_thickness
+        h, ft = box.wall_height, box.floor_thickness
+        # walls collide as slabs at least ``wall_collision_thickness`` thick, growing outwards
+        # (the inner faces stay put), so fast or hard pushes cannot tunnel through them
+        t = max(box.wall_thickness, box.wall_collision_thickness)
         local = [  # (centre in box frame, half extents)
             ((+(ix + t) / 2, 0.0, h / 2), (t / 2, iy / 2 + t, h / 2)),
             ((-(ix + t) / 2, 0.0, h / 2), (t / 2, iy / 2 + t, h / 2)),

@@ -30,10 +30,13 @@ __all__ = ["FTSensor", "EndpointWrenchModel", "GRAVITY_VEC"]
 GRAVITY_VEC = np.array([0.0, 0.0, -9.81])
 
 
-def _cross(a, b):
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+def _cross_const(a, b):
+    """Cross products (m, 3) of a constant vector ``a`` (3,) with the rows of ``b`` (m, 3)."""
+    out = np.empty_like(b)
+    out[:, 0] = a[1] * b[:, 2] - a[2] * b[:, 1]
+    out[:, 1] = a[2] * b[:, 0] - a[0] * b[:, 2]
+    out[:, 2] = a[0] * b[:, 1] - a[1] * b[:, 0]
+    return out
 
 
 class FTSensor:
@@ -61,16 +64,14 @@ class FTSensor:
         """Noise-free sensor-frame wrench (m, 6).
 
         ``force_ee``/``torque_ee`` (m, 3): everything distal except the tool's own
-        weight/inertia, base frame, torque about the end-effector origin.
+        weight/inertia, base frame, torque about the end-effector origin.  Computed
+        in the sensor frame, where the lever arms are constant.
         """
-        f_tool = self.tool_mass * (GRAVITY_VEC - acc)
-        r_tool = R @ (self.tool_com - self.offset)                 # sensor origin -> tool COM
-        lever = R @ (-self.offset)                                 # sensor origin -> EE origin
-        force = force_ee + f_tool
-        torque = torque_ee + _cross(lever, force_ee) + _cross(r_tool, f_tool)
-        f_s = np.einsum("mji,mj->mi", R, force)                    # R^T f
-        t_s = np.einsum("mji,mj->mi", R, torque)
-        return np.hstack([f_s, t_s])
+        f_ee = np.einsum("mji,mj->mi", R, force_ee)                # R^T f
+        f_tool = self.tool_mass * np.einsum("mji,mj->mi", R, GRAVITY_VEC - acc)
+        torque = (np.einsum("mji,mj->mi", R, torque_ee) + _cross_const(-self.offset, f_ee)
+                  + _cross_const(self.tool_com - self.offset, f_tool))
+        return np.hstack([f_ee + f_tool, torque])
 
     def sample(self, ts, R, acc, force_ee, torque_ee):
         """Raw sensor samples (m, 6) at stamps ``ts`` (m,)."""

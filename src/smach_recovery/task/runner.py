@@ -14,7 +14,7 @@ from .geometry_config import CellGeometry
 from .goals import GoalProvider
 from .machine import NodeRuntime, build_state_machine
 
-__all__ = ["runtime_from_config", "run_graph"]
+__all__ = ["runtime_from_config", "run_graph", "quiet_smach"]
 
 
 def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, sleep=time.sleep,
@@ -42,3 +42,11 @@ def run_graph(graph, runtime, objects_total):
     ud.context = ctx
     outcome = sm.execute(ud)
     return outcome, ctx
+
+
+def quiet_smach(logger=None):
+    """Route SMACH's messages to Python logging (its debug chatter dropped)."""
+    import logging
+
+    log = logger or logging.getLogger("smach_recovery.smach")
+    smach.set_loggers(log.info, log.warning, lambda *_a, **_k: None, log.error)

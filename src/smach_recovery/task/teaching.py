@@ -36,3 +36,28 @@ class TeacherSkills:
         if name not in self._names:
             raise KeyError(f"the teacher has no demonstration for skill {name!r}; it knows {self._names}")
         return _DemonstratedSkill(self.teacher, name, self.context)
+
+
+def learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph, library, source=None,
+                                **learn_kwargs):
+    """Learn one DMP per node from a tagged recording (the latest demonstration of each).
+
+    ``tags`` announce the active node id (0 idle); each tag's segment of the
+    end-effector poses becomes that node's skill, saved in ``library``.
+    Returns a list of (skill name, node id, samples, seconds, reproduction error dict).
+    """
+    from ..skills import CartesianSkill
+    from ..skills.demonstration import segment_by_tag
+
+    segments = segment_by_tag(stamps, poses, tag_stamps, tags)
+    report = []
+    for tag, demos in sorted(segments.items()):
+        spec = graph.node(int(tag))
+        times, demo = demos[-1]
+        times = times - times[0]
+        skill = CartesianSkill.learn(spec.skill, times, demo, **learn_kwargs)
+        library.save(skill, source_bag=source)
+        report.append((spec.skill, spec.node_id, len(times), float(times[-1]),
+                       skill.reproduction_error(times, demo)))
+    missing = sorted({s.skill for s in graph.nodes.values()} - set(library.names()))
+    return report, missing

@@ -36,3 +36,26 @@ def test_elbo_below_loglik_of_point_model(fitted, switching_var):
     ll = fitted.score(switching_var["train"])
     assert np.isfinite(ll)
     assert fitted.elbo_ < ll + 1e-6 * abs(ll) + 50.0
+
+
+def test_algorithm1_kfold_restarts(switching_var):
+    from smach_recovery.hmm import fit_algorithm1
+    model, report = fit_algorithm1(switching_var["train"][:4], {"n_states": 4, "max_iter": 15},
+                                   k_splits=2, n_restarts=2, seed=5)
+    assert report["k_splits"] == 2 and len(report["folds"]) == 2
+    for f in report["folds"]:
+        assert len(f["restart_elbos"]) == 2
+        assert f["n_train"] + f["n_test"] == 4
+        assert f["chosen_restart"] == int(np.argmax(f["restart_elbos"]))
+    best = max(f["heldout_loglik_per_step"] for f in report["folds"])
+    assert report["best_heldout_loglik_per_step"] == best
+    again, report2 = fit_algorithm1(switching_var["train"][:4], {"n_states": 4, "max_iter": 15},
+                                    k_splits=2, n_restarts=2, seed=5)
+    assert report2["best_heldout_loglik_per_step"] == best and again.elbo_ == model.elbo_
+
+
+def test_finite_hmm_memovb_has_no_moves(switching_var):
+    m = IntrospectionHMM(alloc="hmm", obs="gauss", n_states=3, random_state=0, max_iter=20).fit(
+        switching_var["train"][:2])
+    assert m.moves_proposed_ == {"birth": 0, "merge": 0, "delete": 0}
+    assert m.transmat_.shape == (3, 3)

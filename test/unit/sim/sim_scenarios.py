@@ -3,9 +3,26 @@
 import numpy as np
 
 from smach_recovery.geometry import DOWN_QUAT, quat_multiply
+from smach_recovery.sim import SimConfig, Simulator, SimRobot
+from smach_recovery.sim.config import CoworkerConfig
 from smach_recovery.sim.world import quat_yaw, yaw_quat
 
-__all__ = ["grasp_pose", "above", "wait_for_object", "pick", "move_over_box_and_release"]
+__all__ = ["quiet_config", "sim_with_object", "grasp_pose", "above", "wait_for_object", "pick",
+           "move_over_box_and_release"]
+
+
+def quiet_config(seed=0, **overrides):
+    """Default config without the co-worker (tests place objects themselves)."""
+    return SimConfig(seed=seed, coworker=CoworkerConfig(enabled=False), **overrides)
+
+
+def sim_with_object(name, xy=(0.70, 0.10), yaw=0.3, seed=0, **overrides):
+    """A quiet simulator with ``name`` standing in the bin, and a recording SimRobot."""
+    sim = Simulator(quiet_config(seed, **overrides))
+    spec = sim.object_info(name)
+    sim.place_object(name, np.concatenate([[xy[0], xy[1], sim.cfg.world.table_z + spec.size[2] / 2],
+                                           yaw_quat(yaw)]))
+    return sim, SimRobot(sim, keep_batches=True)
 
 
 def grasp_pose(sim, name, depth=0.03):
@@ -37,15 +54,18 @@ def wait_for_object(robot, timeout=20.0):
     raise AssertionError("no object placed in the bin")
 
 
-def pick(robot, name, lift=0.15):
-    """Open, go above, descend, close, lift.  Returns the TrajectoryResults and GripperResult."""
+def pick(robot, name, lift=0.15, clearance=0.30):
+    """Open, go above, descend, close, lift (the object's bottom ``clearance`` above the table,
+    to clear the tallest objects).  Returns the TrajectoryResults and GripperResult."""
     sim = robot.sim
     g = grasp_pose(sim, name)
     robot.set_gripper(sim.cfg.gripper.max_width)
     r1 = robot.execute_trajectory([1.5], [above(g, lift)])
     r2 = robot.execute_trajectory([1.0], [g])
     gr = robot.set_gripper(0.0)
-    r3 = robot.execute_trajectory([1.0], [above(g, lift)])
+    bottom = sim.object_poses()[name][2] - sim.object_info(name).size[2] / 2
+    up = above(g, max(lift, sim.cfg.world.table_z + clearance - bottom))
+    r3 = robot.execute_trajectory([1.0], [up])
     return (r1, r2, r3), gr
 
 

@@ -5,7 +5,8 @@ from smach_recovery.errors import DataError
 from smach_recovery.geometry import DOWN_QUAT, quat_angle, quat_from_axis_angle, quat_multiply
 from smach_recovery.sim import SensorBatch, Simulator, WorkspaceError
 
-from conftest import quiet_config
+from sim_scenarios import quiet_config
+
 
 
 def _run(sim, duration, chunk=0.05):

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from smach_recovery.geometry import quat_to_matrix
-from smach_recovery.sim import ExternalForce, Simulator
+from smach_recovery.sim import ExternalForce, SensorBatch, Simulator
 
-from conftest import quiet_config, sim_with_object
-from sim_scenarios import above, grasp_pose, pick
+from sim_scenarios import above, grasp_pose, pick, quiet_config, sim_with_object
 
 
 def test_push_on_the_arm_deflects_it_and_shows_in_the_endpoint_estimate_only():
@@ -74,3 +73,30 @@ def test_reduced_grip_friction_makes_the_object_slip_out():
     pose = sim.object_poses()["juice_bottle"]
     assert pose[2] == pytest.approx(sim.cfg.world.table_z + sim.object_info("juice_bottle").size[2] / 2)
     assert sim.world_summary()["objects_in_bin"] == ["juice_bottle"]   # fell back into the bin
+
+
+def test_held_object_hitting_a_box_wall_shows_in_the_wrench():
+    sim, robot = sim_with_object("cracker_box")
+    pick(robot, "cracker_box")
+    box = sim.box_pose()
+    spec = sim.object_info("cracker_box")
+    wall_y = box[1] + sim.cfg.world.box.inner_size[1] / 2                  # the +y (near) wall
+    ee = sim.endpoint_pose()
+    bottom_below_ee = ee[2] - (sim.object_poses()["cracker_box"][2] - spec.size[2] / 2)
+    start = ee.copy()
+    start[:3] = [box[0], wall_y + 0.15, box[2] + 0.05 + bottom_below_ee]    # object bottom below the rim
+    robot.execute_trajectory([2.0], [start])
+    calm = sim.advance(0.3)
+    into = start.copy()
+    into[1] = box[1]                                                        # sweep towards the box centre
+    sim.command_trajectory([1.5], [into])
+    hit = SensorBatch.concatenate([sim.advance(0.05) for _ in range(30)])
+    R = quat_to_matrix(sim.endpoint_pose()[3:])
+    f = (R @ (hit.wrench[:, :3] - calm.wrench[:, :3].mean(axis=0)).T).T
+    assert f[:, 1].max() > 5.0                                              # the wall pushes back (+y)
+    # the arm keeps pushing (its set-point goes on): the wall either stops it or, once the
+    # load beats the grip's friction, knocks the object out of the fingers
+    knocked_out = not sim.gripper_state().gripping
+    assert knocked_out or sim.endpoint_pose()[1] > wall_y, (knocked_out, sim.endpoint_pose())
+    if knocked_out:
+        assert sim.world.objects["cracker_box"].status in ("falling", "table", "box")

@@ -5,8 +5,8 @@ from smach_recovery.errors import DataError
 from smach_recovery.geometry import pose_relative, quat_to_matrix
 from smach_recovery.sim import Simulator
 
-from conftest import quiet_config, sim_with_object
-from sim_scenarios import above, grasp_pose, move_over_box_and_release, pick
+from sim_scenarios import (above, grasp_pose, move_over_box_and_release, pick, quiet_config,
+                           sim_with_object)
 
 G = 9.81
 

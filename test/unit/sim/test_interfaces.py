@@ -4,8 +4,7 @@ import pytest
 from smach_recovery.sim import SimConfig, SimFrames, Simulator, SimRobot
 from smach_recovery.task.interfaces import ABORTED, SUCCEEDED
 
-from conftest import quiet_config
-from sim_scenarios import above, move_over_box_and_release, pick, wait_for_object
+from sim_scenarios import above, move_over_box_and_release, pick, quiet_config, wait_for_object
 
 
 def test_execute_trajectory_succeeds_and_reports_batches():

@@ -7,8 +7,7 @@ from smach_recovery.geometry import quat_to_matrix
 from smach_recovery.sim import Simulator, SimRobot
 from smach_recovery.sim.tactile import contact_coverage
 
-from conftest import quiet_config, sim_with_object
-from sim_scenarios import pick
+from sim_scenarios import pick, quiet_config, sim_with_object
 
 
 def _held_batch(name, seed=0):
