@@ -36,7 +36,7 @@ generate_messages(DEPENDENCIES actionlib_msgs geometry_msgs sensor_msgs std_msgs
 
 catkin_package(CATKIN_DEPENDS message_runtime actionlib_msgs geometry_msgs sensor_msgs std_msgs)
 
-file(GLOB SMACH_RECOVERY_SCRIPTS ${PROJECT_SOURCE_DIR}/scripts/*)
+file(GLOB SMACH_RECOVERY_SCRIPTS ${PROJECT_SOURCE_DIR}/scripts/* ${PROJECT_SOURCE_DIR}/test/ros/*.py)
 catkin_install_python(PROGRAMS ${SMACH_RECOVERY_SCRIPTS}
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 

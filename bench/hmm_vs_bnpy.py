@@ -116,11 +116,12 @@ def bnpy_worker(data_path, out_path, n_lap, n_batch, seed, repeat=1):
 
 
 # ------------------------------------------------------------------------------- main
-def score_bnpy(arrays, c, train, test, scale):
+def score_bnpy(arrays, c, train, test, shift_scale):
     """Log-likelihoods of raw test sequences under bnpy's fitted class-c model (point
-    parameters, our forward code).  bnpy saw ``x / scale``; the kernel applies the same
-    scaling and its log-Jacobian.  bnpy conditions on x_1, so the first step is scored by
-    the pooled Gaussian of the (scaled) training data, as in our model."""
+    parameters, our forward code).  bnpy saw ``(x - shift) / scale``; the kernel applies the
+    same transform and its log-Jacobian.  bnpy conditions on x_1, so the first step is scored
+    by the pooled Gaussian N(0, C) of the transformed training data, as in our model."""
+    shift, scale = shift_scale
     from smach_recovery.hmm.forward import log_forward
     from smach_recovery.hmm.obs import PointKernel
     M, Sigma = arrays[f"c{c}_M"], arrays[f"c{c}_Sigma"]
@@ -128,9 +129,9 @@ def score_bnpy(arrays, c, train, test, scale):
     th = arrays[f"c{c}_transTheta"][:, :K]
     P = th / th.sum(axis=1, keepdims=True)
     st = arrays[f"c{c}_startTheta"][:K]
-    Xs = np.concatenate(train) / scale
+    Xs = (np.concatenate(train) - shift) / scale
     C = np.cov(Xs.T, bias=True) + 1e-6 * np.eye(Xs.shape[1])
-    kern = PointKernel(M, Sigma, C, np.zeros(Xs.shape[1]), scale, ar=True)
+    kern = PointKernel(M, Sigma, C, shift, scale, ar=True)
     return np.array([log_forward(np.log(st / st.sum()), np.log(P), kern.log_b(x))[1][-1] for x in test])
 
 
@@ -165,8 +166,9 @@ def main(argv=None):
     ap.add_argument("--mix", type=float, default=0.1, help="how different the classes are (0..1)")
     ap.add_argument("--window", type=int, default=80, help="classification window (steps)")
     ap.add_argument("--bnpy-input", choices=("scaled", "raw"), default="scaled",
-                    help="scaled: bnpy gets each class's training data divided by its max |x| "
-                         "(the paper's preprocessing; ours does this internally); raw: as generated")
+                    help="scaled: bnpy gets each class's training data preprocessed as our model "
+                         "does internally ((x - mean) / max|x - mean|, the paper's [-1, 1] scaling "
+                         "after centring), so both fit the same model; raw: as generated")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--laps", type=int, default=100)
     ap.add_argument("--batches", type=int, default=2)
@@ -236,11 +238,15 @@ def main(argv=None):
         arrays = {"n_classes": np.array(args.classes)}
         scales = []
         for c, cl in enumerate(classes):
-            sc = (np.max(np.abs(np.concatenate(cl["train"])), axis=0) if args.bnpy_input == "scaled"
-                  else np.ones(args.D))
-            scales.append(sc)
+            Xc = np.concatenate(cl["train"])
+            if args.bnpy_input == "scaled":
+                mu = Xc.mean(axis=0)
+                sc = np.max(np.abs(Xc - mu), axis=0)
+            else:
+                mu, sc = np.zeros(args.D), np.ones(args.D)
+            scales.append((mu, sc))
             for i, x in enumerate(cl["train"]):
-                arrays[f"c{c}_train_{i:03d}"] = x / sc
+                arrays[f"c{c}_train_{i:03d}"] = (x - mu) / sc
         np.savez(os.path.join(tmp, "data.npz"), **arrays)
         env = dict(os.environ, PYTHONPATH=bpath + os.pathsep + os.path.join(HERE, "..", "src"),
                    OMP_NUM_THREADS=str(args.bnpy_threads), OPENBLAS_NUM_THREADS=str(args.bnpy_threads))

@@ -134,6 +134,6 @@ coworker:                         # the human placing objects in the bin
   enabled: true
   first_delay: [0.5, 2.0]         # s after start, uniform
   delay: [1.0, 6.0]               # s between placements, uniform
-  margin: 0.015                   # min gap between footprints
+  margin: 0.04                    # min gap between footprints (> finger thickness + opening slack: nominal picks never touch a neighbour)
   yaw_range: [-3.141592653589793, 3.141592653589793]
   max_attempts: 500

@@ -34,7 +34,8 @@ cell:
       - [0.00, 0.06, 0.0]
       - [0.10, 0.06, 0.0]
   object_prefix: object_
-  hover_height: 0.15       # pre-pick: m above the grasp point
+  hover_height: 0.15       # pre-pick: m above the grasp point ...
+  transit_z: 0.17          # ... but never below this z (m, base): a held object clears the tallest one in the bin
   grasp_offset_z: 0.0      # grasp point relative to the object centroid
   box_hover_clearance: 0.10  # move-to-box: m the held object's bottom clears the wall top
   place_clearance: 0.015   # place: m between the object's bottom and the floor at release

@@ -5,7 +5,7 @@
   <arg name="wrench_rate" default="1000"/>
   <arg name="tactile_rate" default="1000"/>
   <arg name="endpoint_rate" default="100"/>
-  <arg name="loop_rate" default="200"/>
+  <arg name="loop_rate" default="100"/>
   <arg name="output" default="log"/>
 
   <node pkg="smach_recovery" type="mock_baxter" name="mock_baxter" output="$(arg output)" required="true">

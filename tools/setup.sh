@@ -43,12 +43,18 @@ PYEOF
 fi
 
 # 3. catkin workspace: .catkin_ws/src/smach_recovery -> repo root
-mkdir -p "$WS/src"
-[ -L "$WS/src/smach_recovery" ] || ln -sfn "$ROOT" "$WS/src/smach_recovery"
+# The package dir holds symlinks to the repo's package parts (not one link to the
+# repo root, which would put .catkin_ws inside itself and loop rospack/rosrun).
+PKG="$WS/src/smach_recovery"
+[ -L "$PKG" ] && rm -f "$PKG"
+mkdir -p "$PKG"
+for item in package.xml CMakeLists.txt setup.py msg srv action scripts launch config src test; do
+  [ -L "$PKG/$item" ] || ln -sfn "$ROOT/$item" "$PKG/$item"
+done
 SRC_HASH="$(cat package.xml CMakeLists.txt setup.py msg/* srv/* action/* 2>/dev/null | sha256sum | cut -d' ' -f1)$(ls scripts test/ros | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$WS/devel/setup.bash" ] || [ "$(cat "$WS/.build.sha256" 2>/dev/null)" != "$SRC_HASH" ]; then
   log "building the catkin workspace"
-  (cd "$WS" && env PATH="/usr/bin:/bin:$PATH" catkin_make -DPYTHON_EXECUTABLE="$VENV/bin/python" \
+  (cd "$WS" && env PATH="/usr/bin:/bin:$PATH" catkin_make --force-cmake -DPYTHON_EXECUTABLE="$VENV/bin/python" \
        -DCATKIN_ENABLE_TESTING=ON -DCMAKE_BUILD_TYPE=Release > "$WS/build.log" 2>&1) \
     || { tail -40 "$WS/build.log"; echo "[setup] catkin_make failed, full log: $WS/build.log" >&2; exit 1; }
   echo "$SRC_HASH" > "$WS/.build.sha256"

@@ -151,9 +151,9 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
         at = alpha[t, :n]
         matmul(alpha[t - 1, :n], P, out=at)
         multiply(at, b[t, :n], out=at)
-        s = add_reduce(at, 1)
-        c[t, :n] = s
-        at /= s[:, None]
+        ct = c[t, :n]
+        add_reduce(at, 1, out=ct)
+        at /= ct[:, None]
     cinv = 1.0 / c
     beta = np.ones((Tmax, N, K))
     bc = b * cinv[:, :, None]                                        # b_t beta_t / c_t, beta = 1

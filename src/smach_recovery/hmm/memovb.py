@@ -17,8 +17,9 @@ is higher than the current ELBO:
   assigned states (lowest mean expected log-likelihood) seeds ``birth_states``
   fresh states (one by default: its statistics; with more, a small VB run on
   the window), appended with the window's entry/exit transitions; the
-  candidate is pre-checked on the window alone, then refined by full
-  local/global passes over all batches;
+  candidate is pre-checked on the window alone, then refined by local steps on
+  the window's batch (the other batches keep their cached q(z), which is still
+  valid) and global steps;
 * **merge** — pairs ranked by the exact gain of the observation part of the
   bound when their statistics are pooled (duplicates gain the Occam factor of
   one parameter set); the best untried pairs are proposed.  A merge needs no
@@ -61,7 +62,7 @@ class MemoVB:
     birth_local_iters : int, default 8
         VB iterations of the fresh states on the window alone.
     birth_refine : int, default 6
-        At most this many full local/global passes refine a birth proposal;
+        At most this many local (target batch) / global steps refine a birth proposal;
         refinement stops early once the proposal beats the current bound or its
         gain stalls (below a tenth of the remaining gap).
     n_merge : int, default 4
@@ -374,18 +375,24 @@ class MemoVB:
             self._birth_fail += 1
             self.log(f"rejected birth from window [{s0}, {s0 + w}) of batch {i}: loses its own window")
             return None
-        # 3. refine on all data until the bound beats the current one, stalls, or
-        #    birth_refine passes are spent
+        # 3. refine on the target batch only: the other batches keep their cached q(z)
+        #    (valid, with no mass on the fresh states), so the summed statistics still give
+        #    a valid bound.  Stop once it beats the current one, stalls, or birth_refine
+        #    passes are spent.
+        others = [st.append_states(J) for st in self.stats]
+        resp = [np.pad(R, ((0, 0), (0, J))) for R in self.resp]
         prev = -np.inf
         for _ in range(self.birth_refine):
-            L_new, cand, st, rp = self._full_pass(cand, 1)
-            alive = np.sum(total(st)["N"][K:]) >= 1.0
-            if not alive:                        # the fresh states died: nothing was born
+            others[i], resp[i] = comp.local_step(b, cand, return_resp=True)
+            ss_all = total(others)
+            cand = comp.global_step(ss_all, cand.alloc.beta)
+            L_new = comp.elbo(ss_all, cand)
+            if np.sum(others[i]["N"][K:]) < 1.0:    # the fresh states died: nothing was born
                 self._birth_fail += 1
                 self.log(f"rejected birth from window [{s0}, {s0 + w}) of batch {i}: fresh states emptied")
                 return None
             if L_new > L or (L_new - prev) < 0.1 * (L - L_new):
                 break
             prev = L_new
-        g = cand
+        g, st, rp = cand, others, resp
         return L_new, g, st, rp, f"{J} states from window [{s0}, {s0 + w}) of batch {i}"

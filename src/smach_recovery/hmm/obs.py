@@ -291,6 +291,9 @@ class AR1Obs(_LinearGaussObs):
 
     Parameters
     ----------
+    center : bool, default True
+        Centre on the pooled training mean before scaling (see :meth:`standardizer`);
+        ``False``: divide by the training maximum of ``|x_d|`` only.
     **kw
         See :class:`_LinearGaussObs`.
     """
@@ -298,15 +301,30 @@ class AR1Obs(_LinearGaussObs):
     name = "ar1"
     first_step_modelled = False
 
+    def __init__(self, center=True, **kw):
+        super().__init__(**kw)
+        self.center = center
+
+    def get_params(self):
+        return dict(super().get_params(), center=self.center)
+
     def n_regressors(self, D):
         return D
 
     def standardizer(self, X):
-        """The paper's scaling: divide by the training maximum of ``|x_d|`` so every
-        dimension lies in [-1, 1]; no shift, so the model stays exactly
-        :math:`x_t = A x_{t-1} + e_t` (in raw units :math:`A_{raw} = S A S^{-1}`) and the
-        prior's column covariance ``K = I`` refers to these units."""
-        return np.zeros(X.shape[1]), _safe_scale(np.max(np.abs(X), axis=0), 0.0)
+        r"""Centre on the pooled training mean, then the paper's scaling: divide by the
+        training maximum of ``|x_d - mean_d|`` so every dimension lies in [-1, 1].
+
+        The model is exactly :math:`\tilde x_t = A \tilde x_{t-1} + e_t` in these
+        coordinates; in raw units :math:`x_t - \mu = A_{raw}(x_{t-1} - \mu) + e_t` with
+        :math:`A_{raw} = S A S^{-1}`, i.e. each state's VAR(1) carries the intercept
+        :math:`(I - A_{raw})\mu` of the class's mean level.  Raw robot signals sit at
+        offsets (gravity on the wrench, positions, taxel baselines); without centring a
+        VAR(1) must spend its A on reproducing levels (on a robot-like simulation the
+        max-likelihood classification accuracy dropped from 0.95 to 0.81).
+        """
+        mu = X.mean(axis=0) if self.center else np.zeros(X.shape[1])
+        return mu, _safe_scale(np.max(np.abs(X - mu), axis=0), np.abs(mu))
 
     def regressors(self, X):
         U = np.zeros_like(X)

@@ -60,7 +60,6 @@ class SeqBatch:
         starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
         self.starts = starts
         self.valid = np.arange(Tmax)[None, :] < self.lengths[:, None]
-        self.flat_index = (starts[:, None] + np.arange(Tmax)[None, :])[self.valid]
         self.Ym = self.Y[self.modelled]
         const = logjac * self.X.shape[0]
         if not np.all(self.modelled):

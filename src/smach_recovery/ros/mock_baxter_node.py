@@ -7,7 +7,8 @@ Parameters
     The simulation YAML (seed, rates, arm, gripper, world, co-worker, noise).
 ~seed : int            overrides ``seed`` in the YAML
 ~rates/<stream> : int  overrides a stream rate (endpoint_state, wrench, tactile_static, tactile_dynamic)
-~loop_rate : float, default 200   publication loop rate (Hz); samples are published in batches
+~loop_rate : float, default 100   simulation/publication loop rate (Hz); samples are published in batches
+~settle_timeout : float, default 2  s after a trajectory's last waypoint before the action aborts (obstructed)
 ~tf_rate : float, default 30      rate of the ground-truth tf frames
 
 Publishes
@@ -50,10 +51,11 @@ __all__ = ["MockBaxterNode", "main"]
 
 
 class MockBaxterNode:
-    def __init__(self, cfg: SimConfig, loop_rate=200.0, tf_rate=30.0, base_frame="base"):
+    def __init__(self, cfg: SimConfig, loop_rate=100.0, tf_rate=30.0, base_frame="base", settle_timeout=2.0):
         self.sim = Simulator(cfg)
         self.lock = threading.RLock()
         self.loop_period = 1.0 / float(loop_rate)
+        self.settle_timeout = float(settle_timeout)
         self.tf_period = 1.0 / float(tf_rate)
         self.base_frame = base_frame
         self.t0 = None                      # ROS time of sim time 0
@@ -177,6 +179,7 @@ class MockBaxterNode:
             return
         duration = float(times[-1]) if len(times) else 0.0
         start = time.monotonic()
+        deadline = start + duration + self.settle_timeout
         feedback = FollowCartesianTrajectoryFeedback()
         rate = rospy.Rate(50)
         while not rospy.is_shutdown():
@@ -192,6 +195,15 @@ class MockBaxterNode:
                 pose = self.sim.endpoint_pose()
             if not active:
                 break
+            if time.monotonic() > deadline:      # obstructed: hold where we are, report it
+                with self.lock:
+                    self.sim.stop()
+                    pose_to_msg(self.sim.endpoint_pose(), result.final_pose)
+                result.error_code = -4
+                result.error_string = (f"trajectory did not reach its last waypoint within "
+                                       f"{duration + self.settle_timeout:.2f} s (obstructed?)")
+                self.action.set_aborted(result, result.error_string)
+                return
             feedback.progress = min(1.0, (time.monotonic() - start) / max(duration, 1e-6))
             pose_to_msg(pose, feedback.pose)
             self.action.publish_feedback(feedback)
@@ -240,10 +252,11 @@ def main():
         data, path = load_node_config("mock_baxter.yaml", overlay_keys=(
             "seed", "rates/endpoint_state", "rates/wrench", "rates/tactile_static", "rates/tactile_dynamic"))
         cfg = SimConfig.from_dict(data)
-        loop_rate = float(rospy.get_param("~loop_rate", 200.0))
+        loop_rate = float(rospy.get_param("~loop_rate", 100.0))
+        settle_timeout = float(rospy.get_param("~settle_timeout", 2.0))
         tf_rate = float(rospy.get_param("~tf_rate", 30.0))
     except (SmachRecoveryError, ValueError, TypeError) as exc:
         rospy.logfatal("mock_baxter: bad configuration: %s", exc)
         raise SystemExit(2)
     rospy.loginfo("mock_baxter: config %s, seed %s", path, cfg.seed)
-    MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate).spin()
+    MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate, settle_timeout=settle_timeout).spin()

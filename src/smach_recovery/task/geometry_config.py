@@ -41,6 +41,7 @@ class CellGeometry:
     object_prefix: str               # tf prefix of object frames
     object_sizes: Dict[str, np.ndarray] = field(default_factory=dict)   # name -> (3,) extents (m)
     hover_height: float = 0.15       # pre-pick height above the grasp point
+    transit_z: float = -float("inf")  # pre-pick/post-pick never lower than this (clears tall objects in the bin)
     grasp_offset_z: float = 0.0      # grasp point relative to the object frame origin
     box_hover_clearance: float = 0.12  # move-to-box height above the wall top
     place_clearance: float = 0.02    # released object's bottom above the slot floor
@@ -71,6 +72,7 @@ class CellGeometry:
             object_prefix=r.str("object_prefix", "object_"),
             object_sizes=sizes,
             hover_height=r.float("hover_height", 0.15, min=0.02),
+            transit_z=r.float("transit_z", -1e9),
             grasp_offset_z=r.float("grasp_offset_z", 0.0),
             box_hover_clearance=r.float("box_hover_clearance", 0.12, min=0.0),
             place_clearance=r.float("place_clearance", 0.02, min=0.0),

@@ -3,10 +3,12 @@
 Rules (paper, "Goal Setting"):
 
 * ``pre_pick`` — the next object in queue order, right to left (smallest y
-  first), hovering ``hover_height`` above its grasp point;
+  first), hovering ``hover_height`` above its grasp point (never below
+  ``transit_z``, so what the gripper carries clears the tallest object in the bin);
 * ``pick`` — the grasp pose of the tracked object (looked up again: it may have moved);
 * ``post_pick`` — back to the hover pose above where the object was grasped;
-* ``box`` — above the centroid of the box's flat plane, clearing the walls;
+* ``box`` — above the centroid of the box's flat plane, clearing the walls and
+  the objects already packed;
 * ``place`` — the box slot chosen by how many objects are already packed.
 
 Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2
@@ -58,10 +60,7 @@ class PrePickGoal(GoalRule):
     def goal(self, provider, ctx):
         name = provider.next_object()
         ctx.current_object = name
-        grasp = provider.grasp_pose(name)
-        hover = grasp.copy()
-        hover[2] += provider.cell.hover_height
-        return hover
+        return provider.hover_above(provider.grasp_pose(name))
 
 
 class PickGoal(GoalRule):
@@ -82,9 +81,7 @@ class PostPickGoal(GoalRule):
     def goal(self, provider, ctx):
         if ctx.grasp_pose is None:
             raise GoalError("post_pick goal: no grasp pose recorded (pick has not run)")
-        hover = ctx.grasp_pose.copy()
-        hover[2] += provider.cell.hover_height
-        return hover
+        return provider.hover_above(ctx.grasp_pose)
 
 
 class BoxGoal(GoalRule):
@@ -95,9 +92,13 @@ class BoxGoal(GoalRule):
         below = 0.0
         if ctx.held_object_size is not None:
             below = 0.5 * float(ctx.held_object_size[2])   # grasped at mid-height
+        cell = provider.cell
+        # clear the walls and whatever is already standing in the box
+        top = max([cell.box_wall_height] + [float(cell.object_sizes[n][2]) for n in ctx.packed_objects
+                                            if n in cell.object_sizes])
         goal = np.empty(7)
         goal[:3] = box[:3]
-        goal[2] = box[2] + provider.cell.box_wall_height + provider.cell.box_hover_clearance + below
+        goal[2] = box[2] + top + cell.box_hover_clearance + below
         goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:])), DOWN_QUAT)
         return goal
 
@@ -184,6 +185,12 @@ class GoalProvider:
                                 f"{self.wait_for_object:.1f} s (bin x,y in {self.cell.bin_lower.tolist()}.."
                                 f"{self.cell.bin_upper.tolist()})")
             self._sleep(self._poll)
+
+    def hover_above(self, grasp):
+        """The pre-/post-pick pose: ``hover_height`` above ``grasp``, at least at ``transit_z``."""
+        hover = np.array(grasp, dtype=float)
+        hover[2] = max(hover[2] + self.cell.hover_height, self.cell.transit_z)
+        return hover
 
     def grasp_pose(self, name):
         pose = self.frame(self.cell.object_prefix + name)
