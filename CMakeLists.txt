@@ -25,7 +25,7 @@ add_message_files(FILES
 
 add_service_files(FILES
   GripperCommand.srv
-  WorldSummary.srv
+  GetJson.srv
 )
 
 add_action_files(FILES

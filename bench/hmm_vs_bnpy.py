@@ -135,6 +135,57 @@ def score_bnpy(arrays, c, train, test, shift_scale):
     return np.array([log_forward(np.log(st / st.sum()), np.log(P), kern.log_b(x))[1][-1] for x in test])
 
 
+def robot_sim(seed, n_train=12, n_test=10, T=80, n_classes=4):
+    """Robot-like windows: 12 features with units 0.05..1000 and offsets up to 3000 (wrench,
+    velocities, positions, taxels), smooth class-specific oscillations + drift + noise, and in
+    30 % of the windows one sensor dies to exactly 0.  Returns (train per class, [(class, x)])."""
+    D = 12
+    scales = np.array([10, 10, 10, 1, 1, 1, 0.05, 0.05, 0.05, 1000, 1000, 0.2])
+    offsets = np.array([0, 5, -20, 0, 0, 0, 0.6, 0.1, 1.0, 3000, 2500, 0])
+    rng = np.random.default_rng(seed)
+
+    def make_class():
+        f = rng.uniform(0.2, 1.5, size=(3, D))
+        ph = rng.uniform(0, 2 * np.pi, size=(3, D))
+        amp = rng.uniform(0.3, 1, size=(3, D))
+
+        def sample():
+            t = np.arange(T) / 20.0 + rng.uniform(0, 3)
+            x = sum(amp[i] * np.sin(2 * np.pi * f[i] * t[:, None] + ph[i]) for i in range(3))
+            x = x + 0.01 * np.cumsum(rng.normal(size=(T, D)), axis=0) + 0.05 * rng.normal(size=(T, D))
+            x = x * scales + offsets
+            if rng.random() < 0.3:
+                x[rng.integers(T):, rng.integers(D)] = 0.0
+            return x
+        return sample
+    cls = [make_class() for _ in range(n_classes)]
+    return ([[g() for _ in range(n_train)] for g in cls],
+            [(c, g()) for c, g in enumerate(cls) for _ in range(n_test)])
+
+
+def robot_sim_check(seeds=(0, 1, 2), folds=3):
+    """Classification accuracy on :func:`robot_sim` for several model choices (Algorithm 1)."""
+    from smach_recovery.hmm import AR1Obs, fit_algorithm1
+    configs = {
+        "shdp/ar1 (default, centred)": {},
+        "shdp/ar1 center=False": {"obs": AR1Obs(center=False)},
+        "shdp/gauss": {"obs": "gauss"},
+        "finite hmm/gauss K=3": {"alloc": "hmm", "obs": "gauss", "n_states": 3},
+    }
+    out = {}
+    for name, params in configs.items():
+        accs = []
+        for sd in seeds:
+            train, test = robot_sim(sd)
+            models = [fit_algorithm1(tr, params, k_splits=folds, n_restarts=1, seed=0)[0] for tr in train]
+            S = np.array([[m.score(x) for m in models] for _, x in test])
+            assert np.all(np.isfinite(S))
+            accs.append(float(np.mean(np.argmax(S, axis=1) == np.array([c for c, _ in test]))))
+        out[name] = {"per_seed": accs, "mean": float(np.mean(accs))}
+        print(f"robot-like sim, {name}: accuracy {np.mean(accs):.3f} {accs}")
+    return out
+
+
 def filter_speed(D=17, K=10, steps=5000, seed=0):
     from smach_recovery.hmm import IntrospectionHMM
     from smach_recovery.hmm.synth import random_var_params, sample_switching_var
@@ -176,15 +227,24 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3, help="time each fit this often, keep the fastest")
     ap.add_argument("--bnpy-threads", type=int, default=1,
                     help="BLAS threads for bnpy (ours uses 1 inside fit; 1 is also bnpy's fastest here)")
+    ap.add_argument("--no-center", action="store_true",
+                    help="ours with AR1Obs(center=False): the paper's no-intercept VAR(1) in max-abs units")
     ap.add_argument("--skip-bnpy", action="store_true")
     ap.add_argument("--bnpy-worker", nargs=2, metavar=("DATA", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--robot-sim", action="store_true",
+                    help="only the robot-like classification check (no bnpy)")
     args = ap.parse_args(argv)
+    if args.robot_sim:
+        res = robot_sim_check()
+        with open(args.out, "w") as f:
+            json.dump({"robot_sim": res}, f, indent=2)
+        return 0
     if args.bnpy_worker:
         bnpy_worker(args.bnpy_worker[0], args.bnpy_worker[1], args.laps, args.batches, args.seed,
                     args.repeat)
         return 0
 
-    from smach_recovery.hmm import IntrospectionHMM
+    from smach_recovery.hmm import AR1Obs, IntrospectionHMM
     classes = make_data(args)
     summary = {"config": {k: v for k, v in vars(args).items() if k != "bnpy_worker"},
                "loadavg_start": os.getloadavg(),
@@ -214,7 +274,8 @@ def main(argv=None):
     for c, cl in enumerate(classes):
         times = []
         for _ in range(args.repeat):
-            m = IntrospectionHMM(n_states=10, max_iter=args.laps, n_batches=args.batches,
+            m = IntrospectionHMM(obs=AR1Obs(center=not args.no_center), n_states=10,
+                                 max_iter=args.laps, n_batches=args.batches,
                                  random_state=args.seed + c).fit(cl["train"])
             times.append(m.fit_time_)
         m.fit_time_ = min(times)
@@ -240,7 +301,7 @@ def main(argv=None):
         for c, cl in enumerate(classes):
             Xc = np.concatenate(cl["train"])
             if args.bnpy_input == "scaled":
-                mu = Xc.mean(axis=0)
+                mu = np.zeros(args.D) if args.no_center else Xc.mean(axis=0)
                 sc = np.max(np.abs(Xc - mu), axis=0)
             else:
                 mu, sc = np.zeros(args.D), np.ones(args.D)

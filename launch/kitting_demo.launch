@@ -19,6 +19,8 @@
     <arg name="endpoint_rate" value="$(arg endpoint_rate)"/>
   </include>
 
+  <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor" output="log"/>
+
   <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="true">
     <param name="config" value="$(arg task_config)"/>
     <param name="skills_dir" value="$(arg skills_dir)"/>

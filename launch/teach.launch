@@ -2,6 +2,7 @@
   <!-- Kinesthetic teaching on the mock Baxter: a scripted human-like teacher moves
        the arm through the 5 kitting skills while rosbag records the demonstration. -->
   <arg name="bag"/>
+  <arg name="status_path" default=""/>
   <arg name="seed" default="1"/>
   <arg name="teacher_seed" default="7"/>
   <arg name="world_config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
@@ -24,5 +25,6 @@
   <node pkg="smach_recovery" type="teach_skills" name="teacher" output="screen" required="true">
     <param name="config" value="$(arg task_config)"/>
     <param name="seed" value="$(arg teacher_seed)" type="int"/>
+    <param name="status_path" value="$(arg status_path)"/>
   </node>
 </launch>

@@ -28,11 +28,13 @@ export ROS_MASTER_URI="http://127.0.0.1:$PORT"
 export ROS_LOG_DIR="$OUT/ros_logs"
 start=$(date +%s)
 
-if [ "$RETEACH" = 1 ] || [ ! -f "$SKILLS/index.json" ]; then
+if [ "$RETEACH" = 1 ] || ! python3 -m smach_recovery skills check "$SKILLS" > /dev/null 2>&1; then
   echo "[demo] teaching the 5 kitting skills on the mock Baxter (recording $BAG)"
-  rm -f "$BAG"
-  roslaunch --port "$PORT" smach_recovery teach.launch bag:="$BAG" > "$OUT/teach.log" 2>&1 \
-    || { tail -30 "$OUT/teach.log"; exit 1; }
+  rm -f "$BAG" "$OUT/teach_status.json"
+  roslaunch --port "$PORT" smach_recovery teach.launch bag:="$BAG" status_path:="$OUT/teach_status.json" \
+    > "$OUT/teach.log" 2>&1 || { tail -30 "$OUT/teach.log"; exit 1; }
+  grep -q '"outcome": "task_done"' "$OUT/teach_status.json" 2>/dev/null \
+    || { echo "[demo] the teaching run failed:" >&2; cat "$OUT/teach_status.json" >&2 2>/dev/null; tail -20 "$OUT/teach.log"; exit 1; }
   [ -f "$BAG" ] || { echo "[demo] no bag was recorded; see $OUT/teach.log" >&2; tail -30 "$OUT/teach.log"; exit 1; }
   python3 -m smach_recovery skills learn --bag "$BAG" --out "$SKILLS"
 fi
@@ -50,7 +52,7 @@ print(f"[demo] outcome: {s['outcome']} — packed {s['objects_packed']} of {s['o
       f"in {s['task_seconds']:.1f} s of task time ({sys.argv[2]} s wall incl. start-up)")
 if s.get("world"):
     print(f"[demo] ground truth: {len(s['world'].get('objects_in_box', []))} objects in the box")
-for topic, r in sorted(s["topic_rates"].items()):
+for topic, r in sorted((s.get("topic_rates") or {}).items()):
     print(f"[demo]   {topic:45s} {r['hz']:8.1f} Hz  ({r['messages']} msgs)")
 print(f"[demo] summary: {sys.argv[1]}")
 sys.exit(0 if s["objects_packed"] == s["objects_total"] else 1)

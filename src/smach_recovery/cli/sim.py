@@ -103,11 +103,7 @@ def run(args):
         sim_cfg, task_cfg = _configs(args)
         if args.sim_command == "teach":
             from .skills import print_report
-            report, missing = teach(sim_cfg, task_cfg, args.out, args.teacher_seed)
-            print_report(report)
-            if missing:
-                print(f"error: no demonstration for {missing}", file=sys.stderr)
-                return 2
+            print_report(teach(sim_cfg, task_cfg, args.out, args.teacher_seed))
             return 0
         summary = trial(sim_cfg, task_cfg, args.skills, args.objects)
     except (SmachRecoveryError, RuntimeError) as exc:

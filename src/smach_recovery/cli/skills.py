@@ -16,6 +16,9 @@ def add_parser(sub):
     learn.add_argument("--n-weights", type=int, default=None, help="basis functions per dimension")
     ls = s.add_parser("list", help="list the skills of a library")
     ls.add_argument("library")
+    ck = s.add_parser("check", help="exit 0 only if every skill of the graph loads from the library")
+    ck.add_argument("library")
+    ck.add_argument("--graph", default=None, help="task graph JSON (default: the nominal kitting graph)")
     return p
 
 
@@ -24,6 +27,8 @@ def run(args):
     try:
         if args.skills_command == "learn":
             return _learn(args)
+        if args.skills_command == "check":
+            return _check(args)
         return _list(args)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -40,12 +45,9 @@ def _learn(args):
     graph = TaskGraph.load(args.graph) if args.graph else kitting_graph()
     stamps, poses, tag_stamps, tags = read_endpoint_and_tags(args.bag)
     kwargs = {} if args.n_weights is None else {"n_weights_per_dim": args.n_weights}
-    report, missing = learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph,
-                                                  SkillLibrary(args.out), source=args.bag, **kwargs)
+    report = learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph,
+                                         SkillLibrary(args.out), source=args.bag, **kwargs)
     print_report(report)
-    if missing:
-        print(f"error: the recording holds no demonstration for {missing}", file=sys.stderr)
-        return 2
     print(f"skill library {args.out}: {len(report)} skills learned from {args.bag}")
     return 0
 
@@ -68,4 +70,17 @@ def _list(args):
     for name in lib.names():
         skill = lib.load(name)
         print(f"{name:20s} duration {skill.duration:.2f} s")
+    return 0
+
+
+def _check(args):
+    from ..skills import SkillLibrary
+    from ..task.graph import TaskGraph
+    from ..task.kitting import kitting_graph
+
+    graph = TaskGraph.load(args.graph) if args.graph else kitting_graph()
+    lib = SkillLibrary(args.library)
+    for spec in graph.nodes.values():
+        lib.load(spec.skill)          # ModelFileError names the file and the cause
+    print(f"{args.library}: all {len(graph.nodes)} skills of graph '{graph.name}' load")
     return 0

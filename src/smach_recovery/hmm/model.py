@@ -318,7 +318,9 @@ class IntrospectionHMM:
         """Per-step curves ``L_t = log p(x_{1:t})``, one array (T_n,) per sequence."""
         lpi = np.log(self.startprob_)
         lP = np.log(self.transmat_)
-        return [log_forward(lpi, lP, self._log_b(s))[1] for s in self._prepare(X, lengths)]
+        seqs = self._prepare(X, lengths)
+        with single_threaded_blas():
+            return [log_forward(lpi, lP, self._log_b(s))[1] for s in seqs]
 
     def forward_gradient(self, X, lengths=None):
         """``grad L_t = L_t - L_{t-1}`` (with ``L_0 = 0``), one array per sequence."""

@@ -19,7 +19,7 @@ import time
 
 import rospy
 
-from smach_recovery.srv import WorldSummary
+from smach_recovery.srv import GetJson
 
 from ..config import ConfigReader
 from ..errors import SmachRecoveryError
@@ -33,7 +33,6 @@ from .logbridge import bridge_logging
 from .params import load_node_config
 from .robot_client import RosRobot
 from .tf_frames import TfFrameSource
-from .topic_monitor import TopicRateMonitor
 
 __all__ = ["main", "run_kitting"]
 
@@ -42,7 +41,6 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
     r = ConfigReader(cfg, "task config")
     skills = SkillLibrary(skills_dir)
     graph = TaskGraph.load(graph_path) if graph_path else kitting_graph()
-    monitor = TopicRateMonitor(names.SENSOR_TOPICS + (names.GRIPPER_STATE,))
     robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
     frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
     runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
@@ -52,16 +50,18 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
     wall = time.monotonic() - wall0
     summary = ctx.summary()
     summary.update({"outcome": outcome, "task_seconds": round(wall, 2), "graph": graph.name,
-                    "topic_rates": monitor.rates(),
                     "history": [vars(h) for h in ctx.history]})
-    monitor.close()
-    try:
-        rospy.wait_for_service(names.WORLD_SUMMARY, timeout=2.0)
-        world = json.loads(rospy.ServiceProxy(names.WORLD_SUMMARY, WorldSummary)().json)
-        summary["world"] = world
-    except (rospy.ROSException, rospy.ServiceException, ValueError):
-        summary["world"] = None       # a real robot has no ground truth
+    summary["topic_rates"] = _get_json(names.RATE_MONITOR_RATES)   # None without a monitor
+    summary["world"] = _get_json(names.WORLD_SUMMARY)             # None on a real robot
     return summary
+
+
+def _get_json(service, timeout=2.0):
+    try:
+        rospy.wait_for_service(service, timeout=timeout)
+        return json.loads(rospy.ServiceProxy(service, GetJson)().json)
+    except (rospy.ROSException, rospy.ServiceException, ValueError):
+        return None
 
 
 def main():

@@ -23,7 +23,7 @@ Provides
 --------
 /robot/limb/right/follow_cartesian_trajectory (action smach_recovery/FollowCartesianTrajectory)
 /robot/end_effector/right_gripper/command (smach_recovery/GripperCommand)
-/mock_baxter/world_summary (smach_recovery/WorldSummary)
+/mock_baxter/world_summary (smach_recovery/GetJson)
 """
 
 import json
@@ -39,7 +39,7 @@ from geometry_msgs.msg import TransformStamped, WrenchStamped
 from smach_recovery.msg import (Dynamic, DynamicData, EndpointState, FollowCartesianTrajectoryAction,
                                 FollowCartesianTrajectoryResult, FollowCartesianTrajectoryFeedback,
                                 GripperState, StaticData, TaxelArray)
-from smach_recovery.srv import GripperCommand, GripperCommandResponse, WorldSummary, WorldSummaryResponse
+from smach_recovery.srv import GripperCommand, GripperCommandResponse, GetJson, GetJsonResponse
 
 from ..errors import SmachRecoveryError
 from ..sim import SimConfig, Simulator
@@ -68,7 +68,7 @@ class MockBaxterNode:
         self.pub_gripper = rospy.Publisher(names.GRIPPER_STATE, GripperState, queue_size=q)
         self.tf = tf2_ros.TransformBroadcaster()
         self.srv_gripper = rospy.Service(names.GRIPPER_COMMAND, GripperCommand, self._on_gripper)
-        self.srv_summary = rospy.Service(names.WORLD_SUMMARY, WorldSummary, self._on_summary)
+        self.srv_summary = rospy.Service(names.WORLD_SUMMARY, GetJson, self._on_summary)
         self.action = actionlib.SimpleActionServer(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction,
                                                    execute_cb=self._on_trajectory, auto_start=False)
         self._msg_wrench = WrenchStamped()
@@ -235,7 +235,7 @@ class MockBaxterNode:
     def _on_summary(self, _req):
         with self.lock:
             summary = self.sim.world_summary()
-        return WorldSummaryResponse(json.dumps(summary, default=_json_default))
+        return GetJsonResponse(json.dumps(summary, default=_json_default))
 
 
 def _json_default(obj):

@@ -10,12 +10,14 @@ Parameters
 ~config : str, default ``config/task.yaml``  (cell geometry, gripper widths)
 ~seed : int, default 7                         the teacher's random seed
 ~recorder_wait : float, default 10             seconds to wait for a recorder on the tag topic
+~status_path : str, default ""                 write {"outcome", "error", "nodes"} JSON here when done
 """
 
 import numpy as np
 import rospy
 
 from ..errors import SmachRecoveryError
+from ..io import write_json
 from ..skills import ScriptedTeacher
 from ..task.graph import TASK_DONE
 from ..task.kitting import KITTING_SKILLS, kitting_graph
@@ -57,6 +59,10 @@ def main():
     rospy.sleep(1.0)
     outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=1)
     rospy.sleep(1.0)   # let the recorder flush the last messages
+    status_path = rospy.get_param("~status_path", "")
+    if status_path:
+        write_json(status_path, {"outcome": outcome, "error": ctx.error,
+                                 "nodes": [h.name for h in ctx.history]})
     if outcome != TASK_DONE:
         rospy.logfatal("teacher: demonstration failed: %s", ctx.error)
         raise SystemExit(1)

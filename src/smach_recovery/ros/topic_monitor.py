@@ -36,3 +36,25 @@ class TopicRateMonitor:
     def close(self):
         for sub in self._subs:
             sub.unregister()
+
+
+def main():
+    """Node: measure the sensor topics' rates; serve them as JSON on ~rates.
+
+    Parameters: ~topics (list of str, default the mock Baxter's sensor topics).
+    Provides: ~rates (smach_recovery/GetJson).
+    """
+    import json
+
+    from smach_recovery.srv import GetJson, GetJsonResponse
+
+    from . import names
+
+    rospy.init_node("topic_rate_monitor")
+    topics = rospy.get_param("~topics", list(names.SENSOR_TOPICS) + [names.GRIPPER_STATE])
+    if not isinstance(topics, list) or not all(isinstance(t, str) for t in topics):
+        rospy.logfatal("topic_rate_monitor: ~topics must be a list of topic names, got %r", topics)
+        raise SystemExit(2)
+    monitor = TopicRateMonitor(topics)
+    rospy.Service("~rates", GetJson, lambda _req: GetJsonResponse(json.dumps(monitor.rates())))
+    rospy.spin()

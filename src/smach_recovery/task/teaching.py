@@ -7,7 +7,9 @@ same goal rules, gripper actions and skill tags as autonomous execution — so
 the recording segments cleanly by tag and the learned DMPs match the nodes.
 """
 
-__all__ = ["TeacherSkills"]
+__all__ = ["TeacherSkills", "learn_skills_from_recording"]
+
+from ..errors import DataError
 
 
 class _DemonstratedSkill:
@@ -45,19 +47,25 @@ def learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph, library,
     ``tags`` announce the active node id (0 idle); each tag's segment of the
     end-effector poses becomes that node's skill, saved in ``library``.
     Returns a list of (skill name, node id, samples, seconds, reproduction error dict).
+    Raises DataError (and saves nothing) if any node of ``graph`` lacks a demonstration.
     """
     from ..skills import CartesianSkill
     from ..skills.demonstration import segment_by_tag
 
     segments = segment_by_tag(stamps, poses, tag_stamps, tags)
-    report = []
+    learned, report = [], []
     for tag, demos in sorted(segments.items()):
         spec = graph.node(int(tag))
         times, demo = demos[-1]
         times = times - times[0]
         skill = CartesianSkill.learn(spec.skill, times, demo, **learn_kwargs)
-        library.save(skill, source_bag=source)
+        learned.append(skill)
         report.append((spec.skill, spec.node_id, len(times), float(times[-1]),
                        skill.reproduction_error(times, demo)))
-    missing = sorted({s.skill for s in graph.nodes.values()} - set(library.names()))
-    return report, missing
+    missing = sorted({s.skill for s in graph.nodes.values()} - {k.name for k in learned})
+    if missing:   # save nothing: a library missing skills would only fail later, on the robot
+        raise DataError(f"the recording{' ' + str(source) if source else ''} holds no demonstration for "
+                        f"{missing} (tags seen: {sorted(int(t) for t in segments)})")
+    for skill in learned:
+        library.save(skill, source_bag=source)
+    return report
