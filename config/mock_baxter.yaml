@@ -103,8 +103,8 @@ dynamic:                          # Dynamic: capacitive mV per finger
 
 world:
   table_z: -0.20                  # table top
-  bin_min: [0.55, -0.10]          # collection bin rectangle (x, y) in front of the robot
-  bin_max: [0.85, 0.35]
+  bin_min: [0.50, -0.12]          # collection bin rectangle (x, y) in front of the robot
+  bin_max: [0.85, 0.40]
   box:                            # packaging box, to the robot's right
     position: [0.60, -0.55]       # centre (x, y); its frame is the inner floor centre
     yaw: 0.0

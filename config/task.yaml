@@ -20,8 +20,8 @@ cell:
     lower: [0.20, -0.90, -0.26]
     upper: [1.10, 0.60, 0.65]
   bin:
-    lower: [0.55, -0.10]   # x, y of the collection bin on the table
-    upper: [0.85, 0.35]
+    lower: [0.50, -0.12]   # x, y of the collection bin on the table
+    upper: [0.85, 0.40]
   box:
     frame: packaging_box   # tf frame at the centre of the box's inner floor
     wall_height: 0.11

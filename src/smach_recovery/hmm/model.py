@@ -5,13 +5,13 @@ learned attributes end in ``_``, ``fit(X, lengths)`` returns ``self``.  Many
 sequences are either one concatenated ``(sum T_n, D)`` array plus ``lengths``
 or a list of ``(T_n, D)`` arrays.
 
-Scale handling lives inside the model: every dimension is divided by a scale
-from the training data (VAR(1): the pooled root-mean-square, no shift, so the
-model is still exactly x_t = A x_{t-1} + e_t; Gaussian: centred on the pooled
-mean, divided by the standard deviation); a dimension without spread (a dead
-sensor) keeps scale 1.  All log-likelihoods include the log-Jacobian, so they
-are densities of the raw input and comparable between models fitted on
-different data.
+Scale handling lives inside the model: every dimension is transformed with
+constants from the training data, ``(x - shift) / scale`` (VAR(1): the pooled
+mean and the maximum of ``|x - mean|``, the paper's [-1, 1] scaling after
+centring, see :meth:`AR1Obs.standardizer`; Gaussian: mean and standard
+deviation); a dimension without spread (a dead sensor) keeps scale 1.  All
+log-likelihoods include the log-Jacobian, so they are densities of the raw
+input and comparable between models fitted on different data.
 
 Scoring (``score``, ``loglik_curve``, ``predict``, the online filter) uses
 point parameters: the posterior means of W (A or mu), Sigma and of the

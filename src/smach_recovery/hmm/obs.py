@@ -321,7 +321,7 @@ class AR1Obs(_LinearGaussObs):
         :math:`(I - A_{raw})\mu` of the class's mean level.  Raw robot signals sit at
         offsets (gravity on the wrench, positions, taxel baselines); without centring a
         VAR(1) must spend its A on reproducing levels (on a robot-like simulation the
-        max-likelihood classification accuracy dropped from 0.95 to 0.81).
+        max-likelihood classification accuracy dropped from 0.95 to 0.90, see docs/hmm.md).
         """
         mu = X.mean(axis=0) if self.center else np.zeros(X.shape[1])
         return mu, _safe_scale(np.max(np.abs(X - mu), axis=0), np.abs(mu))

@@ -391,8 +391,8 @@ class BoxConfig(_Section):
 class WorldConfig(_Section):
     """Table, collection bin (a rectangle on the table) and packaging box."""
     table_z: float = -0.20
-    bin_min: Tuple[float, ...] = (0.55, -0.10)
-    bin_max: Tuple[float, ...] = (0.85, 0.35)
+    bin_min: Tuple[float, ...] = (0.50, -0.12)
+    bin_max: Tuple[float, ...] = (0.85, 0.40)
     box: BoxConfig = field(default_factory=BoxConfig)
     tag_size: float = 0.06
 
@@ -467,7 +467,7 @@ class CoworkerConfig(_Section):
     enabled: bool = True
     first_delay: Tuple[float, float] = (0.5, 2.0)
     delay: Tuple[float, float] = (1.0, 6.0)
-    margin: float = 0.015
+    margin: float = 0.04
     yaw_range: Tuple[float, float] = (-math.pi, math.pi)
     max_attempts: int = 500
 
