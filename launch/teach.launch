@@ -9,6 +9,9 @@
   <arg name="task_config" default="$(find smach_recovery)/config/task.yaml"/>
   <arg name="wrench_rate" default="1000"/>
   <arg name="tactile_rate" default="1000"/>
+  <arg name="topics" default="/robot/limb/right/endpoint_state /smach_recovery/skill_tag
+       /robotiq_force_torque_wrench /TactileSensor4/StaticData /TactileSensor4/Dynamic
+       /robot/end_effector/right_gripper/state"/>
 
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="config" value="$(arg world_config)"/>
@@ -18,9 +21,7 @@
   </include>
 
   <node pkg="rosbag" type="record" name="demo_recorder" output="log"
-        args="-O $(arg bag) /robot/limb/right/endpoint_state /smach_recovery/skill_tag
-              /robotiq_force_torque_wrench /TactileSensor4/StaticData /TactileSensor4/Dynamic
-              /robot/end_effector/right_gripper/state"/>
+        args="-O $(arg bag) $(arg topics)"/>
 
   <node pkg="smach_recovery" type="teach_skills" name="teacher" output="screen" required="true">
     <param name="config" value="$(arg task_config)"/>
