@@ -10,6 +10,7 @@
   <arg name="wrench_rate" default="1000"/>
   <arg name="tactile_rate" default="1000"/>
   <arg name="endpoint_rate" default="100"/>
+  <arg name="required" default="true"/>   <!-- end the launch when the task ends (false in rostests) -->
 
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="config" value="$(arg world_config)"/>
@@ -21,7 +22,7 @@
 
   <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor" output="log"/>
 
-  <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="true">
+  <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="$(arg required)">
     <param name="config" value="$(arg task_config)"/>
     <param name="skills_dir" value="$(arg skills_dir)"/>
     <param name="summary_path" value="$(arg summary_path)"/>
