@@ -3,6 +3,7 @@
        the arm through the 5 kitting skills while rosbag records the demonstration. -->
   <arg name="bag"/>
   <arg name="status_path" default=""/>
+  <arg name="required" default="true"/>   <!-- end the launch when teaching ends (false in rostests) -->
   <arg name="seed" default="1"/>
   <arg name="teacher_seed" default="7"/>
   <arg name="world_config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
@@ -23,7 +24,7 @@
   <node pkg="rosbag" type="record" name="demo_recorder" output="log"
         args="-O $(arg bag) $(arg topics)"/>
 
-  <node pkg="smach_recovery" type="teach_skills" name="teacher" output="screen" required="true">
+  <node pkg="smach_recovery" type="teach_skills" name="teacher" output="screen" required="$(arg required)">
     <param name="config" value="$(arg task_config)"/>
     <param name="seed" value="$(arg teacher_seed)" type="int"/>
     <param name="status_path" value="$(arg status_path)"/>

@@ -20,7 +20,7 @@ if [ "$what" = all ] || [ "$what" = ros ]; then
   for t in test/ros/*.test; do
     [ -e "$t" ] || continue
     echo "=== rostest $t ==="
-    if ! timeout 900 rostest --text smach_recovery "$(basename "$t")"; then
+    if ! timeout 900 rostest smach_recovery "$(basename "$t")"; then
       failed+=("rostest $(basename "$t")")
     fi
   done

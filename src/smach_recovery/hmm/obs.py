@@ -53,9 +53,45 @@ Scoring uses point parameters: :math:`W_k = M_k`, :math:`\Sigma_k = B_k/(\nu_k-D
 import numpy as np
 from scipy.special import digamma, gammaln
 
-__all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel"]
+__all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel", "stuck_mask", "robust_standardizer"]
 
 _LOG2PI = np.log(2.0 * np.pi)
+_LOGPI = np.log(np.pi)
+
+
+def stuck_mask(X, causal=True):
+    """Which values of one raw sequence X (T, D) are *stuck* (dead-sensor readings).
+
+    A value is stuck when it is bitwise equal to the previous value of the same feature
+    (``causal=True``, the rule used for scoring and by the online filter: it needs no
+    look-ahead) or to the previous or the next one (``causal=False``, used on training
+    data, so that the first value of a constant run -- the step of a sensor death --
+    is stuck too).  Live floating-point sensor readings carry noise and practically
+    never repeat exactly; a dead or frozen sensor repeats its last value (often 0).
+    """
+    X = np.asarray(X)
+    st = np.zeros(X.shape, dtype=bool)
+    if X.shape[0] > 1:
+        eq = X[1:] == X[:-1]
+        st[1:] |= eq
+        if not causal:
+            st[:-1] |= eq
+    return st
+
+
+def robust_standardizer(obs, seqs, stuck):
+    """(shift, scale, known) of ``obs.standardizer`` computed on the live values only.
+
+    ``known[d]`` is False for a feature without a single live training value (constant in
+    the whole training set: a dead sensor, or one the skill never moves); such a feature
+    keeps shift = its mean, scale = 1, and is never scored by the learnt Gaussians.
+    """
+    X = np.concatenate(seqs, axis=0)
+    S = np.concatenate(stuck, axis=0)
+    known = ~np.all(S, axis=0)
+    shift, scale = obs.standardizer(X, live=~S)
+    scale = np.where(known, scale, 1.0)
+    return shift, scale, known
 
 
 def _chol(S, what):
@@ -165,8 +201,9 @@ class _LinearGaussObs:
         return {"sF": self.sF, "nu": self.nu, "cov_floor": self.cov_floor, "abs_floor": self.abs_floor}
 
     # --- hooks defined by the subclasses --------------------------------------
-    def standardizer(self, X):
-        """(shift, scale) of the internal standardisation from raw training data X (T, D)."""
+    def standardizer(self, X, live=None):
+        """(shift, scale) of the internal standardisation from raw training data X (T, D),
+        using only the values where ``live`` (T, D) is True (all if None)."""
         raise NotImplementedError
 
     def n_regressors(self, D):
@@ -182,6 +219,8 @@ class _LinearGaussObs:
     # --- prior ------------------------------------------------------------------
     def pooled_cov(self, X):
         """Floored pooled covariance of the (already standardised) training data, (D, D)."""
+        if X.shape[0] == 0:
+            X = np.zeros((1, X.shape[1]))
         Xc = X - X.mean(axis=0)
         C = (Xc.T @ Xc) / max(X.shape[0], 1)
         C = 0.5 * (C + C.T)
@@ -243,10 +282,10 @@ class _LinearGaussObs:
         return const[None, :] - 0.5 * (maha + D * ut)
 
     # --- scoring ---------------------------------------------------------------------
-    def point_kernel(self, post, init_cov, shift, scale):
+    def point_kernel(self, post, init_cov, shift, scale, **robust):
         """Point-parameter emission kernel (raw-unit input) for scoring and filtering."""
         return PointKernel(post.M, post.mean_sigma(), init_cov, shift, scale,
-                           ar=not self.first_step_modelled)
+                           ar=not self.first_step_modelled, **robust)
 
 
 class GaussObs(_LinearGaussObs):
@@ -274,10 +313,16 @@ class GaussObs(_LinearGaussObs):
     def n_regressors(self, D):
         return 1
 
-    def standardizer(self, X):
+    def standardizer(self, X, live=None):
         """Centre on the pooled mean, divide by the pooled standard deviation."""
-        mu = X.mean(axis=0)
-        return mu, _safe_scale(X.std(axis=0), np.abs(mu))
+        if live is None:
+            mu = X.mean(axis=0)
+            return mu, _safe_scale(X.std(axis=0), np.abs(mu))
+        w = live.astype(float)
+        n = w.sum(axis=0)
+        mu = np.where(n > 0, (w * X).sum(axis=0) / np.maximum(n, 1), X.mean(axis=0))
+        sd = np.sqrt((w * (X - mu) ** 2).sum(axis=0) / np.maximum(n, 1))
+        return mu, _safe_scale(sd, np.abs(mu))
 
     def regressors(self, X):
         return np.ones((X.shape[0], 1)), np.ones(X.shape[0], dtype=bool)
@@ -311,7 +356,7 @@ class AR1Obs(_LinearGaussObs):
     def n_regressors(self, D):
         return D
 
-    def standardizer(self, X):
+    def standardizer(self, X, live=None):
         r"""Centre on the pooled training mean, then the paper's scaling: divide by the
         training maximum of ``|x_d - mean_d|`` so every dimension lies in [-1, 1].
 
@@ -323,8 +368,17 @@ class AR1Obs(_LinearGaussObs):
         VAR(1) must spend its A on reproducing levels (on a robot-like simulation the
         max-likelihood classification accuracy dropped from 0.95 to 0.90, see docs/hmm.md).
         """
-        mu = X.mean(axis=0) if self.center else np.zeros(X.shape[1])
-        return mu, _safe_scale(np.max(np.abs(X - mu), axis=0), np.abs(mu))
+        if live is None:
+            mu = X.mean(axis=0) if self.center else np.zeros(X.shape[1])
+            return mu, _safe_scale(np.max(np.abs(X - mu), axis=0), np.abs(mu))
+        w = live.astype(float)
+        n = w.sum(axis=0)
+        if self.center:
+            mu = np.where(n > 0, (w * X).sum(axis=0) / np.maximum(n, 1), X.mean(axis=0))
+        else:
+            mu = np.zeros(X.shape[1])
+        spread = np.max(np.where(live, np.abs(X - mu), 0.0), axis=0)
+        return mu, _safe_scale(spread, np.abs(mu))
 
     def regressors(self, X):
         U = np.zeros_like(X)
