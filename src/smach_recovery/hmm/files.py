@@ -46,6 +46,7 @@ def save_model(model, directory):
         "alloc_theta_rows": g.alloc.theta_rows, "alloc_theta_start": g.alloc.theta_start,
         "init_cov": model.init_cov_, "shift": model.shift_, "scale": model.scale_,
         "state_counts": model.state_counts_,
+        "known_dims": np.asarray(getattr(model, "known_", np.ones(model.n_features_in_, bool)), float),
     }
     if g.alloc.beta is not None:
         arrays["alloc_beta"] = g.alloc.beta
@@ -109,6 +110,8 @@ def load_model(directory):
     }
     if "alloc_beta" in shapes:
         expected["alloc_beta"] = [K + 1]
+    if "known_dims" in shapes:               # optional: files written before dead-sensor handling
+        expected["known_dims"] = [D]
     for name, shp in expected.items():
         if name not in a:
             raise ModelFileError(f"{npath}: array {name!r} is missing")
@@ -136,6 +139,7 @@ def load_model(directory):
     model.shift_ = a["shift"]
     model.scale_ = a["scale"]
     model.state_counts_ = a["state_counts"]
+    model.known_ = a["known_dims"] > 0.5 if "known_dims" in a else np.ones(D, dtype=bool)
     model.globals_ = Globals(ag, obs_post)
     model.elbo_ = float(h.get("elbo", float("nan")))
     model.elbo_history_ = []

@@ -335,7 +335,7 @@ class MemoVB:
         b = self.batches[i]
         comp = self.comp
         # 1. a small VB fit of J fresh states to the target window alone
-        sub = SeqBatch([b.X[s0:s0 + w]], comp.observation, 0.0, np.eye(b.D))
+        sub = SeqBatch([b.X[s0:s0 + w]], comp.observation, 0.0, np.eye(b.D), live=[b.live[s0:s0 + w]])
         labels = np.minimum((np.arange(w) * J) // w, J - 1)
         ss_loc = comp.hard_stats(sub, labels, J)
         R_loc = np.zeros((w, J))

@@ -27,7 +27,7 @@ from ._blas import single_threaded_blas
 from .alloc import FiniteHMM, StickyHDPHMM
 from .forward import LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
-from .obs import AR1Obs, GaussObs
+from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask
 from .vb import Composite, SeqBatch, run_vb, total
 
 __all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
@@ -104,6 +104,17 @@ class IntrospectionHMM:
         Convergence: ELBO gain per time step.
     moves : tuple of str, default ("birth", "merge", "delete")
     standardize : bool, default True
+    robust : bool, default True
+        Dead-sensor handling (docs/hmm.md, "Dead sensors"): stuck values (exact repeats)
+        are missing data in training and scoring, the standardisation uses live values
+        only, features without a live training value are scored by a Cauchy, each step's
+        emission is contaminated by an outlier density, and covariances are floored.
+        ``False``: the plain Gaussian model on all values.
+    outlier_rate : float, default 1e-4
+        ``eps`` of the contaminated emission (robust scoring only).
+    var_floor : float, default 1e-6
+        Added to the diagonal of every scoring covariance, in standardised units
+        (robust scoring only).
     random_state : int, Generator or None
     verbose : bool
 
@@ -123,8 +134,8 @@ class IntrospectionHMM:
     def __init__(self, alloc="shdp", obs="ar1", algo="memovb", n_states=10, max_states=None,
                  alpha=None, gamma=None, kappa=None, start_alpha=None, sF=1.0, nu=None,
                  cov_floor=1e-3, n_batches=2, max_iter=100, tol=1e-5,
-                 moves=("birth", "merge", "delete"), standardize=True, random_state=None,
-                 verbose=False):
+                 moves=("birth", "merge", "delete"), standardize=True, robust=True,
+                 outlier_rate=1e-4, var_floor=1e-6, random_state=None, verbose=False):
         self.alloc = alloc
         self.obs = obs
         self.algo = algo
@@ -142,6 +153,9 @@ class IntrospectionHMM:
         self.tol = tol
         self.moves = moves
         self.standardize = standardize
+        self.robust = robust
+        self.outlier_rate = outlier_rate
+        self.var_floor = var_floor
         self.random_state = random_state
         self.verbose = verbose
 
@@ -149,7 +163,7 @@ class IntrospectionHMM:
         return {k: getattr(self, k) for k in (
             "alloc", "obs", "algo", "n_states", "max_states", "alpha", "gamma", "kappa",
             "start_alpha", "sF", "nu", "cov_floor", "n_batches", "max_iter", "tol", "moves",
-            "standardize", "random_state", "verbose")}
+            "standardize", "robust", "outlier_rate", "var_floor", "random_state", "verbose")}
 
     # ------------------------------------------------------------ building
     def _make_allocation(self):
@@ -175,6 +189,9 @@ class IntrospectionHMM:
             raise ConfigError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
         if int(self.n_states) < 1:
             raise ConfigError(f"n_states must be >= 1, got {self.n_states}")
+        if not 0.0 <= float(self.outlier_rate) < 1.0 or float(self.var_floor) < 0.0:
+            raise ConfigError(f"outlier_rate must be in [0, 1) and var_floor >= 0 "
+                              f"(got {self.outlier_rate}, {self.var_floor})")
         for m in self.moves:
             if m not in ("birth", "merge", "delete"):
                 raise ConfigError(f"unknown move {m!r}; expected birth, merge or delete")
@@ -219,19 +236,36 @@ class IntrospectionHMM:
         allocation = self._make_allocation()
         observation = self._make_observation()
         Xall = np.concatenate(seqs, axis=0)
-        if self.standardize:
-            shift, scale = observation.standardizer(Xall)
+        D = Xall.shape[1]
+        if self.robust:
+            # dead-sensor handling: stuck values (exact repeats, incl. the first value of a
+            # run) are missing data; see docs/hmm.md "Dead sensors"
+            stuck = [stuck_mask(s, causal=False) for s in seqs]
         else:
-            shift, scale = np.zeros(Xall.shape[1]), np.ones(Xall.shape[1])
-        std = [(s - shift) / scale for s in seqs]
-        prior, C = observation.make_prior(np.concatenate(std, axis=0))
+            stuck = [np.zeros(s.shape, dtype=bool) for s in seqs]
+        if self.standardize:
+            shift, scale, known = robust_standardizer(observation, seqs, stuck)
+        else:
+            shift, scale = np.zeros(D), np.ones(D)
+            known = ~np.all(np.concatenate(stuck, axis=0), axis=0)
+        std, live_rows = [], []
+        for s, st in zip(seqs, stuck):
+            z = (s - shift) / scale
+            z[st] = 0.0                          # missing -> training mean (regressors, init)
+            std.append(z)
+            live_rows.append(~np.any(st[:, known], axis=1))
+        rows = np.concatenate(live_rows)
+        Zall = np.concatenate(std, axis=0)
+        prior, C = observation.make_prior(Zall[rows] if rows.sum() >= 2 else Zall)
         comp = Composite(allocation, observation, prior)
         logjac = -float(np.sum(np.log(scale)))
         n_b = max(1, min(int(self.n_batches), len(std)))
         if self.algo == "vb":
             n_b = 1
-        groups = self._batches(std, n_b)
-        batches = [SeqBatch(g, observation, logjac, C) for g in groups]
+        order = np.argsort([-s.shape[0] for s in std], kind="stable")
+        groups = [[std[j] for j in order[i::n_b]] for i in range(n_b)]
+        row_groups = [[live_rows[j] for j in order[i::n_b]] for i in range(n_b)]
+        batches = [SeqBatch(g, observation, logjac, C, live=r) for g, r in zip(groups, row_groups)]
         K = int(self.n_states)
         max_states = int(self.max_states) if self.max_states is not None else max(K, 10)
         labels = self._init_labels([s for g in groups for s in g], K, rng)
@@ -269,6 +303,7 @@ class IntrospectionHMM:
         self.init_cov_ = C
         self.shift_ = shift
         self.scale_ = scale
+        self.known_ = known
         self.globals_ = glob
         self.state_counts_ = ss["N"].copy() if observation.first_step_modelled else ss["N"] + ss["start"]
         self.elbo_ = float(mon.history[-1])
@@ -282,7 +317,13 @@ class IntrospectionHMM:
         g = self.globals_
         self.startprob_, self.transmat_ = self.allocation_.point(g.alloc)
         self.n_states_ = int(np.sum(self.state_counts_ >= 1.0))
-        self._kernel = self.observation_.point_kernel(g.obs, self.init_cov_, self.shift_, self.scale_)
+        self._kernel = self._make_kernel()
+
+    def _make_kernel(self):
+        known = getattr(self, "known_", None)
+        return self.observation_.point_kernel(
+            self.globals_.obs, self.init_cov_, self.shift_, self.scale_, robust=bool(self.robust),
+            known=known, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor))
 
     def _check_fitted(self):
         if not hasattr(self, "globals_"):
@@ -372,7 +413,7 @@ class IntrospectionHMM:
     def online_filter(self):
         """A fresh :class:`~smach_recovery.hmm.forward.OnlineFilter` on this model."""
         self._check_fitted()
-        kernel = self.observation_.point_kernel(self.globals_.obs, self.init_cov_, self.shift_, self.scale_)
+        kernel = self._make_kernel()
         return OnlineFilter(np.log(self.startprob_), self.transmat_, kernel)
 
     # ------------------------------------------------------------ files

@@ -47,14 +47,19 @@ class SeqBatch:
         ``-sum(log scale)`` of the standardisation (added per time step).
     init_cov : ndarray (D, D) or None
         Covariance of the state-independent first-step Gaussian (AR only).
+    live : list of bool arrays (T_n,) or None
+        Rows without missing (stuck) values; the others are not explained by the states
+        (like an AR first step, they enter the bound through the constant only).
     """
 
-    def __init__(self, seqs, obs, logjac, init_cov):
+    def __init__(self, seqs, obs, logjac, init_cov, live=None):
         self.lengths = np.array([s.shape[0] for s in seqs], dtype=int)
         self.X = np.concatenate(seqs, axis=0)
         Us, mods = zip(*(obs.regressors(s) for s in seqs))
         self.Y = np.concatenate([self.X, np.concatenate(Us, axis=0)], axis=1)
         self.modelled = np.concatenate(mods)
+        self.live = np.ones(self.X.shape[0], dtype=bool) if live is None else np.concatenate(live)
+        self.modelled = self.modelled & self.live
         self.D = self.X.shape[1]
         N, Tmax = len(seqs), int(self.lengths.max())
         starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
