@@ -1,7 +1,7 @@
 """``python -m smach_recovery hmm …``: fit and score introspection HMMs (numpy/scipy only).
 
 * ``hmm fit --data TRAIN.npz --out MODEL_DIR [--alloc shdp|hmm] [--obs ar1|gauss]
-  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 3] [--seed S]`` — Algorithm 1
+  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 3] [--seed S] [--no-robust]`` — Algorithm 1
   (k-fold × restarts, best held-out log-likelihood); writes the model
   (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
   iterations, active states, per-fold report).
@@ -35,6 +35,9 @@ def add_parser(sub):
     f.add_argument("--folds", type=int, default=3, help="k of the k-fold split (default 3; 1 = no split)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--max-iter", type=int, default=100, help="laps / iterations per fit (default 100)")
+    f.add_argument("--no-robust", action="store_true",
+                   help="turn off dead-sensor handling (stuck values as data, no outlier density); "
+                        "see docs/hmm.md")
     f.add_argument("--verbose", action="store_true")
     c = s.add_parser("score", help="log-likelihood of each sequence of an .npz")
     c.add_argument("--model", required=True, help="model directory written by `hmm fit`")
@@ -99,7 +102,7 @@ def _fit(args):
     keys, seqs = load_sequences(args.data)
     t0 = time.perf_counter()
     params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
-              "max_iter": args.max_iter}
+              "max_iter": args.max_iter, "robust": not args.no_robust}
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
     model, report = fit_algorithm1(seqs, params, k_splits=args.folds, n_restarts=args.restarts,
                                    seed=args.seed, log=log)
@@ -112,6 +115,7 @@ def _fit(args):
         "n_features": int(seqs[0].shape[1]),
         "alloc": args.alloc, "obs": args.obs, "algo": args.algo, "K": args.K,
         "restarts": args.restarts, "folds": report["k_splits"], "seed": args.seed,
+        "robust": not args.no_robust,
         "wall_time": wall,
         "final_elbo": float(model.elbo_),
         "iterations": int(model.n_iter_),

@@ -30,6 +30,8 @@ __all__ = [
     "WorldConfig",
     "ObjectSpec",
     "CoworkerConfig",
+    "AnomalyConfig",
+    "ANOMALY_KINDS",
     "DEFAULT_OBJECTS",
 ]
 
@@ -175,6 +177,9 @@ class ArmConfig(_Section):
     settle_position_tolerance: float = 0.003
     settle_orientation_tolerance: float = 0.02
     settle_velocity_tolerance: float = 0.02
+    squish_force: float = 16.0
+    squish_time: float = 0.05
+    squish_pause: float = 2.0
 
     _CHECKS = {
         "home_pose": lambda v, k: _vector(v, k, 7),
@@ -197,6 +202,9 @@ class ArmConfig(_Section):
         "settle_position_tolerance": _pos(hi=0.1),
         "settle_orientation_tolerance": _pos(hi=1.0),
         "settle_velocity_tolerance": _pos(hi=1.0),
+        "squish_force": _pos(hi=1000.0),
+        "squish_time": _nonneg(10.0),
+        "squish_pause": _nonneg(60.0),
     }
 
     def _check(self, path):
@@ -481,6 +489,112 @@ class CoworkerConfig(_Section):
     }
 
 
+ANOMALY_KINDS = ("HC", "TC", "OS", "NO", "WC")
+
+
+def _probabilities(value, key):
+    """``{node id: {kind: p}}`` -> sorted tuple of (node, kind, p)."""
+    value = _mapping(value, key)
+    out = []
+    for node, per in value.items():
+        try:
+            nid = int(node)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}: node ids must be integers 1..99, got {node!r}") from None
+        if isinstance(node, bool) or not 1 <= nid <= 99 or str(nid) != str(node).strip():
+            raise ConfigError(f"{key}: node ids must be integers 1..99, got {node!r}")
+        per = _mapping({} if per is None else per, f"{key}.{nid}")
+        for kind, p in per.items():
+            _choice(kind, f"{key}.{nid}", set(ANOMALY_KINDS))
+            out.append((nid, kind, _number(p, f"{key}.{nid}.{kind}", 0.0, 1.0)))
+    return tuple(sorted(out))
+
+
+@dataclass(frozen=True)
+class AnomalyConfig(_Section):
+    """Anomaly injection by the scripted co-worker (``anomalies.py``); off by default.
+
+    ``scenario``: ``none`` (only :meth:`Simulator.inject`), ``random`` (per node visit, each
+    class with ``probabilities[node][kind]``, at most ``max_per_trial``), or a named set
+    (``exp3``, ``exp3_wc``; one labelled anomaly per trial: entry ``scenario_index`` of the
+    set, or drawn from the seed if -1, at visit ``visit`` of its node, drawn if -1).
+    Delays are fractions of the node's trajectory duration.
+    """
+    enabled: bool = False
+    scenario: str = "none"
+    scenario_index: int = -1
+    visit: int = 0
+    max_per_trial: int = 1
+    probabilities: Tuple = (
+        (1, "HC", 0.1), (2, "HC", 0.05), (2, "NO", 0.1), (2, "TC", 0.1), (3, "HC", 0.05), (3, "OS", 0.1),
+        (4, "HC", 0.05), (4, "OS", 0.1), (4, "WC", 0.05), (5, "HC", 0.1))
+    monitor_timeout: float = 15.0
+    hc_delay: Tuple[float, float] = (0.1, 0.75)
+    hc_force: Tuple[float, float] = (10.0, 45.0)
+    hc_duration: Tuple[float, float] = (0.2, 0.7)
+    hc_tool_probability: float = 0.35
+    hc_held_object_probability: float = 0.35
+    hc_lever: Tuple[float, float] = (0.1, 0.45)
+    hc_vertical: float = 0.3
+    tc_delay: Tuple[float, float] = (0.0, 0.15)
+    tc_overlap: Tuple[float, float] = (0.002, 0.010)
+    os_delay: Tuple[float, float] = (0.0, 0.5)
+    os_grip_ratio: Tuple[float, float] = (0.5, 1.2)
+    no_delay: Tuple[float, float] = (0.2, 0.8)
+    no_knock_probability: float = 0.4
+    wc_depth: Tuple[float, float] = (0.01, 0.08)
+    brush_rate: float = 0.0
+    brush_force: Tuple[float, float] = (2.0, 7.0)
+    brush_duration: Tuple[float, float] = (0.1, 0.4)
+    glitch_rate: float = 0.0
+    glitch_std: Tuple[float, float] = (1.0, 4.0)
+    glitch_duration: Tuple[float, float] = (0.03, 0.3)
+
+    _CHECKS = {
+        "enabled": _boolean,
+        "scenario": lambda v, k: _choice(v, k, {"none", "random", "exp3", "exp3_wc"}),
+        "scenario_index": lambda v, k: _number(v, k, -1, 1000, integer=True),
+        "visit": lambda v, k: _number(v, k, -1, 1000, integer=True),
+        "max_per_trial": lambda v, k: _number(v, k, 0, 1000, integer=True),
+        "probabilities": _probabilities,
+        "monitor_timeout": _pos(hi=600.0),
+        "hc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
+        "hc_force": lambda v, k: _interval(v, k, 0.0, 500.0),
+        "hc_duration": lambda v, k: _interval(v, k, 0.001, 10.0),
+        "hc_tool_probability": lambda v, k: _number(v, k, 0.0, 1.0),
+        "hc_held_object_probability": lambda v, k: _number(v, k, 0.0, 1.0),
+        "hc_lever": lambda v, k: _interval(v, k, 0.0, 2.0),
+        "hc_vertical": lambda v, k: _number(v, k, 0.0, 1.0),
+        "tc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
+        "tc_overlap": lambda v, k: _interval(v, k, 0.0, 0.012),
+        "os_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
+        "os_grip_ratio": lambda v, k: _interval(v, k, 0.0, 10.0),
+        "no_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
+        "no_knock_probability": lambda v, k: _number(v, k, 0.0, 1.0),
+        "wc_depth": lambda v, k: _interval(v, k, 0.0, 0.5),
+        "brush_rate": _nonneg(100.0),
+        "brush_force": lambda v, k: _interval(v, k, 0.0, 100.0),
+        "brush_duration": lambda v, k: _interval(v, k, 0.001, 10.0),
+        "glitch_rate": _nonneg(100.0),
+        "glitch_std": lambda v, k: _interval(v, k, 0.0, 100.0),
+        "glitch_duration": lambda v, k: _interval(v, k, 0.001, 10.0),
+    }
+
+    def probability(self, node, kind):
+        for n, k, p in self.probabilities:
+            if n == node and k == kind:
+                return p
+        return 0.0
+
+    def to_dict(self):
+        out = super().to_dict()
+        table = {}
+        for n, k, p in self.probabilities:
+            table.setdefault(n, {})[k] = p
+        out["probabilities"] = table
+        return out
+
+
 def _objects(value, key):
     if not isinstance(value, (list, tuple)) or not value:
         raise ConfigError(f"{key}: expected a non-empty list of objects, got {value!r}")
@@ -509,6 +623,7 @@ class SimConfig(_Section):
     world: WorldConfig = field(default_factory=WorldConfig)
     objects: Tuple[ObjectSpec, ...] = DEFAULT_OBJECTS
     coworker: CoworkerConfig = field(default_factory=CoworkerConfig)
+    anomalies: AnomalyConfig = field(default_factory=AnomalyConfig)
 
     _CHECKS = {
         "seed": lambda v, k: _number(v, k, 0, 2 ** 63 - 1, integer=True),
@@ -524,6 +639,7 @@ class SimConfig(_Section):
         "world": lambda v, k: WorldConfig.from_dict(v, k),
         "objects": _objects,
         "coworker": lambda v, k: CoworkerConfig.from_dict(v, k),
+        "anomalies": lambda v, k: AnomalyConfig.from_dict(v, k),
     }
 
     @classmethod

@@ -162,7 +162,10 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True):
             spec = graph.nodes[name]
             transitions = {s: s for s in spec.successors}
             transitions[FAILED] = TASK_FAILED
-            smach.StateMachine.add(name, NominalNode(spec, runtime), transitions=transitions)
+            node = NominalNode(spec, runtime)
+            if validate:
+                node.get_dmp_model()     # a missing/corrupt skill file fails here, before the robot moves
+            smach.StateMachine.add(name, node, transitions=transitions)
     try:
         sm.check_consistency()
     except smach.InvalidTransitionError as exc:  # pragma: no cover - validate() catches these first

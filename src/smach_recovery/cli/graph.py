@@ -1,0 +1,58 @@
+"""``python -m smach_recovery graph …``: show, export or validate a task graph."""
+
+import sys
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub):
+    p = sub.add_parser("graph", help="show, export or validate a task graph")
+    s = p.add_subparsers(dest="graph_command", metavar="SUBCOMMAND", required=True)
+    show = s.add_parser("show", help="print the nodes and transitions")
+    show.add_argument("--graph", default=None, help="task graph JSON (default: the nominal kitting graph)")
+    export = s.add_parser("export", help="write the nominal kitting graph as JSON")
+    export.add_argument("--out", required=True)
+    val = s.add_parser("validate", help="check a graph (and, with --skills, that its skills load)")
+    val.add_argument("--graph", default=None)
+    val.add_argument("--skills", default=None, help="skill library directory")
+    return p
+
+
+def _load(path):
+    from ..task.graph import TaskGraph
+    from ..task.kitting import kitting_graph
+    return TaskGraph.load(path) if path else kitting_graph()
+
+
+def run(args):
+    from ..errors import SmachRecoveryError
+    from ..task.goals import default_rules
+
+    try:
+        if args.graph_command == "export":
+            _load(None).save(args.out)
+            print(f"wrote {args.out}")
+            return 0
+        graph = _load(args.graph)
+        if args.graph_command == "show":
+            print(f"graph '{graph.name}', start: {graph.start}")
+            for spec in sorted(graph.nodes.values(), key=lambda s: s.node_id):
+                extra = f", parent {spec.parent}" if spec.parent else ""
+                print(f"  [{spec.node_id}] {spec.name:18s} {spec.kind:8s} skill {spec.skill:18s} "
+                      f"goal {spec.goal_rule:9s} behaviour {spec.behavior} -> {', '.join(spec.successors)}"
+                      f" ({spec.successor_rule}{extra})")
+            return 0
+        skills = None
+        if args.skills:
+            from ..skills import SkillLibrary
+            lib = SkillLibrary(args.skills)
+            skills = lib.names()
+            for spec in graph.nodes.values():
+                if spec.skill in skills:
+                    lib.load(spec.skill)
+        graph.validate(skills=skills, goal_rules=default_rules())
+        print(f"graph '{graph.name}' is valid ({len(graph.nodes)} nodes)")
+        return 0
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
