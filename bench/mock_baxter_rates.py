@@ -18,6 +18,8 @@ import sys
 import tempfile
 import time
 
+import yaml
+
 
 def free_port():
     with socket.socket() as s:
@@ -59,9 +61,12 @@ def measure(rate, seconds):
         time.sleep(seconds)
         c1 = {k: sum(cpu_seconds(p) for p in v) for k, v in pids.items()}
         wall = time.monotonic() - t0
-        rates = json.loads(subprocess.run(
-            ["rosservice", "call", "/topic_rate_monitor/rates"], env=env, capture_output=True,
-            text=True, check=True).stdout.split("json: ", 1)[1].strip().strip("'\""))
+        reply = subprocess.run(["rosservice", "call", "/topic_rate_monitor/rates"], env=env,
+                               capture_output=True, text=True)
+        if reply.returncode != 0:
+            raise RuntimeError(f"rosservice failed: {reply.stderr.strip()}")
+        reply = reply.stdout
+        rates = json.loads(yaml.safe_load(reply)["json"])
     finally:
         proc.terminate()
         proc.wait(timeout=30)

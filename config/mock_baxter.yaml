@@ -31,6 +31,9 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   settle_position_tolerance: 0.003     # trajectory done when within these of the last point
   settle_orientation_tolerance: 0.02
   settle_velocity_tolerance: 0.02
+  squish_force: 16.0              # N: Baxter's squish detection -- an environment contact force above this ...
+  squish_time: 0.05               # s ... for this long pauses the trajectory (set-point held, still pressing) ...
+  squish_pause: 2.0               # s ... then it goes on (0 disables).  Obstructed trajectories time out.
 
 gripper:                          # Baxter electric parallel gripper with tactile pads
   max_width: 0.10
@@ -137,3 +140,38 @@ coworker:                         # the human placing objects in the bin
   margin: 0.04                    # min gap between footprints (> finger thickness + opening slack: nominal picks never touch a neighbour)
   yaw_range: [-3.141592653589793, 3.141592653589793]
   max_attempts: 500
+
+anomalies:                        # scripted co-worker's anomalies (sim/anomalies.py); OFF for nominal runs
+  enabled: false
+  scenario: none                  # none (only sim.inject) | random (probabilities below) | exp3 | exp3_wc
+  scenario_index: -1              # exp3*: entry of the set (-1: drawn from the seed)
+  visit: 0                        # exp3*: which visit of the node (pick cycle, 0-based; -1: drawn)
+  max_per_trial: 1                # random: cap on drawn anomalies
+  probabilities:                  # random: per node visit, per class
+    1: {HC: 0.1}
+    2: {HC: 0.05, "NO": 0.1, TC: 0.1}   # quote NO: YAML 1.1 reads it as false
+    3: {HC: 0.05, OS: 0.1}
+    4: {HC: 0.05, OS: 0.1, WC: 0.05}
+    5: {HC: 0.1}
+  monitor_timeout: 15.0           # s an injected anomaly may take to happen (else it is listed as missed)
+  hc_delay: [0.1, 0.75]           # onset: fraction of the node's trajectory duration
+  hc_force: [10.0, 45.0]          # N peak of the half-sine push
+  hc_duration: [0.2, 0.7]         # s
+  hc_tool_probability: 0.2        # push on the gripper (else on the arm links) ...
+  hc_held_object_probability: 0.2 # ... or, while holding, on the held object
+  hc_tool_force_scale: 0.35       # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
+  hc_lever: [0.2, 0.5]            # m: arm-link pushes land this far up the forearm (tool -z)
+  hc_vertical: 0.3                # max vertical share of the push direction
+  tc_delay: [0.0, 0.15]           # the co-worker places the neighbour early in the descent
+  tc_overlap: [0.006, 0.012]      # m the neighbour reaches past the finger's centre line (capped by the target)
+  os_delay: [0.0, 0.3]
+  os_grip_ratio: [0.7, 1.05]      # grip friction / what the object's weight needs (< 1 slips at once; > 1 on the move's inertia)
+  no_delay: [0.2, 0.8]
+  no_knock_probability: 0.4       # knocked to another spot in the bin (else taken away)
+  wc_depth: [0.01, 0.08]          # m the flap top reaches above the lowest point crossing the wall
+  brush_rate: 0.0                 # nominal (unlabelled) light brushes on the arm per s of a node
+  brush_force: [2.0, 7.0]
+  brush_duration: [0.1, 0.4]
+  glitch_rate: 0.0                # nominal FT noise bursts per s of a node
+  glitch_std: [1.0, 4.0]
+  glitch_duration: [0.03, 0.3]

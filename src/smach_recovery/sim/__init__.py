@@ -10,6 +10,7 @@ Flat API::
 See ``docs/mock_baxter.md`` for the models, frames and units.
 """
 
+from .anomalies import SCENARIOS, AnomalyPlan, AnomalyRecord, PlannedAnomaly, anomaly_labels_text
 from .arm import WorkspaceError
 from .batch import SimFrames, SimRobot
 from .config import ObjectSpec, SimConfig
@@ -28,4 +29,9 @@ __all__ = [
     "ObjectSpec",
     "GripperState",
     "ExternalForce",
+    "AnomalyPlan",
+    "AnomalyRecord",
+    "PlannedAnomaly",
+    "SCENARIOS",
+    "anomaly_labels_text",
 ]

@@ -148,6 +148,11 @@ class Trajectory:
         self._lists = (self.p.tolist(), self.q.tolist(), self.v.tolist(), self.w.tolist())
         self.final_pose = np.concatenate([self.p[-1], q[-1]])
 
+    def shift(self, dt):
+        """Delay the whole schedule by ``dt`` seconds (a protective pause)."""
+        self.t = [x + dt for x in self.t]
+        self.t_end += dt
+
     def sample(self, t):
         """Reference (position, quaternion, velocity, angular velocity; lists of floats) at ``t``."""
         L = self._lists
@@ -193,6 +198,8 @@ class CartesianArm:
         self._a = [0.0, 0.0, 0.0]
         self.trajectory = None
         self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
+        self.paused_until = -math.inf
+        self._pause_hold = self._hold
         self.omega = 1.0 / cfg.time_constant
         self.omega_c = 1.0 / cfg.compliance_time_constant
         self._disturbance = np.zeros(6)
@@ -224,14 +231,32 @@ class CartesianArm:
         obstacle) is released, and the remaining motion is braked.
         """
         self.trajectory = trajectory
+        self.paused_until = -math.inf
         if trajectory is None:
             self._pc, self._qc = list(self._p), list(self._q)
             self._vc, self._wc = list(self._v), list(self._w)
             self._xd, self._vd, self._th, self._thd = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
             self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
 
+    def pause(self, t, duration):
+        """Baxter's squish reaction: hold the current set-point for ``duration`` s, then go on
+        with the rest of the trajectory (its schedule is delayed by ``duration``).
+
+        The set-point stays where it is, so an arm pressing on an obstacle keeps pressing
+        with the force it had reached.  Returns False if there is no trajectory to pause.
+        """
+        if self.trajectory is None or duration <= 0 or t < self.paused_until:
+            return False
+        self.trajectory.shift(duration)
+        self._vc, self._wc = [0.0] * 3, [0.0] * 3          # the joints stop at once
+        self._pause_hold = (list(self._pc), list(self._qc), [0.0] * 3, [0.0] * 3)
+        self.paused_until = t + duration
+        return True
+
     def reference(self, t):
         """(position, quaternion, velocity, angular velocity) lists of the reference at ``t``."""
+        if t < self.paused_until:
+            return self._pause_hold
         if self.trajectory is None:
             return self._hold
         return self.trajectory.sample(t)

@@ -113,6 +113,8 @@ class SimRobot:
         if tag != self.active_tag:
             self.tag_log.append((self.sim.time, tag))
         self.active_tag = tag
+        if hasattr(self.sim, "set_active_tag"):
+            self.sim.set_active_tag(tag)            # drives the anomaly injector
 
 
 class SimFrames:

@@ -505,6 +505,8 @@ def _probabilities(value, key):
             raise ConfigError(f"{key}: node ids must be integers 1..99, got {node!r}")
         per = _mapping({} if per is None else per, f"{key}.{nid}")
         for kind, p in per.items():
+            if isinstance(kind, bool):
+                raise ConfigError(f"{key}.{nid}: got the key {kind!r}; quote \"NO\" (YAML 1.1 reads NO as false)")
             _choice(kind, f"{key}.{nid}", set(ANOMALY_KINDS))
             out.append((nid, kind, _number(p, f"{key}.{nid}.{kind}", 0.0, 1.0)))
     return tuple(sorted(out))
@@ -532,14 +534,15 @@ class AnomalyConfig(_Section):
     hc_delay: Tuple[float, float] = (0.1, 0.75)
     hc_force: Tuple[float, float] = (10.0, 45.0)
     hc_duration: Tuple[float, float] = (0.2, 0.7)
-    hc_tool_probability: float = 0.35
-    hc_held_object_probability: float = 0.35
-    hc_lever: Tuple[float, float] = (0.1, 0.45)
+    hc_tool_probability: float = 0.2
+    hc_held_object_probability: float = 0.2
+    hc_tool_force_scale: float = 0.35
+    hc_lever: Tuple[float, float] = (0.2, 0.5)
     hc_vertical: float = 0.3
     tc_delay: Tuple[float, float] = (0.0, 0.15)
-    tc_overlap: Tuple[float, float] = (0.002, 0.010)
-    os_delay: Tuple[float, float] = (0.0, 0.5)
-    os_grip_ratio: Tuple[float, float] = (0.5, 1.2)
+    tc_overlap: Tuple[float, float] = (0.006, 0.012)
+    os_delay: Tuple[float, float] = (0.0, 0.3)
+    os_grip_ratio: Tuple[float, float] = (0.7, 1.05)
     no_delay: Tuple[float, float] = (0.2, 0.8)
     no_knock_probability: float = 0.4
     wc_depth: Tuple[float, float] = (0.01, 0.08)
@@ -563,6 +566,7 @@ class AnomalyConfig(_Section):
         "hc_duration": lambda v, k: _interval(v, k, 0.001, 10.0),
         "hc_tool_probability": lambda v, k: _number(v, k, 0.0, 1.0),
         "hc_held_object_probability": lambda v, k: _number(v, k, 0.0, 1.0),
+        "hc_tool_force_scale": lambda v, k: _number(v, k, 0.0, 10.0),
         "hc_lever": lambda v, k: _interval(v, k, 0.0, 2.0),
         "hc_vertical": lambda v, k: _number(v, k, 0.0, 1.0),
         "tc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),

@@ -18,6 +18,8 @@ from ..errors import ConfigError, DataError
 from ..geometry import as_pose, matrix_to_pose, pose_to_matrix
 from .arm import CartesianArm, Trajectory, quat_matrix, validate_trajectory
 from .config import SimConfig
+from .anomalies import AnomalyInjector
+from .contact import _ZEROS as _CONTACT_ZEROS
 from .contact import ARM, HELD_OBJECT, TOOL, ContactModel, ExternalForce
 from .coworker import Coworker
 from .gripper import Gripper
@@ -28,7 +30,7 @@ from .wrench import EndpointWrenchModel, FTSensor
 
 __all__ = ["Simulator", "RNG_STREAMS"]
 
-RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "gripper")
+RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "gripper", "anomalies")
 
 # record table columns
 POS, QUAT, VEL, ANG, ACC = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13), slice(13, 16)
@@ -76,6 +78,11 @@ class Simulator:
                        "tactile": StreamClock(r.tactile_static), "dynamic": StreamClock(r.tactile_dynamic),
                        "gripper": StreamClock(r.gripper_state)}
         self.external_forces = []
+        self.active_tag = 0
+        self.last_contact = (_CONTACT_ZEROS, _CONTACT_ZEROS)   # (on fingers/palm, on the held object), base
+        self.squish_log = []                 # sim times the squish detection paused the arm
+        self._squish_time = 0.0
+        self.anomalies = AnomalyInjector(self, config.anomalies, self.rngs["anomalies"])
         self._steps = 0
         self._pending = 0.0                  # requested time not yet integrated (< dt)
         self._last_row = self._row_now((_ZERO6[:3], _ZERO6[:3], _ZERO6))
@@ -142,6 +149,23 @@ class Simulator:
         if not isinstance(force, ExternalForce):
             raise DataError(f"add_external_force needs an ExternalForce, got {type(force).__name__}")
         self.external_forces.append(force)
+
+    def set_active_tag(self, tag):
+        """The running task node / skill tag (0 idle); drives the anomaly injector."""
+        tag = int(tag)
+        if tag != self.active_tag:
+            self.active_tag = tag
+            self.anomalies.on_tag(self.time, tag)
+
+    def inject(self, kind, delay=0.0, **params):
+        """Inject anomaly ``kind`` (HC|TC|OS|NO|WC) now or ``delay`` s from now (see
+        :meth:`AnomalyInjector.inject`); it appears in :attr:`anomaly_log` at its onset."""
+        self.anomalies.inject(kind, delay=delay, **params)
+
+    @property
+    def anomaly_log(self):
+        """Ground truth: the :class:`AnomalyRecord` of every anomaly so far (onset order)."""
+        return sorted(self.anomalies.log, key=lambda r: r.onset)
 
     def remove_object(self, name):
         """Take object ``name`` out of the world (e.g. the co-worker grabs it back)."""
@@ -243,6 +267,8 @@ class Simulator:
         arm, grip, world = self.arm, self.gripper, self.world
         if t >= self.coworker.next_time:
             self.coworker.update(t)
+        if t >= self.anomalies.next_time:
+            self.anomalies.update(t)
         if world.any_falling():
             world.update_falling(t)
         R = quat_matrix(arm.state_list()[3:7])
@@ -254,6 +280,11 @@ class Simulator:
         elif event == "release":
             self._release(t)
         f_tool, t_tool, f_sup, t_sup = self.contact.compute(arm.p, R, arm.v, arm.w, grip.width, grip.held)
+        self.last_contact = (f_tool, f_sup)
+        if f_tool is not _CONTACT_ZEROS or f_sup is not _CONTACT_ZEROS:
+            self._squish(t, f_tool + f_sup)
+        elif self._squish_time:
+            self._squish_time = 0.0
         f_dist, t_dist = f_tool, t_tool
         f_arm, t_arm = f_tool + f_sup, t_tool + t_sup       # payload weight is gravity-compensated
         held = grip.held
@@ -277,6 +308,18 @@ class Simulator:
         self._steps += 1
         prox = ext[0].ravel() if ext is not None else _ZERO6
         return self._row_now((f_dist, t_dist, prox))
+
+    def _squish(self, t, f):
+        """Baxter's squish detection: an environment contact force above ``arm.squish_force``
+        for ``arm.squish_time`` pauses the trajectory for ``arm.squish_pause`` s."""
+        a = self.cfg.arm
+        if a.squish_pause <= 0 or float(f @ f) <= a.squish_force ** 2:
+            self._squish_time = 0.0
+            return
+        self._squish_time += self.dt
+        if self._squish_time >= a.squish_time and self.arm.pause(t, a.squish_pause):
+            self.squish_log.append(t)
+            self._squish_time = 0.0
 
     def _release(self, t):
         held = self.gripper.held

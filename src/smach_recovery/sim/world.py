@@ -92,6 +92,7 @@ class World:
         self.version = 0              # bumped whenever the set of obstacles changes
         self._n_falling = 0
         self._static = self._box_obbs(box)
+        self.flaps = {}               # side -> height above the wall top (anomaly injection)
         self._cache_version = -1
         self._cache = None
 
@@ -122,6 +123,40 @@ class World:
         halves = np.array([hh for _, hh in local])
         rots = np.repeat(self.box_R[None], len(local), axis=0)
         return centres, rots, halves, ["box_wall"] * 4 + ["box_floor"] * (len(local) - 4)
+
+    BOX_SIDES = ("+x", "-x", "+y", "-y")
+
+    def set_box_flap(self, side, height):
+        """Raise a flap ``height`` m above the top of the box wall on ``side`` (box frame
+        ``+x|-x|+y|-y``); it collides like the wall (a slab growing outwards).  ``height`` 0
+        folds it away."""
+        if side not in self.BOX_SIDES:
+            raise ValueError(f"box side must be one of {self.BOX_SIDES}, got {side!r}")
+        if height > 0:
+            self.flaps[side] = float(height)
+        else:
+            self.flaps.pop(side, None)
+        box = self.cfg.box
+        centres, rots, halves, names = self._box_obbs(box)
+        ix, iy = box.inner_size
+        t = max(box.wall_thickness, box.wall_collision_thickness)
+        extra_c, extra_h = [], []
+        for s_, h in self.flaps.items():
+            sign = 1.0 if s_[0] == "+" else -1.0
+            zc = box.wall_height + h / 2
+            if s_[1] == "x":
+                c, hh = (sign * (ix + t) / 2, 0.0, zc), (t / 2, iy / 2 + t, h / 2)
+            else:
+                c, hh = (0.0, sign * (iy + t) / 2, zc), (ix / 2 + t, t / 2, h / 2)
+            extra_c.append(self.box_origin + self.box_R @ np.array(c))
+            extra_h.append(hh)
+        if extra_c:
+            centres = np.vstack([centres, extra_c])
+            halves = np.vstack([halves, extra_h])
+            rots = np.repeat(self.box_R[None], len(centres), axis=0)
+            names = names + ["box_wall"] * len(extra_c)
+        self._static = (centres, rots, halves, names)
+        self.version += 1
 
     def in_box_footprint(self, xy, outer=True):
         """True if base-frame point ``xy`` is inside the box (outer walls or inner floor)."""

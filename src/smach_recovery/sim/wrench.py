@@ -59,6 +59,7 @@ class FTSensor:
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.drift = np.zeros(6)
         self._last_t = 0.0
+        self.glitches = []                   # (t_start, t_end, force std, torque std): noise bursts
 
     def true_wrench(self, R, acc, force_ee, torque_ee):
         """Noise-free sensor-frame wrench (m, 6).
@@ -93,6 +94,13 @@ class FTSensor:
             where = rng.integers(0, m, n_spikes)
             amp = rng.standard_normal((n_spikes, 6)) * np.array([nz.spike_force] * 3 + [nz.spike_torque] * 3)
             np.add.at(out, where, amp)
+        if self.glitches:
+            self.glitches = [g for g in self.glitches if g[1] > ts[0]]
+            for g0, g1, fs, tq in self.glitches:
+                sel = (ts >= g0) & (ts < g1)
+                k = int(sel.sum())
+                if k:
+                    out[sel] += rng.standard_normal((k, 6)) * np.array([fs] * 3 + [tq] * 3)
         return out
 
 

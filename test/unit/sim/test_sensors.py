@@ -96,7 +96,8 @@ def test_wrench_noise_levels_at_rest():
 
 
 def test_pressing_on_the_table_produces_a_reaction_force():
-    sim = Simulator(quiet_config(seed=2))
+    from smach_recovery.sim.config import ArmConfig
+    sim = Simulator(quiet_config(seed=2, arm=ArmConfig(squish_pause=0.0)))   # squish off: static press
     robot = SimRobot(sim, keep_batches=True)
     g = sim.cfg.gripper
     tip = g.pad_length / 2 + g.tip_extension

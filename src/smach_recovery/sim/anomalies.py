@@ -1,0 +1,598 @@
+"""Anomalies in the mock world: the scripted co-worker's mischief, with ground truth.
+
+Five classes (the paper's labels), each produced *physically* -- the injector only
+changes the world (a push, an object put somewhere, a flap raised, grip friction
+lowered); the signals come out of the arm, contact, gripper and sensor models:
+
+``HC`` human collision
+    a half-sine push (random direction, magnitude, duration) on the arm links
+    (``arm``: the FT sensor sees only the tool's inertia), on the gripper (``tool``)
+    or, while holding, on the held object (``held_object``: loads the grasp; may
+    start a slip -- the paper's HC -> OS chain, logged as a second anomaly).
+``TC`` tool collision
+    on the vertical pick descent the co-worker puts (or shifts) another object next
+    to the target, so that one finger lands on its top; the arm presses on it until
+    Baxter's squish detection pauses it (``arm.squish_*``), again and again, until
+    the node's trajectory times out (aborted).
+``OS`` object slip
+    the held object gets slippery (``gripper.slip_gain`` lowered to a fraction of
+    what its weight needs): it slides out of the pads under gravity and inertia.
+``NO`` no object
+    before the grasp the co-worker takes the target back (or knocks it to another
+    spot in the bin): the gripper closes on air.
+``WC`` wall collision
+    on move-to-box the co-worker leaves a box flap standing up on the wall the arm
+    crosses, just high enough for the held object (a tall one first) or the
+    fingers to hit it laterally; squish pauses, the trajectory times out.
+
+Nominal disturbances (``brush_rate``, ``glitch_rate``): light brushes on the arm and
+FT noise bursts that are *not* anomalies (kept in :attr:`AnomalyInjector.disturbances`,
+never labelled), so detectors can false-alarm on them.
+
+Driving: :meth:`Simulator.set_active_tag` (``SimRobot.set_active_tag`` forwards it)
+tells the injector which node runs; :class:`AnomalyPlan` decides per node visit what
+to inject (a named scenario, per-class probabilities, or explicit entries), and the
+timing is a random fraction of the node's trajectory.  :meth:`Simulator.inject` does
+it now, from a test.  Every anomaly is recorded once in :attr:`AnomalyInjector.log`
+as an :class:`AnomalyRecord` ``(onset, label, node_id, params)`` where ``onset`` is
+the sim time the *physical* anomaly starts (push start, first finger contact, slip
+start, gripper starting to close on air, first wall contact) and
+``params['cause_time']`` when the co-worker acted.  Injections whose anomaly never
+happened (e.g. the finger missed) go to :attr:`AnomalyInjector.missed`.
+
+Randomness: the injector draws only from the simulator's ``anomalies`` generator, so
+with anomalies off nothing else changes; the same seed and calls give the same
+anomalies.  Every monitor has a deadline (``monitor_timeout``): nothing here can block.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from ..errors import DataError
+from .arm import quat_matrix
+from .config import ANOMALY_KINDS
+from .contact import ARM, HELD_OBJECT, TOOL, ExternalForce
+from .coworker import footprints_overlap
+from .world import IN_BIN, IN_BOX, ON_TABLE, PENDING, quat_yaw, yaw_quat
+
+__all__ = ["AnomalyRecord", "PlannedAnomaly", "AnomalyPlan", "AnomalyInjector", "SCENARIOS",
+           "LABEL_NAMES", "anomaly_labels_text"]
+
+LABEL_NAMES = {"HC": "human_collision", "TC": "tool_collision", "OS": "object_slip",
+               "NO": "no_object", "WC": "wall_collision"}
+
+#: the paper's Exp. 3 per-node lists in our node ids (paper node 2 = our 2 and 3,
+#: paper node 3 = our 4, paper node 4 = our 5); ``exp3_wc`` adds WC on move-to-box.
+SCENARIOS = {
+    "exp3": (("HC", 1), ("HC", 2), ("TC", 2), ("NO", 2), ("HC", 3), ("OS", 3),
+             ("HC", 4), ("OS", 4), ("HC", 5)),
+}
+SCENARIOS["exp3_wc"] = SCENARIOS["exp3"] + (("WC", 4),)
+
+_CONTACT_ONSET = 1.5          # N of environment contact force that marks a collision onset
+G = 9.81
+
+
+def anomaly_labels_text(records):
+    """``anomaly_labels.txt`` content: one label per line, in onset order."""
+    return "".join(f"{r.label}\n" for r in sorted(records, key=lambda r: r.onset))
+
+
+@dataclass
+class AnomalyRecord:
+    """Ground truth of one anomaly."""
+    onset: float                  # sim time the physical anomaly starts (s)
+    label: str                    # HC | TC | OS | NO | WC
+    node_id: int                  # active skill tag at the onset (0 = between nodes)
+    params: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        return {"onset": round(float(self.onset), 6), "label": self.label, "node_id": int(self.node_id),
+                "params": _jsonable(self.params)}
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [_jsonable(v) for v in x.tolist()]
+    if isinstance(x, (np.floating, float)):
+        return round(float(x), 6)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+@dataclass(frozen=True)
+class PlannedAnomaly:
+    """Inject ``kind`` at visit ``visit`` (0-based; None = every visit) of node ``node``."""
+    kind: str
+    node: int
+    visit: Optional[int] = 0
+    params: Tuple = ()            # (key, value) pairs passed to the class action
+
+    def __post_init__(self):
+        if self.kind not in ANOMALY_KINDS:
+            raise DataError(f"anomaly kind must be one of {ANOMALY_KINDS}, got {self.kind!r}")
+
+
+class AnomalyPlan:
+    """What to inject at which node visit: explicit entries plus per-class probabilities.
+
+    Parameters
+    ----------
+    entries : list of PlannedAnomaly
+    probabilities : dict (node, kind) -> p
+        Drawn independently at every visit of ``node`` (in ANOMALY_KINDS order).
+    max_per_trial : int
+        Cap on the probabilistic draws (entries always run).
+    """
+
+    def __init__(self, entries=(), probabilities=None, max_per_trial=1):
+        self.entries = list(entries)
+        self.probabilities = dict(probabilities or {})
+        self.max_per_trial = int(max_per_trial)
+        self._drawn = 0
+
+    @classmethod
+    def scenario(cls, name, index, visit=0):
+        """Entry ``index`` of the named set (see :data:`SCENARIOS`) at ``visit`` of its node."""
+        if name not in SCENARIOS:
+            raise DataError(f"unknown anomaly scenario {name!r}; known: {sorted(SCENARIOS)}")
+        items = SCENARIOS[name]
+        if not 0 <= index < len(items):
+            raise DataError(f"anomaly scenario {name!r} has entries 0..{len(items) - 1}, got {index}")
+        kind, node = items[index]
+        return cls([PlannedAnomaly(kind, node, visit)])
+
+    @classmethod
+    def from_config(cls, cfg, rng):
+        if not cfg.enabled or cfg.scenario == "none":
+            return cls()
+        if cfg.scenario == "random":
+            probs = {(n, k): p for n, k, p in cfg.probabilities if p > 0}
+            return cls(probabilities=probs, max_per_trial=cfg.max_per_trial)
+        n = len(SCENARIOS[cfg.scenario])
+        index = cfg.scenario_index if cfg.scenario_index >= 0 else int(rng.integers(n))
+        visit = cfg.visit if cfg.visit >= 0 else int(rng.integers(6))
+        return cls.scenario(cfg.scenario, index % n, visit)
+
+    def select(self, node, visit, rng):
+        """Kinds (with params) to inject at this visit of ``node``."""
+        out = [(e.kind, dict(e.params)) for e in self.entries
+               if e.node == node and (e.visit is None or e.visit == visit)]
+        for kind in ANOMALY_KINDS:
+            p = self.probabilities.get((node, kind), 0.0)
+            if p > 0 and self._drawn < self.max_per_trial and rng.random() < p:
+                self._drawn += 1
+                out.append((kind, {}))
+        return out
+
+
+class _Monitor:
+    """A per-step check ``fn(t) -> True when done`` with a deadline and a timeout action."""
+    __slots__ = ("fn", "deadline", "on_timeout")
+
+    def __init__(self, fn, deadline, on_timeout=None):
+        self.fn, self.deadline, self.on_timeout = fn, deadline, on_timeout
+
+
+class AnomalyInjector:
+    """Injects the planned anomalies into a :class:`Simulator` (see the module docs).
+
+    Parameters
+    ----------
+    sim : Simulator
+    cfg : AnomalyConfig
+    rng : numpy.random.Generator
+    plan : AnomalyPlan or None
+        Default: from ``cfg`` (nothing unless ``cfg.enabled``).
+    """
+
+    def __init__(self, sim, cfg, rng, plan=None):
+        self.sim = sim
+        self.cfg = cfg
+        self.rng = rng
+        self.plan = plan if plan is not None else AnomalyPlan.from_config(cfg, rng)
+        self.log: List[AnomalyRecord] = []
+        self.missed: List[dict] = []
+        self.disturbances: List[dict] = []
+        self.visits: Dict[int, int] = {}
+        self.tag = 0
+        self._actions = []                 # [time, seq, fn]
+        self._monitors: List[_Monitor] = []
+        self._seq = 0
+        self.next_time = math.inf
+        self._flap_node = None
+
+    # ------------------------------------------------------------------ driving
+    def on_tag(self, t, tag):
+        """The active skill tag changed to ``tag`` at sim time ``t``."""
+        tag = int(tag)
+        self.tag = tag
+        if tag <= 0:
+            return
+        if tag == 1 and self.sim.world.flaps and self._flap_node is not None:
+            for side in list(self.sim.world.flaps):       # the co-worker folds the flap back
+                self.sim.world.set_box_flap(side, 0.0)
+            self._flap_node = None
+        visit = self.visits.get(tag, 0)
+        self.visits[tag] = visit + 1
+        for kind, params in self.plan.select(tag, visit, self.rng):
+            self._when_trajectory(t, kind, tag, params)
+        if self.cfg.enabled:
+            self._nominal_disturbances(t)
+
+    def inject(self, kind, delay=0.0, **params):
+        """Inject ``kind`` ``delay`` s from now in the current state (API for tests).
+
+        Class parameters (all optional): HC ``force`` (N, scalar or (3,) base-frame vector),
+        ``duration``, ``link`` (arm|tool|held_object), ``point`` (tool frame); TC
+        ``neighbour``, ``side`` (+1/-1 along tool y), ``overlap``; OS ``ratio`` (grip
+        friction / what the weight needs); NO ``action`` (remove|knock); WC ``side``
+        (+x|-x|+y|-y), ``height`` (flap height above the wall, else from the running
+        trajectory and ``depth``).
+        """
+        if kind not in ANOMALY_KINDS:
+            raise DataError(f"inject: kind must be one of {ANOMALY_KINDS}, got {kind!r}")
+        t = self.sim.time + max(0.0, float(delay))
+        self._schedule(t, lambda tt: self._act(kind, tt, self.tag, params))
+
+    def update(self, t):
+        """Run due actions and the active monitors (called by the simulator's step)."""
+        while self._actions and self._actions[0][0] <= t + 1e-12:
+            _, _, fn = self._actions.pop(0)
+            fn(t)
+        if self._monitors:
+            keep = []
+            for m in self._monitors:
+                if m.fn(t):
+                    continue
+                if t >= m.deadline:
+                    if m.on_timeout is not None:
+                        m.on_timeout(t)
+                    continue
+                keep.append(m)
+            self._monitors = keep
+        self._refresh_next()
+
+    # ------------------------------------------------------------------ plumbing
+    def _refresh_next(self):
+        nxt = self._actions[0][0] if self._actions else math.inf
+        if self._monitors:
+            nxt = min(nxt, self.sim.time)
+        self.next_time = nxt
+
+    def _schedule(self, t, fn):
+        self._seq += 1
+        self._actions.append([t, self._seq, fn])
+        self._actions.sort(key=lambda a: (a[0], a[1]))
+        self._refresh_next()
+
+    def _watch(self, fn, timeout=None, on_timeout=None):
+        timeout = self.cfg.monitor_timeout if timeout is None else timeout
+        self._monitors.append(_Monitor(fn, self.sim.time + timeout, on_timeout))
+        self._refresh_next()
+
+    def _miss(self, kind, node, why, params=None):
+        self.missed.append({"time": round(self.sim.time, 6), "label": kind, "node_id": node, "reason": why,
+                            "params": _jsonable(params or {})})
+
+    def _record(self, onset, kind, params, node=None):
+        rec = AnomalyRecord(float(onset), kind, self.tag if node is None else node, params)
+        self.log.append(rec)
+        return rec
+
+    def _when_trajectory(self, t_tag, kind, node, params):
+        """Wait for the node's trajectory, then schedule ``kind`` at a random fraction of it."""
+        arm = self.sim.arm
+        lo, hi = {"HC": self.cfg.hc_delay, "TC": self.cfg.tc_delay, "OS": self.cfg.os_delay,
+                  "NO": self.cfg.no_delay, "WC": (0.0, 0.0)}[kind]
+        frac = float(self.rng.uniform(lo, hi))
+
+        def seen(t):
+            traj = arm.trajectory
+            if traj is None or traj.t[0] < t_tag - 1e-9 or self.tag != node:
+                return self.tag != node            # the node ended without a trajectory: give up
+            start = traj.t[0]
+            self._schedule(max(t, start + frac * (traj.t_end - start)),
+                           lambda tt: self._act(kind, tt, node, params))
+            return True
+
+        self._watch(seen, on_timeout=lambda tt: self._miss(kind, node, "no trajectory in the node"))
+
+    def _act(self, kind, t, node, params):
+        getattr(self, "_" + kind.lower())(t, node, dict(params))
+
+    # ------------------------------------------------------------------ geometry helpers
+    def _tool(self):
+        pose = self.sim.arm.pose()
+        return pose, quat_matrix(pose[3:])
+
+    def _target_below(self, radius=0.06):
+        """Name of the resting object right below the gripper (nearest in xy), or None."""
+        pose, _ = self._tool()
+        best, dist = None, radius
+        w = self.sim.world
+        for name in w.placed((IN_BIN, ON_TABLE)):
+            d = float(np.linalg.norm(w.objects[name].pose[:2] - pose[:2]))
+            if d < dist:
+                best, dist = name, d
+        return best
+
+    def _footprint(self, name, xy, yaw):
+        spec = self.sim.world.objects[name].spec
+        return (np.asarray(xy, dtype=float), yaw, np.array(spec.size[:2]) / 2)
+
+    def _free(self, name, xy, yaw, ignore=(), margin=0.002):
+        w = self.sim.world
+        mine = self._footprint(name, xy, yaw)
+        for other in w.placed((IN_BIN, ON_TABLE, IN_BOX)):
+            if other == name or other in ignore:
+                continue
+            o = w.objects[other]
+            if footprints_overlap(mine, self._footprint(other, o.pose[:2], quat_yaw(o.pose[3:])), margin):
+                return False
+        if w.in_box_footprint(xy):
+            return False
+        return True
+
+    def _hold_lost_watch(self, node, cause, horizon=3.0):
+        """After a push on a held object: a slip-out within ``horizon`` s is an OS (chain)."""
+        grip = self.sim.gripper
+        held = grip.held
+        if held is None:
+            return
+        state = {"slip": None}
+
+        def check(t):
+            h = grip.held
+            if h is held:
+                if h.slip_v is not None and state["slip"] is None:
+                    state["slip"] = t
+                return False
+            if h is None and grip.target < held.grip_width:          # lost, not opened
+                onset = state["slip"] if state["slip"] is not None else t
+                self._record(onset, "OS", {"cause_time": t, "object": held.name, "chained_from": cause,
+                                           "slipped_out_at": t}, node=self.tag or node)
+            return True
+
+        self._watch(check, timeout=horizon)
+
+    # ------------------------------------------------------------------ the classes
+    def _hc(self, t, node, p):
+        c, rng, sim = self.cfg, self.rng, self.sim
+        grip = sim.gripper
+        holding = grip.held is not None
+        link = p.get("link")
+        if link is None:
+            u = rng.random()
+            if holding and u < c.hc_held_object_probability:
+                link = HELD_OBJECT
+            elif u < c.hc_held_object_probability * holding + c.hc_tool_probability:
+                link = TOOL
+            else:
+                link = ARM
+        if link == HELD_OBJECT and not holding:
+            link = TOOL
+        force = p.get("force")
+        if force is None or np.ndim(force) == 0:
+            if force is None:
+                mag = float(rng.uniform(*c.hc_force)) * (1.0 if link == ARM else c.hc_tool_force_scale)
+            else:
+                mag = float(force)
+            a = rng.uniform(-math.pi, math.pi)
+            z = rng.uniform(-c.hc_vertical, c.hc_vertical)
+            d = np.array([math.cos(a), math.sin(a), z])
+            force = mag * d / np.linalg.norm(d)
+        force = np.asarray(force, dtype=float)
+        duration = float(p.get("duration", rng.uniform(*c.hc_duration)))
+        point = p.get("point")
+        if point is None:
+            if link == ARM:           # up the forearm: behind the wrist (tool -z), a bit off-axis
+                point = [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), -rng.uniform(*c.hc_lever)]
+            elif link == TOOL:        # the gripper body / fingers
+                point = [rng.uniform(-0.03, 0.03), rng.uniform(-0.06, 0.06), rng.uniform(-0.10, 0.02)]
+            else:
+                h = grip.held
+                point = h.p_rel + np.array([0.0, 0.0, rng.uniform(0.0, h.extents[2])])
+        point = np.asarray(point, dtype=float)
+        sim.add_external_force(ExternalForce(start=t, duration=duration, force=force, point=point, link=link))
+        self._record(t, "HC", {"cause_time": t, "link": link, "force": force, "magnitude": float(np.linalg.norm(force)),
+                               "duration": duration, "point": point, "holding": holding,
+                               "object": grip.held.name if holding else None}, node=self.tag or node)
+        if holding:
+            self._hold_lost_watch(node, "HC", horizon=duration + 2.0)
+
+    def _tc(self, t, node, p):
+        sim, rng, w = self.sim, self.rng, self.sim.world
+        g = sim.cfg.gripper
+        target = p.get("target") or self._target_below()
+        if target is None:
+            return self._miss("TC", node, "no object below the gripper")
+        pose, R = self._tool()
+        tip = g.pad_length / 2 + g.tip_extension
+        traj = sim.arm.trajectory
+        final_z = float(traj.p[-1][2]) if traj is not None else float(w.objects[target].pose[2])
+        tip_final = final_z - tip
+        tip_now = pose[2] - tip
+        ydir = R[:2, 1] / max(np.linalg.norm(R[:2, 1]), 1e-9)
+        xdir = np.array([-ydir[1], ydir[0]])
+        tool_yaw = math.atan2(ydir[1], ydir[0]) - math.pi / 2
+        tpos = w.objects[target].pose
+        probe_line = sim.gripper.width / 2 + g.finger_thickness / 2
+        names = [p["neighbour"]] if p.get("neighbour") else (
+            [n for n in sim.coworker.order] + [n for n in w.placed((IN_BIN, ON_TABLE)) if n != target])
+        rng.shuffle(names) if not p.get("neighbour") else None
+        sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
+        for name in names:
+            spec = w.objects[name].spec
+            top = w.table_z + spec.size[2]
+            if not (top > tip_final + 0.01 and tip_now > top + 0.01):
+                continue
+            for side in sides:
+                for _ in range(12):
+                    turn = float(rng.integers(2)) * math.pi / 2 if spec.shape == "box" else 0.0
+                    yaw = tool_yaw + turn + rng.uniform(-0.1, 0.1)
+                    ext_y = w.footprint_half(spec, yaw - tool_yaw)[1]
+                    overlap = float(p.get("overlap", rng.uniform(*self.cfg.tc_overlap)))
+                    clear = w.footprint_half(w.objects[target].spec, quat_yaw(tpos[3:]) - tool_yaw)[1] + 0.002
+                    near = max(probe_line - overlap, clear)
+                    overlap = probe_line - near
+                    xy = tpos[:2] + side * ydir * (near + ext_y) + xdir * rng.uniform(-0.015, 0.015)
+                    if self._free(name, xy, yaw, ignore=(), margin=0.001):
+                        status = w.objects[name].status
+                        sim.place_object(name, np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2],
+                                                               yaw_quat(yaw)]))
+                        params = {"cause_time": t, "target": target, "neighbour": name, "moved_from": status,
+                                  "side": side, "overlap": overlap, "neighbour_xy": xy}
+                        self._contact_onset("TC", node, params, tool_only=True)
+                        return None
+        return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
+
+    def _contact_onset(self, kind, node, params, tool_only=False):
+        sim = self.sim
+
+        def check(t):
+            f_tool, f_sup = sim.last_contact
+            f = f_tool if tool_only else f_tool + f_sup
+            if float(f @ f) > _CONTACT_ONSET ** 2:
+                params["contact_force"] = float(np.sqrt(f @ f))
+                self._record(t, kind, params, node=self.tag or node)
+                if sim.gripper.held is not None:
+                    self._hold_lost_watch(node, kind, horizon=4.0)
+                return True
+            return False
+
+        self._watch(check, on_timeout=lambda tt: self._miss(kind, node, "no contact happened", params))
+
+    def _os(self, t, node, p):
+        sim, grip = self.sim, self.sim.gripper
+        held = grip.held
+        if held is None:
+            return self._miss("OS", node, "nothing held")
+        spec = held.spec
+        ratio = float(p.get("ratio", self.rng.uniform(*self.cfg.os_grip_ratio)))
+        need = spec.mass * G / (2.0 * spec.friction * max(grip.force, 1e-6))   # slip_gain that just holds the weight
+        old = grip.slip_gain
+        grip.slip_gain = ratio * need
+        params = {"cause_time": t, "object": held.name, "ratio": ratio, "slip_gain": grip.slip_gain, "mass": spec.mass}
+        state = {"slip": None}
+
+        def check(t):
+            h = grip.held
+            if h is held:
+                if h.slip_v is not None and state["slip"] is None:
+                    state["slip"] = t
+                    self._record(t, "OS", params, node=self.tag or node)
+                return False
+            grip.slip_gain = old                      # the next grasp is nominal again
+            params["slipped_out"] = h is None and grip.target < held.grip_width
+            params["slipped_out_at"] = t
+            if state["slip"] is None and params["slipped_out"]:
+                self._record(t, "OS", params, node=self.tag or node)
+            return True
+
+        def timeout(t):
+            grip.slip_gain = old
+            if state["slip"] is None:
+                self._miss("OS", node, "the object did not slip", params)
+
+        self._watch(check, on_timeout=timeout)
+        return None
+
+    def _no(self, t, node, p):
+        sim, rng, w = self.sim, self.rng, self.sim.world
+        target = p.get("target") or self._target_below()
+        if target is None:
+            return self._miss("NO", node, "no object below the gripper")
+        action = p.get("action") or ("knock" if rng.random() < self.cfg.no_knock_probability else "remove")
+        params = {"cause_time": t, "target": target, "action": action}
+        if action == "knock":
+            spec = w.objects[target].spec
+            pose, _ = self._tool()
+            for _ in range(200):
+                yaw = float(rng.uniform(-math.pi, math.pi))
+                half = w.footprint_half(spec, yaw)
+                lo, hi = w.bin_min + half, w.bin_max - half
+                xy = rng.uniform(lo, hi)
+                if np.linalg.norm(xy - pose[:2]) > 0.15 and self._free(target, xy, yaw, margin=0.01):
+                    sim.place_object(target, np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2],
+                                                             yaw_quat(yaw)]))
+                    params["to_xy"] = xy
+                    break
+            else:
+                action = params["action"] = "remove"
+        if action == "remove":
+            sim.remove_object(target)
+        grip = sim.gripper
+
+        def check(t):
+            if grip.moving and grip.target < grip.width - 1e-6 and grip.held is None:
+                self._record(t, "NO", params, node=self.tag or node)
+                return True
+            return False
+
+        self._watch(check, on_timeout=lambda tt: self._miss("NO", node, "the gripper never closed", params))
+        return None
+
+    def _wc(self, t, node, p):
+        sim, w = self.sim, self.sim.world
+        box = sim.cfg.world.box
+        wall_top = w.box_origin[2] + box.wall_height
+        side, height = p.get("side"), p.get("height")
+        depth = float(p.get("depth", self.rng.uniform(*self.cfg.wc_depth)))
+        if height is None or side is None:
+            traj = sim.arm.trajectory
+            if traj is None:
+                return self._miss("WC", node, "no trajectory to put a flap in the way of (give side and height)")
+            pose, R = self._tool()
+            g = sim.cfg.gripper
+            low = -(g.pad_length / 2 + g.tip_extension)              # lowest point below the tool origin (z)
+            held = sim.gripper.held
+            if held is not None:
+                obj_z = sim.object_poses()[held.name][2]
+                low = min(low, obj_z - held.spec.size[2] / 2 - pose[2])
+            thick = max(box.wall_thickness, box.wall_collision_thickness)
+            half = w.box_inner / 2
+            found = None
+            for q in traj.p:
+                loc = w.box_R[:2, :2].T @ (np.asarray(q[:2]) - w.box_origin[:2])
+                out = np.abs(loc) - half
+                if (np.abs(loc) <= half + thick + 0.02).all() and out.max() > -0.01:
+                    k = int(np.argmax(out))
+                    found = (("+" if loc[k] > 0 else "-") + "xy"[k], float(q[2]) + low)
+                    break
+            if found is None:
+                return self._miss("WC", node, "the trajectory does not cross a box wall")
+            side = side or found[0]
+            height = max(0.01, found[1] + depth - wall_top)
+        w.set_box_flap(side, float(height))
+        self._flap_node = node
+        params = {"cause_time": t, "side": side, "flap_height": float(height), "depth": depth,
+                  "object": sim.gripper.held.name if sim.gripper.held is not None else None}
+        self._contact_onset("WC", node, params)
+        return None
+
+    # ------------------------------------------------------------------ false-alarm bait
+    def _nominal_disturbances(self, t, horizon=3.0):
+        c, rng, sim = self.cfg, self.rng, self.sim
+        for _ in range(int(rng.poisson(c.brush_rate * horizon))):
+            t0 = t + float(rng.uniform(0.0, horizon))
+            a = rng.uniform(-math.pi, math.pi)
+            f = float(rng.uniform(*c.brush_force)) * np.array([math.cos(a), math.sin(a), 0.0])
+            d = float(rng.uniform(*c.brush_duration))
+            sim.add_external_force(ExternalForce(start=t0, duration=d, force=f,
+                                                 point=[0.0, 0.0, -rng.uniform(*c.hc_lever)], link=ARM))
+            self.disturbances.append({"time": t0, "kind": "brush", "force": f.tolist(), "duration": d})
+        for _ in range(int(rng.poisson(c.glitch_rate * horizon))):
+            t0 = t + float(rng.uniform(0.0, horizon))
+            d = float(rng.uniform(*c.glitch_duration))
+            s = float(rng.uniform(*c.glitch_std))
+            sim.ft.glitches.append((t0, t0 + d, s, s * 0.05))
+            self.disturbances.append({"time": t0, "kind": "ft_glitch", "std": s, "duration": d})
