@@ -156,15 +156,15 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   monitor_timeout: 15.0           # s an injected anomaly may take to happen (else it is listed as missed)
   hc_delay: [0.1, 0.75]           # onset: fraction of the node's trajectory duration
   hc_force: [10.0, 45.0]          # N peak of the half-sine push
-  hc_duration: [0.2, 0.7]         # s
-  hc_tool_probability: 0.2        # push on the gripper (else on the arm links) ...
-  hc_held_object_probability: 0.2 # ... or, while holding, on the held object
-  hc_tool_force_scale: 0.35       # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
+  hc_duration: [0.15, 0.5]        # s
+  hc_tool_probability: 0.3        # push on the gripper (else on the arm links) ...
+  hc_held_object_probability: 0.3 # ... or, while holding, on the held object
+  hc_tool_force_scale: 0.6        # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
   hc_lever: [0.2, 0.5]            # m: arm-link pushes land this far up the forearm (tool -z)
   hc_vertical: 0.3                # max vertical share of the push direction
   tc_delay: [0.0, 0.15]           # the co-worker places the neighbour early in the descent
   tc_overlap: [0.006, 0.012]      # m the neighbour reaches past the finger's centre line (capped by the target)
-  os_delay: [0.0, 0.3]
+  os_delay: [0.4, 0.8]            # late enough that the second before the slip is all holding
   os_grip_ratio: [0.7, 1.05]      # grip friction / what the object's weight needs (< 1 slips at once; > 1 on the move's inertia)
   no_delay: [0.2, 0.8]
   no_knock_probability: 0.4       # knocked to another spot in the bin (else taken away)

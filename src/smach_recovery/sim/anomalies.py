@@ -427,7 +427,8 @@ class AnomalyInjector:
         tpos = w.objects[target].pose
         probe_line = sim.gripper.width / 2 + g.finger_thickness / 2
         names = [p["neighbour"]] if p.get("neighbour") else (
-            [n for n in sim.coworker.order] + [n for n in w.placed((IN_BIN, ON_TABLE)) if n != target])
+            [n for n, o in w.objects.items() if o.status == PENDING]
+            + [n for n in w.placed((IN_BIN, ON_TABLE)) if n != target])
         rng.shuffle(names) if not p.get("neighbour") else None
         sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
         for name in names:

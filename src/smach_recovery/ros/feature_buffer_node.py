@@ -1,0 +1,186 @@
+"""Online features into the Redis rolling buffer.
+
+Subscribes to the raw sensor topics, aligns them onto one time base with the same
+:class:`~smach_recovery.introspection.FeatureStream` the offline dataset code uses,
+and writes every feature row (with the active node id) into a Redis Stream that
+keeps the last ``~retention`` seconds.
+
+Parameters
+----------
+~rate : float, default 200             feature rate (Hz)
+~redis_host : str, default 127.0.0.1
+~redis_port : int, default 6379
+~redis_key : str, default introspection:features
+~retention : float, default 10         seconds kept in Redis (trimmed continuously)
+~max_latency : float, default 0.1      a silent sensor holds its last value after this long (s)
+~loop_rate : float, default 100        processing loop (Hz)
+
+Subscribes
+----------
+/robotiq_force_torque_wrench, /TactileSensor4/StaticData, /robot/limb/right/endpoint_state,
+/smach_recovery/skill_tag
+
+Provides
+--------
+~stats (smach_recovery/GetJson): rows written, drops per stream, Redis state, loop timing.
+"""
+
+import json
+import threading
+import time
+
+import numpy as np
+import rospy
+from geometry_msgs.msg import WrenchStamped
+
+from smach_recovery.msg import EndpointState, SkillTag, StaticData
+from smach_recovery.srv import GetJson, GetJsonResponse
+
+from ..errors import SmachRecoveryError
+from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
+from . import names
+
+__all__ = ["FeatureBufferNode", "main"]
+
+
+class _Inbox:
+    """Thread-safe per-stream lists filled by callbacks, drained by the loop (no numpy in callbacks)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.data = {"wrench": [], "tactile": [], "endpoint": []}
+        self.malformed = {"wrench": 0, "tactile": 0, "endpoint": 0}
+
+    def put(self, stream, item):
+        with self.lock:
+            self.data[stream].append(item)
+
+    def drain(self):
+        with self.lock:
+            out, self.data = self.data, {k: [] for k in self.data}
+        return out
+
+
+class FeatureBufferNode:
+    def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
+                 retention=10.0, max_latency=0.1, loop_rate=100.0):
+        self.spec = default_spec(rate)
+        self.stream = FeatureStream(self.spec)
+        self.buffer = RedisFeatureBuffer(self.spec.dim, key=redis_key, host=redis_host, port=redis_port,
+                                         retention_s=retention, feature_names=self.spec.feature_names,
+                                         logger=_RosLogger())
+        self.max_latency = float(max_latency)
+        self.loop_period = 1.0 / float(loop_rate)
+        self.inbox = _Inbox()
+        self.tags = [(0.0, 0)]              # (stamp, node id) changes
+        self.tag_lock = threading.Lock()
+        self.loop_times = []
+        self.rows_total = 0
+        rospy.Subscriber(names.WRENCH, WrenchStamped, self._on_wrench, queue_size=2000, tcp_nodelay=True)
+        rospy.Subscriber(names.TACTILE_STATIC, StaticData, self._on_tactile, queue_size=2000, tcp_nodelay=True)
+        rospy.Subscriber(names.ENDPOINT_STATE, EndpointState, self._on_endpoint, queue_size=500, tcp_nodelay=True)
+        rospy.Subscriber(names.SKILL_TAG, SkillTag, self._on_tag, queue_size=50)
+        rospy.Service("~stats", GetJson, lambda _r: GetJsonResponse(json.dumps(self.stats())))
+
+    # callbacks: copy plain numbers only ---------------------------------------------------
+    def _on_wrench(self, m):
+        f, t = m.wrench.force, m.wrench.torque
+        self.inbox.put("wrench", (m.header.stamp.to_sec(), (f.x, f.y, f.z, t.x, t.y, t.z)))
+
+    def _on_tactile(self, m):
+        if len(m.taxels) != 2 or len(m.taxels[0].values) != 28 or len(m.taxels[1].values) != 28:
+            self.inbox.malformed["tactile"] += 1          # one bad message never stops the node
+            return
+        self.inbox.put("tactile", (m.header.stamp.to_sec(), m.taxels[0].values + m.taxels[1].values))
+
+    def _on_endpoint(self, m):
+        p, q, v, w = m.pose.position, m.pose.orientation, m.twist.linear, m.twist.angular
+        self.inbox.put("endpoint", (m.header.stamp.to_sec(), (p.x, p.y, p.z, q.w, q.x, q.y, q.z),
+                                    (v.x, v.y, v.z, w.x, w.y, w.z)))
+
+    def _on_tag(self, m):
+        with self.tag_lock:
+            self.tags.append((m.header.stamp.to_sec(), int(m.tag)))
+            del self.tags[:-100]
+
+    # loop ----------------------------------------------------------------------------------
+    def node_ids_at(self, stamps):
+        with self.tag_lock:
+            t_change = np.array([t for t, _ in self.tags])
+            ids = np.array([n for _, n in self.tags])
+        idx = np.searchsorted(t_change, stamps, side="right") - 1
+        return ids[np.maximum(idx, 0)]
+
+    def step(self):
+        data = self.inbox.drain()
+        if data["wrench"]:
+            t, w = zip(*data["wrench"])
+            self.stream.push_wrench(np.array(t), np.array(w))
+        if data["tactile"]:
+            t, x = zip(*data["tactile"])
+            self.stream.push_tactile(np.array(t), np.array(x))
+        if data["endpoint"]:
+            t, p, v = zip(*data["endpoint"])
+            self.stream.push_endpoint(np.array(t), np.array(p), np.array(v))
+        self.stream.advance_to(rospy.get_time() - self.max_latency)
+        rows = self.stream.poll()
+        if len(rows.t):
+            self.buffer.write(rows.t, rows.X, self.node_ids_at(rows.t))
+            self.rows_total += len(rows.t)
+        return rows
+
+    def spin(self):
+        while not rospy.is_shutdown():
+            t0 = time.perf_counter()
+            try:
+                self.step()
+            except SmachRecoveryError as exc:              # bad data: log, count, keep going
+                rospy.logwarn_throttle(5.0, f"feature_buffer: dropped a batch: {exc}")
+            dt = time.perf_counter() - t0
+            self.loop_times.append(dt)
+            del self.loop_times[:-2000]
+            time.sleep(max(0.0, self.loop_period - dt))
+
+    def stats(self):
+        lt = np.array(self.loop_times) if self.loop_times else np.zeros(1)
+        return {"rows_written": self.rows_total, "feature_rate": self.spec.rate, "dim": self.spec.dim,
+                "feature_names": self.spec.feature_names, "stream": self.stream.stats,
+                "malformed": dict(self.inbox.malformed), "redis": dict(self.buffer.stats),
+                "redis_connected": self.buffer.connected, "redis_length": self.buffer.length(),
+                "loop_ms_median": round(1000 * float(np.median(lt)), 3),
+                "loop_ms_p99": round(1000 * float(np.percentile(lt, 99)), 3)}
+
+
+class _RosLogger:
+    def warning(self, msg, *args):
+        rospy.logwarn(msg, *args)
+
+    def info(self, msg, *args):
+        rospy.loginfo(msg, *args)
+
+    def error(self, msg, *args):
+        rospy.logerr(msg, *args)
+
+    def debug(self, msg, *args):
+        rospy.logdebug(msg, *args)
+
+
+def main():
+    rospy.init_node("feature_buffer")
+    try:
+        node = FeatureBufferNode(
+            rate=_num("~rate", 200.0), redis_host=rospy.get_param("~redis_host", "127.0.0.1"),
+            redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
+            retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.1),
+            loop_rate=_num("~loop_rate", 100.0))
+    except (SmachRecoveryError, ValueError) as exc:
+        rospy.logfatal("feature_buffer: bad configuration: %s", exc)
+        raise SystemExit(2)
+    node.spin()
+
+
+def _num(name, default):
+    value = rospy.get_param(name, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return float(value)

@@ -1,0 +1,243 @@
+"""Anomalies of the mock world: each class's signature, ground truth, determinism, nominal = none."""
+
+import json
+
+import numpy as np
+import pytest
+
+from smach_recovery.errors import ConfigError, DataError
+from smach_recovery.sim import (SCENARIOS, AnomalyPlan, PlannedAnomaly, SensorBatch, SimConfig, Simulator,
+                                SimRobot, anomaly_labels_text)
+from smach_recovery.sim.config import AnomalyConfig
+from smach_recovery.task.interfaces import ABORTED
+
+from sim_scenarios import above, grasp_pose, pick, quiet_config, sim_with_object
+
+
+def _tared_force(batch, tare):
+    return np.linalg.norm(batch.wrench[:, :3] - tare, axis=1)
+
+
+def _pad_std(batch):
+    return batch.tactile.astype(float).std(axis=2)          # (k, 2)
+
+
+def _hover(robot, name, dz=0.12):
+    sim = robot.sim
+    g = grasp_pose(sim, name)
+    robot.set_gripper(sim.cfg.gripper.max_width)
+    robot.execute_trajectory([1.2], [above(g, dz)])
+    return g
+
+
+# ----------------------------------------------------------------------------- nominal
+def test_nominal_config_has_no_anomalies(yaml_path):
+    cfg = SimConfig.from_yaml(yaml_path)
+    assert not cfg.anomalies.enabled and cfg.anomalies.scenario == "none"
+    sim = Simulator(cfg)
+    robot = SimRobot(sim)
+    assert sim.anomalies.plan.entries == [] and sim.anomalies.plan.probabilities == {}
+    for tag in (1, 2, 3, 4, 5, 0):
+        robot.set_active_tag(tag)
+        robot.wait(0.4)
+    assert sim.anomaly_log == [] and sim.anomalies.disturbances == [] and sim.anomalies.missed == []
+    assert sim.external_forces == [] and sim.world.flaps == {} and sim.ft.glitches == []
+
+
+def test_squish_detection_pauses_an_arm_pressing_on_the_table():
+    sim = Simulator(quiet_config(seed=2))
+    robot = SimRobot(sim, keep_batches=True)
+    g = sim.cfg.gripper
+    tip = g.pad_length / 2 + g.tip_extension
+    target = sim.endpoint_pose()
+    target[:2] = [0.45, -0.2]
+    target[2] = sim.cfg.world.table_z + tip + 0.02
+    robot.execute_trajectory([1.5], [target])
+    robot.wait(0.3)
+    tare = robot.batches[-1].wrench[:, :3].mean(axis=0)
+    robot.batches.clear()
+    press = target.copy()
+    press[2] -= 0.06                                                    # 4 cm into the table
+    result = robot.execute_trajectory([1.0], [press], timeout=3.0)
+    assert result.status == ABORTED and sim.squish_log                 # paused, never gets there
+    f = _tared_force(robot.recorded(), tare)
+    assert 12.0 < np.percentile(f, 90) < 30.0                           # ~ the squish threshold, not 60 N
+
+
+# ----------------------------------------------------------------------------- the five classes
+def test_hc_raises_force_and_angular_velocity_without_tactile_change():
+    sim = Simulator(quiet_config(seed=3))
+    robot = SimRobot(sim, keep_batches=True)
+    robot.set_active_tag(1)
+    robot.wait(1.0)
+    calm = robot.batches[-25:]
+    calm = SensorBatch.concatenate(calm)
+    robot.batches.clear()
+    t0 = sim.time
+    sim.inject("HC", force=[0.0, 14.0, 0.0], duration=0.3, link="tool", point=[0.0, 0.0, 0.0])
+    robot.wait(0.8)
+    hit = robot.recorded()
+    tare = calm.wrench[:, :3].mean(axis=0)
+    assert _tared_force(hit, tare).max() > 5.0
+    w_calm = np.linalg.norm(calm.endpoint_twist[:, 3:], axis=1).max()
+    assert np.linalg.norm(hit.endpoint_twist[:, 3:], axis=1).max() > max(0.05, 3 * w_calm)
+    assert np.linalg.norm(hit.endpoint_twist[:, :3], axis=1).max() > 0.05
+    # empty hand: the pads' std stays at the no-contact level (medians: false contacts flicker)
+    assert np.abs(np.median(_pad_std(hit), axis=0) - np.median(_pad_std(calm), axis=0)).max() < 3.0
+    (rec,) = sim.anomaly_log
+    assert rec.label == "HC" and rec.node_id == 1 and rec.onset == pytest.approx(t0, abs=2e-3)
+    assert rec.params["link"] == "tool" and not rec.params["holding"]
+
+
+def test_hc_on_the_arm_links_rotates_the_arm():
+    sim = Simulator(quiet_config(seed=4))
+    robot = SimRobot(sim, keep_batches=True)
+    robot.wait(0.5)
+    sim.inject("HC", force=[30.0, 0.0, 0.0], duration=0.3, link="arm", point=[0.0, 0.0, -0.4])
+    robot.wait(0.6)
+    hit = robot.recorded()
+    assert np.linalg.norm(hit.endpoint_twist[:, 3:], axis=1).max() > 0.3
+    assert np.linalg.norm(hit.endpoint_twist[:, :3], axis=1).max() > 0.1
+
+
+def test_tc_a_finger_lands_on_a_neighbour_during_the_descent():
+    sim, robot = sim_with_object("water_bottle", seed=5)
+    g = _hover(robot, "water_bottle")
+    robot.wait(0.3)
+    tare = robot.batches[-1].wrench[:, :3].mean(axis=0)
+    robot.batches.clear()
+    sim.inject("TC")
+    result = robot.execute_trajectory([1.2], [g])
+    assert result.status == ABORTED                                     # the finger is stopped on top of it
+    f = _tared_force(robot.recorded(), tare)
+    assert f.max() > 10.0
+    (rec,) = sim.anomaly_log
+    assert rec.label == "TC" and rec.params["target"] == "water_bottle"
+    n = rec.params["neighbour"]
+    assert n in sim.object_poses() and n != "water_bottle"
+    d = np.linalg.norm(sim.object_poses()[n][:2] - sim.object_poses()["water_bottle"][:2])
+    assert d < 0.12                                                     # placed right next to the target
+    assert sim.squish_log and sim.squish_log[0] > rec.onset
+
+
+def test_os_the_object_slips_out_tactile_drops_and_force_lowers():
+    sim, robot = sim_with_object("juice_bottle", seed=6)
+    pick(robot, "juice_bottle")
+    robot.wait(1.0)
+    before = SensorBatch.concatenate(robot.batches[-25:])
+    robot.batches.clear()
+    sim.inject("OS", ratio=0.8)
+    robot.wait(1.5)
+    after = robot.recorded()
+    assert not sim.gripper_state().gripping
+    (rec,) = sim.anomaly_log
+    assert rec.label == "OS" and rec.params["object"] == "juice_bottle" and rec.params["slipped_out"]
+    late = after.tactile_t > rec.params["slipped_out_at"] + 0.1
+    held_std = np.median(_pad_std(before), axis=0)
+    gone_std = np.median(_pad_std(after)[late], axis=0)
+    assert held_std.min() > 100 and gone_std.max() < 25               # contact lost: no-contact level
+    f_before = np.linalg.norm(before.wrench[:, :3].mean(axis=0))
+    f_after = np.linalg.norm(after.wrench[after.wrench_t > rec.params["slipped_out_at"] + 0.2, :3].mean(axis=0))
+    mg = sim.object_info("juice_bottle").mass * 9.81
+    assert abs(f_before - f_after) > 0.5 * mg                           # the weight is gone from the wrist
+
+
+def test_no_the_gripper_closes_on_air():
+    sim, robot = sim_with_object("soap_box", seed=7)
+    g = _hover(robot, "soap_box")
+    sim.inject("NO", action="knock")
+    robot.execute_trajectory([1.2], [g])
+    grip = robot.set_gripper(0.0)
+    assert not grip.gripping and grip.width == pytest.approx(0.0, abs=1e-3)
+    (rec,) = sim.anomaly_log
+    assert rec.label == "NO" and rec.params["action"] == "knock"
+    assert np.linalg.norm(sim.object_poses()["soap_box"][:2] - g[:2]) > 0.15    # knocked elsewhere
+    assert rec.onset > rec.params["cause_time"]                         # onset = the close on air
+
+
+def test_wc_the_held_object_hits_a_raised_flap_on_the_lateral_move():
+    sim, robot = sim_with_object("cracker_box", seed=8)
+    pick(robot, "cracker_box")
+    box = sim.box_pose()
+    ee = sim.endpoint_pose()
+    goal = ee.copy()
+    goal[:2] = box[:2]
+    goal[2] = box[2] + 0.35
+    robot.batches.clear()
+    sim.command_trajectory([2.5], [goal])
+    sim.inject("WC")
+    robot.wait(3.0)
+    rec_b = robot.recorded()
+    (rec,) = [r for r in sim.anomaly_log if r.label == "WC"]
+    assert rec.params["side"] == "+y" and rec.params["flap_height"] > 0
+    tare = rec_b.wrench[rec_b.wrench_t < rec.onset - 0.5, :3].mean(axis=0)
+    after = (rec_b.wrench_t > rec.onset) & (rec_b.wrench_t < rec.onset + 0.75)
+    assert _tared_force(rec_b, tare)[after].max() > 8.0
+    v = np.linalg.norm(rec_b.endpoint_twist[:, :3], axis=1)
+    pre = (rec_b.endpoint_t > rec.onset - 0.2) & (rec_b.endpoint_t < rec.onset)
+    post = (rec_b.endpoint_t > rec.onset + 0.3) & (rec_b.endpoint_t < rec.onset + 0.75)
+    assert v[pre].mean() > 0.1 and v[post].mean() < 0.5 * v[pre].mean()    # stopped by the wall
+    assert sim.endpoint_pose()[1] > box[1] + sim.cfg.world.box.inner_size[1] / 2 - 0.02
+
+
+# ----------------------------------------------------------------------------- plan, log, determinism
+def _planned_run(seed):
+    d = quiet_config(seed).to_dict()
+    d["anomalies"] = {"enabled": True, "scenario": "exp3", "scenario_index": 0, "brush_rate": 2.0,
+                      "glitch_rate": 2.0}
+    sim = Simulator(SimConfig.from_dict(d))
+    robot = SimRobot(sim, keep_batches=True)
+    robot.set_active_tag(1)
+    goal = sim.endpoint_pose()
+    goal[:3] += [0.0, 0.2, 0.0]
+    robot.execute_trajectory([1.5], [goal])
+    robot.set_active_tag(0)
+    return sim, robot.recorded()
+
+
+def test_scenario_plan_is_deterministic_per_seed_and_logged_once():
+    a, ra = _planned_run(11)
+    b, rb = _planned_run(11)
+    c, _ = _planned_run(12)
+    la = [r.to_dict() for r in a.anomaly_log]
+    assert la == [r.to_dict() for r in b.anomaly_log] and a.anomalies.disturbances == b.anomalies.disturbances
+    assert np.array_equal(ra.wrench, rb.wrench) and np.array_equal(ra.endpoint_twist, rb.endpoint_twist)
+    assert la != [r.to_dict() for r in c.anomaly_log]
+    (rec,) = a.anomaly_log                                              # exp3[0] = HC at node 1
+    assert (rec.label, rec.node_id) == SCENARIOS["exp3"][0]
+    assert 0.0 < rec.onset < 1.6 and rec.params["cause_time"] == rec.onset
+    assert a.anomalies.disturbances                                     # nominal bait: not labelled
+    json.dumps([r.to_dict() for r in a.anomaly_log])
+    assert anomaly_labels_text(a.anomaly_log) == "HC\n"
+
+
+def test_plan_selection_and_labels_text():
+    plan = AnomalyPlan([PlannedAnomaly("TC", 2, visit=1), PlannedAnomaly("HC", 5, visit=None)])
+    rng = np.random.default_rng(0)
+    assert plan.select(2, 0, rng) == [] and plan.select(2, 1, rng) == [("TC", {})]
+    assert plan.select(5, 3, rng) == [("HC", {})]
+    assert AnomalyPlan.scenario("exp3_wc", len(SCENARIOS["exp3_wc"]) - 1).entries[0] == PlannedAnomaly("WC", 4, 0)
+    with pytest.raises(DataError, match="unknown anomaly scenario"):
+        AnomalyPlan.scenario("exp9", 0)
+    with pytest.raises(DataError, match="kind"):
+        PlannedAnomaly("XX", 1)
+    sim = Simulator(quiet_config())
+    with pytest.raises(DataError, match="kind"):
+        sim.inject("slip")
+    # an injection whose anomaly cannot happen is listed as missed, never labelled
+    sim.inject("OS")
+    sim.advance(0.01)
+    assert sim.anomaly_log == [] and sim.anomalies.missed[0]["label"] == "OS"
+
+
+def test_anomaly_config_validation_and_round_trip():
+    cfg = SimConfig.from_dict({"anomalies": {"enabled": True, "probabilities": {2: {"TC": 0.5, "NO": 0.25}}}})
+    assert cfg.anomalies.probability(2, "TC") == 0.5 and cfg.anomalies.probability(1, "HC") == 0.0
+    assert SimConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ConfigError, match='quote'):
+        SimConfig.from_dict({"anomalies": {"probabilities": {2: {False: 0.1}}}})
+    with pytest.raises(ConfigError, match="anomalies.scenario"):
+        SimConfig.from_dict({"anomalies": {"scenario": "exp4"}})
+    with pytest.raises(ConfigError, match=r"anomalies.probabilities.3.OS"):
+        SimConfig.from_dict({"anomalies": {"probabilities": {3: {"OS": 1.5}}}})
+    assert AnomalyConfig().enabled is False
