@@ -562,7 +562,11 @@ class AnomalyInjector:
             thick = max(box.wall_thickness, box.wall_collision_thickness)
             half = w.box_inner / 2
             found = None
-            for q in traj.p:
+            pts = [traj.p[0]]
+            for a_, b_ in zip(traj.p[:-1], traj.p[1:]):                # dense: <= 5 mm apart
+                n = max(1, int(np.ceil(np.linalg.norm(b_ - a_) / 0.005)))
+                pts.extend(a_ + (b_ - a_) * (np.arange(1, n + 1)[:, None] / n))
+            for q in pts:
                 loc = w.box_R[:2, :2].T @ (np.asarray(q[:2]) - w.box_origin[:2])
                 out = np.abs(loc) - half
                 if (np.abs(loc) <= half + thick + 0.02).all() and out.max() > -0.01:

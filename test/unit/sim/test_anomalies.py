@@ -74,7 +74,7 @@ def test_hc_raises_force_and_angular_velocity_without_tactile_change():
     calm = SensorBatch.concatenate(calm)
     robot.batches.clear()
     t0 = sim.time
-    sim.inject("HC", force=[0.0, 14.0, 0.0], duration=0.3, link="tool", point=[0.0, 0.0, 0.0])
+    sim.inject("HC", force=[0.0, 14.0, 0.0], duration=0.3, link="tool", point=[0.0, 0.0, -0.12])
     robot.wait(0.8)
     hit = robot.recorded()
     tare = calm.wrench[:, :3].mean(axis=0)

@@ -1,0 +1,128 @@
+"""Trained introspection models on disk, and training them from a dataset.
+
+A bundle directory::
+
+    manifest.json            schema_version, features, window, per-node detectors, per-class floors
+    nodes/node_<id>/         nominal sHDP-VAR-HMM of each node (hmm model files)
+    classes/<LABEL>/         one sHDP-VAR-HMM per anomaly class
+
+is written into a temporary sibling directory and renamed into place, so a
+crash never leaves a half-written bundle.
+"""
+
+import glob
+import os
+import re
+import shutil
+import tempfile
+
+import numpy as np
+
+from ..errors import DataError, ModelFileError
+from ..io import read_json, write_json
+from .classifier import AnomalyClassifier
+from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
+
+__all__ = ["IntrospectionBundle", "train_bundle", "BUNDLE_SCHEMA_VERSION", "DEFAULT_HMM_PARAMS"]
+
+BUNDLE_SCHEMA_VERSION = 1
+DEFAULT_HMM_PARAMS = {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10}
+
+
+class IntrospectionBundle:
+    def __init__(self, detectors, classifier, manifest):
+        self.detectors = detectors          # node id -> ForwardGradientDetector
+        self.classifier = classifier        # AnomalyClassifier or None
+        self.manifest = manifest
+
+    @property
+    def window(self):
+        w = self.manifest.get("window", {})
+        return float(w.get("pre", 2.0)), float(w.get("post", 2.0))
+
+    @classmethod
+    def load(cls, path):
+        from ..hmm import IntrospectionHMM
+
+        manifest = read_json(os.path.join(path, "manifest.json"), "introspection bundle manifest")
+        if manifest.get("schema_version") != BUNDLE_SCHEMA_VERSION:
+            raise ModelFileError(f"{path}/manifest.json: unsupported schema_version "
+                                 f"{manifest.get('schema_version')!r} (reads {BUNDLE_SCHEMA_VERSION})")
+        detectors = {}
+        for key, info in manifest.get("nodes", {}).items():
+            model = IntrospectionHMM.load(os.path.join(path, info["dir"]))
+            detectors[int(key)] = ForwardGradientDetector(model, info["threshold"], info.get("warmup", 5))
+        classifier = None
+        if manifest.get("classes"):
+            models = {label: IntrospectionHMM.load(os.path.join(path, info["dir"]))
+                      for label, info in manifest["classes"].items()}
+            classifier = AnomalyClassifier(models, {k: v["floor"] for k, v in manifest["classes"].items()
+                                                    if v.get("floor") is not None})
+        return cls(detectors, classifier, manifest)
+
+
+def _sequences(path):
+    from ..io import read_npz
+    data = read_npz(path, what="dataset file")
+    return [np.asarray(data[k], dtype=float) for k in sorted(data)]
+
+
+def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
+                 min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None):
+    """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
+
+    Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
+    the manifest's ``skipped``); at least one node or class must be trainable.
+    """
+    from ..hmm import fit_algorithm1
+
+    params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
+    rule_obj = rule_from_dict(rule)
+    say = progress or (lambda *_: None)
+    parent = os.path.dirname(os.path.abspath(out_dir))
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix="." + os.path.basename(out_dir) + ".", dir=parent)
+    manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "rule": rule_obj.to_dict(),
+                "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
+                "dataset": os.path.abspath(dataset_dir)}
+    try:
+        for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
+            node_id = int(re.search(r"nominal_node_(\d+)\.npz$", path).group(1))
+            seqs = _sequences(path)
+            if len(seqs) < min_nominal_runs:
+                manifest["skipped"][f"node_{node_id}"] = f"{len(seqs)} nominal runs < {min_nominal_runs}"
+                continue
+            say(f"node {node_id}: fitting on {len(seqs)} nominal runs")
+            model, report = fit_algorithm1(seqs, params, k_splits=folds, n_restarts=restarts, seed=seed)
+            det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs)
+            rel = os.path.join("nodes", f"node_{node_id}")
+            model.save(os.path.join(tmp, rel))
+            manifest["nodes"][str(node_id)] = {"dir": rel, "threshold": det.threshold, "warmup": warmup,
+                                               "runs": len(seqs), "states": int(model.n_states_)}
+        for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
+            label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
+            seqs = _sequences(path)
+            if len(seqs) < 2:
+                manifest["skipped"][label] = f"{len(seqs)} windows < 2"
+                continue
+            say(f"class {label}: fitting on {len(seqs)} windows")
+            model, report = fit_algorithm1(seqs, params, k_splits=min(folds, len(seqs)), n_restarts=restarts,
+                                           seed=seed)
+            rel = os.path.join("classes", label)
+            model.save(os.path.join(tmp, rel))
+            manifest["classes"][label] = {"dir": rel, "windows": len(seqs), "states": int(model.n_states_),
+                                          "floor": AnomalyClassifier.floor_from_training(model, seqs)}
+        if not manifest["nodes"] and not manifest["classes"]:
+            raise DataError(f"{dataset_dir}: nothing to train (skipped: {manifest['skipped']})")
+        write_json(os.path.join(tmp, "manifest.json"), manifest)
+        if os.path.exists(out_dir):
+            old = tmp + ".old"
+            os.rename(out_dir, old)
+            os.rename(tmp, out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return manifest

@@ -1,0 +1,134 @@
+"""Anomaly identification by the forward gradient (paper, "Anomaly Identification").
+
+For a node's nominal model ``Π_s`` and ``n`` nominal executions, the per-step
+log-likelihood gradient ``∇L_t = L_t − L_{t−1}`` of every execution gives
+``∇L_min``, ``∇L_max`` and ``∇L_range``; an execution is flagged at the first
+``t`` (after a short warm-up) with ``∇L_t < threshold``.  Threshold rules are
+objects (:class:`PaperRule` — ``∇L_min − ∇L_range / 2`` — and
+:class:`QuantileRule` — a calibrated per-step false-alarm rate), so others can be
+plugged in.
+"""
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+
+__all__ = ["ThresholdRule", "PaperRule", "QuantileRule", "rule_from_dict", "nominal_gradients",
+           "ForwardGradientDetector", "MIN_NOMINAL_RUNS"]
+
+MIN_NOMINAL_RUNS = 7   # the paper trains every nominal model from >= 7 executions
+
+
+class ThresholdRule:
+    name = "rule"
+
+    def threshold(self, gradients):
+        """Threshold from a list of nominal ∇L arrays (warm-up steps already removed)."""
+        raise NotImplementedError
+
+    def to_dict(self):
+        return {"name": self.name}
+
+
+class PaperRule(ThresholdRule):
+    """``∇L_min − ∇L_range / 2`` over all nominal steps (the paper's rule)."""
+
+    name = "paper"
+
+    def threshold(self, gradients):
+        g = np.concatenate(gradients)
+        lo, hi = float(g.min()), float(g.max())
+        return lo - (hi - lo) / 2.0
+
+
+class QuantileRule(ThresholdRule):
+    """The ``q``-quantile of nominal per-step gradients minus ``margin`` × their IQR."""
+
+    name = "quantile"
+
+    def __init__(self, q=1e-3, margin=1.0):
+        if not 0.0 <= q < 0.5:
+            raise ConfigError(f"QuantileRule: q must be in [0, 0.5), got {q!r}")
+        self.q, self.margin = float(q), float(margin)
+
+    def threshold(self, gradients):
+        g = np.concatenate(gradients)
+        q1, q3 = np.percentile(g, [25, 75])
+        return float(np.quantile(g, self.q) - self.margin * (q3 - q1))
+
+    def to_dict(self):
+        return {"name": self.name, "q": self.q, "margin": self.margin}
+
+
+def rule_from_dict(d):
+    d = dict(d or {"name": "paper"})
+    name = d.pop("name", "paper")
+    if name == "paper":
+        return PaperRule()
+    if name == "quantile":
+        return QuantileRule(**d)
+    raise ConfigError(f"unknown threshold rule {name!r}; known: 'paper', 'quantile'")
+
+
+def nominal_gradients(model, sequences, warmup):
+    """∇L_t of each nominal sequence (steps ``warmup..T-1``) under ``model``."""
+    out = []
+    for i, seq in enumerate(sequences):
+        seq = np.asarray(seq, dtype=float)
+        if len(seq) <= warmup + 1:
+            raise DataError(f"nominal sequence {i} has {len(seq)} steps; needs more than warm-up {warmup} + 1")
+        out.append(np.asarray(model.forward_gradient(seq)[0], dtype=float)[warmup:])
+    return out
+
+
+class ForwardGradientDetector:
+    """Online detector for one node: feed feature rows, get the first flag.
+
+    Parameters
+    ----------
+    model : IntrospectionHMM (fitted)
+    threshold : float
+    warmup : int
+        Steps ignored after (re)start: ``∇L_1 = L_1`` is not a gradient and the
+        first steps carry the start-up transient.
+    """
+
+    def __init__(self, model, threshold, warmup=5):
+        self.model = model
+        self.threshold = float(threshold)
+        self.warmup = int(warmup)
+        self._filter = model.online_filter()
+        self.t = 0
+        self.flagged_at = None          # step index of the first flag since reset
+
+    @classmethod
+    def fit(cls, model, nominal_sequences, rule=None, warmup=5, min_runs=MIN_NOMINAL_RUNS):
+        if len(nominal_sequences) < min_runs:
+            raise DataError(f"a nominal model needs >= {min_runs} nominal runs (the paper's rule), "
+                            f"got {len(nominal_sequences)}")
+        grads = nominal_gradients(model, nominal_sequences, warmup)
+        return cls(model, (rule or PaperRule()).threshold(grads), warmup)
+
+    def reset(self):
+        self._filter.reset()
+        self.t = 0
+        self.flagged_at = None
+
+    def step(self, x):
+        """Consume one row; returns (∇L_t, flagged_now)."""
+        self._filter.step(np.asarray(x, dtype=float))
+        g = self._filter.grad
+        self.t += 1
+        flag = (self.t > self.warmup and self.flagged_at is None and np.isfinite(g) and g < self.threshold) \
+            or (self.t > self.warmup and self.flagged_at is None and not np.isfinite(g))
+        if flag:
+            self.flagged_at = self.t - 1
+        return g, bool(flag)
+
+    def run(self, X):
+        """Batch twin of :meth:`step` over a whole sequence: (gradients, first flag index or None)."""
+        self.reset()
+        grads = np.empty(len(X))
+        for i, x in enumerate(np.asarray(X, dtype=float)):
+            grads[i], _ = self.step(x)
+        return grads, self.flagged_at
