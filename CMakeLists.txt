@@ -26,6 +26,7 @@ add_message_files(FILES
 add_service_files(FILES
   GripperCommand.srv
   GetJson.srv
+  AnomalyClassification.srv
 )
 
 add_action_files(FILES

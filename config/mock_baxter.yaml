@@ -157,7 +157,7 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   hc_delay: [0.1, 0.75]           # onset: fraction of the node's trajectory duration
   hc_force: [10.0, 45.0]          # N peak of the half-sine push
   hc_duration: [0.15, 0.5]        # s
-  hc_tool_probability: 0.3        # push on the gripper (else on the arm links) ...
+  hc_tool_probability: 0.45       # push on the gripper (else on the arm links) ...
   hc_held_object_probability: 0.3 # ... or, while holding, on the held object
   hc_tool_force_scale: 0.6        # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
   hc_lever: [0.2, 0.5]            # m: arm-link pushes land this far up the forearm (tool -z)

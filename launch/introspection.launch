@@ -1,9 +1,12 @@
 <launch>
-  <!-- Online introspection: a local redis-server and the feature buffer node (features at
-       `rate` Hz into a Redis Stream holding the last `retention` seconds). -->
+  <!-- Online introspection: a local redis-server, the feature buffer node (features at `rate` Hz
+       into a Redis Stream holding the last `retention` seconds; with `models_dir`, each node's
+       forward-gradient detector publishing /anomaly_detection_signal) and, with `models_dir`,
+       the /anomaly_classification service. -->
   <arg name="redis_port" default="6379"/>
   <arg name="rate" default="200"/>
   <arg name="retention" default="10"/>
+  <arg name="models_dir" default=""/>
 
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"
         required="true"/>
@@ -11,5 +14,12 @@
     <param name="redis_port" value="$(arg redis_port)" type="int"/>
     <param name="rate" value="$(arg rate)" type="double"/>
     <param name="retention" value="$(arg retention)" type="double"/>
+    <param name="models_dir" value="$(arg models_dir)"/>
+  </node>
+  <node if="$(eval models_dir != '')" pkg="smach_recovery" type="anomaly_classification"
+        name="anomaly_classification" output="log">
+    <param name="models_dir" value="$(arg models_dir)"/>
+    <param name="redis_port" value="$(arg redis_port)" type="int"/>
+    <param name="rate" value="$(arg rate)" type="double"/>
   </node>
 </launch>

@@ -85,10 +85,15 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "rule": rule_obj.to_dict(),
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
+    dims = set()
     try:
+        ds_manifest = os.path.join(dataset_dir, "manifest.json")
+        if os.path.exists(ds_manifest):
+            manifest["features"] = read_json(ds_manifest, "dataset manifest").get("features")
         for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
             node_id = int(re.search(r"nominal_node_(\d+)\.npz$", path).group(1))
             seqs = _sequences(path)
+            dims.update(s.shape[1] for s in seqs)
             if len(seqs) < min_nominal_runs:
                 manifest["skipped"][f"node_{node_id}"] = f"{len(seqs)} nominal runs < {min_nominal_runs}"
                 continue
@@ -102,6 +107,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
         for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
             label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
             seqs = _sequences(path)
+            dims.update(s.shape[1] for s in seqs)
             if len(seqs) < 2:
                 manifest["skipped"][label] = f"{len(seqs)} windows < 2"
                 continue
@@ -114,6 +120,9 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                                           "floor": AnomalyClassifier.floor_from_training(model, seqs)}
         if not manifest["nodes"] and not manifest["classes"]:
             raise DataError(f"{dataset_dir}: nothing to train (skipped: {manifest['skipped']})")
+        if len(dims) != 1:
+            raise DataError(f"{dataset_dir}: sequences disagree on the feature dimension: {sorted(dims)}")
+        manifest["dim"] = dims.pop()
         write_json(os.path.join(tmp, "manifest.json"), manifest)
         if os.path.exists(out_dir):
             old = tmp + ".old"

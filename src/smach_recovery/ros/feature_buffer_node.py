@@ -14,11 +14,17 @@ Parameters
 ~retention : float, default 10         seconds kept in Redis (trimmed continuously)
 ~max_latency : float, default 0.1      a silent sensor holds its last value after this long (s)
 ~loop_rate : float, default 100        processing loop (Hz)
+~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
+                                       detector on the rows and publish flags (none: buffer only)
 
 Subscribes
 ----------
 /robotiq_force_torque_wrench, /TactileSensor4/StaticData, /robot/limb/right/endpoint_state,
 /smach_recovery/skill_tag
+
+Publishes
+---------
+/anomaly_detection_signal (smach_recovery/AnomalySignal) when the active node's detector flags
 
 Provides
 --------
@@ -33,7 +39,7 @@ import numpy as np
 import rospy
 from geometry_msgs.msg import WrenchStamped
 
-from smach_recovery.msg import EndpointState, SkillTag, StaticData
+from smach_recovery.msg import AnomalySignal, EndpointState, SkillTag, StaticData
 from smach_recovery.srv import GetJson, GetJsonResponse
 
 from ..errors import SmachRecoveryError
@@ -63,7 +69,7 @@ class _Inbox:
 
 class FeatureBufferNode:
     def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
-                 retention=10.0, max_latency=0.1, loop_rate=100.0):
+                 retention=10.0, max_latency=0.1, loop_rate=100.0, bundle=None, min_flag_gap=1.0):
         self.spec = default_spec(rate)
         self.stream = FeatureStream(self.spec)
         self.buffer = RedisFeatureBuffer(self.spec.dim, key=redis_key, host=redis_host, port=redis_port,
@@ -76,6 +82,13 @@ class FeatureBufferNode:
         self.tag_lock = threading.Lock()
         self.loop_times = []
         self.rows_total = 0
+        self.bundle = bundle
+        self.min_flag_gap = float(min_flag_gap)
+        self.active_node = None
+        self.last_flag = -np.inf
+        self.flags = []                      # (stamp, node id, grad)
+        self.filter_times = []
+        self.pub_anomaly = rospy.Publisher(names.ANOMALY_SIGNAL, AnomalySignal, queue_size=10)
         rospy.Subscriber(names.WRENCH, WrenchStamped, self._on_wrench, queue_size=2000, tcp_nodelay=True)
         rospy.Subscriber(names.TACTILE_STATIC, StaticData, self._on_tactile, queue_size=2000, tcp_nodelay=True)
         rospy.Subscriber(names.ENDPOINT_STATE, EndpointState, self._on_endpoint, queue_size=500, tcp_nodelay=True)
@@ -125,9 +138,40 @@ class FeatureBufferNode:
         self.stream.advance_to(rospy.get_time() - self.max_latency)
         rows = self.stream.poll()
         if len(rows.t):
-            self.buffer.write(rows.t, rows.X, self.node_ids_at(rows.t))
+            nodes = self.node_ids_at(rows.t)
+            self.buffer.write(rows.t, rows.X, nodes)
             self.rows_total += len(rows.t)
+            if self.bundle is not None:
+                self._detect(rows.t, rows.X, nodes)
         return rows
+
+    def _detect(self, stamps, X, nodes):
+        for t, x, node in zip(stamps, X, nodes):
+            node = int(node)
+            if node != self.active_node:          # a new node: its own model, a fresh filter
+                self.active_node = node
+                det = self.bundle.detectors.get(node)
+                if det is not None:
+                    det.reset()
+            det = self.bundle.detectors.get(node)
+            if det is None:
+                continue
+            t0 = time.perf_counter()
+            grad, flag = det.step(x)
+            self.filter_times.append(time.perf_counter() - t0)
+            if flag and t - self.last_flag >= self.min_flag_gap:
+                self.last_flag = t
+                self.flags.append((float(t), node, float(grad)))
+                del self.flags[:-100]
+                msg = AnomalySignal()
+                msg.header.stamp = rospy.Time.from_sec(float(t))
+                msg.node_id, msg.score, msg.threshold = node, float(grad), det.threshold
+                self.pub_anomaly.publish(msg)
+                rospy.logwarn("introspection: anomaly in node %d at %.3f (grad %.1f < %.1f)",
+                              node, t, grad, det.threshold)
+            if flag:
+                det.flagged_at = None             # keep watching: later flags are rate-limited
+        del self.filter_times[:-5000]
 
     def spin(self):
         while not rospy.is_shutdown():
@@ -147,6 +191,9 @@ class FeatureBufferNode:
                 "feature_names": self.spec.feature_names, "stream": self.stream.stats,
                 "malformed": dict(self.inbox.malformed), "redis": dict(self.buffer.stats),
                 "redis_connected": self.buffer.connected, "redis_length": self.buffer.length(),
+                "flags": self.flags[-20:],
+                "filter_us_median": round(1e6 * float(np.median(self.filter_times)), 1) if self.filter_times else None,
+                "filter_us_p99": round(1e6 * float(np.percentile(self.filter_times, 99)), 1) if self.filter_times else None,
                 "loop_ms_median": round(1000 * float(np.median(lt)), 3),
                 "loop_ms_p99": round(1000 * float(np.percentile(lt, 99)), 3)}
 
@@ -168,11 +215,16 @@ class _RosLogger:
 def main():
     rospy.init_node("feature_buffer")
     try:
+        models_dir = rospy.get_param("~models_dir", "")
+        bundle = None
+        if models_dir:
+            from ..introspection.bundle import IntrospectionBundle
+            bundle = IntrospectionBundle.load(models_dir)
         node = FeatureBufferNode(
             rate=_num("~rate", 200.0), redis_host=rospy.get_param("~redis_host", "127.0.0.1"),
             redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
             retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.1),
-            loop_rate=_num("~loop_rate", 100.0))
+            loop_rate=_num("~loop_rate", 100.0), bundle=bundle)
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)

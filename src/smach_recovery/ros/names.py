@@ -12,3 +12,4 @@ ANOMALY_SIGNAL = "/anomaly_detection_signal"
 WORLD_SUMMARY = "/mock_baxter/world_summary"
 SENSOR_TOPICS = (ENDPOINT_STATE, WRENCH, TACTILE_STATIC, TACTILE_DYNAMIC)
 RATE_MONITOR_RATES = "/topic_rate_monitor/rates"
+ANOMALY_CLASSIFICATION = "/anomaly_classification"

@@ -534,7 +534,7 @@ class AnomalyConfig(_Section):
     hc_delay: Tuple[float, float] = (0.1, 0.75)
     hc_force: Tuple[float, float] = (10.0, 45.0)
     hc_duration: Tuple[float, float] = (0.15, 0.5)
-    hc_tool_probability: float = 0.3
+    hc_tool_probability: float = 0.45
     hc_held_object_probability: float = 0.3
     hc_tool_force_scale: float = 0.6
     hc_lever: Tuple[float, float] = (0.2, 0.5)

@@ -1,0 +1,119 @@
+"""The anomaly classification service: ±window from the Redis buffer, scored by every class model.
+
+Parameters
+----------
+~models_dir : str (required)      an introspection bundle (smach_recovery.introspection.bundle)
+~redis_host, ~redis_port, ~redis_key   the feature buffer (as the feature_buffer node)
+~pre, ~post : float               window before/after the anomaly time (default: the bundle's, ±2 s)
+~max_wait : float, default 5      longest wait for the post-window to arrive (s)
+~min_coverage : float, default 0.5  fraction of the expected rows the window must hold
+
+Provides
+--------
+/anomaly_classification (smach_recovery/AnomalyClassification)
+~stats (smach_recovery/GetJson): request count, latencies (ms) once the post-window is in
+"""
+
+import json
+import threading
+import time
+
+import numpy as np
+import rospy
+
+from smach_recovery.srv import (AnomalyClassification, AnomalyClassificationResponse, GetJson,
+                                GetJsonResponse)
+
+from ..errors import SmachRecoveryError
+from ..introspection import RedisFeatureBuffer
+from ..introspection.bundle import IntrospectionBundle
+from . import names
+
+__all__ = ["ClassificationService", "main"]
+
+
+class ClassificationService:
+    def __init__(self, bundle, buffer, pre, post, rate, max_wait=5.0, min_coverage=0.5):
+        self.bundle, self.buffer = bundle, buffer
+        self.pre, self.post, self.rate = float(pre), float(post), float(rate)
+        self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
+        self.lock = threading.Lock()        # one Redis client: serialise requests
+        self.latencies = []
+        self.requests = 0
+        self.errors = 0
+
+    def handle(self, req):
+        self.requests += 1
+        try:
+            return self._handle(req)
+        except (SmachRecoveryError, ValueError) as exc:   # never take the server down
+            self.errors += 1
+            return AnomalyClassificationResponse(ok=False, message=str(exc))
+
+    def _handle(self, req):
+        t = float(req.anomaly_start_time_in_secs)
+        if not np.isfinite(t) or t <= 0:
+            raise ValueError(f"anomaly_start_time_in_secs must be a positive ROS time, got {t!r}")
+        if self.bundle.classifier is None:
+            raise ValueError("the introspection bundle has no class models")
+        t_end = t + self.post
+        now = rospy.get_time()
+        if t_end - now > self.max_wait:
+            raise ValueError(f"anomaly time {t:.3f} is {t - now:.1f} s in the future; the post-window "
+                             f"would not be in the buffer within ~max_wait {self.max_wait:.1f} s")
+        while rospy.get_time() < t_end + 0.02 and not rospy.is_shutdown():   # wait for the post-window
+            rospy.sleep(0.01)
+        t0 = time.perf_counter()
+        with self.lock:
+            deadline = time.monotonic() + 1.0
+            while True:        # rows reach Redis a few loop periods after their stamp
+                win = self.buffer.window(t - self.pre, t_end)
+                newest = self.buffer.newest_stamp
+                if (newest is not None and newest >= t_end) or time.monotonic() > deadline:
+                    break
+                time.sleep(0.01)
+        expected = (self.pre + self.post) * self.rate
+        if len(win.t) < self.min_coverage * expected:
+            held = self.buffer.window(0.0, 1e12) if len(win.t) == 0 else win
+            span = f"[{held.t[0]:.3f}, {held.t[-1]:.3f}]" if len(held.t) else "nothing"
+            raise ValueError(f"anomaly time {t:.3f}: the buffer holds {len(win.t)} of ~{expected:.0f} rows for "
+                             f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {span}); the time is outside "
+                             f"the buffer or the feature stream stopped")
+        res = self.bundle.classifier.classify(win.X)
+        self.latencies.append(1000.0 * (time.perf_counter() - t0))
+        del self.latencies[:-1000]
+        return AnomalyClassificationResponse(
+            ok=True, message="", predicted_label=res.label, predicted_proba=res.confidence,
+            best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=len(win.t))
+
+    def stats(self):
+        lat = np.array(self.latencies) if self.latencies else np.full(1, np.nan)
+        return {"requests": self.requests, "errors": self.errors,
+                "latency_ms_median": float(np.nanmedian(lat)), "latency_ms_p95": float(np.nanpercentile(lat, 95))}
+
+
+def main():
+    rospy.init_node("anomaly_classification")
+    try:
+        models_dir = rospy.get_param("~models_dir")
+        bundle = IntrospectionBundle.load(models_dir)
+        pre, post = bundle.window
+        pre = float(rospy.get_param("~pre", pre))
+        post = float(rospy.get_param("~post", post))
+        buffer = RedisFeatureBuffer(int(bundle.manifest["dim"]), key=rospy.get_param("~redis_key", "introspection:features"),
+                                    host=rospy.get_param("~redis_host", "127.0.0.1"),
+                                    port=int(rospy.get_param("~redis_port", 6379)))
+        service = ClassificationService(bundle, buffer, pre, post, rate=float(rospy.get_param("~rate", 200.0)),
+                                        max_wait=float(rospy.get_param("~max_wait", 5.0)),
+                                        min_coverage=float(rospy.get_param("~min_coverage", 0.5)))
+    except KeyError as exc:
+        rospy.logfatal("anomaly_classification: missing required parameter %s", exc)
+        raise SystemExit(2)
+    except (SmachRecoveryError, ValueError, TypeError) as exc:
+        rospy.logfatal("anomaly_classification: %s", exc)
+        raise SystemExit(2)
+    rospy.Service(names.ANOMALY_CLASSIFICATION, AnomalyClassification, service.handle)
+    rospy.Service("~stats", GetJson, lambda _r: GetJsonResponse(json.dumps(service.stats())))
+    rospy.loginfo("anomaly_classification: classes %s, window -%.1f/+%.1f s", bundle.classifier.labels
+                  if bundle.classifier else [], pre, post)
+    rospy.spin()
