@@ -31,6 +31,8 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   settle_position_tolerance: 0.003     # trajectory done when within these of the last point
   settle_orientation_tolerance: 0.02
   settle_velocity_tolerance: 0.02
+  squish_enabled: false           # Baxter's squish detection everywhere (else only around injected TC/WC:
+                                  # the nominal node 1 drags the open fingers through packed objects, ~100 N)
   squish_force: 16.0              # N: Baxter's squish detection -- an environment contact force above this ...
   squish_time: 0.05               # s ... for this long pauses the trajectory (set-point held, still pressing) ...
   squish_pause: 2.0               # s ... then it goes on (0 disables).  Obstructed trajectories time out.

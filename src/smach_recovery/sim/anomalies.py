@@ -209,12 +209,14 @@ class AnomalyInjector:
         self._seq = 0
         self.next_time = math.inf
         self._flap_node = None
+        self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
 
     # ------------------------------------------------------------------ driving
     def on_tag(self, t, tag):
         """The active skill tag changed to ``tag`` at sim time ``t``."""
         tag = int(tag)
         self.tag = tag
+        self.squish_armed = False
         if tag <= 0:
             return
         if tag == 1 and self.sim.world.flaps and self._flap_node is not None:
@@ -452,6 +454,7 @@ class AnomalyInjector:
                                                                yaw_quat(yaw)]))
                         params = {"cause_time": t, "target": target, "neighbour": name, "moved_from": status,
                                   "side": side, "overlap": overlap, "neighbour_xy": xy}
+                        self.squish_armed = True
                         self._contact_onset("TC", node, params, tool_only=True)
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
@@ -579,6 +582,7 @@ class AnomalyInjector:
             height = max(0.01, found[1] + depth - wall_top)
         w.set_box_flap(side, float(height))
         self._flap_node = node
+        self.squish_armed = True
         params = {"cause_time": t, "side": side, "flap_height": float(height), "depth": depth,
                   "object": sim.gripper.held.name if sim.gripper.held is not None else None}
         self._contact_onset("WC", node, params)

@@ -177,6 +177,7 @@ class ArmConfig(_Section):
     settle_position_tolerance: float = 0.003
     settle_orientation_tolerance: float = 0.02
     settle_velocity_tolerance: float = 0.02
+    squish_enabled: bool = False
     squish_force: float = 16.0
     squish_time: float = 0.05
     squish_pause: float = 2.0
@@ -202,6 +203,7 @@ class ArmConfig(_Section):
         "settle_position_tolerance": _pos(hi=0.1),
         "settle_orientation_tolerance": _pos(hi=1.0),
         "settle_velocity_tolerance": _pos(hi=1.0),
+        "squish_enabled": _boolean,
         "squish_force": _pos(hi=1000.0),
         "squish_time": _nonneg(10.0),
         "squish_pause": _nonneg(60.0),

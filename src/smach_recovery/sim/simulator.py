@@ -313,7 +313,8 @@ class Simulator:
         """Baxter's squish detection: an environment contact force above ``arm.squish_force``
         for ``arm.squish_time`` pauses the trajectory for ``arm.squish_pause`` s."""
         a = self.cfg.arm
-        if a.squish_pause <= 0 or float(f @ f) <= a.squish_force ** 2:
+        if not (a.squish_enabled or self.anomalies.squish_armed) or a.squish_pause <= 0 \
+                or float(f @ f) <= a.squish_force ** 2:
             self._squish_time = 0.0
             return
         self._squish_time += self.dt

@@ -45,7 +45,8 @@ def test_nominal_config_has_no_anomalies(yaml_path):
 
 
 def test_squish_detection_pauses_an_arm_pressing_on_the_table():
-    sim = Simulator(quiet_config(seed=2))
+    from smach_recovery.sim.config import ArmConfig
+    sim = Simulator(quiet_config(seed=2, arm=ArmConfig(squish_enabled=True)))
     robot = SimRobot(sim, keep_batches=True)
     g = sim.cfg.gripper
     tip = g.pad_length / 2 + g.tip_extension

@@ -1,0 +1,59 @@
+"""``python -m smach_recovery train …``: a dataset directory -> an introspection bundle.
+
+The dataset is what ``dataset extract`` (recorded trials) or the batch simulator
+writes: ``nominal_node_<id>.npz`` (>= 7 nominal runs per node, the paper's rule) and
+``anomaly_<LABEL>.npz`` (±window anomaly sequences).  The bundle holds one nominal
+sHDP-VAR-HMM per node with its forward-gradient threshold, and one model per class.
+"""
+
+import sys
+import time
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub):
+    p = sub.add_parser("train", help="train per-node detectors and per-class models from a dataset")
+    p.add_argument("--dataset", required=True, help="dataset directory (nominal_node_*.npz, anomaly_*.npz)")
+    p.add_argument("--out", required=True, help="bundle directory to write (replaced atomically)")
+    p.add_argument("--alloc", choices=["shdp", "hmm"], default="shdp")
+    p.add_argument("--obs", choices=["ar1", "gauss"], default="ar1")
+    p.add_argument("--algo", choices=["memovb", "vb"], default="memovb")
+    p.add_argument("--K", type=int, default=10, help="truncation / number of states")
+    p.add_argument("--folds", type=int, default=3)
+    p.add_argument("--restarts", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rule", choices=["paper", "quantile"], default="paper",
+                   help="threshold rule: the paper's grad_min - range/2, or a nominal quantile")
+    p.add_argument("--warmup", type=int, default=5, help="steps ignored at the start of a node")
+    p.add_argument("--pre", type=float, default=2.0)
+    p.add_argument("--post", type=float, default=2.0)
+    return p
+
+
+def run(args):
+    from ..errors import SmachRecoveryError
+    from ..introspection.bundle import train_bundle
+
+    t0 = time.monotonic()
+
+    def progress(msg):
+        print(f"[{time.monotonic() - t0:6.1f} s] {msg}", flush=True)
+
+    try:
+        manifest = train_bundle(
+            args.dataset, args.out,
+            hmm_params={"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K},
+            rule={"name": args.rule}, warmup=args.warmup, folds=args.folds, restarts=args.restarts,
+            seed=args.seed, window=(args.pre, args.post), progress=progress)
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for node, info in sorted(manifest["nodes"].items(), key=lambda kv: int(kv[0])):
+        print(f"node {node}: {info['runs']} runs, {info['states']} states, threshold {info['threshold']:.2f}")
+    for label, info in sorted(manifest["classes"].items()):
+        print(f"class {label}: {info['windows']} windows, {info['states']} states")
+    for what, why in sorted(manifest["skipped"].items()):
+        print(f"skipped {what}: {why}")
+    print(f"wrote {args.out} in {time.monotonic() - t0:.1f} s")
+    return 0
