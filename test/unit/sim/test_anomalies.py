@@ -242,3 +242,25 @@ def test_anomaly_config_validation_and_round_trip():
     with pytest.raises(ConfigError, match=r"anomalies.probabilities.3.OS"):
         SimConfig.from_dict({"anomalies": {"probabilities": {3: {"OS": 1.5}}}})
     assert AnomalyConfig().enabled is False
+
+
+# ----------------------------------------------------------------------------- through the task
+def test_an_anomaly_fails_the_nominal_task_without_hanging(tmp_path):
+    from smach_recovery.cli.sim import _world, teach
+    from smach_recovery.config import default_config_path, load_yaml
+    from smach_recovery.skills import SkillLibrary
+    from smach_recovery.task.kitting import kitting_graph
+    from smach_recovery.task.runner import quiet_smach, run_graph, runtime_from_config
+
+    quiet_smach()
+    task = load_yaml(default_config_path("task.yaml"))
+    teach(SimConfig(), task, str(tmp_path / "skills"))
+    d = SimConfig(seed=4).to_dict()
+    d["anomalies"] = {"enabled": True, "scenario": "exp3", "scenario_index": 3}      # NO at node 2
+    sim, robot, frames = _world(SimConfig.from_dict(d))
+    runtime, _, _ = runtime_from_config(task, robot, frames, SkillLibrary(str(tmp_path / "skills")),
+                                        clock=lambda: sim.time, sleep=robot.wait)
+    outcome, ctx = run_graph(kitting_graph(), runtime, 1)
+    assert outcome == "task_failed" and "without gripping" in ctx.error
+    (rec,) = sim.anomaly_log
+    assert (rec.label, rec.node_id) == ("NO", 2) and sim.time < 30.0

@@ -1,0 +1,47 @@
+#!/usr/bin/env python3
+"""rostest: the feature buffer node keeps ~the last 10 s of 200 Hz feature rows in Redis."""
+
+import json
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+
+from smach_recovery.introspection import RedisFeatureBuffer, default_spec
+from smach_recovery.srv import GetJson
+
+
+class FeatureBufferTest(unittest.TestCase):
+    def test_rows_rate_retention_and_values(self):
+        rospy.init_node("test_feature_buffer")
+        port = rospy.get_param("/redis_port")
+        rospy.wait_for_service("/feature_buffer/stats", 30)
+        stats = rospy.ServiceProxy("/feature_buffer/stats", GetJson)
+        spec = default_spec()
+        buf = RedisFeatureBuffer(spec.dim, port=port)
+        rospy.sleep(14.0)                                   # longer than the retention
+        now = rospy.get_time()
+        win = buf.window(now - 5.0, now)
+        self.assertTrue(buf.last_read_complete)
+        span = win.t[-1] - win.t[0]
+        rate = (len(win.t) - 1) / span
+        self.assertGreater(rate, 195.0, f"{len(win.t)} rows over {span:.2f} s")
+        np.testing.assert_allclose(np.diff(win.t), 1.0 / spec.rate, atol=1e-6)   # one time base
+        self.assertLess(now - win.t[-1], 0.5, "rows lag the clock by more than 0.5 s")
+        everything = buf.window(0.0, now + 1.0)
+        held = everything.t[-1] - everything.t[0]
+        self.assertGreater(held, 9.5)
+        self.assertLess(held, 13.0, f"the buffer holds {held:.1f} s: it is not trimmed")
+        names = spec.feature_names
+        force_norm = win.X[:, names.index("force_norm")]
+        self.assertTrue(np.all(force_norm > 0.5), "the wrist FT sensor reads the tool's weight")
+        self.assertTrue(np.all(win.X[:, names.index("tactile_std_max")] < 60), "empty hand: no contact")
+        s = json.loads(stats().json)
+        self.assertEqual(s["malformed"], {"wrench": 0, "tactile": 0, "endpoint": 0})
+        self.assertTrue(s["redis_connected"])
+        self.assertLess(s["loop_ms_p99"], 20.0)
+
+
+if __name__ == "__main__":
+    rostest.rosrun("smach_recovery", "feature_buffer", FeatureBufferTest)
