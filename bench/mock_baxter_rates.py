@@ -50,7 +50,7 @@ def measure(rate, seconds):
 </launch>""")
     launch.close()
     proc = subprocess.Popen(["roslaunch", "--port", str(port), launch.name], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=open(f"/tmp/mock_rates_{rate}.log", "w"), stderr=subprocess.STDOUT)
     try:
         time.sleep(6.0)                                 # start-up
         pids = {"mock_baxter": pids_of(f"__name:=mock_baxter.*{port}|mock_baxter.*__log") ,

@@ -17,6 +17,7 @@ COMMANDS = {
     "skills": "learn DMP skills from recorded demonstrations; list or check a skill library",
     "sim": "run kitting trials on the batch simulator (no ROS), much faster than real time",
     "graph": "show or validate a task graph",
+    "dataset": "build training datasets (npz + manifest) from recorded rosbags",
     "train": "train per-node anomaly detectors and per-class anomaly models from a dataset",
 }
 

@@ -57,10 +57,14 @@ class TrialRecord:
                    meta["summary"], meta["feature_names"])
 
 
-def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=200.0):
+def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=200.0, stop_after=None):
     """Run the kitting machine once on the batch simulator and record it.
 
     ``sim_cfg`` carries the world seed and the anomaly plan (``anomalies`` section).
+    ``stop_after`` (s, optional): once an anomaly has happened, no further node is
+    started after ``onset + stop_after`` (the running node finishes), and the
+    recording is extended to at least ``last onset + stop_after`` — enough for the
+    ±2 s windows of evaluation, at a fraction of the cost of the whole task.
     """
     from ..introspection import FeatureStream, default_spec
     from ..introspection.dataset import align_tags
@@ -83,18 +87,27 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     sim = Simulator(sim_cfg)
     robot = SimRobot(sim, on_batch=on_batch)
     frames = SimFrames(sim, robot)
+    def stop_requested():
+        log = sim.anomaly_log
+        return stop_after is not None and bool(log) and sim.time > log[0].onset + float(stop_after)
+
     runtime, _cell, total = runtime_from_config(task_cfg, robot, frames, SkillLibrary(skills_dir),
-                                                clock=lambda: sim.time, sleep=robot.wait)
+                                                clock=lambda: sim.time, sleep=robot.wait,
+                                                shutdown_requested=stop_requested)
     wall0 = time.perf_counter()
     outcome, ctx = run_graph(kitting_graph(), runtime, objects_total or total)
     robot.wait(0.5)                          # let the last rows complete
+    if stop_after is not None and sim.anomaly_log:
+        rest = max(r.onset for r in sim.anomaly_log) + float(stop_after) + 0.1 - sim.time
+        if rest > 0:
+            robot.wait(rest)
     t = np.concatenate(rows_t) if rows_t else np.empty(0)
     X = np.concatenate(rows_X) if rows_X else np.empty((0, spec.dim))
     tag_t, tag_v = zip(*robot.tag_log)
     tags = align_tags(np.array(tag_t), np.array(tag_v), t)
     anomalies = [r.to_dict() for r in sim.anomaly_log]
     summary = {"outcome": outcome, "objects_packed": ctx.objects_packed, "objects_total": ctx.objects_total,
-               "error": ctx.error, "sim_seconds": round(sim.time, 3),
+               "error": ctx.error, "stopped_early": bool(stop_requested()), "sim_seconds": round(sim.time, 3),
                "wall_seconds": round(time.perf_counter() - wall0, 3),
                "world": sim.world_summary(), "nodes": [h.node_id for h in ctx.history]}
     return TrialRecord(str(name), int(sim_cfg.seed), t, X, tags, anomalies, summary, spec.feature_names)

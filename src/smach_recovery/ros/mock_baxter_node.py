@@ -133,14 +133,13 @@ class MockBaxterNode:
             twist_to_msg(tw, e.twist)
             wrench_to_msg(w, e.wrench)
             self.pub_state.publish(e)
-        if len(b.endpoint_t):
-            with self.lock:
-                g = self.sim.gripper_state()
-                max_width = self.sim.config.gripper.max_width
+        if len(b.gripper_t):
             gm = self._msg_grip
-            gm.header.stamp = self._stamp(b.endpoint_t[-1])
-            gm.width, gm.max_width, gm.moving, gm.gripping = float(g.width), float(max_width), bool(g.moving), bool(g.gripping)
-            self.pub_gripper.publish(gm)
+            gm.max_width = float(self.sim.config.gripper.max_width)
+            for t, w, moving, gripping in zip(b.gripper_t, b.gripper_width, b.gripper_moving, b.gripper_gripping):
+                gm.header.stamp = self._stamp(t)
+                gm.width, gm.moving, gm.gripping = float(w), bool(moving), bool(gripping)
+                self.pub_gripper.publish(gm)
 
     def _publish_tf(self):
         with self.lock:
