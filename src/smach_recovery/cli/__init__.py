@@ -19,6 +19,7 @@ COMMANDS = {
     "graph": "show or validate a task graph",
     "dataset": "build training datasets (npz + manifest) from recorded rosbags",
     "train": "train per-node anomaly detectors and per-class anomaly models from a dataset",
+    "evaluate": "evaluate anomaly identification and classification on seeded simulated trials",
 }
 
 

@@ -64,7 +64,7 @@ def teach(sim_cfg, task_cfg, out, teacher_seed=7):
     skills.context = {"wall_height": cell.box_wall_height, "box_z": float(sim.box_pose()[2])}
     runtime.max_linear_speed = 10.0
     graph = kitting_graph()
-    outcome, ctx = run_graph(graph, runtime, objects_total=1)
+    outcome, ctx = run_graph(graph, runtime, objects_total=2)   # the 2nd cycle starts in the box
     if outcome != TASK_DONE:
         raise RuntimeError(f"the demonstration failed: {ctx.error}")
     rec = robot.recorded()

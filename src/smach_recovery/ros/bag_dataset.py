@@ -56,10 +56,10 @@ TAG_MULTIMODAL_TOPIC = "/tag_multimodal"
 TAG_MULTIMODAL_TYPE = "birl_baxter_tasks/Tag_MultiModal"
 IMPORT_SCHEMA_VERSION = 1
 
-_TRIAL_TOPICS = (names.ENDPOINT_STATE, names.WRENCH, names.TACTILE_STATIC, names.SKILL_TAG,
-                 names.ANOMALY_SIGNAL)
+_TRIAL_TOPICS = (names.ENDPOINT_STATE, names.WRENCH, names.TACTILE_STATIC, names.TACTILE_DYNAMIC,
+                 names.SKILL_TAG, names.ANOMALY_SIGNAL)
 _STREAM_TOPIC = {"endpoint": names.ENDPOINT_STATE, "wrench": names.WRENCH,
-                 "tactile": names.TACTILE_STATIC}
+                 "tactile": names.TACTILE_STATIC, "dynamic": names.TACTILE_DYNAMIC}
 
 
 def _quiet(*_a, **_k):
@@ -151,21 +151,43 @@ def _stamp(msg):
     return msg.header.stamp.to_sec()
 
 
+class _Rows:
+    """A float64 (n, width) array filled row by row; preallocated from the bag's per-topic message
+    count (memory ~ 8 bytes per value, not a Python tuple per message), grown if it is exceeded."""
+
+    def __init__(self, capacity, width):
+        self.a = np.empty((max(int(capacity), 16), width), dtype=np.float64)
+        self.n = 0
+
+    def next(self):
+        if self.n == len(self.a):
+            self.a = np.concatenate([self.a, np.empty_like(self.a)], axis=0)
+        self.n += 1
+        return self.a[self.n - 1]
+
+    def get(self):
+        return self.a[:self.n]
+
+
 def read_trial_streams(bag, progress=None, every=100000):
     """The raw streams of one trial bag, by header stamp, in recording order.
 
     Returns a dict: ``endpoint`` ``(t, pose (n,7) [x y z qw qx qy qz], twist (n,6),
     wrench (n,6))``, ``wrench`` ``(t, (m,6))``, ``tactile`` ``(t, (k,56))`` (finger-major),
-    ``tag`` ``(t, tags)``, ``anomaly`` stamps, ``malformed`` (tactile messages without
-    2 x 28 taxels, skipped), ``messages`` (read), ``topics`` (present -> type).
+    ``dynamic`` ``(t, (j,2))``, ``tag`` ``(t, tags)``, ``anomaly`` stamps, ``malformed``
+    (tactile messages without 2 x 28 taxels or 2 dynamic readings, skipped), ``messages``
+    (read), ``topics`` (present -> type).
     """
-    topics = _topic_types(bag)
-    ep_t, ep = [], []
-    w_t, w = [], []
-    tc_t, tc = [], []
+    info = bag.get_type_and_topic_info().topics
+    topics = {t: i.msg_type for t, i in info.items()}
+    count = {t: (info[t].message_count if t in info else 0) for t in _TRIAL_TOPICS}
+    ep = _Rows(count[names.ENDPOINT_STATE], 20)          # stamp + pose 7 + twist 6 + wrench 6
+    w = _Rows(count[names.WRENCH], 7)                    # stamp + wrench 6
+    tc = _Rows(count[names.TACTILE_STATIC], 57)          # stamp + 2 x 28 taxels
+    dy = _Rows(count[names.TACTILE_DYNAMIC], 3)          # stamp + 2 fingers
     tag_t, tags, anomaly = [], [], []
     malformed = 0
-    total = bag.get_message_count(topic_filters=[t for t in _TRIAL_TOPICS if t in topics])
+    total = sum(count.values())
     n = 0
     for topic, msg, _bt in bag.read_messages(topics=list(_TRIAL_TOPICS)):
         n += 1
@@ -173,31 +195,37 @@ def read_trial_streams(bag, progress=None, every=100000):
             progress(n, total)
         if topic == names.WRENCH:
             f, tq = msg.wrench.force, msg.wrench.torque
-            w_t.append(_stamp(msg))
-            w.append((f.x, f.y, f.z, tq.x, tq.y, tq.z))
+            w.next()[:] = (_stamp(msg), f.x, f.y, f.z, tq.x, tq.y, tq.z)
         elif topic == names.TACTILE_STATIC:
             if len(msg.taxels) != 2 or any(len(x.values) != 28 for x in msg.taxels):
                 malformed += 1
                 continue
-            tc_t.append(_stamp(msg))
-            tc.append(tuple(msg.taxels[0].values) + tuple(msg.taxels[1].values))
+            row = tc.next()
+            row[0] = _stamp(msg)
+            row[1:29] = msg.taxels[0].values
+            row[29:57] = msg.taxels[1].values
+        elif topic == names.TACTILE_DYNAMIC:
+            if len(msg.data) != 2:
+                malformed += 1
+                continue
+            dy.next()[:] = (_stamp(msg), msg.data[0].value, msg.data[1].value)
         elif topic == names.ENDPOINT_STATE:
             p, q = msg.pose.position, msg.pose.orientation
             lv, av = msg.twist.linear, msg.twist.angular
             f, tq = msg.wrench.force, msg.wrench.torque
-            ep_t.append(_stamp(msg))
-            ep.append((p.x, p.y, p.z, q.w, q.x, q.y, q.z, lv.x, lv.y, lv.z, av.x, av.y, av.z,
-                       f.x, f.y, f.z, tq.x, tq.y, tq.z))
+            ep.next()[:] = (_stamp(msg), p.x, p.y, p.z, q.w, q.x, q.y, q.z, lv.x, lv.y, lv.z,
+                            av.x, av.y, av.z, f.x, f.y, f.z, tq.x, tq.y, tq.z)
         elif topic == names.SKILL_TAG:
             tag_t.append(_stamp(msg))
             tags.append(int(msg.tag))
         elif topic == names.ANOMALY_SIGNAL:
             anomaly.append(_stamp(msg))
-    E = np.asarray(ep, dtype=np.float64).reshape(-1, 19)
+    E, W, C, D = ep.get(), w.get(), tc.get(), dy.get()
     return {
-        "endpoint": (np.asarray(ep_t, dtype=np.float64), E[:, 0:7], E[:, 7:13], E[:, 13:19]),
-        "wrench": (np.asarray(w_t, dtype=np.float64), np.asarray(w, dtype=np.float64).reshape(-1, 6)),
-        "tactile": (np.asarray(tc_t, dtype=np.float64), np.asarray(tc, dtype=np.float64).reshape(-1, 56)),
+        "endpoint": (E[:, 0].copy(), E[:, 1:8], E[:, 8:14], E[:, 14:20]),
+        "wrench": (W[:, 0].copy(), W[:, 1:7]),
+        "tactile": (C[:, 0].copy(), C[:, 1:57]),
+        "dynamic": (D[:, 0].copy(), D[:, 1:3]),
         "tag": (np.asarray(tag_t, dtype=np.float64), np.asarray(tags, dtype=np.int64)),
         "anomaly": np.asarray(anomaly, dtype=np.float64),
         "malformed": malformed, "messages": n, "topics": topics,
@@ -300,6 +328,7 @@ def extract_trials(trial_dirs, out_dir, spec=None, pre=2.0, post=2.0, min_gap=1.
     s["nominal_segments"] = {str(f["node"]): f["sequences"] for f in manifest["files"].values()
                              if f["kind"] == "nominal"}
     write_json(os.path.join(out_dir, "manifest.json"), manifest)
+    _warn_stale(out_dir, manifest["files"], log)
     log(f"total: {len(trials)} trials: {s['trials_used']} used, {s['trials_discarded']} discarded, "
         f"{len(failed)} failed; anomaly windows {s['anomaly_windows'] or '{}'}; nominal segments per "
         f"node {s['nominal_segments'] or '{}'}; {time.monotonic() - t_start:.1f} s -> {out_dir}")
@@ -330,7 +359,7 @@ def _extract_one(writer, trial_dir, spec, head, log, progress_every):
     tag_t, tag_v = streams["tag"]
     tags = align_tags(tag_t, tag_v, t)
     bag_info = {"path": bag_path, "messages": streams["messages"], "note": note,
-                "malformed_tactile": streams["malformed"],
+                "malformed_tactile": streams["malformed"],  # static or dynamic
                 "samples": {s: int(len(streams[s][0])) for s in spec.streams},
                 "feature_stats": stats}
     dropped = {s: {k: v for k, v in st.items() if v} for s, st in stats.items()
@@ -414,6 +443,20 @@ def _per_message_features(spec, twist, wrench):
     return np.concatenate([b.compute(sampled) for b in spec.blocks], axis=1)
 
 
+def _fmt_skipped(skipped):
+    if not skipped:
+        return "none"
+    return ", ".join(f"tag {k}: {v['segments']} runs / {v['messages']} rows" for k, v in skipped.items())
+
+
+def _warn_stale(out_dir, files, log):
+    """Warn about .npz files in ``out_dir`` that this run did not write (an earlier run's)."""
+    stale = sorted(f for f in os.listdir(out_dir) if f.endswith(".npz") and f not in files)
+    if stale:
+        log(f"warning: {out_dir} also holds {stale}, not written by this run and not in its "
+            "manifest (use a fresh --out directory)")
+
+
 def _safe_key(name):
     import re
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("_") or "bag"
@@ -459,7 +502,7 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
         for s in rec["segments"]:
             used[s["tag"]] = used.get(s["tag"], 0) + 1
         log(f"{head}: {rec['messages']} messages, {rec['rows']} rows; segments per tag {used or '{}'}; "
-            f"skipped tags {rec['skipped_tags'] or '{}'}"
+            f"skipped (tag <= 0) {_fmt_skipped(rec['skipped_tags'])}"
             + (f"; dropped {rec['dropped_messages']} messages" if rec["dropped_messages"] else "")
             + (f"; {len(rec['short_segments'])} short segments left out" if rec["short_segments"] else ""))
     files = {}
@@ -493,9 +536,10 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
     if rate is None:
         manifest["features"]["alignment"] = "per_message"
     write_json(os.path.join(out_dir, "manifest.json"), manifest)
+    _warn_stale(out_dir, files, log)
     s = manifest["summary"]
     log(f"total: {len(bags)} bags ({s['bags_failed']} failed); sequences per tag "
-        f"{s['sequences_per_tag'] or '{}'}; skipped tags {s['skipped_tags'] or '{}'}; "
+        f"{s['sequences_per_tag'] or '{}'}; skipped (tag <= 0) {_fmt_skipped(s['skipped_tags'])}; "
         f"{time.monotonic() - t_start:.1f} s -> {out_dir}")
     return manifest
 

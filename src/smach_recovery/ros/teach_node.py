@@ -57,7 +57,7 @@ def main():
     while robot.tag_listeners() == 0 and rospy.get_time() < deadline and not rospy.is_shutdown():
         rospy.sleep(0.1)
     rospy.sleep(1.0)
-    outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=1)
+    outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=2)   # 2nd cycle: leaving the box
     rospy.sleep(1.0)   # let the recorder flush the last messages
     status_path = rospy.get_param("~status_path", "")
     if status_path:

@@ -187,12 +187,15 @@ class ScriptedTeacher:
         bump = np.sin(np.pi * u)
         path = p0 + np.outer(u, delta)
         if skill_name in _LATERAL:
+            clear_z = self._clear_z(p0, p1, context)
+            if (skill_name == "move_to_pre_pick" and clear_z is not None and p0[2] < clear_z - 0.005
+                    and hdist > 1e-6):          # leaving the box after a place: lift out first
+                return self._lift_first_path(p0, p1, u, clear_z)
             # sideways curvature of a human reach
             side = np.cross([0.0, 0.0, 1.0], horiz / hdist) if hdist > 1e-6 else np.array([1.0, 0.0, 0.0])
             path += np.outer(bump * rng.normal(0.0, 0.025) * dist, side)
             # arc: lift over the via point above the middle of the path (and the wall)
             height = rng.uniform(0.02, 0.05) * min(1.0, dist / 0.3)
-            clear_z = self._clear_z(p0, p1, context)
             if clear_z is not None:
                 u0, u1 = self._crossing(skill_name, p0, p1, context)
                 grid = np.linspace(u0, u1, 201)
@@ -211,6 +214,21 @@ class ScriptedTeacher:
             # vertical moves: a few millimetres of sideways drift
             drift = rng.normal(0.0, 0.0015, size=2)
             path[:, :2] += np.outer(bump, drift)
+        return path
+
+    def _lift_first_path(self, p0, p1, u, clear_z):
+        """A reach that starts inside the box (below the wall top): a human first lifts the
+        hand out, then moves across -- the sideways travel starts while still rising."""
+        rng = self._rng
+        z_top = max(clear_z, p1[2]) + rng.uniform(0.01, 0.03)
+        a = rng.uniform(0.25, 0.35)                       # share of the motion spent rising
+        rise = _minimum_jerk(np.clip(u / a, 0.0, 1.0))
+        start_xy = 0.6 * a
+        travel = _minimum_jerk(np.clip((u - start_xy) / (1.0 - start_xy), 0.0, 1.0))
+        settle = _minimum_jerk(np.clip((u - 0.75) / 0.25, 0.0, 1.0))
+        path = np.empty((len(u), 3))
+        path[:, :2] = p0[:2] + np.outer(travel, p1[:2] - p0[:2])
+        path[:, 2] = p0[2] + (z_top - p0[2]) * rise + (p1[2] - z_top) * settle
         return path
 
     # ------------------------------------------------------------- demonstrate

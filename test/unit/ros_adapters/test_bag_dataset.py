@@ -119,7 +119,8 @@ def make_trial(root, name, labels="hc\nTC\n\n", bag="indexed"):
             f.write(_CACHE["bag"])
     elif bag == "active":
         w = _write_bag(os.path.join(str(root), name + ".writing.bag"), _trial_messages(), close=False)
-        w.flush()                               # what a killed `rosbag record` leaves on disk
+        w.flush()                               # chunk written, python's file buffer not: what a
+        #                                         killed writer leaves on disk
         shutil.copyfile(w.filename, path + ".active")
         w.close()
     elif bag == "cut-index":
@@ -240,13 +241,13 @@ def test_interrupted_recordings_are_reindexed_on_a_copy(tmp_path, kind):
     assert any("note: unindexed bag" in line for line in logs)
     assert [a["label"] for a in rec["anomalies"]] == ["HC", "TC"]
     if kind == "active":
-        # the chunk still open when the writer died is lost; what the closed chunks hold is
-        # read exactly as from the complete bag
+        # what had not reached the disk when the writer died is lost (here the last chunk);
+        # what the complete chunks hold is read exactly as from the complete bag
         ref = make_trial(tmp_path, "experiment_at_ref")
         man_ref = extract_trials([ref], str(tmp_path / "ref"), log=None)
         assert 20 * 200 < rec["rows"] <= man_ref["trials"][0]["rows"]
-        a = read_npz(tmp_path / "ds" / "anomaly_TC.npz")[f"experiment_at_{kind}_000"]
-        b = read_npz(tmp_path / "ref" / "anomaly_TC.npz")["experiment_at_ref_000"]
+        a = read_npz(tmp_path / "ds" / "anomaly_TC.npz")[f"experiment_at_{kind}_001"]
+        b = read_npz(tmp_path / "ref" / "anomaly_TC.npz")["experiment_at_ref_001"]
         np.testing.assert_array_equal(a, b)
 
 
@@ -279,6 +280,21 @@ def test_chunked_feed_equals_batch_and_survives_long_recordings(tmp_path):
     assert stats["wrench"]["overflow"] == 0
     assert abs(len(t) - 39.99 * 200) <= 2
     np.testing.assert_allclose(X[:, 0], np.round((t - T0) * 1000.0), atol=1e-6)
+
+
+def test_feature_spec_file_and_missing_stream(tmp_path, capsys):
+    trial = make_trial(tmp_path, "experiment_at_f")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("rate: 50\nblocks:\n  - {kind: components, source: force}\n"
+                    "  - {kind: tactile_std, reduce: none}\n")
+    assert main(["dataset", "extract", trial, "--out", str(tmp_path / "ds"), "--features", str(spec),
+                 "--rate", "100"]) == 0
+    man = read_json(tmp_path / "ds" / "manifest.json")
+    assert man["feature_names"] == ["force_x", "force_y", "force_z", "tactile_std_f0", "tactile_std_f1"]
+    assert man["rate"] == 100.0 and man["features"]["rate"] == 100.0
+    spec.write_text("blocks:\n  - {kind: components, source: dynamic}\n")
+    assert main(["dataset", "extract", trial, "--out", str(tmp_path / "ds2"), "--features", str(spec)]) == 2
+    assert "no samples for ['dynamic'] (topics ['/TactileSensor4/Dynamic'])" in capsys.readouterr().out
 
 
 def test_cli_runs_as_a_module(tmp_path):

@@ -122,3 +122,18 @@ def test_wall_height_context_as_keywords(kitting_poses):
     times, poses = teacher.demonstrate("move_to_box", start, goal, wall_height=0.11)
     u = np.linalg.norm(poses[:, :2] - start[:2], axis=1) / np.linalg.norm(goal[:2] - start[:2])
     assert poses[(u > 0.3) & (u < 0.9), 2].min() >= goal[2] - 0.003
+
+
+def test_leaving_the_box_lifts_out_before_moving_across():
+    teacher = ScriptedTeacher(np.random.default_rng(3))
+    box_z, wall = -0.196, 0.11
+    start = np.r_[0.60, -0.61, -0.12, 0.0, 1.0, 0.0, 0.0]     # just released an object in the box
+    goal = np.r_[0.70, 0.10, 0.17, 0.0, 1.0, 0.0, 0.0]        # hovering over the next object
+    t, p = teacher.demonstrate("move_to_pre_pick", start, goal, wall_height=wall, box_z=box_z)
+    wall_top = box_z + wall
+    # while the hand is still within the box's footprint (|dy| < 0.15 from the start) it must be
+    # above the wall top once it has moved more than 2 cm sideways
+    lateral = np.linalg.norm(p[:, :2] - start[:2], axis=1)
+    inside = (lateral > 0.02) & (np.abs(p[:, 1] - start[1]) < 0.15)
+    assert np.all(p[inside, 2] > wall_top), p[inside, 2].min()
+    np.testing.assert_allclose(p[-1], goal, atol=1e-9)

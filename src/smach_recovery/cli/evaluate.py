@@ -1,0 +1,61 @@
+"""``python -m smach_recovery evaluate introspection …``: generate seeded batch trials,
+train the introspection models on a split of them and score online anomaly
+identification and classification (see docs/evaluation.md)."""
+
+import sys
+import time
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub):
+    p = sub.add_parser("evaluate", help="evaluate anomaly identification + classification on simulated trials")
+    s = p.add_subparsers(dest="evaluate_command", metavar="SUBCOMMAND", required=True)
+    q = s.add_parser("introspection", help="AD/AC metrics (paper Exp. 1-3) on batch-simulated trials")
+    q.add_argument("--seed", type=int, required=True, help="root seed (trial seeds, split, model fits)")
+    q.add_argument("--out", required=True, help="output directory (trials cached in OUT/trials)")
+    q.add_argument("--trials", type=int, default=None,
+                   help="number of anomaly trials (default 100); nominal trials = max(2, trials/10) "
+                        "unless --nominal-trials is given")
+    q.add_argument("--nominal-trials", type=int, default=None, help="number of nominal trials")
+    q.add_argument("--objects", type=int, default=None, help="objects per nominal trial (default 6)")
+    q.add_argument("--anomaly-objects", type=int, default=None, help="objects per anomaly trial (default 1)")
+    q.add_argument("--jobs", type=int, default=2, help="parallel trial processes (default 2)")
+    q.add_argument("--model", choices=["shdp-ar1", "hmm-gauss", "naive"], default="shdp-ar1")
+    q.add_argument("--compare", action="store_true", help="run all three models on the same trials")
+    q.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
+    q.add_argument("--min-nominal-runs", type=int, default=None,
+                   help="nominal runs a node model needs (default 7, the paper's rule; lower only for smoke tests)")
+    q.add_argument("--test-fraction", type=float, default=None, help="share of trials held out (default 0.3)")
+    q.add_argument("--world-config", default=None)
+    q.add_argument("--task-config", default=None)
+    return p
+
+
+def run(args):
+    from ..errors import SmachRecoveryError
+    from ..experiments.introspection_eval import DEFAULTS, evaluate
+
+    t0 = time.monotonic()
+
+    def say(msg):
+        print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
+
+    n_anom = DEFAULTS["n_anomaly"] if args.trials is None else args.trials
+    n_nom = args.nominal_trials
+    if n_nom is None:
+        n_nom = DEFAULTS["n_nominal"] if args.trials is None else max(2, args.trials // 10)
+    if n_anom < 0 or n_nom < 0 or args.jobs < 1:
+        print("error: --trials, --nominal-trials must be >= 0 and --jobs >= 1", file=sys.stderr)
+        return 2
+    try:
+        m = evaluate(args.out, seed=args.seed, model=args.model, n_anomaly=n_anom, n_nominal=n_nom,
+                     jobs=args.jobs, skills_dir=args.skills, objects=args.objects,
+                     anomaly_objects=args.anomaly_objects, min_nominal_runs=args.min_nominal_runs,
+                     test_fraction=args.test_fraction, compare=args.compare, world_path=args.world_config,
+                     task_path=args.task_config, say=say)
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    say(f"wrote {args.out}/metrics.json")
+    return 0
