@@ -27,6 +27,8 @@ def add_parser(sub):
     q.add_argument("--min-nominal-runs", type=int, default=None,
                    help="nominal runs a node model needs (default 7, the paper's rule; lower only for smoke tests)")
     q.add_argument("--test-fraction", type=float, default=None, help="share of trials held out (default 0.3)")
+    q.add_argument("--rule", choices=["paper", "quantile"], default=None,
+                   help="detector threshold rule (default paper: grad_min - range/2; quantile: q=1e-3 - IQR)")
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     return p
@@ -53,7 +55,7 @@ def run(args):
                      jobs=args.jobs, skills_dir=args.skills, objects=args.objects,
                      anomaly_objects=args.anomaly_objects, min_nominal_runs=args.min_nominal_runs,
                      test_fraction=args.test_fraction, compare=args.compare, world_path=args.world_config,
-                     task_path=args.task_config, say=say)
+                     task_path=args.task_config, rule=args.rule, say=say)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -58,7 +58,7 @@ MODELS = {
 
 DEFAULTS = {"n_anomaly": 100, "n_nominal": 10, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
             "test_fraction": 0.3, "max_nominal_runs": 30, "min_nominal_runs": 7, "window": 2.0,
-            "folds": 3, "restarts": 1, "warmup": 5}
+            "folds": 3, "restarts": 1, "warmup": 5, "rule": "paper"}
 
 
 # ---------------------------------------------------------------------------- planning
@@ -355,12 +355,12 @@ def test_records(records, det, window=2.0, curves=None):
 
 def evaluate(out_dir, seed=0, model="shdp-ar1", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,
              objects=None, anomaly_objects=None, min_nominal_runs=None, test_fraction=None, compare=False,
-             world_path=None, task_path=None, say=print):
+             world_path=None, task_path=None, rule=None, say=print):
     """The whole evaluation; returns the metrics dict (of ``model``; with ``compare`` all models)."""
     cfg = dict(DEFAULTS)
     for k, v in (("n_anomaly", n_anomaly), ("n_nominal", n_nominal), ("objects", objects),
                  ("anomaly_objects", anomaly_objects), ("min_nominal_runs", min_nominal_runs),
-                 ("test_fraction", test_fraction)):
+                 ("test_fraction", test_fraction), ("rule", rule)):
         if v is not None:
             cfg[k] = v
     if model not in MODELS:
@@ -466,7 +466,7 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
         labels = sorted(naive.centroids) + ["unknown"]
     else:
         bdir = os.path.join(work, "bundle")
-        man = train_bundle(ds_dir, bdir, hmm_params=MODELS[m], rule={"name": "paper"}, warmup=cfg["warmup"],
+        man = train_bundle(ds_dir, bdir, hmm_params=MODELS[m], rule={"name": cfg["rule"]}, warmup=cfg["warmup"],
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=seed,
                            min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
                            progress=lambda s: say(f"[{m}] {s}"))

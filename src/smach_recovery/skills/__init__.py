@@ -20,6 +20,7 @@ __all__ = [
     "gripper_down_quat",
     "object_yaw",
     "segment_by_tag",
+    "first_motion",
     "trim_standstill",
     "resample",
     "smooth",

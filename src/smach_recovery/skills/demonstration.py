@@ -173,9 +173,35 @@ def _tag_intervals(tag_stamps, tags):
     return intervals
 
 
+def first_motion(times, poses, speed_threshold=0.005, angular_threshold=0.03, min_pause=0.1,
+                 window=0.02):
+    """The first continuous motion of a recording: it ends where the hand then rests for at
+    least ``min_pause`` s (e.g. a place, then the gripper opens, then a withdrawal: only the
+    place is the demonstrated skill).  A recording with no such pause is returned whole."""
+    times, poses = validate_demonstration(times, poses, min_samples=2, what="recording")
+    lin, ang = _speeds(times, poses, window)
+    moving = (lin > speed_threshold) | (ang > angular_threshold)
+    idx = np.flatnonzero(moving)
+    if len(idx) == 0:
+        return times, poses
+    start = idx[0]
+    still = ~moving[start:]
+    # runs of rest after the motion started
+    run_start = None
+    for i, s in enumerate(still):
+        if s and run_start is None:
+            run_start = i
+        elif not s and run_start is not None:
+            if times[start + i - 1] - times[start + run_start] >= min_pause:
+                end = start + run_start + 1
+                return times[:end], poses[:end]
+            run_start = None
+    return times, poses
+
+
 def segment_by_tag(stamps, poses, tag_stamps, tags, dt=0.01, trim=True,
                    speed_threshold=0.005, angular_threshold=0.03,
-                   min_samples=20, max_gap=0.1):
+                   min_samples=20, max_gap=0.1, first_motion_only=False):
     """Cut a recording into demonstrations, one per activation of a skill tag.
 
     A segment for tag ``k > 0`` runs from the tag's onset stamp (the first tag
@@ -184,6 +210,10 @@ def segment_by_tag(stamps, poses, tag_stamps, tags, dt=0.01, trim=True,
     larger than ``max_gap`` s, fewer than ``min_samples`` samples ->
     :class:`DataError` naming the tag and its onset), trimmed of leading and
     trailing standstill (if ``trim``), and resampled to ``dt``.
+
+    With ``first_motion_only``, each segment is first cut to its first continuous motion
+    (:func:`first_motion`), so what a node does after its skill (a gripper action, a
+    withdrawal) is not learned as part of the skill.
 
     Returns ``{tag: [(times, poses), ...]}`` in order of onset; ``times`` are
     absolute (the recording's clock) on the uniform grid.
@@ -199,6 +229,8 @@ def segment_by_tag(stamps, poses, tag_stamps, tags, dt=0.01, trim=True,
         if len(t) and t[0] - onset > max_gap:
             raise DataError(f"{what}: no samples in the first {t[0] - onset:.3f} s after the tag onset")
         t, p = validate_demonstration(t, p, min_samples=min_samples, max_gap=max_gap, what=what)
+        if first_motion_only:
+            t, p = first_motion(t, p, speed_threshold, angular_threshold)
         if trim:
             try:
                 t, p = trim_standstill(t, p, speed_threshold, angular_threshold)

@@ -211,6 +211,13 @@ class ScriptedTeacher:
                     height = max(height, float(np.max(short[need] / s)) + rng.uniform(0.005, 0.02))
             path[:, 2] += height * bump
         else:
+            if skill_name == "place" and hdist > 1e-6:
+                # over the slot first, then down: never sweep the held object sideways
+                # between objects already standing in the box
+                lat_end = rng.uniform(0.4, 0.55)
+                z_start = rng.uniform(0.2, 0.3)
+                path[:, :2] = p0[:2] + np.outer(_minimum_jerk(u / lat_end), delta[:2])
+                path[:, 2] = p0[2] + delta[2] * _minimum_jerk((u - z_start) / (1.0 - z_start))
             # vertical moves: a few millimetres of sideways drift
             drift = rng.normal(0.0, 0.0015, size=2)
             path[:, :2] += np.outer(bump, drift)

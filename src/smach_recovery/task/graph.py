@@ -45,6 +45,7 @@ class NodeSpec:
     parent: Optional[str] = None        # adaptive nodes: the node whose anomaly created them
     goal_transform: Optional[List[float]] = None  # adaptive nodes: pose of own goal in parent's goal frame
     introspection_model: Optional[str] = None
+    retreat: float = 0.0                # m to withdraw straight up after the exit gripper action
 
     def check(self):
         where = f"node '{self.name}' (id {self.node_id})"
@@ -58,6 +59,8 @@ class NodeSpec:
         if len(self.successors) < need:
             raise GraphError(f"{where}: successor_rule '{self.successor_rule}' needs {need} successors, "
                              f"got {self.successors}")
+        if not isinstance(self.retreat, (int, float)) or isinstance(self.retreat, bool) or not 0 <= self.retreat <= 0.5:
+            raise GraphError(f"{where}: retreat must be a distance in [0, 0.5] m, got {self.retreat!r}")
         if self.kind not in ("nominal", "adaptive"):
             raise GraphError(f"{where}: kind must be 'nominal' or 'adaptive', got {self.kind!r}")
 

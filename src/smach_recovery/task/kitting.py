@@ -8,7 +8,11 @@ KITTING_SKILLS = ("move_to_pre_pick", "pre_pick_to_pick", "pick_to_pre_pick", "m
 
 
 def kitting_graph():
-    """The nominal kitting graph: pre-pick → pick (down, up) → move-to-box → place → next object."""
+    """The nominal kitting graph: pre-pick → pick (down, up) → move-to-box → place → next object.
+
+    After releasing an object, place withdraws 0.15 m straight up (the fingers clear the
+    tallest object before any sideways motion), the mirror of pick's pick-to-pre-pick.
+    """
     nodes = [
         NodeSpec(1, "move_to_pre_pick", "move_to_pre_pick", "pre_pick", ["pre_pick_to_pick"],
                  behavior=1, on_enter_gripper="open"),
@@ -17,6 +21,6 @@ def kitting_graph():
         NodeSpec(3, "pick_to_pre_pick", "pick_to_pre_pick", "post_pick", ["move_to_box"], behavior=2),
         NodeSpec(4, "move_to_box", "move_to_box", "box", ["place"], behavior=3),
         NodeSpec(5, "place", "place", "place", ["move_to_pre_pick", TASK_DONE], behavior=4,
-                 on_exit_gripper="open", successor_rule="until_all_packed"),
+                 on_exit_gripper="open", successor_rule="until_all_packed", retreat=0.15),
     ]
     return TaskGraph.from_nodes("kitting", "move_to_pre_pick", nodes)

@@ -83,6 +83,11 @@ class NominalNode(smach.State):
             times, poses = skill.generate(start, goal, duration=duration, dt=self.runtime.dt)
         return times, poses
 
+    def _retreat(self, height):
+        rt = self.runtime
+        times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
+        return rt.robot.execute_trajectory(times, poses, timeout=times[-1] + rt.trajectory_timeout_margin)
+
     def _gripper(self, action):
         rt = self.runtime
         width = rt.gripper_open_width if action == "open" else rt.gripper_close_width
@@ -129,6 +134,11 @@ class NominalNode(smach.State):
                                 f"without gripping '{ctx.current_object}'"), goal
         elif self.spec.on_exit_gripper == "open":
             self._gripper("open")
+            if self.spec.retreat > 0:
+                result = self._retreat(self.spec.retreat)
+                if result.status != SUCCEEDED:
+                    return FAILED, (f"node {self.node_id} '{self.name}': retreat {result.status}: "
+                                    f"{result.message}"), goal
             if self.spec.goal_rule == "place":
                 ctx.objects_packed += 1
                 ctx.packed_objects.append(ctx.current_object)
@@ -136,6 +146,18 @@ class NominalNode(smach.State):
                 ctx.grasp_pose = None
                 ctx.held_object_size = None
         return self.determine_successor(ctx), "", goal
+
+
+def _straight_up(start, height, speed):
+    """A minimum-jerk vertical withdrawal: (times, poses)."""
+    duration = max(0.6, 1.875 * height / speed)        # min-jerk peak speed = 1.875 * mean speed
+    n = int(np.ceil(duration / 0.01)) + 1
+    t = np.linspace(0.0, duration, n)
+    u = t / duration
+    s = u ** 3 * (10 - 15 * u + 6 * u ** 2)
+    poses = np.tile(np.asarray(start, dtype=float), (n, 1))
+    poses[:, 2] += height * s
+    return t, poses
 
 
 def _peak_speed(times, poses):

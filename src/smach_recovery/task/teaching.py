@@ -52,7 +52,7 @@ def learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph, library,
     from ..skills import CartesianSkill
     from ..skills.demonstration import segment_by_tag
 
-    segments = segment_by_tag(stamps, poses, tag_stamps, tags)
+    segments = segment_by_tag(stamps, poses, tag_stamps, tags, first_motion_only=True)
     learned, report = [], []
     for tag, demos in sorted(segments.items()):
         spec = graph.node(int(tag))
