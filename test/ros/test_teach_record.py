@@ -36,11 +36,11 @@ class TeachRecordTest(unittest.TestCase):
         with open(status) as handle:
             result = json.load(handle)
         self.assertEqual(result["outcome"], "task_done", result["error"])
-        self.assertEqual(result["nodes"], list(KITTING_SKILLS))
+        self.assertEqual(result["nodes"], list(KITTING_SKILLS) * 2)
         rosnode.kill_nodes(["/demo_recorder"])            # rosbag record closes the bag on shutdown
         self.assertTrue(wait_for(lambda: os.path.exists(bag), 30), f"rosbag record left no {bag}")
         stamps, poses, tag_stamps, tags = read_endpoint_and_tags(bag)
-        self.assertEqual([t for t in tags if t > 0], [1, 2, 3, 4, 5])
+        self.assertEqual([t for t in tags if t > 0], [1, 2, 3, 4, 5] * 2)   # two taught cycles
         lib = SkillLibrary(tempfile.mkdtemp(prefix="skills_"))
         report = learn_skills_from_recording(stamps, poses, tag_stamps, tags, kitting_graph(), lib, source=bag)
         self.assertEqual(sorted(lib.names()), sorted(KITTING_SKILLS))

@@ -5,7 +5,7 @@ Pure Python (numpy + movement_primitives); no rospy.
 """
 
 from .adaptive import AdaptiveGoal
-from .demonstration import resample, segment_by_tag, smooth, trim_standstill, validate_demonstration
+from .demonstration import first_motion, resample, segment_by_tag, smooth, trim_standstill, validate_demonstration
 from .dmp import CartesianSkill
 from .library import SCHEMA_VERSION, SkillLibrary
 from .teacher import KITTING_SKILLS, ScriptedTeacher, gripper_down_quat, object_yaw
@@ -20,6 +20,7 @@ __all__ = [
     "gripper_down_quat",
     "object_yaw",
     "segment_by_tag",
+    "first_motion",
     "first_motion",
     "trim_standstill",
     "resample",

@@ -15,6 +15,7 @@ from ._quat import make_continuous, quat_exp, quat_log, slerp_batch
 
 __all__ = [
     "validate_demonstration",
+    "first_motion",
     "resample",
     "trim_standstill",
     "smooth",
@@ -173,29 +174,27 @@ def _tag_intervals(tag_stamps, tags):
     return intervals
 
 
-def first_motion(times, poses, speed_threshold=0.005, angular_threshold=0.03, min_pause=0.1,
-                 window=0.02):
-    """The first continuous motion of a recording: it ends where the hand then rests for at
-    least ``min_pause`` s (e.g. a place, then the gripper opens, then a withdrawal: only the
-    place is the demonstrated skill).  A recording with no such pause is returned whole."""
+def first_motion(times, poses, low=0.015, high=0.05, window=0.05):
+    """The first motion of a recording, cut before a second, separate motion.
+
+    A second motion starts where, after the first one has peaked, the linear speed
+    falls below ``low`` (m/s) and then rises above ``high`` again (hysteresis, so
+    vibration while the hand rests does not count); the cut is at the slowest point
+    in between.  E.g. a place, the gripper opening, then a withdrawal: only the place
+    is the demonstrated skill.  A recording with one motion is returned whole.
+    """
     times, poses = validate_demonstration(times, poses, min_samples=2, what="recording")
-    lin, ang = _speeds(times, poses, window)
-    moving = (lin > speed_threshold) | (ang > angular_threshold)
-    idx = np.flatnonzero(moving)
-    if len(idx) == 0:
-        return times, poses
-    start = idx[0]
-    still = ~moving[start:]
-    # runs of rest after the motion started
-    run_start = None
-    for i, s in enumerate(still):
-        if s and run_start is None:
-            run_start = i
-        elif not s and run_start is not None:
-            if times[start + i - 1] - times[start + run_start] >= min_pause:
-                end = start + run_start + 1
-                return times[:end], poses[:end]
-            run_start = None
+    lin, _ang = _speeds(times, poses, window)
+    peak_seen, rest_start = False, None
+    for i, v in enumerate(lin):
+        if not peak_seen:
+            peak_seen = v > high
+        elif rest_start is None:
+            if v < low:
+                rest_start = i
+        elif v > high:
+            cut = rest_start + int(np.argmin(lin[rest_start:i]))
+            return times[:cut + 1], poses[:cut + 1]
     return times, poses
 
 

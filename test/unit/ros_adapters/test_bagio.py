@@ -21,7 +21,7 @@ def test_bag_reads_as_a_tagged_endpoint_recording():
     stamps, poses, tag_stamps, tags = read_endpoint_and_tags(BAG)
     assert len(stamps) > 1000 and poses.shape == (len(stamps), 7)
     assert np.all(np.diff(stamps) > 0)
-    assert [t for t in tags if t > 0] == [1, 2, 3, 4, 5]
+    assert [t for t in tags if t > 0] == [1, 2, 3, 4, 5] * 2     # two taught cycles
 
 
 def test_relearning_reproduces_the_fixture_library(tmp_path):

@@ -116,3 +116,21 @@ def test_resample_and_trim():
     _, v = validate_demonstration(times, poses)
     assert np.all(np.sum(v[1:, 3:] * v[:-1, 3:], axis=1) > 0)
     assert quat_angles(v[:, 3:], poses[:, 3:]).max() < 1e-12
+
+
+def test_first_motion_cuts_a_second_separate_motion():
+    from smach_recovery.skills import first_motion
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 5.0, 0.01)
+    z = np.where(t < 2.0, -0.1 * (t / 2.0) ** 2 * (3 - 2 * t / 2.0), -0.1)         # place: 2 s down
+    later = (t >= 2.6) & (t < 4.6)
+    u = np.clip((t - 2.6) / 2.0, 0, 1)
+    z = np.where(t >= 2.6, -0.1 + 0.15 * u ** 2 * (3 - 2 * u), z)                 # rest, then withdraw
+    poses = np.tile([0.6, -0.6, 0.0, 0.0, 1.0, 0.0, 0.0], (len(t), 1))
+    poses[:, 2] = z + rng.normal(0, 2e-5, len(t))                                  # sensor jitter
+    tc, pc = first_motion(t, poses)
+    assert 2.0 <= tc[-1] <= 2.6
+    assert abs(pc[-1, 2] + 0.1) < 1e-3
+    assert later.any()
+    t1, p1 = first_motion(t[t < 2.3], poses[t < 2.3])       # one motion only: unchanged
+    assert len(t1) == int((t < 2.3).sum())
