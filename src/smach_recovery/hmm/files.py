@@ -47,6 +47,7 @@ def save_model(model, directory):
         "init_cov": model.init_cov_, "shift": model.shift_, "scale": model.scale_,
         "state_counts": model.state_counts_,
         "known_dims": np.asarray(getattr(model, "known_", np.ones(model.n_features_in_, bool)), float),
+        "stuck_run": np.asarray(getattr(model, "stuck_run_", np.full(model.n_features_in_, 2)), float),
     }
     if g.alloc.beta is not None:
         arrays["alloc_beta"] = g.alloc.beta
@@ -112,6 +113,8 @@ def load_model(directory):
         expected["alloc_beta"] = [K + 1]
     if "known_dims" in shapes:               # optional: files written before dead-sensor handling
         expected["known_dims"] = [D]
+    if "stuck_run" in shapes:                # optional: files written before the run-length rule
+        expected["stuck_run"] = [D]
     for name, shp in expected.items():
         if name not in a:
             raise ModelFileError(f"{npath}: array {name!r} is missing")
@@ -140,6 +143,8 @@ def load_model(directory):
     model.scale_ = a["scale"]
     model.state_counts_ = a["state_counts"]
     model.known_ = a["known_dims"] > 0.5 if "known_dims" in a else np.ones(D, dtype=bool)
+    model.stuck_run_ = (np.rint(a["stuck_run"]).astype(np.int64) if "stuck_run" in a
+                        else np.full(D, 2, dtype=np.int64))
     model.globals_ = Globals(ag, obs_post)
     model.elbo_ = float(h.get("elbo", float("nan")))
     model.elbo_history_ = []

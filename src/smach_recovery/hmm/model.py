@@ -27,7 +27,7 @@ from ._blas import single_threaded_blas
 from .alloc import FiniteHMM, StickyHDPHMM
 from .forward import LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
-from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask
+from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
 from .vb import Composite, SeqBatch, run_vb, total
 
 __all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
@@ -240,8 +240,10 @@ class IntrospectionHMM:
         if self.robust:
             # dead-sensor handling: stuck values (exact repeats, incl. the first value of a
             # run) are missing data; see docs/hmm.md "Dead sensors"
-            stuck = [stuck_mask(s, causal=False) for s in seqs]
+            self.stuck_run_ = stuck_min_run(seqs)
+            stuck = [stuck_mask(s, causal=False, min_run=self.stuck_run_) for s in seqs]
         else:
+            self.stuck_run_ = np.full(D, 2, dtype=np.int64)
             stuck = [np.zeros(s.shape, dtype=bool) for s in seqs]
         if self.standardize:
             shift, scale, known = robust_standardizer(observation, seqs, stuck)
@@ -323,7 +325,8 @@ class IntrospectionHMM:
         known = getattr(self, "known_", None)
         return self.observation_.point_kernel(
             self.globals_.obs, self.init_cov_, self.shift_, self.scale_, robust=bool(self.robust),
-            known=known, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor))
+            known=known, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor),
+            min_run=getattr(self, "stuck_run_", 2))
 
     def _check_fitted(self):
         if not hasattr(self, "globals_"):

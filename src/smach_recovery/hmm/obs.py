@@ -53,29 +53,74 @@ Scoring uses point parameters: :math:`W_k = M_k`, :math:`\Sigma_k = B_k/(\nu_k-D
 import numpy as np
 from scipy.special import digamma, gammaln
 
-__all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel", "stuck_mask", "robust_standardizer"]
+__all__ = ["MNIW", "GaussObs", "AR1Obs", "PointKernel", "stuck_mask", "stuck_min_run", "run_lengths",
+           "robust_standardizer"]
 
 _LOG2PI = np.log(2.0 * np.pi)
 _LOGPI = np.log(np.pi)
 
 
-def stuck_mask(X, causal=True):
+def run_lengths(X):
+    """Per feature, the lengths of the runs of bitwise-equal consecutive values of X (T, D)."""
+    X = np.asarray(X)
+    out = []
+    for d in range(X.shape[1]):
+        change = np.flatnonzero(X[1:, d] != X[:-1, d]) + 1
+        edges = np.concatenate([[0], change, [X.shape[0]]])
+        out.append(np.diff(edges))
+    return out
+
+
+def stuck_min_run(seqs, factor=3, floor=3):
+    """How long a value must repeat before it counts as stuck, per feature (D,) ints.
+
+    A resampled stream repeats values by construction (a 100 Hz sensor held onto a
+    200 Hz time base repeats every value once), so "stuck" means: repeated for at least
+    ``factor`` times the feature's typical run length in the training data (the median
+    over its runs in the sequences where it varies: a dead sensor adds one long run,
+    which does not move the median), and never fewer than ``floor`` samples.  A feature
+    constant in every training sequence gets ``floor``.
+    """
+    seqs = [np.asarray(s) for s in seqs]
+    D = seqs[0].shape[1]
+    runs = [[] for _ in range(D)]
+    for s in seqs:
+        for d, r in enumerate(run_lengths(s)):
+            if len(r) > 1:                        # the feature varies in this sequence
+                runs[d].append(r)
+    med = np.array([np.median(np.concatenate(r)) if r else 1.0 for r in runs])
+    return np.maximum(floor, np.ceil(factor * med)).astype(np.int64)
+
+
+def stuck_mask(X, causal=True, min_run=2):
     """Which values of one raw sequence X (T, D) are *stuck* (dead-sensor readings).
 
-    A value is stuck when it is bitwise equal to the previous value of the same feature
-    (``causal=True``, the rule used for scoring and by the online filter: it needs no
-    look-ahead) or to the previous or the next one (``causal=False``, used on training
-    data, so that the first value of a constant run -- the step of a sensor death --
-    is stuck too).  Live floating-point sensor readings carry noise and practically
-    never repeat exactly; a dead or frozen sensor repeats its last value (often 0).
+    A value is stuck when it belongs to a run of at least ``min_run`` (scalar or (D,))
+    bitwise-equal consecutive values of its feature.  ``causal=True`` (scoring and the
+    online filter: no look-ahead) marks a value once the run has reached ``min_run``
+    at or before it; ``causal=False`` (training data) marks the whole run, so that the
+    first values of a constant run -- the step of a sensor death -- are stuck too.
+    Live floating-point sensor readings carry noise and practically never repeat for
+    long; a dead or frozen sensor repeats its last value (often 0).  ``min_run=2`` is
+    the strictest rule (any exact repeat).
     """
     X = np.asarray(X)
-    st = np.zeros(X.shape, dtype=bool)
-    if X.shape[0] > 1:
-        eq = X[1:] == X[:-1]
-        st[1:] |= eq
-        if not causal:
-            st[:-1] |= eq
+    T, D = X.shape
+    if T < 2:
+        return np.zeros(X.shape, dtype=bool)
+    need = np.broadcast_to(np.asarray(min_run, dtype=np.int64), (D,))
+    new = np.ones(X.shape, dtype=bool)
+    new[1:] = X[1:] != X[:-1]
+    idx = np.arange(T)[:, None]
+    start = np.maximum.accumulate(np.where(new, idx, 0), axis=0)
+    run = idx - start + 1                         # length of the run so far, at each value
+    if causal:
+        return run >= need[None, :]
+    st = np.empty(X.shape, dtype=bool)
+    for d in range(D):
+        gid = np.cumsum(new[:, d]) - 1
+        total = np.bincount(gid)                  # full length of each run
+        st[:, d] = total[gid] >= need[d]
     return st
 
 
@@ -423,7 +468,7 @@ class PointKernel:
     """
 
     def __init__(self, W, Sigma, init_cov, shift, scale, ar, robust=False, known=None,
-                 outlier_rate=1e-4, var_floor=1e-6):
+                 outlier_rate=1e-4, var_floor=1e-6, min_run=2):
         W = np.asarray(W, float)
         K, D, P = W.shape
         self.K, self.D, self.P, self.ar = K, D, P, bool(ar)
@@ -433,6 +478,7 @@ class PointKernel:
         self.log_scale = np.log(scale)
         self.robust = bool(robust)
         self.known = np.ones(D, dtype=bool) if known is None else np.asarray(known, dtype=bool).copy()
+        self.min_run = np.broadcast_to(np.asarray(min_run, dtype=np.int64), (D,)).copy()
         Sigma = np.asarray(Sigma, float)
         C0 = np.asarray(init_cov, float)
         if self.robust and var_floor > 0:
@@ -497,7 +543,7 @@ class PointKernel:
         X = np.asarray(X, float)
         Z = self.standardize(X)
         T = Z.shape[0]
-        live = ~stuck_mask(X, causal=True) if self.robust else np.ones(Z.shape, dtype=bool)
+        live = ~stuck_mask(X, causal=True, min_run=self.min_run) if self.robust else np.ones(Z.shape, dtype=bool)
         S = live & self.known
         g = np.empty((T, self.K))
         first = 1 if self.ar else 0
@@ -531,6 +577,7 @@ class PointKernel:
         self._prev_x = None
         self._prev_z = None
         self._prev_live = None
+        self._run = np.ones(self.D, dtype=np.int64)
 
     def step_log_b(self, x, out):
         """Write the K log densities of the next raw observation ``x`` (D,) into ``out``."""
@@ -539,7 +586,9 @@ class PointKernel:
             raise ValueError(f"observation is not finite: {x!r}")
         z = (x - self.shift) * self.inv_scale
         if self.robust and not self._first:
-            live = x != self._prev_x
+            same = x == self._prev_x
+            self._run = np.where(same, self._run + 1, 1)
+            live = self._run < self.min_run
         else:
             live = self._all
         S = live & self.known

@@ -27,6 +27,12 @@ __all__ = ["IntrospectionBundle", "train_bundle", "BUNDLE_SCHEMA_VERSION", "DEFA
 
 BUNDLE_SCHEMA_VERSION = 1
 DEFAULT_HMM_PARAMS = {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10}
+# The forward-gradient detector needs the full Gaussian penalty of an unexpected reading
+# (the paper's anomalies drive grad L to -100s..-1000s): the robust scoring's outlier
+# contamination caps every step at ~log(1/eps) and hides them.  Nominal (detector)
+# models therefore keep the dead-sensor handling but no contamination; class models
+# keep the default contamination, which protects a window's score from one bad reading.
+DETECTOR_OVERRIDES = {"outlier_rate": 0.0}
 
 
 class IntrospectionBundle:
@@ -77,12 +83,14 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     from ..hmm import fit_algorithm1
 
     params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
+    detector_params = dict(params, **DETECTOR_OVERRIDES)
     rule_obj = rule_from_dict(rule)
     say = progress or (lambda *_: None)
     parent = os.path.dirname(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="." + os.path.basename(out_dir) + ".", dir=parent)
-    manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "rule": rule_obj.to_dict(),
+    manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params,
+                "rule": rule_obj.to_dict(),
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
@@ -98,7 +106,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 manifest["skipped"][f"node_{node_id}"] = f"{len(seqs)} nominal runs < {min_nominal_runs}"
                 continue
             say(f"node {node_id}: fitting on {len(seqs)} nominal runs")
-            model, report = fit_algorithm1(seqs, params, k_splits=folds, n_restarts=restarts, seed=seed)
+            model, report = fit_algorithm1(seqs, detector_params, k_splits=folds, n_restarts=restarts, seed=seed)
             det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs)
             rel = os.path.join("nodes", f"node_{node_id}")
             model.save(os.path.join(tmp, rel))

@@ -139,7 +139,8 @@ def test_sensor_revives_and_all_dead_window(models, data):
         f = m.online_filter()
         np.testing.assert_allclose([f.step(v) for v in s], L, rtol=1e-9, atol=1e-6)
     g = m.forward_gradient(x2)[0]
-    np.testing.assert_allclose(g[1:], 0.0, atol=1e-12)   # stuck values carry no density
+    first = int(m.stuck_run_.max())       # a value is stuck once it has repeated stuck_run_ times
+    np.testing.assert_allclose(g[first:], 0.0, atol=1e-12)   # stuck values carry no density
 
 
 def test_save_load_keeps_known(models, tmp_path):
@@ -167,3 +168,20 @@ def test_plain_mode_is_unchanged(data):
         ref[:, j] = (-0.5 * np.einsum("ti,ij,tj->t", r[:, j], Si, r[:, j])
                      - 0.5 * np.linalg.slogdet(2 * np.pi * S[j])[1] - np.sum(np.log(m.scale_)))
     np.testing.assert_allclose(k.log_b(x)[1:], ref, rtol=1e-9, atol=1e-8)
+
+
+def test_resampled_repeats_are_not_dead_sensors():
+    """A 100 Hz sensor held onto a 200 Hz time base repeats every value once: live data."""
+    rng = np.random.default_rng(5)
+    seqs = [np.repeat(np.cumsum(rng.normal(size=(60, 3)), axis=0), 2, axis=0) for _ in range(6)]
+    m = IntrospectionHMM(random_state=0, max_iter=20).fit(np.concatenate(seqs), [len(s) for s in seqs])
+    assert m.known_.all()
+    assert np.all(m.stuck_run_ == 6)
+    x = seqs[0].copy()
+    x[60:, 1] = 0.0                                        # then the sensor dies for good
+    from smach_recovery.hmm.obs import stuck_mask
+    st = stuck_mask(x, causal=True, min_run=m.stuck_run_)
+    assert not st[:60].any() and st[65:, 1].all() and not st[:, [0, 2]].any()
+    L = m.loglik_curve(x)[0]
+    f = m.online_filter()
+    np.testing.assert_allclose([f.step(v) for v in x], L, rtol=1e-9, atol=1e-6)
