@@ -176,6 +176,7 @@ class FeatureSpec:
     raw_average: tuple = ()
     output_average: int = 1
     max_buffer_seconds: float = 30.0
+    tare_seconds: float = 0.5   # zero the wrist FT on the mean of its first seconds (0: raw)
 
     def __post_init__(self):
         blocks = default_blocks() if self.blocks is None else tuple(self.blocks)
@@ -204,6 +205,10 @@ class FeatureSpec:
             raise ConfigError(f"output_average must be an integer >= 1, got {w!r}")
         if not self.max_buffer_seconds > 0:
             raise ConfigError(f"max_buffer_seconds must be > 0, got {self.max_buffer_seconds!r}")
+        t = self.tare_seconds
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 <= t <= 10:
+            raise ConfigError(f"tare_seconds must be a number of seconds in [0, 10], got {t!r}")
+        object.__setattr__(self, "tare_seconds", float(t))
 
     @property
     def feature_names(self):
@@ -230,7 +235,8 @@ class FeatureSpec:
             blocks.append(d)
         return {"rate": self.rate, "alignment": "zero_order_hold", "blocks": blocks,
                 "raw_average": dict(self.raw_average), "output_average": self.output_average,
-                "max_buffer_seconds": self.max_buffer_seconds, "feature_names": self.feature_names}
+                "max_buffer_seconds": self.max_buffer_seconds, "tare_seconds": self.tare_seconds,
+                "feature_names": self.feature_names}
 
     @classmethod
     def from_dict(cls, d, source="features"):
@@ -238,7 +244,7 @@ class FeatureSpec:
         if not isinstance(d, dict):
             raise ConfigError(f"{source} must be a mapping, got {type(d).__name__}")
         known = {"rate", "alignment", "blocks", "raw_average", "output_average",
-                 "max_buffer_seconds", "feature_names"}
+                 "max_buffer_seconds", "tare_seconds", "feature_names"}
         extra = sorted(set(d) - known)
         if extra:
             raise ConfigError(f"{source}: unknown keys {extra}; expected a subset of {sorted(known)}")
@@ -258,15 +264,19 @@ class FeatureSpec:
                     raise ConfigError(f"{source}.blocks[{i}]: {exc}") from None
         spec = cls(blocks=blocks, rate=d.get("rate", 200.0), raw_average=d.get("raw_average", {}) or {},
                    output_average=d.get("output_average", 1),
-                   max_buffer_seconds=d.get("max_buffer_seconds", 30.0))
+                   max_buffer_seconds=d.get("max_buffer_seconds", 30.0),
+                   tare_seconds=d.get("tare_seconds", 0.0))
         if "feature_names" in d and list(d["feature_names"]) != spec.feature_names:
             raise ConfigError(f"{source}.feature_names {d['feature_names']} do not match the blocks "
                               f"({spec.feature_names})")
         return spec
 
 
-def default_spec(rate=200.0):
-    return FeatureSpec(rate=rate)
+def default_spec(rate=200.0, tare_seconds=0.5):
+    """The paper's 17 features at ``rate`` Hz, the wrist FT zeroed on its first
+    ``tare_seconds`` (start introspection with the arm at rest and the hand empty, as
+    one zeroes a Robotiq sensor before a task)."""
+    return FeatureSpec(rate=rate, tare_seconds=tare_seconds)
 
 
 class FeatureRows(NamedTuple):
@@ -300,6 +310,8 @@ class FeatureStream:
         self._horizon = -np.inf    # every tick <= horizon has been emitted (advance_to)
         self._carry = np.empty((0, self.spec.dim))  # last output_average - 1 unsmoothed rows
         self.ticks_emitted = 0
+        self._tare = None              # (6,) FT offset once known
+        self._tare_pending = []        # (stamps, values) received before it is known
         self._uses_endpoint_wrench = bool({"endpoint_force", "endpoint_torque"}
                                           & {getattr(b, "source", None) for b in self.spec.blocks})
 
@@ -319,8 +331,55 @@ class FeatureStream:
         return buf.push(stamps, values.reshape(len(stamps), width), self._horizon)
 
     def push_wrench(self, stamps, wrench):
-        """Wrist FT samples: stamps (m,), wrench (m, 6) [fx fy fz tx ty tz]."""
-        return self._push("wrench", stamps, wrench)
+        """Wrist FT samples: stamps (m,), wrench (m, 6) [fx fy fz tx ty tz].
+
+        With ``spec.tare_seconds > 0`` the first seconds are held back until the offset
+        (their mean) is known; every sample is then reported minus that offset."""
+        if self.spec.tare_seconds <= 0 or "wrench" not in self._buffers:
+            return self._push("wrench", stamps, wrench)
+        if self._tare is not None:
+            return self._push("wrench", stamps, np.asarray(wrench, dtype=np.float64).reshape(-1, 6) - self._tare)
+        stamps = np.asarray(stamps, dtype=np.float64).reshape(-1)
+        values = np.asarray(wrench, dtype=np.float64)
+        if values.size != 6 * len(stamps):
+            return self._push("wrench", stamps, values)          # raises the shape error
+        self._tare_pending.append((stamps, values.reshape(-1, 6)))
+        t = np.concatenate([p[0] for p in self._tare_pending])
+        v = np.concatenate([p[1] for p in self._tare_pending])
+        ok = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
+        if not ok.any():
+            return 0
+        # the tare is the mean of the samples that arrive before the first one stamped
+        # tare_seconds after the first valid sample: an arrival-order rule, so chunked
+        # streaming and one batch push give the same offset
+        first = t[ok][0]
+        late = np.flatnonzero(ok & (t >= first + self.spec.tare_seconds))
+        if len(late) == 0:
+            return 0
+        window = ok.copy()
+        window[late[0]:] = False
+        return self._settle_tare(t, v, window)
+
+    def _settle_tare(self, t, v, window):
+        self._tare = v[window].mean(axis=0)
+        self._tare_pending = []
+        return self._push("wrench", t, v - self._tare)
+
+    def finish_tare(self):
+        """End a tare early on whatever has arrived (a recording shorter than ``tare_seconds``)."""
+        if self._tare is not None or not self._tare_pending:
+            return 0
+        t = np.concatenate([p[0] for p in self._tare_pending])
+        v = np.concatenate([p[1] for p in self._tare_pending])
+        ok = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
+        if not ok.any():
+            return 0
+        return self._settle_tare(t, v, ok)
+
+    @property
+    def tare(self):
+        """The FT offset subtracted (None until known, or when taring is off)."""
+        return None if self._tare is None else self._tare.copy()
 
     def push_endpoint(self, stamps, pose, twist, wrench=None):
         """Endpoint state: stamps (n,), pose (n, 7), twist (n, 6), wrench (n, 6) or None (zeros)."""
@@ -439,6 +498,7 @@ def compute_features(spec=None, *, wrench=None, endpoint=None, tactile=None, dyn
         fs.push_tactile(*tactile)
     if dynamic is not None:
         fs.push_dynamic(*dynamic)
+    fs.finish_tare()
     missing = [s for s in fs.spec.streams if fs._buffers[s].first_stamp is None]
     if missing:
         raise DataError(f"compute_features: the spec needs streams {list(fs.spec.streams)}; "

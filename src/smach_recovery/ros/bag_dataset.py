@@ -380,7 +380,8 @@ def tag_multimodal_spec(rate=100.0):
     """Force, torque, linear and angular velocity plus their norms (D = 16, the paper's
     features without the tactile block: these recordings have no tactile sensor)."""
     sig = ("force", "torque", "linear_velocity", "angular_velocity")
-    return FeatureSpec(blocks=[Components(s) for s in sig] + [Norm(s) for s in sig], rate=rate)
+    return FeatureSpec(blocks=[Components(s) for s in sig] + [Norm(s) for s in sig], rate=rate,
+                       tare_seconds=0.0)      # the original stack used its FT readings as recorded
 
 
 def _read_messages(bag, topic):

@@ -89,7 +89,8 @@ def test_hand_worked_values_zero_order_hold():
     tact = np.zeros((len(tt), 2, 28))
     tact[:, 0, :] = np.arange(28)    # std of 0..27 = sqrt((28^2 - 1) / 12)
     tact[:, 1, :] = 3.0              # std 0
-    r = compute_features(wrench=(tw, W), endpoint=(te, np.zeros((len(te), 7)), twist), tactile=(tt, tact))
+    r = compute_features(FeatureSpec(tare_seconds=0), wrench=(tw, W), endpoint=(te, np.zeros((len(te), 7)), twist),
+                         tactile=(tt, tact))
     k = np.arange(len(r.t))
     np.testing.assert_array_equal(r.t, k / 200.0)
     assert r.t[-1] == pytest.approx(0.99)   # the last tick covered by every stream
@@ -135,13 +136,13 @@ def test_raw_and_output_averages_are_causal_moving_means():
     W = np.zeros((len(tw), 6))
     W[:, 0] = np.arange(len(tw))
     spec = FeatureSpec(blocks=[Components("force"), Components("linear_velocity")],
-                       raw_average={"wrench": 5}, output_average=1)
+                       raw_average={"wrench": 5}, output_average=1, tare_seconds=0)
     r = compute_features(spec, wrench=(tw, W), endpoint=(te, np.zeros((len(te), 7)), np.zeros((len(te), 6))))
     k = np.arange(len(r.t))
     # mean of samples 5k-4 .. 5k (fewer at the start)
     expected = np.array([np.mean(np.arange(max(0, 5 * i - 4), 5 * i + 1)) for i in k])
     np.testing.assert_allclose(r.X[:, 0], expected, rtol=1e-15)
-    spec2 = FeatureSpec(blocks=spec.blocks, output_average=4)
+    spec2 = FeatureSpec(blocks=spec.blocks, output_average=4, tare_seconds=0)
     r2 = compute_features(spec2, wrench=(tw, W), endpoint=(te, np.zeros((len(te), 7)), np.zeros((len(te), 6))))
     expected2 = np.array([np.mean(5 * np.arange(max(0, i - 3), i + 1)) for i in k])
     np.testing.assert_allclose(r2.X[:, 0], expected2, rtol=1e-15)
@@ -169,8 +170,8 @@ def test_streaming_in_irregular_chunks_equals_batch(spec, rng):
 
 def test_streaming_one_sample_at_a_time_equals_batch(rng):
     data = synthetic(rng, duration=0.3)
-    batch = compute_features(FeatureSpec(output_average=5), **data)
-    t, X, _ = stream_in_chunks(FeatureSpec(output_average=5), data, rng, max_chunk=(1, 1, 1))
+    batch = compute_features(FeatureSpec(output_average=5, tare_seconds=0), **data)
+    t, X, _ = stream_in_chunks(FeatureSpec(output_average=5, tare_seconds=0), data, rng, max_chunk=(1, 1, 1))
     np.testing.assert_array_equal(t, batch.t)
     assert np.max(np.abs(X - batch.X)) <= 1e-12
 
@@ -201,10 +202,10 @@ def test_push_batch_matches_features_from_batch(rng):
     batch = SimpleNamespace(endpoint_t=te, endpoint_pose=pose, endpoint_twist=twist, endpoint_wrench=ew,
                             wrench_t=d["wrench"][0], wrench=d["wrench"][1], tactile_t=d["tactile"][0],
                             tactile=d["tactile"][1], dynamic_t=d["wrench"][0], dynamic=np.ones((n, 2)))
-    fs = FeatureStream()
+    fs = FeatureStream(FeatureSpec(tare_seconds=0))
     fs.push_batch(batch)
     a = fs.poll()
-    b = features_from_batch(batch)
+    b = features_from_batch(batch, FeatureSpec(tare_seconds=0))
     np.testing.assert_array_equal(a.X, b.X)
     assert "dynamic" not in fs.stats          # not needed by the spec: ignored
 
@@ -240,3 +241,23 @@ def test_ros_epoch_stamps_and_reset(rng):
     for name, arrays in data.items():
         getattr(fs, f"push_{name}")(*arrays)
     np.testing.assert_array_equal(fs.poll().X, compute_features(**data).X)
+
+
+def test_the_wrist_ft_is_tared_on_its_first_half_second(rng):
+    """Default spec: FT minus the mean of the samples before the first one stamped >= 0.5 s
+    after the first valid one -- identical in one batch push and in random chunks."""
+    data = synthetic(rng, duration=2.0)
+    tw, W = data["wrench"]
+    batch = compute_features(FeatureSpec(), **data)
+    raw = compute_features(FeatureSpec(tare_seconds=0), **data)
+    ok = np.isfinite(tw) & np.all(np.isfinite(W), axis=1)
+    first = tw[ok][0]
+    cut = np.flatnonzero(ok & (tw >= first + 0.5))[0]
+    offset = W[:cut][ok[:cut]].mean(axis=0)
+    common, ia, ib = np.intersect1d(batch.t, raw.t, return_indices=True)
+    assert len(common) > 200
+    np.testing.assert_allclose(batch.X[ia, :6], raw.X[ib, :6] - offset, atol=1e-9)
+    t, X, fs = stream_in_chunks(FeatureSpec(), data, rng)
+    np.testing.assert_array_equal(t, batch.t)
+    assert np.max(np.abs(X - batch.X)) <= 1e-12
+    np.testing.assert_allclose(fs.tare, offset, atol=1e-12)
