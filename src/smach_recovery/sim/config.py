@@ -656,15 +656,8 @@ class SimConfig(_Section):
     @classmethod
     def from_yaml(cls, path):
         """Load and validate a YAML file (top level = the keys of :class:`SimConfig`)."""
-        import yaml  # local: only this loader needs PyYAML
-        try:
-            with open(path, "r", encoding="utf-8") as handle:
-                data = yaml.safe_load(handle)
-        except FileNotFoundError:
-            raise ConfigError(f"mock Baxter config not found: {path}") from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"mock Baxter config {path} is not valid YAML: {exc}") from None
-        return cls.from_dict(data, path=str(path))
+        from ..config import load_yaml  # local: only this loader needs PyYAML
+        return cls.from_dict(load_yaml(path), path=str(path))
 
     def _check(self, path):
         too_wide = [o.name for o in self.objects
