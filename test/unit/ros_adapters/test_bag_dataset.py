@@ -185,8 +185,11 @@ def test_extract_windows_segments_and_manifest(tmp_path, capsys):
     # and the features are what was written: force at the anomaly stamp (ZOH of 250 Hz samples)
     i = a + 400
     np.testing.assert_allclose(ref_t[i], T0 + 10.0, atol=1e-9)
-    np.testing.assert_allclose(X[400, :3], _wrench(10.0)[:3], atol=1e-6)
-    np.testing.assert_allclose(X[400, 12], np.linalg.norm(_wrench(10.0)[:3]), atol=1e-6)
+    # the wrist FT is tared on its first 0.5 s (the default feature spec)
+    wt = np.array([t for t, tp, _x in _trial_messages() if tp == names.WRENCH])     # trial time
+    tare = np.mean([_wrench(t) for t in wt[wt < wt[0] + 0.5]], axis=0)
+    np.testing.assert_allclose(X[400, :3], _wrench(10.0)[:3] - tare[:3], atol=1e-6)
+    np.testing.assert_allclose(X[400, 12], np.linalg.norm(_wrench(10.0)[:3] - tare[:3]), atol=1e-6)
     tx = _taxels(10.0)
     np.testing.assert_allclose(X[400, 16], max(tx[:28].std(), tx[28:].std()), rtol=1e-9)
     n1 = read_npz(out / "nominal_node_1.npz")
@@ -279,7 +282,8 @@ def test_chunked_feed_equals_batch_and_survives_long_recordings(tmp_path):
     (t, X), stats = features_from_streams(default_spec(200.0), s)
     assert stats["wrench"]["overflow"] == 0
     assert abs(len(t) - 39.99 * 200) <= 2
-    np.testing.assert_allclose(X[:, 0], np.round((t - T0) * 1000.0), atol=1e-6)
+    # tared on the first 0.5 s: samples 0..499, mean 249.5
+    np.testing.assert_allclose(X[:, 0], np.round((t - T0) * 1000.0) - 249.5, atol=1e-6)
 
 
 def test_feature_spec_file_and_missing_stream(tmp_path, capsys):
