@@ -27,6 +27,7 @@ add_service_files(FILES
   GripperCommand.srv
   GetJson.srv
   AnomalyClassification.srv
+  InjectAnomaly.srv
 )
 
 add_action_files(FILES

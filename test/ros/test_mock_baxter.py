@@ -13,7 +13,7 @@ from geometry_msgs.msg import WrenchStamped
 
 from smach_recovery.msg import (EndpointState, FollowCartesianTrajectoryAction,
                                 FollowCartesianTrajectoryGoal, StaticData)
-from smach_recovery.srv import GetJson, GripperCommand
+from smach_recovery.srv import GetJson, GripperCommand, InjectAnomaly
 from smach_recovery.ros import names
 from smach_recovery.ros.convert import msg_to_pose, pose_to_msg
 from smach_recovery.ros.tf_frames import TfFrameSource
@@ -125,6 +125,22 @@ class MockBaxterTest(unittest.TestCase):
         summary = json.loads(self.summary().json)
         self.assertEqual(summary["objects_total"], 6)
         self.assertEqual(summary["objects_in_box"], [])
+
+
+    def test_7_injected_anomaly_has_ground_truth(self):
+        inject = rospy.ServiceProxy(names.INJECT_ANOMALY, InjectAnomaly)
+        truth = rospy.ServiceProxy(names.ANOMALY_GROUND_TRUTH, GetJson)
+        bad = inject(kind="XX", delay=0.0, params_json="")
+        self.assertFalse(bad.ok)
+        self.assertIn("HC", bad.message)                   # names what it accepts
+        self.assertFalse(inject(kind="HC", delay=0.0, params_json="[1, 2]").ok)
+        t_req = rospy.get_time()
+        ok = inject(kind="HC", delay=0.2, params_json='{"force": 25.0, "duration": 0.3, "link": "tool"}')
+        self.assertTrue(ok.ok, ok.message)
+        rospy.sleep(1.5)
+        log = json.loads(truth().json)
+        self.assertEqual([r["label"] for r in log], ["HC"])
+        self.assertAlmostEqual(log[0]["stamp"], t_req + 0.2, delta=0.5)
 
 
 if __name__ == "__main__":

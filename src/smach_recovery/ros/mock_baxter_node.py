@@ -24,6 +24,13 @@ Provides
 /robot/limb/right/follow_cartesian_trajectory (action smach_recovery/FollowCartesianTrajectory)
 /robot/end_effector/right_gripper/command (smach_recovery/GripperCommand)
 /mock_baxter/world_summary (smach_recovery/GetJson)
+/mock_baxter/inject_anomaly (smach_recovery/InjectAnomaly): the co-worker causes HC/TC/OS/NO/WC
+/mock_baxter/anomaly_log (smach_recovery/GetJson): ground truth of every anomaly so far
+
+Subscribes
+----------
+/smach_recovery/skill_tag (smach_recovery/SkillTag): the running node, which drives the
+    anomaly plan of the ``anomalies:`` config section (as in batch mode)
 """
 
 import json
@@ -36,10 +43,11 @@ import rospy
 import tf2_ros
 from geometry_msgs.msg import TransformStamped, WrenchStamped
 
-from smach_recovery.msg import (Dynamic, DynamicData, EndpointState, FollowCartesianTrajectoryAction,
+from smach_recovery.msg import (Dynamic, DynamicData, EndpointState, FollowCartesianTrajectoryAction, SkillTag,
                                 FollowCartesianTrajectoryResult, FollowCartesianTrajectoryFeedback,
                                 GripperState, StaticData, TaxelArray)
-from smach_recovery.srv import GripperCommand, GripperCommandResponse, GetJson, GetJsonResponse
+from smach_recovery.srv import (GetJson, GetJsonResponse, GripperCommand, GripperCommandResponse, InjectAnomaly,
+                                InjectAnomalyResponse)
 
 from ..errors import SmachRecoveryError
 from ..sim import SimConfig, Simulator
@@ -69,6 +77,9 @@ class MockBaxterNode:
         self.tf = tf2_ros.TransformBroadcaster()
         self.srv_gripper = rospy.Service(names.GRIPPER_COMMAND, GripperCommand, self._on_gripper)
         self.srv_summary = rospy.Service(names.WORLD_SUMMARY, GetJson, self._on_summary)
+        self.srv_inject = rospy.Service(names.INJECT_ANOMALY, InjectAnomaly, self._on_inject)
+        self.srv_truth = rospy.Service(names.ANOMALY_GROUND_TRUTH, GetJson, self._on_truth)
+        self.sub_tag = rospy.Subscriber(names.SKILL_TAG, SkillTag, self._on_tag, queue_size=10)
         self.action = actionlib.SimpleActionServer(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction,
                                                    execute_cb=self._on_trajectory, auto_start=False)
         self._msg_wrench = WrenchStamped()
@@ -230,6 +241,29 @@ class MockBaxterNode:
         with self.lock:
             g = self.sim.gripper_state()
         return GripperCommandResponse(True, float(g.width), bool(g.gripping), "")
+
+    def _on_tag(self, msg):
+        with self.lock:
+            self.sim.set_active_tag(int(msg.tag))
+
+    def _on_inject(self, req):
+        try:
+            params = json.loads(req.params_json) if req.params_json.strip() else {}
+            if not isinstance(params, dict):
+                raise ValueError(f"params_json must be a JSON object, got {req.params_json!r}")
+            with self.lock:
+                self.sim.inject(req.kind, delay=float(req.delay), **params)
+        except (SmachRecoveryError, ValueError, TypeError) as exc:
+            return InjectAnomalyResponse(False, f"rejected: {exc}")
+        return InjectAnomalyResponse(True, f"{req.kind} scheduled in {req.delay:.2f} s")
+
+    def _on_truth(self, _req):
+        with self.lock:
+            log = [r.to_dict() for r in self.sim.anomaly_log]
+        t0 = self.t0 or 0.0
+        for r in log:
+            r["stamp"] = t0 + r["onset"]            # ROS time of the onset
+        return GetJsonResponse(json.dumps(log, default=_json_default))
 
     def _on_summary(self, _req):
         with self.lock:

@@ -13,3 +13,5 @@ WORLD_SUMMARY = "/mock_baxter/world_summary"
 SENSOR_TOPICS = (ENDPOINT_STATE, WRENCH, TACTILE_STATIC, TACTILE_DYNAMIC)
 RATE_MONITOR_RATES = "/topic_rate_monitor/rates"
 ANOMALY_CLASSIFICATION = "/anomaly_classification"
+INJECT_ANOMALY = "/mock_baxter/inject_anomaly"
+ANOMALY_GROUND_TRUTH = "/mock_baxter/anomaly_log"
