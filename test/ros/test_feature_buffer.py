@@ -44,4 +44,4 @@ class FeatureBufferTest(unittest.TestCase):
 
 
 if __name__ == "__main__":
-    rostest.rosrun("smach_recovery", "feature_buffer", FeatureBufferTest)
+    rostest.rosrun("smach_recovery", "feature_buffer_rows", FeatureBufferTest)
