@@ -35,8 +35,14 @@ class FeatureBufferTest(unittest.TestCase):
         self.assertLess(held, 13.0, f"the buffer holds {held:.1f} s: it is not trimmed")
         names = spec.feature_names
         force_norm = win.X[:, names.index("force_norm")]
-        self.assertTrue(np.all(force_norm > 0.5), "the wrist FT sensor reads the tool's weight")
-        self.assertTrue(np.all(win.X[:, names.index("tactile_std_max")] < 60), "empty hand: no contact")
+        # the FT is tared on its first 0.5 s: an empty hand at rest reads only sensor noise
+        self.assertLess(float(np.median(force_norm)), 1.5, "the wrist FT was not tared")
+        self.assertGreater(float(np.median(force_norm)), 0.0)
+        self.assertLess(float(np.max(win.X[:, names.index("linear_velocity_norm")])), 0.05, "the arm is at rest")
+        tactile = win.X[:, names.index("tactile_std_max")]
+        # empty hand: the no-contact level (~17), apart from the sensor's false-contact bursts
+        self.assertLess(float(np.median(tactile)), 30.0)
+        self.assertGreater(float(np.median(tactile)), 5.0)
         s = json.loads(stats().json)
         self.assertEqual(s["malformed"], {"wrench": 0, "tactile": 0, "endpoint": 0})
         self.assertTrue(s["redis_connected"])
