@@ -68,10 +68,9 @@ class ClassificationService:
             deadline = time.monotonic() + 1.0
             while True:        # rows reach Redis a few loop periods after their stamp
                 win = self.buffer.window(t - self.pre, t_end)
-                newest = self.buffer.newest_stamp
-                if (newest is not None and newest >= t_end) or time.monotonic() > deadline:
+                if (len(win.t) and win.t[-1] >= t_end - 1.0 / self.rate) or time.monotonic() > deadline:
                     break
-                time.sleep(0.01)
+                time.sleep(0.005)
         expected = (self.pre + self.post) * self.rate
         if len(win.t) < self.min_coverage * expected:
             held = self.buffer.window(0.0, 1e12) if len(win.t) == 0 else win
