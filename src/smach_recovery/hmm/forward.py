@@ -29,6 +29,7 @@ import numpy as np
 __all__ = [
     "LOG_FLOOR",
     "log_forward",
+    "forward_curve",
     "forward_backward",
     "viterbi",
     "OnlineFilter",
@@ -72,6 +73,36 @@ def log_forward(log_startprob, log_transmat, log_b):
     for t in range(1, T):
         la[t] = log_b[t] + _lse_rows(la[t - 1][:, None] + lP, axis=0)
     return la, _lse_rows(la, axis=1)
+
+
+def forward_curve(log_startprob, log_transmat, log_b):
+    """``L_t = log p(x_{1:t})`` alone, by the scaled forward recursion.
+
+    The same recursion as :class:`OnlineFilter` (probability space, normalised each
+    step, emission densities shifted by their per-step maximum), so batch curves and
+    the online filter agree to rounding; several times faster than :func:`log_forward`
+    when the log-alphas are not needed (scoring, the detector's curve).  Transition and
+    initial probabilities are floored at ``exp(LOG_FLOOR)`` > 0, so every step's
+    normaliser is positive and the curve finite.
+    """
+    log_b = np.asarray(log_b, dtype=float)
+    T, K = log_b.shape
+    P = np.exp(np.maximum(np.asarray(log_transmat, float), LOG_FLOOR))
+    pi0 = np.exp(np.maximum(np.asarray(log_startprob, float), LOG_FLOOR))
+    m = log_b.max(axis=1)
+    B = np.exp(log_b - m[:, None])
+    g = np.empty(T)
+    a = pi0 * B[0]
+    s = a.sum()
+    a /= s
+    g[0] = np.log(s)
+    for t in range(1, T):
+        a = np.dot(a, P)
+        a *= B[t]
+        s = a.sum()
+        a /= s
+        g[t] = np.log(s)
+    return np.cumsum(g + m)
 
 
 def viterbi(log_startprob, log_transmat, log_b):

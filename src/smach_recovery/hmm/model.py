@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import DataError, ConfigError
 from ._blas import single_threaded_blas
 from .alloc import FiniteHMM, StickyHDPHMM
-from .forward import LOG_FLOOR, OnlineFilter, log_forward, viterbi
+from .forward import forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
 from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
 from .vb import Composite, SeqBatch, run_vb, total
@@ -364,7 +364,7 @@ class IntrospectionHMM:
         lP = np.log(self.transmat_)
         seqs = self._prepare(X, lengths)
         with single_threaded_blas():
-            return [log_forward(lpi, lP, self._log_b(s))[1] for s in seqs]
+            return [forward_curve(lpi, lP, self._log_b(s)) for s in seqs]
 
     def forward_gradient(self, X, lengths=None):
         """``grad L_t = L_t - L_{t-1}`` (with ``L_0 = 0``), one array per sequence."""

@@ -116,3 +116,16 @@ def test_filter_raw_kernel_independent_of_state():
     f = OnlineFilter(lpi, np.exp(lP), Kernel(lb))
     L = [f.step(None) for _ in range(30)]
     assert np.allclose(L, log_forward(lpi, lP, lb)[1], atol=1e-9)
+
+
+def test_scaled_forward_curve_equals_the_log_space_pass():
+    from smach_recovery.hmm.forward import forward_curve, log_forward
+    rng = np.random.default_rng(11)
+    K, T = 4, 300
+    P = rng.dirichlet(np.ones(K), size=K)
+    P[0, 1] = 0.0                                   # a forbidden transition is floored, not -inf
+    P /= P.sum(axis=1, keepdims=True)
+    with np.errstate(divide="ignore"):
+        lP, lpi = np.log(P), np.log(rng.dirichlet(np.ones(K)))
+    lb = rng.normal(-20.0, 30.0, size=(T, K))      # wildly different emission scales
+    np.testing.assert_allclose(forward_curve(lpi, lP, lb), log_forward(lpi, lP, lb)[1], rtol=1e-10, atol=1e-8)
