@@ -10,7 +10,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["load_yaml", "ConfigReader", "repo_root", "default_config_path"]
+__all__ = ["load_yaml", "deep_update", "ConfigReader", "repo_root", "default_config_path"]
 
 
 def repo_root():
@@ -36,6 +36,16 @@ def load_yaml(path):
     if not isinstance(data, dict):
         raise ConfigError(f"configuration file {path} must hold a mapping at top level, got {type(data).__name__}")
     return data
+
+
+def deep_update(base, overlay):
+    """Merge ``overlay`` into ``base`` (returned); nested mappings are copied, never shared."""
+    for key, value in overlay.items():
+        if isinstance(value, dict):
+            base[key] = deep_update(dict(base.get(key) or {}), value)
+        else:
+            base[key] = value
+    return base
 
 
 class ConfigReader:

@@ -52,19 +52,16 @@ def teach(sim_cfg, task_cfg, out, teacher_seed=7):
     import numpy as np
 
     from ..skills import ScriptedTeacher, SkillLibrary
-    from ..task.kitting import KITTING_SKILLS, kitting_graph
-    from ..task.runner import run_graph, runtime_from_config
-    from ..task.teaching import TeacherSkills, learn_skills_from_recording
     from ..task.graph import TASK_DONE
+    from ..task.kitting import kitting_graph
+    from ..task.runner import run_graph
+    from ..task.teaching import TEACHING_CYCLES, learn_skills_from_recording, teaching_runtime
 
     sim, robot, frames = _world(sim_cfg, keep_batches=True)
-    skills = TeacherSkills(ScriptedTeacher(np.random.default_rng(teacher_seed)), KITTING_SKILLS)
-    runtime, cell, _ = runtime_from_config(task_cfg, robot, frames, skills, clock=lambda: sim.time,
-                                           sleep=robot.wait)
-    skills.context = {"wall_height": cell.box_wall_height, "box_z": float(sim.box_pose()[2])}
-    runtime.max_linear_speed = 10.0
+    runtime = teaching_runtime(task_cfg, robot, frames, ScriptedTeacher(np.random.default_rng(teacher_seed)),
+                               clock=lambda: sim.time, sleep=robot.wait)
     graph = kitting_graph()
-    outcome, ctx = run_graph(graph, runtime, objects_total=2)   # the 2nd cycle starts in the box
+    outcome, ctx = run_graph(graph, runtime, objects_total=TEACHING_CYCLES)
     if outcome != TASK_DONE:
         raise RuntimeError(f"the demonstration failed: {ctx.error}")
     rec = robot.recorded()

@@ -88,22 +88,13 @@ def plan_trials(seed, n_anomaly, n_nominal, objects=6, anomaly_objects=1, stop_a
     return specs
 
 
-def _deep_update(d, u):
-    for k, v in u.items():
-        if isinstance(v, dict):
-            d[k] = _deep_update(dict(d.get(k) or {}), v)
-        else:
-            d[k] = v
-    return d
-
-
 def _configs(spec, world_path=None, task_path=None):
-    from ..config import default_config_path, load_yaml
+    from ..config import deep_update, default_config_path, load_yaml
     from ..sim import SimConfig
 
     world = load_yaml(world_path or default_config_path("mock_baxter.yaml"))
     task = load_yaml(task_path or default_config_path("task.yaml"))
-    world = _deep_update(world, COWORKERS[spec["coworker"]])
+    world = deep_update(world, COWORKERS[spec["coworker"]])
     world["seed"] = int(spec["seed"])
     an = dict(world.get("anomalies") or {})
     if spec["kind"] == "anomaly":

@@ -32,6 +32,7 @@ Provides
 """
 
 import json
+import logging
 import threading
 import time
 
@@ -45,6 +46,7 @@ from smach_recovery.srv import GetJson, GetJsonResponse
 from ..errors import SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
 from . import names
+from .logbridge import bridge_logging
 
 __all__ = ["FeatureBufferNode", "main"]
 
@@ -74,7 +76,7 @@ class FeatureBufferNode:
         self.stream = FeatureStream(self.spec)
         self.buffer = RedisFeatureBuffer(self.spec.dim, key=redis_key, host=redis_host, port=redis_port,
                                          retention_s=retention, feature_names=self.spec.feature_names,
-                                         logger=_RosLogger())
+                                         logger=logging.getLogger("smach_recovery.introspection.buffer"))
         self.max_latency = float(max_latency)
         self.loop_period = 1.0 / float(loop_rate)
         self.inbox = _Inbox()
@@ -85,6 +87,7 @@ class FeatureBufferNode:
         self.bundle = bundle
         self.min_flag_gap = float(min_flag_gap)
         self.active_node = None
+        self.active_detector = None
         self.last_flag = -np.inf
         self.flags = []                      # (stamp, node id, grad)
         self.filter_times = []
@@ -150,10 +153,10 @@ class FeatureBufferNode:
             node = int(node)
             if node != self.active_node:          # a new node: its own model, a fresh filter
                 self.active_node = node
-                det = self.bundle.detectors.get(node)
-                if det is not None:
-                    det.reset()
-            det = self.bundle.detectors.get(node)
+                self.active_detector = self.bundle.detectors.get(node)
+                if self.active_detector is not None:
+                    self.active_detector.reset()
+            det = self.active_detector
             if det is None:
                 continue
             t0 = time.perf_counter()
@@ -198,22 +201,9 @@ class FeatureBufferNode:
                 "loop_ms_p99": round(1000 * float(np.percentile(lt, 99)), 3)}
 
 
-class _RosLogger:
-    def warning(self, msg, *args):
-        rospy.logwarn(msg, *args)
-
-    def info(self, msg, *args):
-        rospy.loginfo(msg, *args)
-
-    def error(self, msg, *args):
-        rospy.logerr(msg, *args)
-
-    def debug(self, msg, *args):
-        rospy.logdebug(msg, *args)
-
-
 def main():
     rospy.init_node("feature_buffer")
+    bridge_logging()
     try:
         models_dir = rospy.get_param("~models_dir", "")
         bundle = None

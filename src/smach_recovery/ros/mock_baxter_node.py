@@ -50,7 +50,7 @@ from smach_recovery.srv import (GetJson, GetJsonResponse, GripperCommand, Grippe
                                 InjectAnomalyResponse)
 
 from ..errors import SmachRecoveryError
-from ..sim import SimConfig, Simulator
+from ..sim import SimConfig, Simulator, WorkspaceError
 from . import names
 from .convert import msg_to_pose, pose_to_msg, pose_to_transform, twist_to_msg, wrench_to_msg
 from .params import load_node_config
@@ -180,7 +180,7 @@ class MockBaxterNode:
                 self.sim.command_trajectory(times, poses)
         except (SmachRecoveryError, ValueError) as exc:
             self.dropped_goals += 1
-            result.error_code = -2 if "workspace" in str(exc).lower() else -1
+            result.error_code = -2 if isinstance(exc, WorkspaceError) else -1
             result.error_string = f"rejected trajectory: {exc}"
             rospy.logwarn("mock_baxter: %s", result.error_string)
             with self.lock:

@@ -7,16 +7,7 @@ import rospy
 from ..config import default_config_path, load_yaml
 from ..errors import ConfigError
 
-__all__ = ["load_node_config", "deep_update"]
-
-
-def deep_update(base, overlay):
-    for key, value in overlay.items():
-        if isinstance(value, dict) and isinstance(base.get(key), dict):
-            deep_update(base[key], value)
-        else:
-            base[key] = value
-    return base
+__all__ = ["load_node_config"]
 
 
 def load_node_config(default_file, overlay_keys=()):

@@ -20,10 +20,9 @@ from ..errors import SmachRecoveryError
 from ..io import write_json
 from ..skills import ScriptedTeacher
 from ..task.graph import TASK_DONE
-from ..task.kitting import KITTING_SKILLS, kitting_graph
-from ..task.runner import run_graph, runtime_from_config
-from ..task.teaching import TeacherSkills
-from . import names
+from ..task.kitting import kitting_graph
+from ..task.runner import run_graph
+from ..task.teaching import TEACHING_CYCLES, teaching_runtime
 from .logbridge import bridge_logging
 from .params import load_node_config
 from .robot_client import RosRobot
@@ -42,13 +41,8 @@ def main():
             raise SmachRecoveryError(f"~seed must be an integer, got {seed!r}")
         robot = RosRobot(connect_timeout=30.0)
         frames = TfFrameSource()
-        teacher = ScriptedTeacher(np.random.default_rng(seed))
-        skills = TeacherSkills(teacher, KITTING_SKILLS)
-        runtime, cell, _ = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
-                                               sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
-        box = frames.lookup(cell.box_frame, timeout=10.0)
-        skills.context = {"wall_height": cell.box_wall_height, "box_z": float(box[2])}
-        runtime.max_linear_speed = 10.0      # the teacher sets its own pace
+        runtime = teaching_runtime(cfg, robot, frames, ScriptedTeacher(np.random.default_rng(seed)),
+                                   clock=rospy.get_time, sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
     except (SmachRecoveryError, RuntimeError, LookupError) as exc:
         rospy.logfatal("teacher: %s", exc)
         raise SystemExit(2)
@@ -57,7 +51,7 @@ def main():
     while robot.tag_listeners() == 0 and rospy.get_time() < deadline and not rospy.is_shutdown():
         rospy.sleep(0.1)
     rospy.sleep(1.0)
-    outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=2)   # 2nd cycle: leaving the box
+    outcome, ctx = run_graph(kitting_graph(), runtime, objects_total=TEACHING_CYCLES)
     rospy.sleep(1.0)   # let the recorder flush the last messages
     status_path = rospy.get_param("~status_path", "")
     if status_path:

@@ -7,7 +7,7 @@ same goal rules, gripper actions and skill tags as autonomous execution — so
 the recording segments cleanly by tag and the learned DMPs match the nodes.
 """
 
-__all__ = ["TeacherSkills", "learn_skills_from_recording"]
+__all__ = ["TeacherSkills", "teaching_runtime", "learn_skills_from_recording", "TEACHING_CYCLES"]
 
 from ..errors import DataError
 
@@ -69,3 +69,23 @@ def learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph, library,
     for skill in learned:
         library.save(skill, source_bag=source)
     return report
+
+
+#: cycles a teaching run demonstrates: the second one starts at the box, as every later
+#: autonomous move-to-pre-pick does, and the latest demonstration of each node is learned
+TEACHING_CYCLES = 2
+
+
+def teaching_runtime(task_cfg, robot, frames, teacher, **clocks):
+    """The ordinary kitting runtime with ``teacher`` (a ScriptedTeacher) in place of the
+    skill library, told where the box wall is; ``clocks`` go to ``runtime_from_config``
+    (clock, sleep, shutdown_requested).  Run it with ``objects_total=TEACHING_CYCLES``."""
+    from .kitting import KITTING_SKILLS
+    from .runner import runtime_from_config
+
+    skills = TeacherSkills(teacher, KITTING_SKILLS)
+    runtime, cell, _ = runtime_from_config(task_cfg, robot, frames, skills, **clocks)
+    box = frames.lookup(cell.box_frame, timeout=10.0)
+    skills.context = {"wall_height": cell.box_wall_height, "box_z": float(box[2])}
+    runtime.max_linear_speed = 10.0          # the teacher sets its own pace
+    return runtime
