@@ -14,7 +14,7 @@ human collisions at random moments through /mock_baxter/inject_anomaly; and repo
     source tools/env.sh
     python3 -m smach_recovery sim teach --out /tmp/skills     # (or use test/data/skills)
     python3 -m smach_recovery evaluate introspection --seed 0 --out /tmp/ev   # trains a bundle
-    python3 bench/introspection_latency.py --models /tmp/ev/work/shdp-ar1/bundle --injections 8
+    python3 bench/introspection_latency.py --models /tmp/ev/work/shdp-gauss/bundle --injections 8
 """
 
 import argparse

@@ -113,18 +113,18 @@ world:
   box:                            # packaging box, to the robot's right
     position: [0.60, -0.55]       # centre (x, y); its frame is the inner floor centre
     yaw: 0.0
-    inner_size: [0.30, 0.24]
+    inner_size: [0.38, 0.30]
     wall_height: 0.11
     wall_thickness: 0.008
     wall_collision_thickness: 0.06  # walls collide as slabs this thick (outwards): no tunnelling
     floor_thickness: 0.004
     slots:                        # place targets in the box frame (3 x 2 grid, as in task.yaml)
-      - [-0.10, -0.06, 0.0]
-      - [0.00, -0.06, 0.0]
-      - [0.10, -0.06, 0.0]
-      - [-0.10, 0.06, 0.0]
-      - [0.00, 0.06, 0.0]
-      - [0.10, 0.06, 0.0]
+      - [-0.125, -0.075, 0.0]
+      - [0.000, -0.075, 0.0]
+      - [0.125, -0.075, 0.0]
+      - [-0.125, 0.075, 0.0]
+      - [0.000, 0.075, 0.0]
+      - [0.125, 0.075, 0.0]
   tag_size: 0.06                  # AprilTag 36h11 edge (m), one per object on its top face
 
 objects:                          # frame = centroid, z up; size (x, y, z), bottle: x = y = diameter
@@ -159,9 +159,9 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   hc_delay: [0.1, 0.75]           # onset: fraction of the node's trajectory duration
   hc_force: [10.0, 45.0]          # N peak of the half-sine push
   hc_duration: [0.15, 0.5]        # s
-  hc_tool_probability: 0.45       # push on the gripper (else on the arm links) ...
+  hc_tool_probability: 0.55       # push on the gripper (else on the arm links) ...
   hc_held_object_probability: 0.3 # ... or, while holding, on the held object
-  hc_tool_force_scale: 0.6        # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
+  hc_tool_force_scale: 0.45       # gripper/object pushes: hc_force x this (a hand meets the tool more gently)
   hc_lever: [0.2, 0.5]            # m: arm-link pushes land this far up the forearm (tool -z)
   hc_vertical: 0.3                # max vertical share of the push direction
   tc_delay: [0.0, 0.15]           # the co-worker places the neighbour early in the descent

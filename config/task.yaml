@@ -14,6 +14,8 @@ trajectory:
 gripper:
   open_width: 0.10         # m
   close_width: 0.0         # m (closing stops on the object)
+  verify_grasp: true       # a pick whose gripper closed on nothing fails at once (the gripper's own
+                           # check); false leaves a no-object grasp to the introspection, as in the paper
 
 cell:
   workspace:
@@ -25,14 +27,14 @@ cell:
   box:
     frame: packaging_box   # tf frame at the centre of the box's inner floor
     wall_height: 0.11
-    # slot centres in the box frame: 3 x 2 grid over the 0.30 x 0.24 inner floor
+    # slot centres in the box frame: 3 x 2 grid over the 0.38 x 0.30 inner floor
     slots:
-      - [-0.10, -0.06, 0.0]
-      - [0.00, -0.06, 0.0]
-      - [0.10, -0.06, 0.0]
-      - [-0.10, 0.06, 0.0]
-      - [0.00, 0.06, 0.0]
-      - [0.10, 0.06, 0.0]
+      - [-0.125, -0.075, 0.0]
+      - [0.000, -0.075, 0.0]
+      - [0.125, -0.075, 0.0]
+      - [-0.125, 0.075, 0.0]
+      - [0.000, 0.075, 0.0]
+      - [0.125, 0.075, 0.0]
   object_prefix: object_
   hover_height: 0.15       # pre-pick: m above the grasp point ...
   transit_z: 0.17          # ... but never below this z (m, base): a held object clears the tallest one in the bin

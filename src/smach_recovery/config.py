@@ -88,6 +88,12 @@ class ConfigReader:
             raise ConfigError(f"{self.source}: '{key}' must be <= {max}, got {value}")
         return value
 
+    def bool(self, key, default=None):
+        value = self._lookup(key, _REQUIRED if default is None else default)
+        if not isinstance(value, bool):
+            raise ConfigError(f"{self.source}: '{key}' must be true or false, got {value!r}")
+        return value
+
     def int(self, key, default=None, min=None, max=None):
         value = self._lookup(key, _REQUIRED if default is None else default)
         if isinstance(value, bool) or not isinstance(value, int):

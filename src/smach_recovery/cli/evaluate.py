@@ -21,7 +21,7 @@ def add_parser(sub):
     q.add_argument("--objects", type=int, default=None, help="objects per nominal trial (default 6)")
     q.add_argument("--anomaly-objects", type=int, default=None, help="objects per anomaly trial (default 1)")
     q.add_argument("--jobs", type=int, default=2, help="parallel trial processes (default 2)")
-    q.add_argument("--model", choices=["shdp-ar1", "hmm-gauss", "naive"], default="shdp-ar1")
+    q.add_argument("--model", choices=["shdp-gauss", "shdp-ar1", "hmm-gauss", "naive"], default="shdp-gauss")
     q.add_argument("--compare", action="store_true", help="run all three models on the same trials")
     q.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
     q.add_argument("--min-nominal-runs", type=int, default=None,

@@ -17,7 +17,7 @@ def add_parser(sub):
     p.add_argument("--dataset", required=True, help="dataset directory (nominal_node_*.npz, anomaly_*.npz)")
     p.add_argument("--out", required=True, help="bundle directory to write (replaced atomically)")
     p.add_argument("--alloc", choices=["shdp", "hmm"], default="shdp")
-    p.add_argument("--obs", choices=["ar1", "gauss"], default="ar1")
+    p.add_argument("--obs", choices=["ar1", "gauss"], default="gauss")
     p.add_argument("--algo", choices=["memovb", "vb"], default="memovb")
     p.add_argument("--K", type=int, default=10, help="truncation / number of states")
     p.add_argument("--folds", type=int, default=3)
@@ -26,6 +26,8 @@ def add_parser(sub):
     p.add_argument("--rule", choices=["paper", "quantile"], default="paper",
                    help="threshold rule: the paper's grad_min - range/2, or a nominal quantile")
     p.add_argument("--warmup", type=int, default=5, help="steps ignored at the start of a node")
+    p.add_argument("--gradient-window", type=float, default=0.1,
+                   help="s over which the detectors average the forward gradient (0 = one step, the paper's)")
     p.add_argument("--pre", type=float, default=2.0)
     p.add_argument("--post", type=float, default=2.0)
     return p
@@ -45,7 +47,8 @@ def run(args):
             args.dataset, args.out,
             hmm_params={"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K},
             rule={"name": args.rule}, warmup=args.warmup, folds=args.folds, restarts=args.restarts,
-            seed=args.seed, window=(args.pre, args.post), progress=progress)
+            seed=args.seed, window=(args.pre, args.post), progress=progress,
+            gradient_window=args.gradient_window)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

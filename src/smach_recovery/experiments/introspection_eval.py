@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..io import read_json, write_json
-from .metrics import IdentificationCounts, classification_summary, node_executions, score_execution
+from .metrics import IdentificationCounts, classification_summary, node_executions, score_trial
 from .trials import TrialRecord, run_trial
 
 __all__ = ["COWORKERS", "MODELS", "PAPER", "plan_trials", "trial_seed", "run_trials", "split_trials",
@@ -51,14 +51,15 @@ COWORKERS = (
 )
 
 MODELS = {
+    "shdp-gauss": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10},
     "shdp-ar1": {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10},
     "hmm-gauss": {"alloc": "hmm", "obs": "gauss", "algo": "vb", "n_states": 5},
     "naive": None,
 }
 
-DEFAULTS = {"n_anomaly": 100, "n_nominal": 10, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
-            "test_fraction": 0.3, "max_nominal_runs": 30, "min_nominal_runs": 7, "window": 2.0,
-            "folds": 3, "restarts": 1, "warmup": 5, "rule": "paper"}
+DEFAULTS = {"n_anomaly": 100, "n_nominal": 20, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
+            "test_fraction": 0.3, "max_nominal_runs": 60, "min_nominal_runs": 7, "window": 2.0,
+            "folds": 3, "restarts": 1, "warmup": 5, "rule": "paper", "gradient_window": 0.1}
 
 
 # ---------------------------------------------------------------------------- planning
@@ -102,6 +103,9 @@ def _configs(spec, world_path=None, task_path=None):
     else:
         an.update(enabled=False, scenario="none")
     world["anomalies"] = an
+    # the paper's stack: a pick that closed on nothing goes on (lifts air) and is left to
+    # the introspection, instead of the gripper's own check failing the node at once
+    task = deep_update(task, {"gripper": {"verify_grasp": False}})
     return SimConfig.from_dict(world), task
 
 
@@ -249,7 +253,9 @@ def build_dataset(records, out_dir, window=2.0, max_nominal_runs=30, seed=0):
     from ..introspection import DatasetWriter
     from ..io import read_npz, write_npz
 
-    w = DatasetWriter(records[0].feature_names, 200.0, pre=window, post=window, min_gap=0.0)
+    # trials have no recovery: what follows an anomaly is not nominal
+    w = DatasetWriter(records[0].feature_names, 200.0, pre=window, post=window, min_gap=0.0,
+                      nominal_after_anomaly=False)
     for rec in records:
         pairs = _anomaly_pairs(rec)
         w.add_trial(rec.name, rec.t, rec.X, rec.tags, [p[0] for p in pairs], [p[1] for p in pairs],
@@ -309,42 +315,51 @@ class _Detectors:
 
 
 def test_records(records, det, window=2.0, curves=None):
-    """Identification + classification over the test records."""
+    """Identification + classification over the test records (scored by :func:`score_trial`)."""
     counts = IdentificationCounts()
     cls = []
     events = []
     skipped_nodes = {}
+    unscored = 0
+    in_next = 0
     for rec in records:
-        onsets = [(float(a["onset"]), a["label"], int(a["node_id"])) for a in rec.anomalies]
+        onsets = [(float(a["onset"]), a["label"]) for a in rec.anomalies]
+        execs = []
         for node, a, b in node_executions(rec.tags):
             if node not in det.nodes:
                 skipped_nodes[str(node)] = skipped_nodes.get(str(node), 0) + 1
                 continue
-            t0, t1 = float(rec.t[a]), float(rec.t[b - 1])
-            mine = [o for o in onsets if t0 <= o[0] <= t1 + 1.0 / 200.0]
             if b - a < 2:
                 continue
+            t0, t1 = float(rec.t[a]), float(rec.t[b - 1])
             grads, flag = det.run(node, rec.X[a:b])
             ft = float(rec.t[a + flag]) if flag is not None else None
-            kind, matched, delay, extra = score_execution(ft, [o[0] for o in mine])
-            counts.add(node, kind, delay, extra)
-            ev = {"trial": rec.name, "node": node, "t_start": t0, "t_end": t1, "flag": ft, "outcome": kind,
-                  "anomalies": [{"onset": o[0], "label": o[1]} for o in mine]}
-            if kind == "TP":
-                true = mine[matched][1]
-                lo, hi = ft - window, ft + window
-                sel = (rec.t >= lo) & (rec.t <= hi)
-                pred = det.classify(rec.X[sel]) if sel.sum() >= 2 else "unknown"
-                cls.append((node, true, pred))
-                ev.update(delay=delay, true_label=true, predicted=pred, window_rows=int(sel.sum()))
-            events.append(ev)
+            execs.append((node, t0, t1, ft))
             if curves is not None:
                 curves.append({"node": node, "g": np.asarray(grads), "t": rec.t[a:b] - t0,
-                               "onsets": [o[0] - t0 for o in mine], "flag": None if ft is None else ft - t0})
-    return counts, cls, events, skipped_nodes
+                               "onsets": [o[0] - t0 for o in onsets if t0 <= o[0] <= t1 + 0.005],
+                               "flag": None if ft is None else ft - t0})
+        for ev in score_trial(execs, onsets):
+            ev["trial"] = rec.name
+            kind = ev["outcome"]
+            if kind == "unscored":
+                unscored += 1
+                events.append(ev)
+                continue
+            counts.add(ev["node"], kind, ev.get("delay"), ev.get("extra_fp", False))
+            if kind == "TP":
+                in_next += int(ev["flag_in_next"])
+                ft = ev["flag"]
+                sel = (rec.t >= ft - window) & (rec.t <= ft + window)
+                pred = det.classify(rec.X[sel]) if sel.sum() >= 2 else "unknown"
+                cls.append((ev["node"], ev["label"], pred))
+                ev.update(true_label=ev["label"], predicted=pred, window_rows=int(sel.sum()))
+            events.append(ev)
+    scoring = {"unscored_post_anomaly_executions": unscored, "tp_flagged_in_next_execution": in_next}
+    return counts, cls, events, skipped_nodes, scoring
 
 
-def evaluate(out_dir, seed=0, model="shdp-ar1", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,
+def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,
              objects=None, anomaly_objects=None, min_nominal_runs=None, test_fraction=None, compare=False,
              world_path=None, task_path=None, rule=None, say=print):
     """The whole evaluation; returns the metrics dict (of ``model``; with ``compare`` all models)."""
@@ -460,7 +475,7 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
         man = train_bundle(ds_dir, bdir, hmm_params=MODELS[m], rule={"name": cfg["rule"]}, warmup=cfg["warmup"],
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=seed,
                            min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
-                           progress=lambda s: say(f"[{m}] {s}"))
+                           progress=lambda s: say(f"[{m}] {s}"), gradient_window=cfg["gradient_window"])
         bundle = IntrospectionBundle.load(bdir)
         det = _Detectors(bundle=bundle)
         model_info = {"kind": "bundle", "hmm": man["hmm"], "rule": man["rule"], "nodes": man["nodes"],
@@ -470,7 +485,8 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
     say(f"[{m}] trained in {t_train:.1f} s; testing {len(test)} trials")
     curves = []
     t1 = time.perf_counter()
-    counts, cls, events, skipped_nodes = test_records([records[n] for n in test], det, cfg["window"], curves)
+    counts, cls, events, skipped_nodes, scoring = test_records([records[n] for n in test], det, cfg["window"],
+                                                               curves)
     t_test = time.perf_counter() - t1
     ad = counts.summary()
     ac = classification_summary(cls, labels)
@@ -479,7 +495,7 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
            "ad.median_delay_s": ad["median_delay_s"], "ac.accuracy": ac["accuracy"],
            "ad": ad, "ac": ac, "paper": dict(PAPER), "model_settings": model_info,
            "dataset": {"files": ds["files"], "capped": ds.get("capped", {}), "summary": ds.get("summary")},
-           "untested_node_executions": skipped_nodes,
+           "untested_node_executions": skipped_nodes, "scoring": scoring,
            "events": events,
            "timings": {"train_s": round(t_train, 2), "test_s": round(t_test, 2)},
            "figures": {}}

@@ -8,6 +8,13 @@ truth anomalies whose onset lies inside it:
 * anomaly execution without such a flag -> FN (and, if it has a flag elsewhere, also FP)
 * nominal execution with a flag -> FP; without -> TN
 
+Per trial (:func:`score_trial`), two rules follow from the batch trials having no
+recovery: an anomaly the detector misses in its own execution is still a TP when the
+*next* execution's flag falls in its window (a no-object grasp is only visible once
+the lift starts: paper node 2 is our nodes 2 + 3), and executions after an anomaly's
+execution are not scored at all (without recovery the world is no longer nominal;
+the robot would be recovering).  Both are counted in the summary.
+
 ``accuracy = (TP + TN) / (TP + TN + FP + FN)``, ``precision = TP / (TP + FP)``,
 ``recall = TP / (TP + FN)`` (``None`` when the denominator is 0).
 """
@@ -16,7 +23,7 @@ from collections import Counter
 
 import numpy as np
 
-__all__ = ["node_executions", "score_execution", "IdentificationCounts", "ratios", "classification_summary",
+__all__ = ["node_executions", "score_execution", "score_trial", "IdentificationCounts", "ratios", "classification_summary",
            "EARLY", "LATE"]
 
 EARLY = 0.25     # s a flag may precede the ground-truth onset
@@ -55,6 +62,46 @@ def score_execution(flag_time, onsets, early=EARLY, late=LATE):
     if best is None:
         return "FN", None, None, True
     return "TP", best, float(flag_time - onsets[best]), False
+
+
+def score_trial(executions, onsets, early=EARLY, late=LATE, eps=1e-9):
+    """Score one trial's node executions.
+
+    ``executions``: ``[(node, t_start, t_end, flag_time or None)]`` in time order;
+    ``onsets``: ``[(onset, label)]``.  Returns one dict per execution with ``outcome``
+    TP/FN/FP/TN or ``"unscored"`` (after an anomaly), ``anomalies`` (those inside it),
+    and for TP ``matched`` (the onset), ``delay``, ``flag`` (the matching flag, maybe
+    the next execution's) and ``flag_in_next`` (bool).
+    """
+    onsets = sorted((float(o), lab) for o, lab in onsets)
+    first = onsets[0][0] if onsets else float("inf")
+    out = []
+    consumed = set()
+    for i, (node, t0, t1, flag) in enumerate(executions):
+        mine = [o for o in onsets if t0 - eps <= o[0] <= t1 + 0.005]
+        ev = {"node": int(node), "t_start": float(t0), "t_end": float(t1), "flag": flag,
+              "anomalies": [{"onset": o[0], "label": o[1]} for o in mine]}
+        if not mine:
+            if t0 > first or i in consumed:
+                ev["outcome"] = "unscored"
+            else:
+                ev["outcome"] = "TN" if flag is None else "FP"
+            out.append(ev)
+            continue
+        kind, matched, delay, extra = score_execution(flag, [o[0] for o in mine], early, late)
+        ev.update(outcome=kind, extra_fp=bool(extra), flag_in_next=False)
+        if kind == "FN" and flag is None and i + 1 < len(executions):
+            nxt = executions[i + 1][3]
+            if nxt is not None and executions[i + 1][1] <= max(o[0] for o in mine) + late:
+                k2, m2, d2, _ = score_execution(nxt, [o[0] for o in mine], early, late)
+                if k2 == "TP":
+                    kind, matched, delay = k2, m2, d2
+                    ev.update(outcome="TP", flag=nxt, flag_in_next=True)
+                    consumed.add(i + 1)
+        if kind == "TP":
+            ev.update(matched=mine[matched][0], label=mine[matched][1], delay=delay)
+        out.append(ev)
+    return out
 
 
 def ratios(c):

@@ -23,16 +23,28 @@ from ..io import read_json, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
 
-__all__ = ["IntrospectionBundle", "train_bundle", "BUNDLE_SCHEMA_VERSION", "DEFAULT_HMM_PARAMS"]
+__all__ = ["IntrospectionBundle", "train_bundle", "DEFAULT_GRADIENT_WINDOW", "BUNDLE_SCHEMA_VERSION", "DEFAULT_HMM_PARAMS"]
 
 BUNDLE_SCHEMA_VERSION = 1
-DEFAULT_HMM_PARAMS = {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10}
+# The introspection default: sticky HDP-HMMs with Gaussian emissions for the detectors and the
+# class models.  The paper's VAR(1) emissions stay available (``obs="ar1"``); measured on
+# ``evaluate introspection --compare`` (docs/introspection.md) they explain a slow or
+# sustained level change (an object slipping out, an empty grasp lifted) as persistence
+# and miss it, where the Gaussian states flag the unexpected level.
+DEFAULT_HMM_PARAMS = {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10}
 # The forward-gradient detector needs the full Gaussian penalty of an unexpected reading
 # (the paper's anomalies drive grad L to -100s..-1000s): the robust scoring's outlier
 # contamination caps every step at ~log(1/eps) and hides them.  Nominal (detector)
 # models therefore keep the dead-sensor handling but no contamination; class models
 # keep the default contamination, which protects a window's score from one bad reading.
 DETECTOR_OVERRIDES = {"outlier_rate": 0.0}
+# Class models are sticky HDP-HMMs with Gaussian (not VAR(1)) emissions.  Measured on the
+# evaluation's windows (docs/introspection.md, "Class models"): VAR(1) class models fitted
+# on 7-33 windows of 200 Hz zero-order-held data learn mostly the resampling's innovation
+# pattern, and the class with the most windows (HC) out-scores the others on nearly every
+# window (63 % accuracy, seed 0); Gaussian emissions score the levels that tell the
+# classes apart (93 %).
+CLASS_OVERRIDES = {"obs": "gauss"}
 
 
 class IntrospectionBundle:
@@ -57,7 +69,8 @@ class IntrospectionBundle:
         detectors = {}
         for key, info in manifest.get("nodes", {}).items():
             model = IntrospectionHMM.load(os.path.join(path, info["dir"]))
-            detectors[int(key)] = ForwardGradientDetector(model, info["threshold"], info.get("warmup", 5))
+            detectors[int(key)] = ForwardGradientDetector(model, info["threshold"], info.get("warmup", 5),
+                                                          info.get("gradient_window_steps", 1))
         classifier = None
         if manifest.get("classes"):
             models = {label: IntrospectionHMM.load(os.path.join(path, info["dir"]))
@@ -73,31 +86,47 @@ def _sequences(path):
     return [np.asarray(data[k], dtype=float) for k in sorted(data)]
 
 
+#: default gradient window of the detectors (s); see detector.py
+DEFAULT_GRADIENT_WINDOW = 0.1
+
+
 def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
-                 min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None):
+                 min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None,
+                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
     the manifest's ``skipped``); at least one node or class must be trainable.
+    ``gradient_window`` (s) is converted to steps with the dataset's feature rate.
+    ``class_hmm_params`` overrides ``hmm_params`` for the class models (default
+    :data:`CLASS_OVERRIDES`).
     """
     from ..hmm import fit_algorithm1
 
     params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
     detector_params = dict(params, **DETECTOR_OVERRIDES)
+    class_params = dict(params, **(CLASS_OVERRIDES if class_hmm_params is None else class_hmm_params))
     rule_obj = rule_from_dict(rule)
     say = progress or (lambda *_: None)
     parent = os.path.dirname(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="." + os.path.basename(out_dir) + ".", dir=parent)
-    manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params,
+    manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params, "class_hmm": class_params,
                 "rule": rule_obj.to_dict(),
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
     try:
         ds_manifest = os.path.join(dataset_dir, "manifest.json")
+        rate = 200.0
         if os.path.exists(ds_manifest):
-            manifest["features"] = read_json(ds_manifest, "dataset manifest").get("features")
+            dsm = read_json(ds_manifest, "dataset manifest")
+            manifest["features"] = dsm.get("features")
+            rate = float(dsm.get("rate", rate))
+        if not (isinstance(gradient_window, (int, float)) and 0 <= gradient_window <= 2.0):
+            raise DataError(f"gradient_window must be in [0, 2] s, got {gradient_window!r}")
+        win_steps = max(1, int(round(float(gradient_window) * rate)))
+        manifest["gradient_window"] = {"seconds": float(gradient_window), "steps": win_steps, "rate": rate}
         for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
             node_id = int(re.search(r"nominal_node_(\d+)\.npz$", path).group(1))
             seqs = _sequences(path)
@@ -107,10 +136,12 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 continue
             say(f"node {node_id}: fitting on {len(seqs)} nominal runs")
             model, report = fit_algorithm1(seqs, detector_params, k_splits=folds, n_restarts=restarts, seed=seed)
-            det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs)
+            det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs,
+                                              window=win_steps)
             rel = os.path.join("nodes", f"node_{node_id}")
             model.save(os.path.join(tmp, rel))
             manifest["nodes"][str(node_id)] = {"dir": rel, "threshold": det.threshold, "warmup": warmup,
+                                               "gradient_window_steps": win_steps,
                                                "runs": len(seqs), "states": int(model.n_states_)}
         for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
             label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
@@ -120,7 +151,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 manifest["skipped"][label] = f"{len(seqs)} windows < 2"
                 continue
             say(f"class {label}: fitting on {len(seqs)} windows")
-            model, report = fit_algorithm1(seqs, params, k_splits=min(folds, len(seqs)), n_restarts=restarts,
+            model, report = fit_algorithm1(seqs, class_params, k_splits=min(folds, len(seqs)), n_restarts=restarts,
                                            seed=seed)
             rel = os.path.join("classes", label)
             model.save(os.path.join(tmp, rel))

@@ -17,7 +17,7 @@ from scipy.special import logsumexp
 
 from ..errors import DataError
 
-__all__ = ["Classification", "AnomalyClassifier", "UNKNOWN"]
+__all__ = ["Classification", "AnomalyClassifier", "ClassificationSession", "UNKNOWN"]
 
 UNKNOWN = "unknown"
 
@@ -61,8 +61,16 @@ class AnomalyClassifier:
         if X.ndim != 2 or len(X) < 2:
             raise DataError(f"classification window must be (T >= 2, D), got shape {X.shape}")
         ll = np.array([float(self.models[k].score(X)) for k in self.labels])
+        return self._decide(ll, len(X))
+
+    def session(self):
+        """An incremental scoring of one window: feed its rows as they arrive, then ask
+        :meth:`ClassificationSession.result` (equal to :meth:`classify` on all rows)."""
+        return ClassificationSession(self)
+
+    def _decide(self, ll, T):
         ll = np.where(np.isfinite(ll), ll, -1e300)
-        per_step = ll / len(X)
+        per_step = ll / T
         post = np.exp(per_step - logsumexp(per_step))
         i = int(np.argmax(ll))
         best = self.labels[i]
@@ -71,3 +79,30 @@ class AnomalyClassifier:
         if floor is not None and per_step[i] < floor:
             label = UNKNOWN
         return Classification(label, float(post[i]), list(self.labels), ll.tolist(), per_step.tolist(), best)
+
+
+class ClassificationSession:
+    """Scores a window row by row with every class model's online forward filter, so a
+    service can do the work while it waits for the post-window (the online filters
+    equal the batch forward pass to rounding)."""
+
+    def __init__(self, classifier):
+        self.classifier = classifier
+        self._filters = [classifier.models[k].online_filter() for k in classifier.labels]
+        self.rows = 0
+
+    def feed(self, X):
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X[None, :]
+        for x in X:
+            for f in self._filters:
+                f.step(x)
+        self.rows += len(X)
+        return self
+
+    def result(self):
+        if self.rows < 2:
+            raise DataError(f"classification window must have >= 2 rows, got {self.rows}")
+        ll = np.array([float(f.L) for f in self._filters])
+        return self.classifier._decide(ll, self.rows)

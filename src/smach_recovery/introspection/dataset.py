@@ -246,6 +246,11 @@ class DatasetWriter:
     pre, post : anomaly window (s)
     min_gap, precursor : stamp de-duplication (see :func:`dedupe_anomaly_stamps`)
     features : optional dict recorded verbatim in the manifest (``FeatureSpec.to_dict()``)
+    nominal_after_anomaly : bool, default True
+        Keep node executions that start after a trial's first anomaly as nominal.  Right
+        for recordings where the robot recovered; trials *without* recovery (the batch
+        evaluation) must say False, or a lifted-air grasp or a slipped object would be
+        learned as nominal for the following skills.
     """
     feature_names: list
     rate: float
@@ -254,6 +259,7 @@ class DatasetWriter:
     min_gap: float = 1.0
     precursor: str = "raw"
     features: dict = None
+    nominal_after_anomaly: bool = True
     _nominal: dict = field(default_factory=dict, repr=False)
     _anomaly: dict = field(default_factory=dict, repr=False)
     _trials: list = field(default_factory=list, repr=False)
@@ -287,6 +293,8 @@ class DatasetWriter:
                                      "rows": int(len(w.t)), "file": f"anomaly_{_safe(w.label)}.npz"})
         rec["skipped_anomalies"] = [{"stamp": s, "label": lab, "reason": r} for s, lab, r in skipped]
         exclude = [(s - self.pre, s + self.post) for s, _ in pairing.pairs]
+        if not self.nominal_after_anomaly and pairing.pairs and len(t):
+            exclude.append((min(s for s, _ in pairing.pairs), float(t[-1]) + 1.0))
         segs, dropped = nominal_segments(t, X, tags, exclude=exclude)
         rec["nominal"] = []
         for node in sorted(segs):

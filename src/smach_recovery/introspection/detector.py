@@ -1,9 +1,17 @@
 """Anomaly identification by the forward gradient (paper, "Anomaly Identification").
 
-For a node's nominal model ``Π_s`` and ``n`` nominal executions, the per-step
-log-likelihood gradient ``∇L_t = L_t − L_{t−1}`` of every execution gives
-``∇L_min``, ``∇L_max`` and ``∇L_range``; an execution is flagged at the first
-``t`` (after a short warm-up) with ``∇L_t < threshold``.  Threshold rules are
+For a node's nominal model ``Π_s`` and ``n`` nominal executions, the
+log-likelihood gradient of every execution gives ``∇L_min``, ``∇L_max`` and
+``∇L_range``; an execution is flagged at the first ``t`` (after a short warm-up)
+with ``∇L_t < threshold``.
+
+The gradient is taken over a short window of ``w`` steps,
+``∇L_t = (L_t − L_{t−w}) / w`` (the mean per-step log-likelihood of the last ``w``
+rows; ``w = 1`` is the paper's one-step difference).  At 200 Hz a one-step gradient
+is dominated by single noisy readings, so the paper's ``min − range/2`` rule is set
+by the worst nominal spike and misses sustained but moderate anomalies; a window of
+0.1 s (``w = 20``) keeps the onset delay below the window length while averaging
+those spikes away (measured in docs/introspection.md).  Threshold rules are
 objects (:class:`PaperRule` — ``∇L_min − ∇L_range / 2`` — and
 :class:`QuantileRule` — a calibrated per-step false-alarm rate), so others can be
 plugged in.
@@ -13,7 +21,7 @@ import numpy as np
 
 from ..errors import ConfigError, DataError
 
-__all__ = ["ThresholdRule", "PaperRule", "QuantileRule", "rule_from_dict", "nominal_gradients",
+__all__ = ["ThresholdRule", "PaperRule", "QuantileRule", "rule_from_dict", "nominal_gradients", "windowed_gradient",
            "ForwardGradientDetector", "MIN_NOMINAL_RUNS"]
 
 MIN_NOMINAL_RUNS = 7   # the paper trains every nominal model from >= 7 executions
@@ -70,14 +78,31 @@ def rule_from_dict(d):
     raise ConfigError(f"unknown threshold rule {name!r}; known: 'paper', 'quantile'")
 
 
-def nominal_gradients(model, sequences, warmup):
-    """∇L_t of each nominal sequence (steps ``warmup..T-1``) under ``model``."""
+#: floor for a non-finite one-step gradient inside the window (a reading no state explains)
+_GRAD_FLOOR = -1e12
+
+
+def windowed_gradient(grad, window):
+    """``(L_t − L_{t−w}) / w`` from one-step gradients (shorter windows at the start)."""
+    g = np.nan_to_num(np.asarray(grad, dtype=float), nan=_GRAD_FLOOR, neginf=_GRAD_FLOOR, posinf=-_GRAD_FLOOR)
+    w = int(window)
+    if w <= 1:
+        return g
+    c = np.concatenate([[0.0], np.cumsum(g)])
+    idx = np.arange(1, len(g) + 1)
+    lo = np.maximum(idx - w, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def nominal_gradients(model, sequences, warmup, window=1):
+    """Windowed ∇L_t of each nominal sequence (steps ``warmup..T-1``) under ``model``."""
     out = []
     for i, seq in enumerate(sequences):
         seq = np.asarray(seq, dtype=float)
         if len(seq) <= warmup + 1:
             raise DataError(f"nominal sequence {i} has {len(seq)} steps; needs more than warm-up {warmup} + 1")
-        out.append(np.asarray(model.forward_gradient(seq)[0], dtype=float)[warmup:])
+        g = windowed_gradient(model.forward_gradient(seq)[0], window)
+        out.append(g[warmup:])
     return out
 
 
@@ -90,37 +115,49 @@ class ForwardGradientDetector:
     threshold : float
     warmup : int
         Steps ignored after (re)start: ``∇L_1 = L_1`` is not a gradient and the
-        first steps carry the start-up transient.
+        first steps carry the start-up transient.  The first flag can come at
+        ``warmup + 1`` steps, whatever the window.
+    window : int
+        Steps ``w`` of the gradient window (1 = the paper's one-step gradient).
     """
 
-    def __init__(self, model, threshold, warmup=5):
+    def __init__(self, model, threshold, warmup=5, window=1):
+        if int(window) < 1:
+            raise ConfigError(f"gradient window must be >= 1 step, got {window!r}")
         self.model = model
         self.threshold = float(threshold)
         self.warmup = int(warmup)
+        self.window = int(window)
         self._filter = model.online_filter()
+        self._ring = np.zeros(self.window)
         self.t = 0
         self.flagged_at = None          # step index of the first flag since reset
 
     @classmethod
-    def fit(cls, model, nominal_sequences, rule=None, warmup=5, min_runs=MIN_NOMINAL_RUNS):
+    def fit(cls, model, nominal_sequences, rule=None, warmup=5, min_runs=MIN_NOMINAL_RUNS, window=1):
         if len(nominal_sequences) < min_runs:
             raise DataError(f"a nominal model needs >= {min_runs} nominal runs (the paper's rule), "
                             f"got {len(nominal_sequences)}")
-        grads = nominal_gradients(model, nominal_sequences, warmup)
-        return cls(model, (rule or PaperRule()).threshold(grads), warmup)
+        grads = nominal_gradients(model, nominal_sequences, warmup, window)
+        return cls(model, (rule or PaperRule()).threshold(grads), warmup, window)
 
     def reset(self):
         self._filter.reset()
+        self._ring[:] = 0.0
         self.t = 0
         self.flagged_at = None
 
     def step(self, x):
-        """Consume one row; returns (∇L_t, flagged_now)."""
+        """Consume one row; returns (windowed ∇L_t, flagged_now)."""
         self._filter.step(np.asarray(x, dtype=float))
-        g = self._filter.grad
+        g1 = self._filter.grad
+        if not np.isfinite(g1):
+            g1 = _GRAD_FLOOR if not g1 > 0 else -_GRAD_FLOOR
+        self._ring[self.t % self.window] = g1
         self.t += 1
-        flag = (self.t > self.warmup and self.flagged_at is None and np.isfinite(g) and g < self.threshold) \
-            or (self.t > self.warmup and self.flagged_at is None and not np.isfinite(g))
+        n = min(self.t, self.window)
+        g = float(self._ring.sum() / n) if n == self.window else float(self._ring[:n].sum() / n)
+        flag = self.t > self.warmup and self.flagged_at is None and g < self.threshold
         if flag:
             self.flagged_at = self.t - 1
         return g, bool(flag)

@@ -35,6 +35,7 @@ __all__ = ["ClassificationService", "main"]
 class ClassificationService:
     def __init__(self, bundle, buffer, pre, post, rate, max_wait=5.0, min_coverage=0.5):
         self.bundle, self.buffer = bundle, buffer
+        self.known_nodes = set(int(n) for n in bundle.detectors)
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
         self.lock = threading.Lock()        # one Redis client: serialise requests
@@ -56,34 +57,58 @@ class ClassificationService:
             raise ValueError(f"anomaly_start_time_in_secs must be a positive ROS time, got {t!r}")
         if self.bundle.classifier is None:
             raise ValueError("the introspection bundle has no class models")
+        node = int(req.node_id)
+        if node < 0 or (node > 0 and self.known_nodes and node not in self.known_nodes):
+            raise ValueError(f"unknown node {node}: the bundle has models for nodes {sorted(self.known_nodes)} "
+                             f"(0 = not given)")
         t_end = t + self.post
         now = rospy.get_time()
         if t_end - now > self.max_wait:
             raise ValueError(f"anomaly time {t:.3f} is {t - now:.1f} s in the future; the post-window "
                              f"would not be in the buffer within ~max_wait {self.max_wait:.1f} s")
-        while rospy.get_time() < t_end + 0.02 and not rospy.is_shutdown():   # wait for the post-window
-            rospy.sleep(0.01)
+        # score the window while it arrives: every ~20 ms read the new rows and feed the
+        # class filters, so once the post-window is in only its last rows remain
+        session = self.bundle.classifier.session()
+        cursor = t - self.pre            # rows with stamp >= cursor are still to feed
+        n_rows = 0
+        while rospy.get_time() < t_end + 0.02 and not rospy.is_shutdown():
+            cursor, n = self._feed(session, cursor, min(rospy.get_time(), t_end))
+            n_rows += n
+            rospy.sleep(0.02)
         t0 = time.perf_counter()
-        with self.lock:
-            deadline = time.monotonic() + 1.0
-            while True:        # rows reach Redis a few loop periods after their stamp
-                win = self.buffer.window(t - self.pre, t_end)
-                if (len(win.t) and win.t[-1] >= t_end - 1.0 / self.rate) or time.monotonic() > deadline:
-                    break
-                time.sleep(0.005)
+        deadline = time.monotonic() + 1.0
+        while True:            # rows reach Redis a few loop periods after their stamp
+            cursor, n = self._feed(session, cursor, t_end)
+            n_rows += n
+            if cursor >= t_end - 1.0 / self.rate or time.monotonic() > deadline:
+                break
+            time.sleep(0.005)
         expected = (self.pre + self.post) * self.rate
-        if len(win.t) < self.min_coverage * expected:
-            held = self.buffer.window(0.0, 1e12) if len(win.t) == 0 else win
+        if n_rows < self.min_coverage * expected:
+            with self.lock:
+                held = self.buffer.window(0.0, 1e12)
             span = f"[{held.t[0]:.3f}, {held.t[-1]:.3f}]" if len(held.t) else "nothing"
-            raise ValueError(f"anomaly time {t:.3f}: the buffer holds {len(win.t)} of ~{expected:.0f} rows for "
+            raise ValueError(f"anomaly time {t:.3f}: the buffer holds {n_rows} of ~{expected:.0f} rows for "
                              f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {span}); the time is outside "
                              f"the buffer or the feature stream stopped")
-        res = self.bundle.classifier.classify(win.X)
+        res = session.result()
         self.latencies.append(1000.0 * (time.perf_counter() - t0))
         del self.latencies[:-1000]
         return AnomalyClassificationResponse(
             ok=True, message="", predicted_label=res.label, predicted_proba=res.confidence,
-            best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=len(win.t))
+            best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=n_rows)
+
+    def _feed(self, session, cursor, t_hi):
+        """Feed the rows with ``cursor <= stamp <= t_hi``; returns (new cursor, rows fed)."""
+        if t_hi < cursor:
+            return cursor, 0
+        with self.lock:
+            win = self.buffer.window(cursor, t_hi)
+        keep = win.t >= cursor
+        if not keep.any():
+            return cursor, 0
+        session.feed(win.X[keep])
+        return float(win.t[keep][-1]) + 0.5 / self.rate, int(keep.sum())
 
     def stats(self):
         lat = np.array(self.latencies) if self.latencies else np.full(1, np.nan)

@@ -45,6 +45,7 @@ from smach_recovery.srv import GetJson, GetJsonResponse
 
 from ..errors import SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
+from ..introspection.online import NodeSwitchingDetector, node_ids_at
 from . import names
 from .logbridge import bridge_logging
 
@@ -86,9 +87,7 @@ class FeatureBufferNode:
         self.rows_total = 0
         self.bundle = bundle
         self.min_flag_gap = float(min_flag_gap)
-        self.active_node = None
-        self.active_detector = None
-        self.last_flag = -np.inf
+        self.online = NodeSwitchingDetector(bundle.detectors if bundle is not None else {}, min_flag_gap)
         self.flags = []                      # (stamp, node id, grad)
         self.filter_times = []
         self.pub_anomaly = rospy.Publisher(names.ANOMALY_SIGNAL, AnomalySignal, queue_size=10)
@@ -122,10 +121,9 @@ class FeatureBufferNode:
     # loop ----------------------------------------------------------------------------------
     def node_ids_at(self, stamps):
         with self.tag_lock:
-            t_change = np.array([t for t, _ in self.tags])
-            ids = np.array([n for _, n in self.tags])
-        idx = np.searchsorted(t_change, stamps, side="right") - 1
-        return ids[np.maximum(idx, 0)]
+            t_change = [t for t, _ in self.tags]
+            ids = [n for _, n in self.tags]
+        return node_ids_at(t_change, ids, stamps)
 
     def step(self):
         data = self.inbox.drain()
@@ -150,30 +148,20 @@ class FeatureBufferNode:
 
     def _detect(self, stamps, X, nodes):
         for t, x, node in zip(stamps, X, nodes):
-            node = int(node)
-            if node != self.active_node:          # a new node: its own model, a fresh filter
-                self.active_node = node
-                self.active_detector = self.bundle.detectors.get(node)
-                if self.active_detector is not None:
-                    self.active_detector.reset()
-            det = self.active_detector
-            if det is None:
-                continue
             t0 = time.perf_counter()
-            grad, flag = det.step(x)
-            self.filter_times.append(time.perf_counter() - t0)
-            if flag and t - self.last_flag >= self.min_flag_gap:
-                self.last_flag = t
-                self.flags.append((float(t), node, float(grad)))
-                del self.flags[:-100]
-                msg = AnomalySignal()
-                msg.header.stamp = rospy.Time.from_sec(float(t))
-                msg.node_id, msg.score, msg.threshold = node, float(grad), det.threshold
-                self.pub_anomaly.publish(msg)
-                rospy.logwarn("introspection: anomaly in node %d at %.3f (grad %.1f < %.1f)",
-                              node, t, grad, det.threshold)
-            if flag:
-                det.flagged_at = None             # keep watching: later flags are rate-limited
+            flag = self.online.step(float(t), x, int(node))
+            if self.online.active is not None:
+                self.filter_times.append(time.perf_counter() - t0)
+            if flag is None:
+                continue
+            self.flags.append((flag.stamp, flag.node, flag.score))
+            del self.flags[:-100]
+            msg = AnomalySignal()
+            msg.header.stamp = rospy.Time.from_sec(flag.stamp)
+            msg.node_id, msg.score, msg.threshold = flag.node, flag.score, flag.threshold
+            self.pub_anomaly.publish(msg)
+            rospy.logwarn("introspection: anomaly in node %d at %.3f (grad %.1f < %.1f)",
+                          flag.node, flag.stamp, flag.score, flag.threshold)
         del self.filter_times[:-5000]
 
     def spin(self):

@@ -370,7 +370,7 @@ class BoxConfig(_Section):
     """
     position: Tuple[float, ...] = (0.60, -0.55)
     yaw: float = 0.0
-    inner_size: Tuple[float, ...] = (0.30, 0.24)
+    inner_size: Tuple[float, ...] = (0.38, 0.30)
     wall_height: float = 0.11
     wall_thickness: float = 0.008
     wall_collision_thickness: float = 0.06
@@ -536,9 +536,9 @@ class AnomalyConfig(_Section):
     hc_delay: Tuple[float, float] = (0.1, 0.75)
     hc_force: Tuple[float, float] = (10.0, 45.0)
     hc_duration: Tuple[float, float] = (0.15, 0.5)
-    hc_tool_probability: float = 0.45
+    hc_tool_probability: float = 0.55
     hc_held_object_probability: float = 0.3
-    hc_tool_force_scale: float = 0.6
+    hc_tool_force_scale: float = 0.45
     hc_lever: Tuple[float, float] = (0.2, 0.5)
     hc_vertical: float = 0.3
     tc_delay: Tuple[float, float] = (0.0, 0.15)

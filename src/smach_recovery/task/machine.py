@@ -36,6 +36,7 @@ class NodeRuntime:
     skills: object                       # SkillLibrary (load(name) -> CartesianSkill)
     gripper_open_width: float = 0.1
     gripper_close_width: float = 0.0
+    verify_grasp: bool = True            # fail a closing node whose gripper closed on nothing
     max_linear_speed: float = 0.5        # m/s: a skill's duration is stretched to respect it
     dt: float = 0.01                     # trajectory sampling period sent to the arm (s)
     trajectory_timeout_margin: float = 10.0
@@ -129,7 +130,7 @@ class NominalNode(smach.State):
             return FAILED, f"node {self.node_id} '{self.name}': trajectory {result.status}: {result.message}", goal
         if self.spec.on_exit_gripper == "close":
             grip = self._gripper("close")
-            if not grip.gripping:
+            if not grip.gripping and rt.verify_grasp:
                 return FAILED, (f"node {self.node_id} '{self.name}': gripper closed to {grip.width:.3f} m "
                                 f"without gripping '{ctx.current_object}'"), goal
         elif self.spec.on_exit_gripper == "open":

@@ -28,6 +28,7 @@ def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, s
         robot=robot, goals=goals, skills=skills,
         gripper_open_width=r.float("gripper.open_width", 0.1, min=0.0),
         gripper_close_width=r.float("gripper.close_width", 0.0, min=0.0),
+        verify_grasp=r.bool("gripper.verify_grasp", True),
         max_linear_speed=r.float("trajectory.max_linear_speed", 0.5, min=0.01),
         dt=r.float("trajectory.dt", 0.01, min=0.001),
         clock=clock, shutdown_requested=shutdown_requested)

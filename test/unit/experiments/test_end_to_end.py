@@ -36,7 +36,7 @@ def test_tiny_run_writes_metrics_and_figures(tiny):
     assert sum(m["ad"]["counts"].values()) > 0
     assert "per_node" in m["ad"] and "per_node" in m["ac"] and "matrix" in m["ac"]["confusion"]
     assert "unknown" in m["ac"]["confusion"]["cols_pred"]
-    assert m["model"] == "shdp-ar1" and m["paper"]["ad.accuracy"] == pytest.approx(0.9309)
+    assert m["model"] == "shdp-gauss" and m["paper"]["ad.accuracy"] == pytest.approx(0.9309)
     for name in m["figures"].values():
         assert (out / name).stat().st_size > 1000
     assert {"confusion", "curves"} <= set(m["figures"])

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from smach_recovery.experiments.metrics import (IdentificationCounts, classification_summary, node_executions,
-                                                ratios, score_execution)
+                                                ratios, score_execution, score_trial)
 
 
 def test_node_executions_runs_of_positive_tags():
@@ -72,3 +72,31 @@ def test_classification_summary_confusion():
     assert M[conf["rows_true"].index("NO"), conf["cols_pred"].index("unknown")] == 1
     assert M.sum() == 4 and np.trace(M[:, :4]) == 2
     assert classification_summary([], ["unknown"])["accuracy"] is None
+
+
+def test_score_trial_pre_anomaly_scored_post_anomaly_unscored():
+    execs = [(1, 0.0, 4.0, None), (2, 4.0, 7.0, 5.1), (3, 7.0, 9.0, 7.5), (4, 9.0, 12.0, None)]
+    ev = score_trial(execs, [(5.0, "HC")])
+    assert [e["outcome"] for e in ev] == ["TN", "TP", "unscored", "unscored"]
+    assert ev[1]["delay"] == pytest.approx(0.1) and ev[1]["label"] == "HC" and not ev[1]["flag_in_next"]
+
+
+def test_score_trial_false_alarm_before_the_anomaly_counts():
+    ev = score_trial([(1, 0.0, 4.0, 1.0), (2, 4.0, 7.0, 5.1)], [(5.0, "HC")])
+    assert [e["outcome"] for e in ev] == ["FP", "TP"]
+
+
+def test_score_trial_flag_in_next_execution_within_the_window():
+    # a no-object grasp: onset late in node 2, seen when node 3 lifts
+    execs = [(2, 4.0, 7.0, None), (3, 7.0, 9.0, 7.2), (4, 9.0, 12.0, None)]
+    ev = score_trial(execs, [(6.5, "NO")])
+    assert [e["outcome"] for e in ev] == ["TP", "unscored", "unscored"]
+    assert ev[0]["flag_in_next"] and ev[0]["flag"] == 7.2 and ev[0]["delay"] == pytest.approx(0.7)
+    # too late for the window: a miss
+    ev = score_trial([(2, 4.0, 7.0, None), (3, 7.0, 9.5, 8.6)], [(6.5, "NO")])
+    assert [e["outcome"] for e in ev] == ["FN", "unscored"]
+
+
+def test_score_trial_nominal_trial():
+    ev = score_trial([(1, 0.0, 4.0, None), (2, 4.0, 7.0, 6.0)], [])
+    assert [e["outcome"] for e in ev] == ["TN", "FP"]

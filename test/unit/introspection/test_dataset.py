@@ -85,3 +85,17 @@ def test_writer_produces_issue3_npz_and_manifest(tmp_path):
     assert keys2 == ["experiment_at_2018-01-01-12-00_000", "experiment_at_2018-01-01-12-00_001"]
     first = on_disk["trials"][0]
     assert first["anomalies"][0]["node"] == 2 and len(first["dropped_nominal"]) == 2
+
+
+def test_writer_without_recovery_keeps_no_nominal_run_after_the_first_anomaly(tmp_path):
+    rate = 100.0
+    t = np.arange(0, 3000) / rate
+    X = np.stack([np.sin(t), np.cos(t), t], axis=1)
+    tags = align_tags([0.0, 2.0, 8.0, 14.0, 20.0, 26.0], [0, 1, 2, 1, 2, 0], t)
+    kept = {}
+    for after in (True, False):
+        w = DatasetWriter(feature_names=["a", "b", "c"], rate=rate, pre=1.0, post=1.0, nominal_after_anomaly=after)
+        rec = w.add_trial("trial", t, X, tags, [10.0], ["HC"])          # anomaly in the first node-2 run
+        kept[after] = [(n["node"], round(n["t_start"])) for n in rec["nominal"]]
+    assert kept[True] == [(1, 2), (1, 14), (2, 20)]                  # after recovery: later runs are nominal
+    assert kept[False] == [(1, 2)]                                    # no recovery: only what came before

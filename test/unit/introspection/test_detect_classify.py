@@ -8,7 +8,8 @@ from smach_recovery.hmm import IntrospectionHMM
 from smach_recovery.hmm.synth import random_var_params, sample_switching_var
 from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
 from smach_recovery.introspection.classifier import UNKNOWN, AnomalyClassifier
-from smach_recovery.introspection.detector import ForwardGradientDetector, PaperRule, QuantileRule
+from smach_recovery.introspection.detector import (ForwardGradientDetector, PaperRule, QuantileRule,
+                                                  windowed_gradient)
 from smach_recovery.io import write_npz
 
 D = 4
@@ -40,6 +41,29 @@ def test_no_flags_on_held_out_nominal_runs_and_a_flag_right_after_a_kick(world):
     grads, flag = det.run(seq)
     assert flag is not None and 100 <= flag <= 102
     assert grads[flag] < det.threshold
+
+
+def test_windowed_gradient_online_equals_batch_and_catches_a_moderate_sustained_shift(world):
+    rng, params, train, model = world
+    seq = nominal(rng, 1, params=params)[0]
+    seq[100:130] += np.array([0.6, -0.4, 0.0, 0.3])        # moderate, 30 steps long
+    one = ForwardGradientDetector.fit(model, train, PaperRule(), warmup=5, window=1)
+    win = ForwardGradientDetector.fit(model, train, PaperRule(), warmup=5, window=10)
+    g1, _ = one.run(seq)
+    gw, flag = win.run(seq)
+    np.testing.assert_allclose(gw, windowed_gradient(g1, 10), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(gw[9:], np.convolve(g1, np.ones(10) / 10, mode="valid"), rtol=1e-9, atol=1e-9)
+    assert flag is not None and 100 <= flag <= 112
+    for s in nominal(rng, 5, params=params):
+        assert win.run(s)[1] is None
+
+
+def test_windowed_gradient_keeps_an_unexplained_reading_visible():
+    g = np.array([1.0, 1.0, -np.inf, 1.0, np.nan, 1.0])
+    w = windowed_gradient(g, 3)
+    assert np.all(np.isfinite(w)) and w[2] < -1e11 and w[5] < -1e11 and w[1] == pytest.approx(1.0)
+    with pytest.raises(Exception, match="window must be >= 1"):
+        ForwardGradientDetector(None, 0.0, window=0)
 
 
 def test_paper_rule_is_min_minus_half_range():
@@ -78,6 +102,16 @@ def test_classifier_labels_and_rejects_the_unfamiliar():
     assert res.label == UNKNOWN and res.best_label in data
     with pytest.raises(DataError, match="window"):
         clf.classify(np.zeros((1, D)))
+    # the incremental session (the service feeds rows as they arrive) equals the batch answer
+    w = data["TC"][9]
+    sess = clf.session()
+    for chunk in np.array_split(w, 7):
+        sess.feed(chunk)
+    inc, batch = sess.result(), clf.classify(w)
+    assert inc.label == batch.label and inc.confidence == pytest.approx(batch.confidence, abs=1e-6)
+    np.testing.assert_allclose(inc.logliks, batch.logliks, rtol=1e-7)
+    with pytest.raises(DataError, match=">= 2 rows"):
+        clf.session().feed(w[0]).result()
 
 
 def test_bundle_round_trip_and_atomic_failure(tmp_path, world):
@@ -103,3 +137,27 @@ def test_bundle_round_trip_and_atomic_failure(tmp_path, world):
     (out / "manifest.json").write_text('{"schema_version": 99}')
     with pytest.raises(ModelFileError, match="schema_version 99"):
         IntrospectionBundle.load(str(out))
+
+
+def test_node_switching_detector_resets_per_node_rate_limits_and_skips_node_zero(world):
+    from smach_recovery.introspection.online import NodeSwitchingDetector, node_ids_at
+    rng, params, train, model = world
+    det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup=5, window=5)
+    a, b = nominal(rng, 2, params=params)
+    kick = np.array([3.0, -2.0, 0.0, 1.0])
+    b[60:] += kick                                    # node 2: an anomaly from row 60 on
+    gap = np.zeros((20, D)) + 50.0                    # between nodes: garbage, not scored
+    X = np.concatenate([a, gap, b])
+    t = np.arange(len(X)) * 0.005
+    nodes = node_ids_at([0.0, t[len(a)], t[len(a) + 20]], [1, 0, 2], t)
+    assert list(np.unique(nodes)) == [0, 1, 2]
+    online = NodeSwitchingDetector({1: det, 2: det}, min_flag_gap=1.0)
+    flags = online.run(t, X, nodes)
+    assert len(flags) == 1                            # sustained, but reported once per second
+    f = flags[0]
+    assert f.node == 2 and f.score < f.threshold == det.threshold
+    assert len(a) + 20 + 60 <= round(f.stamp / 0.005) <= len(a) + 20 + 66
+    # the same rows one at a time give the same flags (it is the online code path)
+    again = NodeSwitchingDetector({1: det, 2: det}, min_flag_gap=1.0)
+    assert [again.step(ti, xi, ni) for ti, xi, ni in zip(t, X, nodes) if True].count(None) == len(t) - 1
+    assert node_ids_at([], [], [1.0, 2.0]).tolist() == [0, 0]

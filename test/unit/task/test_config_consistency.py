@@ -1,8 +1,10 @@
 """The task's cell description (config/task.yaml) must agree with the mock world (config/mock_baxter.yaml)."""
 
 import numpy as np
+import pytest
 
 from smach_recovery.config import ConfigReader, default_config_path, load_yaml
+from smach_recovery.errors import ConfigError
 from smach_recovery.sim import SimConfig
 from smach_recovery.task.geometry_config import CellGeometry
 
@@ -34,3 +36,11 @@ def test_transit_height_clears_the_tallest_object_carried_over_the_tallest():
     sim, cell = load()
     tallest = max(o.size[2] for o in sim.objects)
     assert cell.transit_z - tallest / 2 > sim.world.table_z + tallest
+
+
+def test_config_reader_bool_is_strict():
+    r = ConfigReader({"gripper": {"verify_grasp": False, "bad": "yes"}}, "task")
+    assert r.bool("gripper.verify_grasp", True) is False
+    assert r.bool("gripper.missing", True) is True
+    with pytest.raises(ConfigError, match="'gripper.bad' must be true or false"):
+        r.bool("gripper.bad", True)

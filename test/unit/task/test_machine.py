@@ -77,3 +77,14 @@ def test_speed_limit_stretches_the_duration():
     node = NominalNode(kitting_graph().node(1), runtime)
     times, poses = node.plan(pose(0.6, -0.2, 0.15), pose(0.6, 0.3, 0.15))
     assert times[-1] > 4.9   # 0.5 m at <= 0.1 m/s
+
+
+def test_air_grasp_goes_on_when_the_grasp_check_is_off():
+    # the paper's stack: no gripper check, a no-object grasp is left to the introspection
+    frames, robot, runtime = make_world(1)
+    runtime.verify_grasp = False
+    robot.set_gripper = lambda width, timeout=None: type("G", (), {"width": 0.0, "gripping": False})()
+    sm = build_state_machine(kitting_graph(), runtime)
+    ctx = TaskContext(objects_total=1)
+    assert sm.execute(_ud(ctx)) == TASK_DONE and ctx.error is None
+    assert [h.node_id for h in ctx.history] == [1, 2, 3, 4, 5]
