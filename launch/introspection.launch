@@ -8,8 +8,9 @@
   <arg name="retention" default="10"/>
   <arg name="models_dir" default=""/>
 
+  <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"
-        required="true"/>
+        respawn="true" respawn_delay="1"/>
   <node pkg="smach_recovery" type="feature_buffer" name="feature_buffer" output="log">
     <param name="redis_port" value="$(arg redis_port)" type="int"/>
     <param name="rate" value="$(arg rate)" type="double"/>

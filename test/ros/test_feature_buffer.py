@@ -2,6 +2,8 @@
 """rostest: the feature buffer node keeps ~the last 10 s of 200 Hz feature rows in Redis."""
 
 import json
+import subprocess
+import time
 import unittest
 
 import numpy as np
@@ -13,8 +15,11 @@ from smach_recovery.srv import GetJson
 
 
 class FeatureBufferTest(unittest.TestCase):
-    def test_rows_rate_retention_and_values(self):
+    @classmethod
+    def setUpClass(cls):
         rospy.init_node("test_feature_buffer")
+
+    def test_rows_rate_retention_and_values(self):
         port = rospy.get_param("/redis_port")
         rospy.wait_for_service("/feature_buffer/stats", 30)
         stats = rospy.ServiceProxy("/feature_buffer/stats", GetJson)
@@ -47,6 +52,35 @@ class FeatureBufferTest(unittest.TestCase):
         self.assertEqual(s["malformed"], {"wrench": 0, "tactile": 0, "endpoint": 0})
         self.assertTrue(s["redis_connected"])
         self.assertLess(s["loop_ms_p99"], 20.0)
+
+    def test_z_redis_killed_and_respawned_the_node_reconnects_by_itself(self):
+        port = rospy.get_param("/redis_port")
+        stats = rospy.ServiceProxy("/feature_buffer/stats", GetJson)
+        rospy.wait_for_service("/feature_buffer/stats", 30)
+        before = json.loads(stats().json)
+        self.assertTrue(before["redis_connected"])
+        # SIGKILL the server (roslaunch respawns it after 1 s, empty: no persistence)
+        killed = subprocess.run(["pkill", "-KILL", "-f", f"redis-server 127.0.0.1:{port}"])
+        self.assertEqual(killed.returncode, 0, "no redis-server process to kill")
+        t_kill = rospy.get_time()
+        deadline = time.monotonic() + 30.0
+        s = before
+        while time.monotonic() < deadline:
+            rospy.sleep(0.5)
+            s = json.loads(stats().json)
+            if s["redis"].get("outages", 0) > before["redis"].get("outages", 0) and s["redis_connected"] \
+                    and (s["redis_length"] or 0) > 200:
+                break
+        self.assertGreater(s["redis"].get("outages", 0), before["redis"].get("outages", 0), s["redis"])
+        self.assertTrue(s["redis_connected"], s["redis"])
+        # rows flow again: the newest are fresh and on the one time base
+        buf = RedisFeatureBuffer(default_spec().dim, port=port)
+        now = rospy.get_time()
+        win = buf.window(now - 1.0, now)
+        self.assertTrue(buf.last_read_complete)
+        self.assertGreater(len(win.t), 150, f"{len(win.t)} rows in the last second after the restart")
+        self.assertGreater(win.t[0], t_kill)
+        np.testing.assert_allclose(np.diff(win.t), 1.0 / default_spec().rate, atol=1e-6)
 
 
 if __name__ == "__main__":

@@ -73,7 +73,7 @@ class IntrospectionOnlineTest(unittest.TestCase):
         rospy.sleep(0.8)                                  # well inside the node's motion
         with self.lock:
             self.assertEqual(self.tags[-1][1], 1, f"not in move-to-pre-pick: {self.tags[-3:]}")
-        res = self.inject("HC", 0.0, json.dumps({"link": "tool", "force": [0.0, 14.0, 3.0], "duration": 0.4}))
+        res = self.inject("HC", 0.0, json.dumps({"link": "tool", "force": [0.0, 20.0, 4.0], "duration": 0.4}))
         self.assertTrue(res.ok, res.message)
         self._wait_for(lambda: bool(json.loads(self.truth().json)), 10, "the ground-truth log entry")
         log = json.loads(self.truth().json)

@@ -88,7 +88,7 @@ def test_held_object_hitting_a_box_wall_shows_in_the_wrench():
     robot.execute_trajectory([2.0], [start])
     calm = sim.advance(0.3)
     into = start.copy()
-    into[1] = box[1]                                                        # sweep towards the box centre
+    into[1] = wall_y - 0.12                                                 # sweep 12 cm past the wall, inwards
     sim.command_trajectory([1.5], [into])
     hit = SensorBatch.concatenate([sim.advance(0.05) for _ in range(30)])
     R = quat_to_matrix(sim.endpoint_pose()[3:])
