@@ -7,8 +7,9 @@ ground truth of ``/mock_baxter/anomaly_log`` (in onset order); on a robot, pass 
 (``~labels``) or write the file by hand after the trial.
 
 ``rosbag record`` runs as a child process and is stopped with SIGINT, so it closes the
-bag (index and all).  If the recorder itself is killed, rosbag leaves
-``record.bag.active``, which the dataset code re-indexes into a readable copy.
+bag (index and all) -- also when the recorder is killed (the child is asked for SIGINT when
+its parent dies).  If rosbag itself is killed it leaves ``record.bag.active``, which the
+dataset code re-indexes into a readable copy.
 
 Parameters
 ----------
@@ -36,6 +37,16 @@ DEFAULT_TOPICS = (names.WRENCH, names.TACTILE_STATIC, names.TACTILE_DYNAMIC, nam
                   names.SKILL_TAG, names.ANOMALY_SIGNAL, names.GRIPPER_STATE)
 
 
+def _interrupt_with_parent():
+    """In the rosbag child: get SIGINT when the recorder dies, however it dies (Linux
+    PR_SET_PDEATHSIG), so rosbag still closes the bag."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGINT, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
 def experiment_dir(root, when=None):
     """A new ``experiment_at_<time>`` folder under ``root`` (suffixed if the second is taken)."""
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S", time.localtime(when or time.time()))
@@ -56,7 +67,7 @@ class TrialRecorder:
         self.truth = []                  # the latest ground-truth log seen (poll_ground_truth)
         self._truth_proxy = None
         self.proc = subprocess.Popen(["rosbag", "record", "--quiet", "-O", self.bag] + list(topics),
-                                     stdin=subprocess.DEVNULL)
+                                     stdin=subprocess.DEVNULL, preexec_fn=_interrupt_with_parent)
 
     def stop(self, timeout=15.0):
         """SIGINT rosbag (it closes the bag), then write the labels."""
