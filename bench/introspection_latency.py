@@ -121,6 +121,8 @@ def run(args):
            "delay_s_max": float(np.max(delays)) if delays else None,
            "classification_service_ms_median": cstats["latency_ms_median"],
            "classification_service_ms_p95": cstats["latency_ms_p95"],
+           "classification_end_to_end_ms_median": cstats.get("end_to_end_ms_median"),
+           "classification_end_to_end_ms_p95": cstats.get("end_to_end_ms_p95"),
            "classification_call_ms_median": float(np.median(cls_lat)) if cls_lat else None,
            "labels": classes,
            "feature_rows_per_s": round((fb["rows_written"] - rows0) / max(wall, 1e-9), 1),

@@ -15,7 +15,7 @@ def add_parser(sub):
     q.add_argument("--seed", type=int, required=True, help="root seed (trial seeds, split, model fits)")
     q.add_argument("--out", required=True, help="output directory (trials cached in OUT/trials)")
     q.add_argument("--trials", type=int, default=None,
-                   help="number of anomaly trials (default 100); nominal trials = max(2, trials/10) "
+                   help="number of anomaly trials (default 100); nominal trials = max(2, trials/5) "
                         "unless --nominal-trials is given")
     q.add_argument("--nominal-trials", type=int, default=None, help="number of nominal trials")
     q.add_argument("--objects", type=int, default=None, help="objects per nominal trial (default 6)")
@@ -46,7 +46,7 @@ def run(args):
     n_anom = DEFAULTS["n_anomaly"] if args.trials is None else args.trials
     n_nom = args.nominal_trials
     if n_nom is None:
-        n_nom = DEFAULTS["n_nominal"] if args.trials is None else max(2, args.trials // 10)
+        n_nom = DEFAULTS["n_nominal"] if args.trials is None else max(2, args.trials // 5)
     if n_anom < 0 or n_nom < 0 or args.jobs < 1:
         print("error: --trials, --nominal-trials must be >= 0 and --jobs >= 1", file=sys.stderr)
         return 2

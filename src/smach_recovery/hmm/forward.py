@@ -27,6 +27,7 @@ can never underflow to an all-zero vector.
 import numpy as np
 
 __all__ = [
+    "ChunkScorer",
     "LOG_FLOOR",
     "log_forward",
     "forward_curve",
@@ -103,6 +104,49 @@ def forward_curve(log_startprob, log_transmat, log_b):
         a /= s
         g[t] = np.log(s)
     return np.cumsum(g + m)
+
+
+class ChunkScorer:
+    """``L = log p(x_{1:t})`` of a sequence that arrives in chunks, at the batch speed.
+
+    Each :meth:`feed` computes the emission densities of the new rows with the batch
+    kernel over the new rows plus the last ``context`` rows (enough for the causal
+    stuck-sensor rule and the VAR(1) lag, so the densities equal the whole-sequence
+    ones) and continues the scaled forward recursion of :func:`forward_curve` from the
+    saved filtered state.  ``L`` equals ``forward_curve(...)[-1]`` on all rows to rounding.
+    """
+
+    def __init__(self, log_startprob, log_transmat, kernel, context):
+        self._P = np.exp(np.maximum(np.asarray(log_transmat, float), LOG_FLOOR))
+        self._pi0 = np.exp(np.maximum(np.asarray(log_startprob, float), LOG_FLOOR))
+        self._kernel = kernel
+        self.context = int(context)
+        self._tail = None            # the last `context` raw rows
+        self._a = None               # filtered state after the last row
+        self.L = 0.0
+        self.rows = 0
+
+    def feed(self, X):
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or len(X) == 0:
+            return self.L
+        n = len(X)
+        full = X if self._tail is None else np.concatenate([self._tail, X])
+        log_b = np.asarray(self._kernel.log_b(full), dtype=float)[-n:]
+        m = log_b.max(axis=1)
+        B = np.exp(log_b - m[:, None])
+        P, a = self._P, self._a
+        total = 0.0
+        for t in range(n):
+            a = self._pi0 * B[t] if a is None else np.dot(a, P) * B[t]
+            s = a.sum()
+            a /= s
+            total += np.log(s)
+        self._a = a
+        self.L += total + float(m.sum())
+        self.rows += n
+        self._tail = full[-self.context:].copy()
+        return self.L
 
 
 def viterbi(log_startprob, log_transmat, log_b):

@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import DataError, ConfigError
 from ._blas import single_threaded_blas
 from .alloc import FiniteHMM, StickyHDPHMM
-from .forward import forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
+from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
 from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
 from .vb import Composite, SeqBatch, run_vb, total
@@ -412,6 +412,12 @@ class IntrospectionHMM:
     def predict(self, X, lengths=None):
         """Viterbi state path, concatenated over sequences."""
         return self.decode(X, lengths)[1]
+
+    def chunk_scorer(self):
+        """A fresh :class:`~smach_recovery.hmm.forward.ChunkScorer` (incremental ``score``)."""
+        self._check_fitted()
+        run = np.max(np.atleast_1d(getattr(self, "stuck_run_", 2)))
+        return ChunkScorer(np.log(self.startprob_), np.log(self.transmat_), self._kernel, int(run) + 2)
 
     def online_filter(self):
         """A fresh :class:`~smach_recovery.hmm.forward.OnlineFilter` on this model."""

@@ -82,27 +82,31 @@ class AnomalyClassifier:
 
 
 class ClassificationSession:
-    """Scores a window row by row with every class model's online forward filter, so a
-    service can do the work while it waits for the post-window (the online filters
-    equal the batch forward pass to rounding)."""
+    """Scores a window chunk by chunk with every class model (batch emission kernels and a
+    continued forward recursion: :class:`~smach_recovery.hmm.forward.ChunkScorer`), so a
+    service does the work while it waits for the post-window; the result equals
+    :meth:`AnomalyClassifier.classify` on all rows to rounding."""
 
     def __init__(self, classifier):
         self.classifier = classifier
-        self._filters = [classifier.models[k].online_filter() for k in classifier.labels]
+        self._scorers = [classifier.models[k].chunk_scorer() for k in classifier.labels]
         self.rows = 0
 
     def feed(self, X):
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None, :]
-        for x in X:
-            for f in self._filters:
-                f.step(x)
+        if X.ndim != 2 or len(X) == 0:
+            return self
+        if not np.all(np.isfinite(X)):
+            raise DataError("classification rows must be finite")
+        for s in self._scorers:
+            s.feed(X)
         self.rows += len(X)
         return self
 
     def result(self):
         if self.rows < 2:
             raise DataError(f"classification window must have >= 2 rows, got {self.rows}")
-        ll = np.array([float(f.L) for f in self._filters])
+        ll = np.array([float(s.L) for s in self._scorers])
         return self.classifier._decide(ll, self.rows)

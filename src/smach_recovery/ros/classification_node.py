@@ -11,7 +11,8 @@ Parameters
 Provides
 --------
 /anomaly_classification (smach_recovery/AnomalyClassification)
-~stats (smach_recovery/GetJson): request count, latencies (ms) once the post-window is in
+~stats (smach_recovery/GetJson): request count; latency (ms) from the post-window being in the
+    buffer to the answer, and end-to-end from the clock passing t + post (adds the feature lag)
 """
 
 import json
@@ -39,7 +40,8 @@ class ClassificationService:
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
         self.lock = threading.Lock()        # one Redis client: serialise requests
-        self.latencies = []
+        self.latencies = []         # ms from the post-window being in the buffer to the answer
+        self.end_to_end = []        # ms from the clock passing t + post to the answer (adds the feature lag)
         self.requests = 0
         self.errors = 0
 
@@ -75,11 +77,12 @@ class ClassificationService:
             cursor, n = self._feed(session, cursor, min(rospy.get_time(), t_end))
             n_rows += n
             rospy.sleep(0.02)
-        t0 = time.perf_counter()
+        t0 = time.perf_counter()          # the clock has passed t + post
         deadline = time.monotonic() + 1.0
         while True:            # rows reach Redis a few loop periods after their stamp
             cursor, n = self._feed(session, cursor, t_end)
             n_rows += n
+            t_in = time.perf_counter()     # the post-window is in (or we give up waiting)
             if cursor >= t_end - 1.0 / self.rate or time.monotonic() > deadline:
                 break
             time.sleep(0.005)
@@ -92,8 +95,10 @@ class ClassificationService:
                              f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {span}); the time is outside "
                              f"the buffer or the feature stream stopped")
         res = session.result()
-        self.latencies.append(1000.0 * (time.perf_counter() - t0))
-        del self.latencies[:-1000]
+        done = time.perf_counter()
+        self.latencies.append(1000.0 * (done - t_in))
+        self.end_to_end.append(1000.0 * (done - t0))
+        del self.latencies[:-1000], self.end_to_end[:-1000]
         return AnomalyClassificationResponse(
             ok=True, message="", predicted_label=res.label, predicted_proba=res.confidence,
             best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=n_rows)
@@ -112,8 +117,11 @@ class ClassificationService:
 
     def stats(self):
         lat = np.array(self.latencies) if self.latencies else np.full(1, np.nan)
+        e2e = np.array(self.end_to_end) if self.end_to_end else np.full(1, np.nan)
         return {"requests": self.requests, "errors": self.errors,
-                "latency_ms_median": float(np.nanmedian(lat)), "latency_ms_p95": float(np.nanpercentile(lat, 95))}
+                "latency_ms_median": float(np.nanmedian(lat)), "latency_ms_p95": float(np.nanpercentile(lat, 95)),
+                "end_to_end_ms_median": float(np.nanmedian(e2e)),
+                "end_to_end_ms_p95": float(np.nanpercentile(e2e, 95))}
 
 
 def main():

@@ -55,6 +55,12 @@ def _check(models, test, per_step_bound=None):
             assert np.all(np.isfinite(L))
             f = m.online_filter()
             np.testing.assert_allclose([f.step(v) for v in x], L, rtol=1e-9, atol=1e-6)
+            # chunked batch scoring (the classification service's path) gives the same total
+            c = m.chunk_scorer()
+            for part in np.array_split(x, [3, 4, 17, 18, 40]):
+                c.feed(part)
+            assert c.rows == len(x)
+            np.testing.assert_allclose(c.L, L[-1], rtol=1e-9, atol=1e-6)
             S[i, j] = L[-1]
     if per_step_bound is not None:
         T = np.array([x.shape[0] for _, x in test])
