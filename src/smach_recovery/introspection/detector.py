@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ConfigError, DataError
 
-__all__ = ["ThresholdRule", "PaperRule", "QuantileRule", "rule_from_dict", "nominal_gradients", "windowed_gradient",
+__all__ = ["ThresholdRule", "PaperRule", "QuantileRule", "rule_from_dict", "nominal_gradients", "windowed_gradient", "blind_steps",
            "ForwardGradientDetector", "MIN_NOMINAL_RUNS"]
 
 MIN_NOMINAL_RUNS = 7   # the paper trains every nominal model from >= 7 executions
@@ -94,15 +94,23 @@ def windowed_gradient(grad, window):
     return (c[idx] - c[lo]) / (idx - lo)
 
 
+def blind_steps(warmup, window):
+    """Rows of a node execution that are never flagged: the warm-up, then a full window
+    (a window that still holds start-up steps is not the statistic the threshold is for)."""
+    return int(warmup) + int(window) - 1
+
+
 def nominal_gradients(model, sequences, warmup, window=1):
-    """Windowed ∇L_t of each nominal sequence (steps ``warmup..T-1``) under ``model``."""
+    """Windowed ∇L_t of each nominal sequence (steps ``blind_steps..T-1``) under ``model``."""
     out = []
+    skip = blind_steps(warmup, window)
     for i, seq in enumerate(sequences):
         seq = np.asarray(seq, dtype=float)
-        if len(seq) <= warmup + 1:
-            raise DataError(f"nominal sequence {i} has {len(seq)} steps; needs more than warm-up {warmup} + 1")
+        if len(seq) <= skip + 1:
+            raise DataError(f"nominal sequence {i} has {len(seq)} steps; needs more than warm-up {warmup} "
+                            f"+ gradient window {window}")
         g = windowed_gradient(model.forward_gradient(seq)[0], window)
-        out.append(g[warmup:])
+        out.append(g[skip:])
     return out
 
 
@@ -116,7 +124,7 @@ class ForwardGradientDetector:
     warmup : int
         Steps ignored after (re)start: ``∇L_1 = L_1`` is not a gradient and the
         first steps carry the start-up transient.  The first flag can come at
-        ``warmup + 1`` steps, whatever the window.
+        ``warmup + window`` steps (:func:`blind_steps`).
     window : int
         Steps ``w`` of the gradient window (1 = the paper's one-step gradient).
     """
@@ -128,6 +136,7 @@ class ForwardGradientDetector:
         self.threshold = float(threshold)
         self.warmup = int(warmup)
         self.window = int(window)
+        self._blind = blind_steps(warmup, window)
         self._filter = model.online_filter()
         self._ring = np.zeros(self.window)
         self.t = 0
@@ -157,7 +166,7 @@ class ForwardGradientDetector:
         self.t += 1
         n = min(self.t, self.window)
         g = float(self._ring.sum() / n) if n == self.window else float(self._ring[:n].sum() / n)
-        flag = self.t > self.warmup and self.flagged_at is None and g < self.threshold
+        flag = self.t > self._blind and self.flagged_at is None and g < self.threshold
         if flag:
             self.flagged_at = self.t - 1
         return g, bool(flag)
