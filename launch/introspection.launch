@@ -7,6 +7,7 @@
   <arg name="rate" default="200"/>
   <arg name="retention" default="10"/>
   <arg name="models_dir" default=""/>
+  <arg name="max_latency" default="0.1"/>   <!-- s a silent sensor is waited for before its last value is held -->
 
   <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"
@@ -16,6 +17,7 @@
     <param name="rate" value="$(arg rate)" type="double"/>
     <param name="retention" value="$(arg retention)" type="double"/>
     <param name="models_dir" value="$(arg models_dir)"/>
+    <param name="max_latency" value="$(arg max_latency)" type="double"/>
   </node>
   <node if="$(eval models_dir != '')" pkg="smach_recovery" type="anomaly_classification"
         name="anomaly_classification" output="log">

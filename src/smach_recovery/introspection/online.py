@@ -28,9 +28,15 @@ class NodeSwitchingDetector:
         self.active_node = None
         self.active = None
         self.last_flag = -np.inf
+        self.skipped_nonfinite = 0               # rows with a NaN/inf (never fed to a filter)
 
     def step(self, t, x, node):
-        """One row; returns a :class:`Flag` or None."""
+        """One row; returns a :class:`Flag` or None.  A row with a non-finite value is
+        counted and skipped (the filter never sees it)."""
+        x = np.asarray(x, dtype=float)
+        if not (np.all(np.isfinite(x)) and np.isfinite(t)):
+            self.skipped_nonfinite += 1
+            return None
         node = int(node)
         if node != self.active_node:
             self.active_node = node

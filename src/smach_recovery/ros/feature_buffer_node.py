@@ -169,7 +169,7 @@ class FeatureBufferNode:
             t0 = time.perf_counter()
             try:
                 self.step()
-            except SmachRecoveryError as exc:              # bad data: log, count, keep going
+            except (SmachRecoveryError, ValueError) as exc:    # bad data: log, count, keep going
                 rospy.logwarn_throttle(5.0, f"feature_buffer: dropped a batch: {exc}")
             dt = time.perf_counter() - t0
             self.loop_times.append(dt)
@@ -182,7 +182,7 @@ class FeatureBufferNode:
                 "feature_names": self.spec.feature_names, "stream": self.stream.stats,
                 "malformed": dict(self.inbox.malformed), "redis": dict(self.buffer.stats),
                 "redis_connected": self.buffer.connected, "redis_length": self.buffer.length(),
-                "flags": self.flags[-20:],
+                "flags": self.flags[-20:], "rows_skipped_nonfinite": self.online.skipped_nonfinite,
                 "filter_us_median": round(1e6 * float(np.median(self.filter_times)), 1) if self.filter_times else None,
                 "filter_us_p99": round(1e6 * float(np.percentile(self.filter_times, 99)), 1) if self.filter_times else None,
                 "loop_ms_median": round(1000 * float(np.median(lt)), 3),

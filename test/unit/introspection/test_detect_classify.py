@@ -161,3 +161,7 @@ def test_node_switching_detector_resets_per_node_rate_limits_and_skips_node_zero
     again = NodeSwitchingDetector({1: det, 2: det}, min_flag_gap=1.0)
     assert [again.step(ti, xi, ni) for ti, xi, ni in zip(t, X, nodes) if True].count(None) == len(t) - 1
     assert node_ids_at([], [], [1.0, 2.0]).tolist() == [0, 0]
+    # a NaN row is counted and skipped, never fed to a filter
+    bad = a[10].copy()
+    bad[1] = np.nan
+    assert again.step(99.0, bad, 1) is None and again.skipped_nonfinite == 1
