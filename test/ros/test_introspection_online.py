@@ -88,7 +88,7 @@ class IntrospectionOnlineTest(unittest.TestCase):
         out = self.classify(flag[0], "move_to_pre_pick", 1)
         self.assertTrue(out.ok, out.message)
         self.assertEqual(out.predicted_label, "HC", f"{out.best_label} {list(out.labels)} {list(out.log_likelihoods)}")
-        self.assertGreater(out.window_rows, 700)
+        self.assertGreaterEqual(out.window_rows, 795)            # the whole ±2 s window at 200 Hz
         self.assertEqual(len(out.labels), len(out.log_likelihoods))
         # bad requests: an error response naming the cause, and the server stays up
         old = self.classify(flag[0] - 3600.0, "", 1)

@@ -78,7 +78,7 @@ class ClassificationService:
             n_rows += n
             rospy.sleep(0.02)
         t0 = time.perf_counter()          # the clock has passed t + post
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + self.max_wait    # a loaded machine: rows may lag
         while True:            # rows reach Redis a few loop periods after their stamp
             cursor, n = self._feed(session, cursor, t_end)
             n_rows += n
