@@ -2,7 +2,9 @@
 
 Objects are placed one at a time in a random order, upright, at a random yaw
 and a random position inside the bin whose footprint does not overlap (with a
-``margin``) any object already resting in the bin.  The first object comes
+``margin``) any object already resting in the bin, nor the robot's hand when it is
+down at the bin (``hand``: the gripper and what it holds -- a person does not put an
+object under a working gripper).  The first object comes
 ``first_delay`` seconds after start, each next one ``delay`` seconds after the
 previous (uniform ranges).  If no free spot is found the co-worker waits a
 second and tries again.  Later anomaly injection hooks onto this class (it owns
@@ -64,10 +66,12 @@ class Coworker:
         spec = self.world.objects[name].spec
         return (pose[:2], quat_yaw(pose[3:]), np.array(spec.size[:2]) / 2)
 
-    def _find_spot(self, name):
+    def _find_spot(self, name, hand=None):
         w, cfg, rng = self.world, self.cfg, self.rng
         spec = w.objects[name].spec
         others = [self._footprint(n, w.objects[n].pose) for n in w.placed((IN_BIN, ON_TABLE))]
+        if hand is not None:
+            others.append(hand)
         for _ in range(cfg.max_attempts):
             yaw = float(rng.uniform(*cfg.yaw_range))
             half = w.footprint_half(spec, yaw)
@@ -80,12 +84,14 @@ class Coworker:
                 return np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2], yaw_quat(yaw)])
         return None
 
-    def update(self, t):
-        """Place the next object if it is due at sim time ``t``; returns its name or None."""
+    def update(self, t, hand=None):
+        """Place the next object if it is due at sim time ``t``; returns its name or None.
+
+        ``hand``: footprint ``(xy, yaw, half extents)`` to keep clear, or None."""
         if t < self.next_time or not self.order:
             return None
         name = self.order[0]
-        pose = self._find_spot(name)
+        pose = self._find_spot(name, hand)
         if pose is None:
             self.next_time = t + 1.0
             return None

@@ -262,11 +262,26 @@ class Simulator:
         self.external_forces = keep
         return out
 
+    #: the hand is "at the bin" below this height above the table (m): the co-worker keeps clear
+    HAND_KEEP_OUT_HEIGHT = 0.45
+
+    def _hand_footprint(self):
+        """Footprint (xy, yaw, half extents) of the gripper and what it holds while it is
+        down near the table, else None."""
+        p = self.arm.state_list()
+        if p[2] - self.world.table_z > self.HAND_KEEP_OUT_HEIGHT:
+            return None
+        half = 0.07                                      # palm / open fingers
+        held = self.gripper.held
+        if held is not None:
+            half = max(half, float(np.max(held.spec.size[:2])) / 2 + 0.02)
+        return (np.array(p[:2], dtype=float), 0.0, np.array([half, half]))
+
     def _step(self, innovation):
         t = self._steps * self.dt
         arm, grip, world = self.arm, self.gripper, self.world
         if t >= self.coworker.next_time:
-            self.coworker.update(t)
+            self.coworker.update(t, self._hand_footprint())
         if t >= self.anomalies.next_time:
             self.anomalies.update(t)
         if world.any_falling():

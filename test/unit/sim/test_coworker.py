@@ -61,3 +61,23 @@ def test_footprint_overlap_test():
     assert not footprints_overlap(a, (np.array([0.11, 0.0]), 0.0, np.array([0.05, 0.02])))
     assert footprints_overlap(a, (np.array([0.11, 0.0]), 0.0, np.array([0.05, 0.02])), margin=0.02)
     assert not footprints_overlap(a, (np.array([0.0, 0.06]), np.pi / 2, np.array([0.03, 0.02])))
+
+
+def test_nothing_is_put_under_the_working_gripper():
+    sim = Simulator(SimConfig(seed=0))
+    w, cw = sim.world, sim.coworker
+    centre = (w.bin_min + w.bin_max) / 2
+    whole_bin = (centre, 0.0, (w.bin_max - w.bin_min) / 2 + 0.05)
+    t = cw.next_time
+    assert cw.update(t, hand=whole_bin) is None            # the hand covers the bin: wait ...
+    assert cw.next_time == pytest.approx(t + 1.0) and not sim.world_summary()["objects_in_bin"]
+    corner = (w.bin_min + 0.05, 0.0, np.array([0.07, 0.07]))
+    name = cw.update(cw.next_time, hand=corner)            # ... a hand in one corner: elsewhere
+    assert name is not None
+    pose = sim.object_poses()[name]
+    rect = (pose[:2], quat_yaw(pose[3:]), np.array(sim.object_info(name).size[:2]) / 2)
+    assert not footprints_overlap(rect, corner, sim.cfg.coworker.margin)
+    # the simulator passes the hand's footprint at the arm's xy while the hand is low
+    xy, _, half = sim._hand_footprint()
+    np.testing.assert_allclose(xy, sim.endpoint_pose()[:2], atol=0.01)
+    assert half[0] >= 0.07
