@@ -21,7 +21,6 @@ Pipeline (``evaluate(...)``):
 """
 
 import json
-import math
 import os
 import time
 

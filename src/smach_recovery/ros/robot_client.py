@@ -4,7 +4,6 @@ the endpoint-state topic and the skill-tag topic."""
 import threading
 
 import actionlib
-import numpy as np
 import rospy
 
 from smach_recovery.msg import (EndpointState, FollowCartesianTrajectoryAction,

@@ -1,6 +1,5 @@
 """FrameSource over tf2."""
 
-import numpy as np
 import rospy
 import tf2_ros
 import yaml

@@ -10,13 +10,13 @@ machine runs on ROS (mock or real Baxter) and in the batch simulator.
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 import smach
 
 from ..errors import SmachRecoveryError
-from .errors import GoalError, GraphError
+from .errors import GraphError
 from .graph import TASK_DONE, TASK_FAILED, NodeSpec, TaskGraph
 from .interfaces import SUCCEEDED
 from .context import NodeRecord
