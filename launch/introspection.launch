@@ -7,7 +7,7 @@
   <arg name="rate" default="200"/>
   <arg name="retention" default="10"/>
   <arg name="models_dir" default=""/>
-  <arg name="max_latency" default="0.1"/>   <!-- s a silent sensor is waited for before its last value is held -->
+  <arg name="max_latency" default="0.25"/>  <!-- s a silent sensor is waited for (in data time) before its last value is held -->
 
   <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"

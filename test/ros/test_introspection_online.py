@@ -99,6 +99,7 @@ class IntrospectionOnlineTest(unittest.TestCase):
         self.assertIn("node 42", bad.message)
         again = self.classify(flag[0], "move_to_pre_pick", 1)
         self.assertTrue(again.ok, again.message)
+        self.assertEqual(again.window_rows, out.window_rows, "the repeat scored other rows")
         self.assertEqual(again.predicted_label, out.predicted_label)
         for a, b in zip(again.log_likelihoods, out.log_likelihoods):    # other chunking: rounding only
             self.assertAlmostEqual(a, b, delta=1e-9 * max(1.0, abs(b)))

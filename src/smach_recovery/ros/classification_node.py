@@ -16,6 +16,7 @@ Provides
 """
 
 import json
+import math
 import threading
 import time
 
@@ -78,12 +79,14 @@ class ClassificationService:
             n_rows += n
             rospy.sleep(0.02)
         t0 = time.perf_counter()          # the clock has passed t + post
+        # rows sit on the absolute grid k / rate: the window's last row is the last grid point <= t + post
+        last_row = math.floor(t_end * self.rate + 1e-6) / self.rate
         deadline = time.monotonic() + self.max_wait    # a loaded machine: rows may lag
         while True:            # rows reach Redis a few loop periods after their stamp
             cursor, n = self._feed(session, cursor, t_end)
             n_rows += n
             t_in = time.perf_counter()     # the post-window is in (or we give up waiting)
-            if cursor >= t_end - 1.0 / self.rate or time.monotonic() > deadline:
+            if cursor > last_row or time.monotonic() > deadline:
                 break
             time.sleep(0.005)
         expected = (self.pre + self.post) * self.rate

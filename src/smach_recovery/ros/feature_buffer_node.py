@@ -12,7 +12,8 @@ Parameters
 ~redis_port : int, default 6379
 ~redis_key : str, default introspection:features
 ~retention : float, default 10         seconds kept in Redis (trimmed continuously)
-~max_latency : float, default 0.1      a silent sensor holds its last value after this long (s)
+~max_latency : float, default 0.25     a sensor that sent nothing for this long (s) is silent: it holds
+                                       its last value once the other sensors' stamps are this far past it
 ~loop_rate : float, default 100        processing loop (Hz)
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
@@ -72,13 +73,15 @@ class _Inbox:
 
 class FeatureBufferNode:
     def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
-                 retention=10.0, max_latency=0.1, loop_rate=100.0, bundle=None, min_flag_gap=1.0):
+                 retention=10.0, max_latency=0.25, loop_rate=100.0, bundle=None, min_flag_gap=1.0):
         self.spec = default_spec(rate)
         self.stream = FeatureStream(self.spec)
         self.buffer = RedisFeatureBuffer(self.spec.dim, key=redis_key, host=redis_host, port=redis_port,
                                          retention_s=retention, feature_names=self.spec.feature_names,
                                          logger=logging.getLogger("smach_recovery.introspection.buffer"))
         self.max_latency = float(max_latency)
+        self.data_time = -np.inf              # newest sensor stamp received
+        self.last_arrival = {}                # stream -> time.monotonic() of its last message
         self.loop_period = 1.0 / float(loop_rate)
         self.inbox = _Inbox()
         self.tags = [(0.0, 0)]              # (stamp, node id) changes
@@ -127,16 +130,26 @@ class FeatureBufferNode:
 
     def step(self):
         data = self.inbox.drain()
-        if data["wrench"]:
-            t, w = zip(*data["wrench"])
-            self.stream.push_wrench(np.array(t), np.array(w))
-        if data["tactile"]:
-            t, x = zip(*data["tactile"])
-            self.stream.push_tactile(np.array(t), np.array(x))
-        if data["endpoint"]:
-            t, p, v = zip(*data["endpoint"])
-            self.stream.push_endpoint(np.array(t), np.array(p), np.array(v))
-        self.stream.advance_to(rospy.get_time() - self.max_latency)
+        now = time.monotonic()
+        push = {"wrench": lambda t, v: self.stream.push_wrench(np.array(t), np.array(v[0])),
+                "tactile": lambda t, v: self.stream.push_tactile(np.array(t), np.array(v[0])),
+                "endpoint": lambda t, v: self.stream.push_endpoint(np.array(t), np.array(v[0]), np.array(v[1]))}
+        for name in ("wrench", "tactile", "endpoint"):
+            if not data[name]:
+                continue
+            t, *values = zip(*data[name])
+            push[name](t, values)
+            self.last_arrival[name] = now
+            newest = max(t)
+            if np.isfinite(newest):
+                self.data_time = max(self.data_time, newest)
+        # Rows normally leave when every stream has passed their time.  A stream that has sent
+        # nothing for max_latency (wall clock) is silent: it is held at its last value once the
+        # other streams' data is max_latency past it.  A stream that is alive but lagging (a
+        # loaded machine) is waited for, so none of its samples is dropped as late.
+        silent = any(now - self.last_arrival.get(n, -np.inf) > self.max_latency for n in push)
+        if silent and np.isfinite(self.data_time):
+            self.stream.advance_to(min(rospy.get_time(), self.data_time) - self.max_latency)
         rows = self.stream.poll()
         if len(rows.t):
             nodes = self.node_ids_at(rows.t)
@@ -201,7 +214,7 @@ def main():
         node = FeatureBufferNode(
             rate=_num("~rate", 200.0), redis_host=rospy.get_param("~redis_host", "127.0.0.1"),
             redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
-            retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.1),
+            retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.25),
             loop_rate=_num("~loop_rate", 100.0), bundle=bundle)
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
