@@ -20,19 +20,10 @@ human collisions at random moments through /mock_baxter/inject_anomaly; and repo
 import argparse
 import json
 import os
-import socket
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def main():
@@ -43,10 +34,10 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="/tmp/introspection_latency.json")
     args = ap.parse_args()
-    port, redis_port = free_port(), free_port()
-    os.environ["ROS_MASTER_URI"] = f"http://127.0.0.1:{port}"
-    launch = tempfile.NamedTemporaryFile("w", suffix=".launch", delete=False)
-    launch.write(f"""<launch>
+    from smach_recovery.ros.launching import free_port, private_roslaunch
+
+    redis_port = free_port()
+    xml = f"""<launch>
   <include file="$(find smach_recovery)/launch/kitting_demo.launch">
     <arg name="skills_dir" value="{os.path.abspath(args.skills)}"/>
     <arg name="seed" value="{args.seed}"/>
@@ -56,16 +47,9 @@ def main():
     <arg name="redis_port" value="{redis_port}"/>
     <arg name="models_dir" value="{os.path.abspath(args.models)}"/>
   </include>
-</launch>""")
-    launch.close()
-    log = open("/tmp/introspection_latency_launch.log", "w")
-    proc = subprocess.Popen(["roslaunch", "--port", str(port), launch.name], stdout=log, stderr=subprocess.STDOUT)
-    try:
+</launch>"""
+    with private_roslaunch(xml, "/tmp/introspection_latency_launch.log"):
         return run(args)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=60)
-        os.unlink(launch.name)
 
 
 def run(args):

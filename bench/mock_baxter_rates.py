@@ -12,19 +12,11 @@ of the mock_baxter and monitor processes (from /proc).
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
-import tempfile
 import time
 
 import yaml
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def cpu_seconds(pid):
@@ -39,19 +31,15 @@ def pids_of(pattern):
 
 
 def measure(rate, seconds):
-    port = free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}")
-    launch = tempfile.NamedTemporaryFile("w", suffix=".launch", delete=False)
-    launch.write(f"""<launch>
+    from smach_recovery.ros.launching import private_roslaunch
+
+    xml = f"""<launch>
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="wrench_rate" value="{rate}"/><arg name="tactile_rate" value="{rate}"/>
   </include>
   <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor"/>
-</launch>""")
-    launch.close()
-    proc = subprocess.Popen(["roslaunch", "--port", str(port), launch.name], env=env,
-                            stdout=open(f"/tmp/mock_rates_{rate}.log", "w"), stderr=subprocess.STDOUT)
-    try:
+</launch>"""
+    with private_roslaunch(xml, f"/tmp/mock_rates_{rate}.log", timeout=30) as (_proc, port):
         time.sleep(6.0)                                 # start-up
         pids = {"mock_baxter": pids_of(f"__name:=mock_baxter.*{port}|mock_baxter.*__log") ,
                 "monitor": pids_of("__name:=topic_rate_monitor")}
@@ -61,16 +49,12 @@ def measure(rate, seconds):
         time.sleep(seconds)
         c1 = {k: sum(cpu_seconds(p) for p in v) for k, v in pids.items()}
         wall = time.monotonic() - t0
-        reply = subprocess.run(["rosservice", "call", "/topic_rate_monitor/rates"], env=env,
+        reply = subprocess.run(["rosservice", "call", "/topic_rate_monitor/rates"],
                                capture_output=True, text=True)
         if reply.returncode != 0:
             raise RuntimeError(f"rosservice failed: {reply.stderr.strip()}")
         reply = reply.stdout
         rates = json.loads(yaml.safe_load(reply)["json"])
-    finally:
-        proc.terminate()
-        proc.wait(timeout=30)
-        os.unlink(launch.name)
     return {"requested_hz": rate, "received": {t: r["hz"] for t, r in rates.items()},
             "cpu_percent": {k: round(100 * (c1[k] - c0[k]) / wall, 1) for k in c0}}
 

@@ -12,7 +12,6 @@ import glob
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -31,14 +30,10 @@ def main():
     ap.add_argument("--inject-at", type=float, default=2.5, help="s after the task starts")
     ap.add_argument("--keep", type=float, default=4.5, help="s of recording kept after the injection")
     args = ap.parse_args()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    os.environ["ROS_MASTER_URI"] = f"http://127.0.0.1:{port}"
+    from smach_recovery.ros.launching import private_roslaunch
+
     root = tempfile.mkdtemp(prefix="replay_fixture_")
-    launch = os.path.join(root, "fixture.launch")
-    with open(launch, "w") as f:
-        f.write(f"""<launch>
+    xml = f"""<launch>
   <include file="$(find smach_recovery)/launch/kitting_demo.launch">
     <arg name="skills_dir" value="{REPO}/test/data/skills"/>
     <arg name="seed" value="{args.seed}"/>
@@ -49,9 +44,8 @@ def main():
     <param name="topics" value="{TOPICS}"/>
   </node>
 </launch>
-""")
-    proc = subprocess.Popen(["roslaunch", "--port", str(port), launch])
-    try:
+"""
+    with private_roslaunch(xml) as (proc, _port):
         import rospy
         from smach_recovery.msg import SkillTag
         from smach_recovery.srv import InjectAnomaly
@@ -67,10 +61,6 @@ def main():
             "HC", 0.0, json.dumps({"link": "tool", "force": [0.0, 14.0, 3.0], "duration": 0.4}))
         print("inject:", res.ok, res.message, flush=True)
         proc.wait(180)
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(2)
-            proc.wait(30)
     found = sorted(glob.glob(os.path.join(root, "experiment_at_*")))
     if not found:
         sys.exit(f"no experiment folder in {root}")

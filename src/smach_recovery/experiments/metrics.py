@@ -76,13 +76,12 @@ def score_trial(executions, onsets, early=EARLY, late=LATE, eps=1e-9):
     onsets = sorted((float(o), lab) for o, lab in onsets)
     first = onsets[0][0] if onsets else float("inf")
     out = []
-    consumed = set()
     for i, (node, t0, t1, flag) in enumerate(executions):
         mine = [o for o in onsets if t0 - eps <= o[0] <= t1 + 0.005]
         ev = {"node": int(node), "t_start": float(t0), "t_end": float(t1), "flag": flag,
               "anomalies": [{"onset": o[0], "label": o[1]} for o in mine]}
         if not mine:
-            if t0 > first or i in consumed:
+            if t0 > first:        # (this covers an execution whose flag was credited to the previous one)
                 ev["outcome"] = "unscored"
             else:
                 ev["outcome"] = "TN" if flag is None else "FP"
@@ -97,7 +96,6 @@ def score_trial(executions, onsets, early=EARLY, late=LATE, eps=1e-9):
                 if k2 == "TP":
                     kind, matched, delay = k2, m2, d2
                     ev.update(outcome="TP", flag=nxt, flag_in_next=True)
-                    consumed.add(i + 1)
         if kind == "TP":
             ev.update(matched=mine[matched][0], label=mine[matched][1], delay=delay)
         out.append(ev)

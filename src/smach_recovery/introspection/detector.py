@@ -82,9 +82,14 @@ def rule_from_dict(d):
 _GRAD_FLOOR = -1e12
 
 
+def _finite(grad):
+    """One-step gradients with NaN / -inf (a reading no state explains) at the floor."""
+    return np.nan_to_num(np.asarray(grad, dtype=float), nan=_GRAD_FLOOR, neginf=_GRAD_FLOOR, posinf=-_GRAD_FLOOR)
+
+
 def windowed_gradient(grad, window):
     """``(L_t − L_{t−w}) / w`` from one-step gradients (shorter windows at the start)."""
-    g = np.nan_to_num(np.asarray(grad, dtype=float), nan=_GRAD_FLOOR, neginf=_GRAD_FLOOR, posinf=-_GRAD_FLOOR)
+    g = _finite(grad)
     w = int(window)
     if w <= 1:
         return g
@@ -161,7 +166,7 @@ class ForwardGradientDetector:
         self._filter.step(np.asarray(x, dtype=float))
         g1 = self._filter.grad
         if not np.isfinite(g1):
-            g1 = _GRAD_FLOOR if not g1 > 0 else -_GRAD_FLOOR
+            g1 = float(_finite(g1))
         self._ring[self.t % self.window] = g1
         self.t += 1
         n = min(self.t, self.window)

@@ -82,6 +82,8 @@ class FeatureBufferNode:
         self.max_latency = float(max_latency)
         self.data_time = -np.inf              # newest sensor stamp received
         self.last_arrival = {}                # stream -> time.monotonic() of its last message
+        self._push = {"wrench": self.stream.push_wrench, "tactile": self.stream.push_tactile,
+                      "endpoint": self.stream.push_endpoint}
         self.loop_period = 1.0 / float(loop_rate)
         self.inbox = _Inbox()
         self.tags = [(0.0, 0)]              # (stamp, node id) changes
@@ -131,14 +133,11 @@ class FeatureBufferNode:
     def step(self):
         data = self.inbox.drain()
         now = time.monotonic()
-        push = {"wrench": lambda t, v: self.stream.push_wrench(np.array(t), np.array(v[0])),
-                "tactile": lambda t, v: self.stream.push_tactile(np.array(t), np.array(v[0])),
-                "endpoint": lambda t, v: self.stream.push_endpoint(np.array(t), np.array(v[0]), np.array(v[1]))}
-        for name in ("wrench", "tactile", "endpoint"):
+        for name, push in self._push.items():
             if not data[name]:
                 continue
             t, *values = zip(*data[name])
-            push[name](t, values)
+            push(np.array(t), *(np.array(v) for v in values))
             self.last_arrival[name] = now
             newest = max(t)
             if np.isfinite(newest):
@@ -147,7 +146,7 @@ class FeatureBufferNode:
         # nothing for max_latency (wall clock) is silent: it is held at its last value once the
         # other streams' data is max_latency past it.  A stream that is alive but lagging (a
         # loaded machine) is waited for, so none of its samples is dropped as late.
-        silent = any(now - self.last_arrival.get(n, -np.inf) > self.max_latency for n in push)
+        silent = any(now - self.last_arrival.get(n, -np.inf) > self.max_latency for n in self._push)
         if silent and np.isfinite(self.data_time):
             self.stream.advance_to(min(rospy.get_time(), self.data_time) - self.max_latency)
         rows = self.stream.poll()
