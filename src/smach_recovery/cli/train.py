@@ -30,6 +30,8 @@ def add_parser(sub):
                    help="s over which the detectors average the forward gradient (0 = one step, the paper's)")
     p.add_argument("--pre", type=float, default=2.0)
     p.add_argument("--post", type=float, default=2.0)
+    p.add_argument("--no-calibration", action="store_true",
+                   help="skip the cross-fitted calibration of the classifier (plain arg-max, training-window floors)")
     return p
 
 
@@ -48,7 +50,7 @@ def run(args):
             hmm_params={"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K},
             rule={"name": args.rule}, warmup=args.warmup, folds=args.folds, restarts=args.restarts,
             seed=args.seed, window=(args.pre, args.post), progress=progress,
-            gradient_window=args.gradient_window)
+            gradient_window=args.gradient_window, calibrate=not args.no_calibration)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -56,6 +58,12 @@ def run(args):
         print(f"node {node}: {info['runs']} runs, {info['states']} states, threshold {info['threshold']:.2f}")
     for label, info in sorted(manifest["classes"].items()):
         print(f"class {label}: {info['windows']} windows, {info['states']} states")
+    cal = manifest.get("calibration") or {}
+    if "scale" in cal:
+        print(f"classifier calibration ({cal['folds']}-fold held-out): accuracy {100 * cal['heldout_accuracy_raw']:.1f} % "
+              f"plain -> {100 * cal['heldout_accuracy']:.1f} % calibrated")
+    elif cal:
+        print(f"classifier calibration skipped: {cal.get('skipped')}")
     for what, why in sorted(manifest["skipped"].items()):
         print(f"skipped {what}: {why}")
     print(f"wrote {args.out} in {time.monotonic() - t0:.1f} s")

@@ -358,6 +358,19 @@ def test_records(records, det, window=2.0, curves=None):
     return counts, cls, events, skipped_nodes, scoring
 
 
+def classify_onset_windows(records, det, window=2.0):
+    """Every test anomaly's ±window around its ground-truth onset, classified: the same
+    windows for every model, whatever its detector found (``[(node, true, predicted)]``)."""
+    out = []
+    for rec in records:
+        for a in rec.anomalies:
+            o = float(a["onset"])
+            sel = (rec.t >= o - window) & (rec.t <= o + window)
+            if sel.sum() >= 2:
+                out.append((int(a.get("node_id") or 0), a["label"], det.classify(rec.X[sel])))
+    return out
+
+
 def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,
              objects=None, anomaly_objects=None, min_nominal_runs=None, test_fraction=None, compare=False,
              world_path=None, task_path=None, rule=None, say=print):
@@ -424,7 +437,8 @@ def _label_counts(records):
 
 
 def _headline(m):
-    return {k: m.get(k) for k in ("ad.accuracy", "ad.precision", "ad.recall", "ac.accuracy", "ad.median_delay_s")}
+    return {k: m.get(k) for k in ("ad.accuracy", "ad.precision", "ad.recall", "ac.accuracy", "ac.onset_accuracy",
+                                  "ad.median_delay_s")}
 
 
 def _fmt(v):
@@ -432,14 +446,15 @@ def _fmt(v):
 
 
 def comparison_table(results):
-    lines = ["| model | AD accuracy | AD precision | AD recall | AC accuracy | median delay |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| model | AD accuracy | AD precision | AD recall | AC accuracy | AC, onset windows | median delay |",
+             "|---|---|---|---|---|---|---|"]
     for m, r in results.items():
         d = r.get("ad.median_delay_s")
         lines.append(f"| {m} | {_fmt(r['ad.accuracy'])} | {_fmt(r['ad.precision'])} | {_fmt(r['ad.recall'])} | "
-                     f"{_fmt(r['ac.accuracy'])} | {'–' if d is None else f'{d:.3f} s'} |")
+                     f"{_fmt(r['ac.accuracy'])} ({r['ac']['n']}) | {_fmt(r.get('ac.onset_accuracy'))} "
+                     f"({r.get('ac_onset_windows', {}).get('n', 0)}) | {'–' if d is None else f'{d:.3f} s'} |")
     lines.append(f"| paper | {_fmt(PAPER['ad.accuracy'])} | {_fmt(PAPER['ad.precision'])} | "
-                 f"{_fmt(PAPER['ad.recall'])} | {_fmt(PAPER['ac.accuracy'])} | – |")
+                 f"{_fmt(PAPER['ad.recall'])} | {_fmt(PAPER['ac.accuracy'])} | – | – |")
     return "\n".join(lines) + "\n"
 
 
@@ -489,10 +504,12 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
     t_test = time.perf_counter() - t1
     ad = counts.summary()
     ac = classification_summary(cls, labels)
+    ac_onset = classification_summary(classify_onset_windows([records[n] for n in test], det, cfg["window"]), labels)
     out = {"schema_version": 1, "model": m,
            "ad.accuracy": ad["accuracy"], "ad.precision": ad["precision"], "ad.recall": ad["recall"],
            "ad.median_delay_s": ad["median_delay_s"], "ac.accuracy": ac["accuracy"],
-           "ad": ad, "ac": ac, "paper": dict(PAPER), "model_settings": model_info,
+           "ac.onset_accuracy": ac_onset["accuracy"],
+           "ad": ad, "ac": ac, "ac_onset_windows": ac_onset, "paper": dict(PAPER), "model_settings": model_info,
            "dataset": {"files": ds["files"], "capped": ds.get("capped", {}), "summary": ds.get("summary")},
            "untested_node_executions": skipped_nodes, "scoring": scoring,
            "events": events,
@@ -500,7 +517,8 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
            "figures": {}}
     out["figures"] = _figures(out_dir, m, ac, curves, det)
     say(f"[{m}] AD acc {_fmt(out['ad.accuracy'])} prec {_fmt(out['ad.precision'])} rec {_fmt(out['ad.recall'])}"
-        f" | AC acc {_fmt(out['ac.accuracy'])} ({ac['n']} classified)")
+        f" | AC acc {_fmt(out['ac.accuracy'])} ({ac['n']} classified), on onset windows "
+        f"{_fmt(out['ac.onset_accuracy'])} ({ac_onset['n']})")
     return out
 
 

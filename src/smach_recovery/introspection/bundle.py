@@ -75,9 +75,44 @@ class IntrospectionBundle:
         if manifest.get("classes"):
             models = {label: IntrospectionHMM.load(os.path.join(path, info["dir"]))
                       for label, info in manifest["classes"].items()}
-            classifier = AnomalyClassifier(models, {k: v["floor"] for k, v in manifest["classes"].items()
-                                                    if v.get("floor") is not None})
+            cal = manifest.get("calibration")
+            if not (isinstance(cal, dict) and "scale" in cal):
+                cal = None
+            try:
+                classifier = AnomalyClassifier(models, {k: v["floor"] for k, v in manifest["classes"].items()
+                                                        if v.get("floor") is not None}, cal)
+            except DataError as e:
+                raise ModelFileError(f"{path}/manifest.json: {e}") from e
         return cls(detectors, classifier, manifest)
+
+
+def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say):
+    """Cross-fitted calibration and held-out floors (updates ``classes_manifest`` floors)."""
+    from ..hmm import fit_algorithm1
+    from .classifier import cross_fit_scores, fit_calibration
+
+    k = min(int(folds), min(len(v) for v in class_windows.values()))
+    if k < 2:
+        return {"skipped": f"a class has fewer than 2 windows for {folds}-fold cross-fitting"}
+    say(f"classes: {k}-fold cross-fitting for the calibration")
+
+    def fit(seqs, label, fold):
+        return fit_algorithm1(seqs, class_params, k_splits=1, n_restarts=1,
+                              seed=int(np.random.SeedSequence(int(seed), spawn_key=(8, fold)).generate_state(1)[0]))[0]
+
+    S, y, labels, _ = cross_fit_scores(class_windows, fit, folds=k, seed=seed)
+    cal = fit_calibration(S, y, labels)
+    dim = next(iter(class_windows.values()))[0].shape[1]
+    for yi, label in enumerate(labels):
+        own = S[y == yi, yi]
+        if np.isfinite(own).any():
+            classes_manifest[label]["floor"] = AnomalyClassifier.floor_from_scores(own, dim)
+            classes_manifest[label]["floor_from"] = "held-out windows"
+    out = cal.to_dict()
+    out["folds"] = k
+    say(f"classes: held-out accuracy {100 * cal.info['heldout_accuracy_raw']:.1f} % plain, "
+        f"{100 * cal.info['heldout_accuracy']:.1f} % calibrated")
+    return out
 
 
 def _sequences(path):
@@ -92,14 +127,17 @@ DEFAULT_GRADIENT_WINDOW = 0.1
 
 def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
                  min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None,
-                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None):
+                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None, calibrate=True):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
     the manifest's ``skipped``); at least one node or class must be trainable.
     ``gradient_window`` (s) is converted to steps with the dataset's feature rate.
     ``class_hmm_params`` overrides ``hmm_params`` for the class models (default
-    :data:`CLASS_OVERRIDES`).
+    :data:`CLASS_OVERRIDES`).  ``calibrate``: cross-fit the class models (``folds`` folds)
+    and fit the classifier's :class:`~.classifier.Calibration` and open-set floors on the
+    held-out scores (skipped, and said so in the manifest, when a class has fewer
+    windows than folds).
     """
     from ..hmm import fit_algorithm1
 
@@ -143,6 +181,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             manifest["nodes"][str(node_id)] = {"dir": rel, "threshold": det.threshold, "warmup": warmup,
                                                "gradient_window_steps": win_steps,
                                                "runs": len(seqs), "states": int(model.n_states_)}
+        class_windows = {}
         for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
             label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
             seqs = _sequences(path)
@@ -150,13 +189,20 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             if len(seqs) < 2:
                 manifest["skipped"][label] = f"{len(seqs)} windows < 2"
                 continue
+            class_windows[label] = seqs
             say(f"class {label}: fitting on {len(seqs)} windows")
             model, report = fit_algorithm1(seqs, class_params, k_splits=min(folds, len(seqs)), n_restarts=restarts,
                                            seed=seed)
             rel = os.path.join("classes", label)
             model.save(os.path.join(tmp, rel))
             manifest["classes"][label] = {"dir": rel, "windows": len(seqs), "states": int(model.n_states_),
-                                          "floor": AnomalyClassifier.floor_from_training(model, seqs)}
+                                          "floor": AnomalyClassifier.floor_from_training(model, seqs),
+                                          "floor_from": "training windows"}
+        if calibrate and len(class_windows) >= 2:
+            manifest["calibration"] = _calibrate(class_windows, class_params, manifest["classes"], folds, seed,
+                                                 say)
+        elif class_windows:
+            manifest["calibration"] = {"skipped": "calibration off" if not calibrate else "fewer than 2 classes"}
         if not manifest["nodes"] and not manifest["classes"]:
             raise DataError(f"{dataset_dir}: nothing to train (skipped: {manifest['skipped']})")
         if len(dims) != 1:

@@ -2,22 +2,33 @@
 open-set ``unknown`` answer (paper, "Anomaly Classification"; its wished-for novelty
 detection).
 
-Each class model scores the ±window; the label is the arg-max.  The confidence is
-the posterior of the winner under equal priors, with the log-likelihoods tempered
-per step (``loglik / T``) so that a long window does not make every decision look
-certain.  A window whose best per-step log-likelihood is below what the winning
-class's own training windows reached (its ``floor``) is ``unknown``.
+Each class model scores the ±window; the score of class ``k`` is its per-step
+log-likelihood ``s_k = loglik_k / T``.  Without a calibration the label is the
+arg-max of ``s_k`` (the paper's rule).  With a :class:`Calibration` -- a scale
+``beta`` and one offset per class, fitted on *cross-fitted* scores (every training
+window scored by class models that did not see it, :func:`cross_fit_scores`) -- the
+decision is the arg-max of ``beta * s_k + b_k`` and the confidence is its softmax.
+The offsets correct what a plain arg-max gets wrong systematically on held-out
+windows: a class fitted on few, similar windows (an empty grasp) scores every window
+of its node well, while a broad class (a human collision during any skill) scores
+its own windows lower per step.
+
+Open set: a class *explains* a window when the window's per-step score reaches the
+class's ``floor`` (the lowest score of the class's own held-out windows minus a
+scale-free slack, :meth:`AnomalyClassifier.floor_from_scores`).  The label is the best
+class among those that explain the window; a window no class explains is ``unknown``.
 """
 
-from dataclasses import dataclass
-from typing import Dict, List
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
 
 import numpy as np
 from scipy.special import logsumexp
 
 from ..errors import DataError
 
-__all__ = ["Classification", "AnomalyClassifier", "ClassificationSession", "UNKNOWN"]
+__all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN",
+           "cross_fit_scores", "fit_calibration", "CALIBRATION_PRIOR_SD"]
 
 UNKNOWN = "unknown"
 
@@ -30,31 +41,79 @@ class Classification:
     logliks: List[float]          # total log-likelihood of the window per class
     per_step: List[float]         # the same per step
     best_label: str               # the arg-max even when the answer is unknown
+    scores: List[float] = field(default_factory=list)    # the decision scores (calibrated if any)
+    explained_by: List[str] = field(default_factory=list)  # classes whose floor the window reaches
+
+
+#: prior standard deviation (nats per step) of the calibration offsets: weak -- a
+#: systematic per-step bias of a few nats is what is being corrected
+CALIBRATION_PRIOR_SD = 2.0
+
+
+@dataclass
+class Calibration:
+    """``beta * per_step_loglik + offsets[label]`` -> decision score (softmax -> confidence)."""
+
+    scale: float
+    offsets: Dict[str, float]
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        return {"scale": float(self.scale), "offsets": {k: float(v) for k, v in sorted(self.offsets.items())},
+                **self.info}
+
+    @classmethod
+    def from_dict(cls, d, labels=None):
+        if not isinstance(d, dict) or "scale" not in d or "offsets" not in d:
+            raise DataError(f"calibration must be a dict with 'scale' and 'offsets', got {d!r}")
+        scale = float(d["scale"])
+        offsets = {str(k): float(v) for k, v in dict(d["offsets"]).items()}
+        if not (np.isfinite(scale) and scale > 0) or not all(np.isfinite(v) for v in offsets.values()):
+            raise DataError(f"calibration scale must be > 0 and offsets finite, got {d!r}")
+        if labels is not None and sorted(offsets) != sorted(labels):
+            raise DataError(f"calibration offsets are for {sorted(offsets)}, the models for {sorted(labels)}")
+        return cls(scale, offsets, {k: v for k, v in d.items() if k not in ("scale", "offsets")})
 
 
 class AnomalyClassifier:
-    """``models``: label -> fitted IntrospectionHMM; ``floors``: label -> per-step loglik floor."""
+    """``models``: label -> fitted IntrospectionHMM; ``floors``: label -> per-step loglik
+    floor; ``calibration``: a :class:`Calibration` (or its dict) or None."""
 
-    def __init__(self, models: Dict[str, object], floors: Dict[str, float] = None):
+    def __init__(self, models: Dict[str, object], floors: Dict[str, float] = None,
+                 calibration: Optional[Calibration] = None):
         if not models:
             raise DataError("AnomalyClassifier needs at least one class model")
         self.labels = sorted(models)
         self.models = dict(models)
         self.floors = {k: float(v) for k, v in (floors or {}).items()}
+        if isinstance(calibration, dict):
+            calibration = Calibration.from_dict(calibration, self.labels)
+        if calibration is not None and sorted(calibration.offsets) != self.labels:
+            raise DataError(f"calibration offsets are for {sorted(calibration.offsets)}, the models for {self.labels}")
+        self.calibration = calibration
 
     @staticmethod
-    def floor_from_training(model, windows, quantile=0.0, margin=3.0, nats_per_feature=0.5):
-        """Per-step loglik floor: the lowest (or ``quantile``) of the class's own training
-        windows, minus the larger of ``margin`` × their spread (IQR) and
-        ``nats_per_feature`` × D.  Training windows score optimistically under a model fit
-        on them, hence the generous, scale-free margin: the floor is meant to catch the
-        grossly unfamiliar (on average every feature ``e^0.5`` times less likely than in
-        the worst training window), not the merely unusual."""
+    def floor_from_scores(per_step, dim, quantile=0.0, margin=3.0, nats_per_feature=0.5):
+        """Per-step loglik floor from the class's own windows' per-step scores: their lowest
+        (or ``quantile``) minus the larger of ``margin`` × their spread (IQR) and
+        ``nats_per_feature`` × D.  The slack is generous and scale-free: the floor is meant to
+        catch the grossly unfamiliar (on average every feature ``e^0.5`` times less likely
+        than in the worst of the class's windows), not the merely unusual."""
+        per_step = np.asarray(per_step, float)
+        per_step = per_step[np.isfinite(per_step)]
+        if per_step.size == 0:
+            raise DataError("a floor needs at least one finite window score")
+        q1, q3 = np.percentile(per_step, [25, 75])
+        slack = max(margin * (q3 - q1), nats_per_feature * int(dim))
+        return float(np.quantile(per_step, quantile) - slack)
+
+    @classmethod
+    def floor_from_training(cls, model, windows, **kw):
+        """:meth:`floor_from_scores` of the windows scored by ``model`` (scores of windows the
+        model was fitted on are optimistic; prefer held-out scores, :func:`cross_fit_scores`)."""
         windows = [np.asarray(w, float) for w in windows]
         per_step = np.array([model.score(w) / len(w) for w in windows])
-        q1, q3 = np.percentile(per_step, [25, 75])
-        slack = max(margin * (q3 - q1), nats_per_feature * windows[0].shape[1])
-        return float(np.quantile(per_step, quantile) - slack)
+        return cls.floor_from_scores(per_step, windows[0].shape[1], **kw)
 
     def classify(self, X):
         X = np.asarray(X, dtype=float)
@@ -68,17 +127,27 @@ class AnomalyClassifier:
         :meth:`ClassificationSession.result` (equal to :meth:`classify` on all rows)."""
         return ClassificationSession(self)
 
+    def decision_scores(self, per_step):
+        per_step = np.asarray(per_step, float)
+        if self.calibration is None:
+            return per_step.copy()
+        b = np.array([self.calibration.offsets[k] for k in self.labels])
+        return self.calibration.scale * per_step + b
+
     def _decide(self, ll, T):
         ll = np.where(np.isfinite(ll), ll, -1e300)
         per_step = ll / T
-        post = np.exp(per_step - logsumexp(per_step))
-        i = int(np.argmax(ll))
-        best = self.labels[i]
-        label = best
-        floor = self.floors.get(best)
-        if floor is not None and per_step[i] < floor:
-            label = UNKNOWN
-        return Classification(label, float(post[i]), list(self.labels), ll.tolist(), per_step.tolist(), best)
+        z = self.decision_scores(per_step)
+        post = np.exp(z - logsumexp(z))
+        explained = np.array([per_step[i] >= self.floors.get(k, -np.inf) for i, k in enumerate(self.labels)])
+        best_i = int(np.argmax(z))
+        if explained.any():
+            i = int(np.flatnonzero(explained)[np.argmax(z[explained])])
+            label = self.labels[i]
+        else:
+            i, label = best_i, UNKNOWN
+        return Classification(label, float(post[i]), list(self.labels), ll.tolist(), per_step.tolist(),
+                              self.labels[best_i], z.tolist(), [k for k, e in zip(self.labels, explained) if e])
 
 
 class ClassificationSession:
@@ -110,3 +179,82 @@ class ClassificationSession:
             raise DataError(f"classification window must have >= 2 rows, got {self.rows}")
         ll = np.array([float(s.L) for s in self._scorers])
         return self.classifier._decide(ll, self.rows)
+
+
+# ---------------------------------------------------------------------------- calibration
+def cross_fit_scores(windows, fit, folds=3, seed=0):
+    """Held-out per-step scores of every window under every class.
+
+    ``windows``: label -> list of (T, D); ``fit(seqs, label, fold)`` -> a model with
+    ``score(X)``.  The windows of each class are dealt (seeded permutation) into
+    ``folds`` folds; for each fold every class model is fitted on the class's windows
+    outside it and scores the fold's windows of all classes.  Returns ``(S, y, labels,
+    fold_of)``: ``S[i, k]`` the per-step log-likelihood of window ``i`` under class
+    ``k``'s model that did not see it, ``y[i]`` its class index, ``fold_of[i]`` its fold.
+    Needs every class to have at least ``folds`` windows (``folds >= 2``).
+    """
+    labels = sorted(windows)
+    folds = int(folds)
+    if folds < 2:
+        raise DataError(f"cross-fitting needs folds >= 2, got {folds}")
+    few = {k: len(v) for k, v in windows.items() if len(v) < max(folds, 2)}
+    if few:
+        raise DataError(f"cross-fitting with {folds} folds needs >= {folds} windows per class, got {few}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(7,)))
+    assign = {k: rng.permutation(len(windows[k])) % folds for k in labels}
+    rows, y, fold_of = [], [], []
+    for f in range(folds):
+        models = {k: fit([w for w, a in zip(windows[k], assign[k]) if a != f], k, f) for k in labels}
+        for yi, k in enumerate(labels):
+            for w, a in zip(windows[k], assign[k]):
+                if a == f:
+                    w = np.asarray(w, float)
+                    rows.append([float(models[m].score(w)) / len(w) for m in labels])
+                    y.append(yi)
+                    fold_of.append(f)
+    S = np.array(rows, float)
+    return S, np.array(y, int), labels, np.array(fold_of, int)
+
+
+def fit_calibration(S, y, labels, prior_sd=CALIBRATION_PRIOR_SD):
+    """Scale and offsets maximising the held-out conditional log-likelihood
+    ``sum_i log softmax(beta * S_i + b)[y_i]`` with a Gaussian prior N(0, prior_sd²) on
+    every offset (the scale is free, ``beta > 0``).  Non-finite scores count as 1000 nats
+    per step below the window's worst finite one."""
+    from scipy.optimize import minimize
+
+    S = np.array(S, float)
+    y = np.asarray(y, int)
+    n, C = S.shape
+    if n == 0 or C != len(labels) or len(y) != n:
+        raise DataError(f"calibration needs scores (n, {len(labels)}) and n labels, got {S.shape}, {len(y)}")
+    for i in range(n):
+        bad = ~np.isfinite(S[i])
+        if bad.all():
+            S[i] = 0.0
+        elif bad.any():
+            S[i, bad] = S[i, ~bad].min() - 1000.0
+    lam = 1.0 / (2.0 * float(prior_sd) ** 2)
+    idx = np.arange(n)
+
+    def nll(theta):
+        beta, b = np.exp(theta[0]), theta[1:]
+        Z = beta * S + b
+        lse = logsumexp(Z, axis=1)
+        P = np.exp(Z - lse[:, None])
+        f = -(Z[idx, y] - lse).sum() + lam * np.sum(b ** 2)
+        G = P.copy()
+        G[idx, y] -= 1.0                              # d(-loglik)/dZ
+        g_b = G.sum(0) + 2 * lam * b
+        g_t = beta * np.sum(G * S)
+        return f, np.concatenate([[g_t], g_b])
+
+    res = minimize(nll, np.zeros(C + 1), jac=True, method="L-BFGS-B",
+                   bounds=[(-10.0, 5.0)] + [(None, None)] * C)
+    beta, b = float(np.exp(res.x[0])), res.x[1:] - res.x[1:].mean()
+    Z = beta * S + b
+    info = {"windows": int(n), "prior_sd": float(prior_sd),
+            "heldout_accuracy_raw": float(np.mean(S.argmax(1) == y)),
+            "heldout_accuracy": float(np.mean(Z.argmax(1) == y)),
+            "heldout_nll": float(res.fun / n), "converged": bool(res.success)}
+    return Calibration(beta, {k: float(v) for k, v in zip(labels, b)}, info)

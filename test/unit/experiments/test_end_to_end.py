@@ -29,7 +29,8 @@ def tiny(tmp_path_factory):
 def test_tiny_run_writes_metrics_and_figures(tiny):
     out, r = tiny
     m = json.load(open(out / "metrics.json"))
-    for key in ("ad.accuracy", "ad.precision", "ad.recall", "ac.accuracy", "ad.median_delay_s", "ad", "ac",
+    for key in ("ad.accuracy", "ad.precision", "ad.recall", "ac.accuracy", "ac.onset_accuracy", "ad.median_delay_s",
+                "ad", "ac", "ac_onset_windows",
                 "paper", "seeds", "timings", "model_settings", "settings", "trials"):
         assert key in m
     assert set(m["ad"]["counts"]) == {"TP", "FP", "FN", "TN"}

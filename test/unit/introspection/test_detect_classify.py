@@ -127,6 +127,10 @@ def test_bundle_round_trip_and_atomic_failure(tmp_path, world):
     bundle = IntrospectionBundle.load(str(out))
     assert bundle.detectors[2].threshold == pytest.approx(manifest["nodes"]["2"]["threshold"])
     assert bundle.classifier.labels == ["HC", "TC"]
+    cal = manifest["calibration"]
+    assert cal["folds"] == 2 and cal["scale"] > 0 and sorted(cal["offsets"]) == ["HC", "TC"]
+    assert bundle.classifier.calibration.offsets == pytest.approx(cal["offsets"])
+    assert all(c["floor_from"] == "held-out windows" for c in manifest["classes"].values())
     # a failing re-train leaves the old bundle untouched and no temp dirs behind
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -165,3 +169,70 @@ def test_node_switching_detector_resets_per_node_rate_limits_and_skips_node_zero
     bad = a[10].copy()
     bad[1] = np.nan
     assert again.step(99.0, bad, 1) is None and again.skipped_nonfinite == 1
+
+
+class _Const:
+    """A stand-in class model whose per-step score is a fixed function of the window."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def score(self, X):
+        return self.f(np.asarray(X)) * len(X)
+
+
+def test_open_set_label_is_the_best_class_that_explains_the_window():
+    models = {"A": _Const(lambda X: X[0, 0]), "B": _Const(lambda X: X[0, 1])}
+    clf = AnomalyClassifier(models, {"A": 10.0, "B": 0.0})
+    X = np.array([[5.0, 3.0], [0.0, 0.0]])             # A scores higher but under A's floor; B explains it
+    res = clf.classify(X)
+    assert res.best_label == "A" and res.label == "B" and res.explained_by == ["B"]
+    res = clf.classify(np.array([[5.0, -3.0], [0.0, 0.0]]))
+    assert res.label == UNKNOWN and res.explained_by == []
+    res = clf.classify(np.array([[12.0, 3.0], [0.0, 0.0]]))
+    assert res.label == "A" and res.explained_by == ["A", "B"]
+
+
+def test_calibration_learns_a_systematic_bias_from_held_out_scores():
+    from smach_recovery.introspection.classifier import Calibration, fit_calibration
+    rng = np.random.default_rng(3)
+    n = 60
+    y = np.repeat([0, 1, 2], n // 3)
+    S = rng.normal(0.0, 1.0, (n, 3))
+    S[np.arange(n), y] += 3.0                           # the true class is ahead by 3 nats/step ...
+    S[:, 2] += 4.0                                      # ... but class C scores 4 nats/step high on everything
+    raw = np.mean(S.argmax(1) == y)
+    cal = fit_calibration(S, y, ["A", "B", "C"])
+    assert raw < 0.55 and cal.info["heldout_accuracy"] > 0.8
+    assert cal.offsets["C"] < cal.offsets["A"] - 1.0 and abs(sum(cal.offsets.values())) < 1e-6
+    assert cal.scale > 0
+    # the classifier uses it: same windows, calibrated decisions
+    models = {k: _Const(lambda X, j=j: X[0, j]) for j, k in enumerate("ABC")}
+    clf = AnomalyClassifier(models, calibration=cal.to_dict())
+    pred = [clf.classify(np.vstack([s, s])).label for s in S]
+    assert np.mean(np.array(["ABC".index(p) for p in pred]) == y) == pytest.approx(cal.info["heldout_accuracy"])
+    assert Calibration.from_dict(cal.to_dict()).offsets == pytest.approx(cal.offsets)
+    with pytest.raises(DataError, match="scale must be > 0"):
+        Calibration.from_dict({"scale": -1.0, "offsets": {"A": 0.0}})
+    with pytest.raises(DataError, match="offsets are for"):
+        AnomalyClassifier(models, calibration={"scale": 1.0, "offsets": {"A": 0.0}})
+
+
+def test_cross_fit_scores_never_scores_a_window_with_a_model_that_saw_it():
+    from smach_recovery.introspection.classifier import cross_fit_scores
+    windows = {k: [np.full((3, 1), 100 * j + i, float) for i in range(5)] for j, k in enumerate("AB")}
+    seen = []
+
+    def fit(seqs, label, fold):
+        ids = {float(s[0, 0]) for s in seqs}
+        seen.append((label, fold, ids))
+        return _Const(lambda X, ids=ids: -1.0 if float(X[0, 0]) in ids else 1.0)
+
+    S, y, labels, fold_of = cross_fit_scores(windows, fit, folds=3, seed=0)
+    assert labels == ["A", "B"] and S.shape == (10, 2) and sorted(y.tolist()) == [0] * 5 + [1] * 5
+    assert np.all(S == 1.0)                             # never scored by a model fitted on it
+    assert len(seen) == 6 and all(len(ids) in (3, 4) for _, _, ids in seen)
+    S2, *_ = cross_fit_scores(windows, fit, folds=3, seed=0)
+    np.testing.assert_array_equal(S, S2)
+    with pytest.raises(DataError, match=">= 3 windows per class"):
+        cross_fit_scores({"A": windows["A"], "B": windows["B"][:2]}, fit, folds=3)
