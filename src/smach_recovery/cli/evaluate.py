@@ -15,7 +15,7 @@ def add_parser(sub):
     q.add_argument("--seed", type=int, required=True, help="root seed (trial seeds, split, model fits)")
     q.add_argument("--out", required=True, help="output directory (trials cached in OUT/trials)")
     q.add_argument("--trials", type=int, default=None,
-                   help="number of anomaly trials (default 100); nominal trials = max(2, trials/5) "
+                   help="number of anomaly trials (default 200); nominal trials = max(2, trials/5) "
                         "unless --nominal-trials is given")
     q.add_argument("--nominal-trials", type=int, default=None, help="number of nominal trials")
     q.add_argument("--objects", type=int, default=None, help="objects per nominal trial (default 6)")

@@ -19,7 +19,9 @@ def add_parser(sub):
     p.add_argument("--alloc", choices=["shdp", "hmm"], default="shdp")
     p.add_argument("--obs", choices=["ar1", "gauss"], default="gauss")
     p.add_argument("--algo", choices=["memovb", "vb"], default="memovb")
-    p.add_argument("--K", type=int, default=10, help="truncation / number of states")
+    p.add_argument("--K", type=int, default=10, help="truncation / number of states of the node (detector) models")
+    p.add_argument("--class-K", type=int, default=None,
+                   help="truncation / states of the class models (default 20 for shdp, --K for a finite hmm)")
     p.add_argument("--folds", type=int, default=3)
     p.add_argument("--restarts", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -33,6 +35,14 @@ def add_parser(sub):
     p.add_argument("--no-calibration", action="store_true",
                    help="skip the cross-fitted calibration of the classifier (plain arg-max, training-window floors)")
     return p
+
+
+def _class_params(args):
+    if args.class_K is not None:
+        return {"obs": "gauss", "n_states": args.class_K}
+    if args.alloc == "hmm":
+        return {"obs": "gauss"}
+    return None                     # bundle.CLASS_OVERRIDES
 
 
 def run(args):
@@ -50,7 +60,8 @@ def run(args):
             hmm_params={"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K},
             rule={"name": args.rule}, warmup=args.warmup, folds=args.folds, restarts=args.restarts,
             seed=args.seed, window=(args.pre, args.post), progress=progress,
-            gradient_window=args.gradient_window, calibrate=not args.no_calibration)
+            gradient_window=args.gradient_window, calibrate=not args.no_calibration,
+            class_hmm_params=_class_params(args))
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -55,8 +55,11 @@ MODELS = {
     "hmm-gauss": {"alloc": "hmm", "obs": "gauss", "algo": "vb", "n_states": 5},
     "naive": None,
 }
+#: class-model overrides per model (None: the bundle default, ``bundle.CLASS_OVERRIDES``);
+#: the finite-HMM baseline keeps its own K = 5 for the classes too
+CLASS_MODELS = {"hmm-gauss": {"obs": "gauss"}}
 
-DEFAULTS = {"n_anomaly": 100, "n_nominal": 20, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
+DEFAULTS = {"n_anomaly": 200, "n_nominal": 40, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
             "test_fraction": 0.3, "max_nominal_runs": 60, "min_nominal_runs": 7, "window": 2.0,
             "folds": 3, "restarts": 1, "warmup": 5, "rule": "paper", "gradient_window": 0.1}
 
@@ -489,7 +492,8 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
         man = train_bundle(ds_dir, bdir, hmm_params=MODELS[m], rule={"name": cfg["rule"]}, warmup=cfg["warmup"],
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=seed,
                            min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
-                           progress=lambda s: say(f"[{m}] {s}"), gradient_window=cfg["gradient_window"])
+                           progress=lambda s: say(f"[{m}] {s}"), gradient_window=cfg["gradient_window"],
+                           class_hmm_params=CLASS_MODELS.get(m))
         bundle = IntrospectionBundle.load(bdir)
         det = _Detectors(bundle=bundle)
         model_info = {"kind": "bundle", "hmm": man["hmm"], "rule": man["rule"], "nodes": man["nodes"],

@@ -43,8 +43,12 @@ DETECTOR_OVERRIDES = {"outlier_rate": 0.0}
 # on 7-33 windows of 200 Hz zero-order-held data learn mostly the resampling's innovation
 # pattern, and the class with the most windows (HC) out-scores the others on nearly every
 # window (63 % accuracy, seed 0); Gaussian emissions score the levels that tell the
-# classes apart (93 %).
-CLASS_OVERRIDES = {"obs": "gauss"}
+# classes apart (93 %).  A class window holds the skill's nominal motion before and after
+# the anomaly, and a class like HC spans every skill: with the K = 10 truncation every
+# class but NO used all 10 states.  K = 20 (measured on cross-fitted training windows of
+# the 200-trial evaluation, seed 0: held-out accuracy 91.1 -> 97.0 % plain; K = 30 no
+# better) -- the truncation of the sticky HDP, which still leaves unused states empty.
+CLASS_OVERRIDES = {"obs": "gauss", "n_states": 20}
 
 
 class IntrospectionBundle:
