@@ -45,9 +45,11 @@ DETECTOR_OVERRIDES = {"outlier_rate": 0.0}
 # window (63 % accuracy, seed 0); Gaussian emissions score the levels that tell the
 # classes apart (93 %).  A class window holds the skill's nominal motion before and after
 # the anomaly, and a class like HC spans every skill: with the K = 10 truncation every
-# class but NO used all 10 states.  K = 20 (measured on cross-fitted training windows of
-# the 200-trial evaluation, seed 0: held-out accuracy 91.1 -> 97.0 % plain; K = 30 no
-# better) -- the truncation of the sticky HDP, which still leaves unused states empty.
+# class but NO used all 10 states.  K = 20: on cross-fitted *training* windows of the
+# 200-trial evaluation (bench/class_model_crossfit.py, seeds 0 and 1 x 2 fold seeds) the
+# calibrated held-out accuracy is 96.3 % with K = 20, 95.2 % with K = 10 and 94.1 % with a
+# finite K = 5 HMM (plain arg-max 94.3 / 94.5 / 87.1 %): within the noise of 135 windows,
+# but the same direction on both seeds.  Twice the training time of K = 10.
 CLASS_OVERRIDES = {"obs": "gauss", "n_states": 20}
 
 

@@ -1,0 +1,79 @@
+"""Which class models classify held-out anomaly windows best -- measured on training data only.
+
+    PYTHONPATH=src .venv/bin/python bench/class_model_crossfit.py DATASET_DIR [DATASET_DIR ...] \
+        [--fold-seeds 11 12] [--models shdp10 shdp20 hmm5]
+
+For every dataset directory (``anomaly_<LABEL>.npz`` files as ``DatasetWriter`` writes
+them, e.g. ``OUT/work/shdp-gauss/dataset`` of ``evaluate introspection``) and every fold
+seed, the class windows are cross-fitted (``classifier.cross_fit_scores``, 3 folds: each
+window scored by class models that did not see it) with each candidate class model, and
+the calibration is fitted on those scores (``classifier.fit_calibration``).  Prints the
+held-out accuracy, plain arg-max and calibrated (the calibration's own training accuracy
+on the held-out scores), per run and averaged, with the wall time.  Nothing from any
+evaluation's *test* trials is used: the choice of the class models' truncation
+(``bundle.CLASS_OVERRIDES``) rests on this.
+"""
+
+import argparse
+import glob
+import os
+import re
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "src"))
+
+from smach_recovery.hmm import fit_algorithm1  # noqa: E402
+from smach_recovery.introspection.bundle import _sequences  # noqa: E402
+from smach_recovery.introspection.classifier import cross_fit_scores, fit_calibration  # noqa: E402
+
+CANDIDATES = {
+    "shdp10": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10},
+    "shdp20": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 20},
+    "shdp30": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 30},
+    "hmm5": {"alloc": "hmm", "obs": "gauss", "algo": "vb", "n_states": 5},
+}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--fold-seeds", type=int, nargs="+", default=[11, 12])
+    ap.add_argument("--models", nargs="+", default=["shdp10", "shdp20", "hmm5"], choices=sorted(CANDIDATES))
+    args = ap.parse_args(argv)
+    rows = {m: [] for m in args.models}
+    print("| dataset | model | fold seed | held-out plain | held-out calibrated | s |")
+    print("|---|---|---|---|---|---|")
+    for ds in args.datasets:
+        paths = sorted(glob.glob(os.path.join(ds, "anomaly_*.npz")))
+        if not paths:
+            print(f"error: {ds}: no anomaly_*.npz", file=sys.stderr)
+            return 2
+        windows = {re.search(r"anomaly_(.+)\.npz$", p).group(1): _sequences(p) for p in paths}
+        for m in args.models:
+            for fs in args.fold_seeds:
+                t0 = time.perf_counter()
+
+                def fit(seqs, label, fold, p=CANDIDATES[m], fs=fs):
+                    return fit_algorithm1(seqs, p, k_splits=1, n_restarts=1, seed=fs * 10 + fold)[0]
+
+                S, y, labels, _ = cross_fit_scores(windows, fit, folds=3, seed=fs)
+                cal = fit_calibration(S, y, labels)
+                raw, acc = cal.info["heldout_accuracy_raw"], cal.info["heldout_accuracy"]
+                rows[m].append((raw, acc))
+                print(f"| {ds} | {m} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
+                      f"{time.perf_counter() - t0:.0f} |", flush=True)
+    print()
+    print("| model | runs | mean held-out plain | mean held-out calibrated |")
+    print("|---|---|---|---|")
+    for m, r in rows.items():
+        a = np.array(r)
+        print(f"| {m} | {len(a)} | {100 * a[:, 0].mean():.1f} % | {100 * a[:, 1].mean():.1f} % |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
