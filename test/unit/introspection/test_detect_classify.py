@@ -131,6 +131,17 @@ def test_bundle_round_trip_and_atomic_failure(tmp_path, world):
     assert cal["folds"] == 2 and cal["scale"] > 0 and sorted(cal["offsets"]) == ["HC", "TC"]
     assert bundle.classifier.calibration.offsets == pytest.approx(cal["offsets"])
     assert all(c["floor_from"] == "held-out windows" for c in manifest["classes"].values())
+    # a bundle from before the calibration (no block) loads with the plain arg-max; a broken
+    # block is a ModelFileError naming the manifest
+    import json
+    mpath = out / "manifest.json"
+    good = json.loads(mpath.read_text())
+    mpath.write_text(json.dumps({k: v for k, v in good.items() if k != "calibration"}))
+    assert IntrospectionBundle.load(str(out)).classifier.calibration is None
+    mpath.write_text(json.dumps(dict(good, calibration={"scale": 0.0, "offsets": {"HC": 0.0, "TC": 0.0}})))
+    with pytest.raises(ModelFileError, match="manifest.json: calibration scale must be > 0"):
+        IntrospectionBundle.load(str(out))
+    mpath.write_text(json.dumps(good))
     # a failing re-train leaves the old bundle untouched and no temp dirs behind
     empty = tmp_path / "empty"
     empty.mkdir()
