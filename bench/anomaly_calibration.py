@@ -130,10 +130,19 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--classes", default=",".join(PLANS))
     ap.add_argument("--json", default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a world-config value (YAML value), e.g. arm.effective_inertia=0.3")
     args = ap.parse_args(argv)
     from smach_recovery.task.runner import quiet_smach
     quiet_smach()
     world = load_yaml(default_config_path("mock_baxter.yaml"))
+    for item in args.set:
+        import yaml
+        key, _, val = item.partition("=")
+        section, _, name = key.partition(".")
+        if not name or section not in world:
+            ap.error(f"--set {item!r}: expected SECTION.KEY=VALUE with a known section")
+        world[section][name] = yaml.safe_load(val)
     task = load_yaml(default_config_path("task.yaml"))
     skills = args.skills
     if skills is None:

@@ -21,6 +21,9 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   max_angular_velocity: 2.0       # rad/s
   max_angular_acceleration: 8.0   # rad/s^2
   compliance_time_constant: 0.04  # impedance around the set-point: stiffness = mass / tc^2
+  rotational_compliance_time_constant: 0.04  # the same for rotation: stiffness = inertia / tc^2
+  wrist_pivot_offset: 0.0         # m behind the end effector (tool -z) the hand turns about; 0 = about
+                                  # the end effector (see docs/mock_baxter.md, "HC rotation")
   effective_mass: 3.0             # kg -> 1875 N/m Cartesian stiffness
   effective_inertia: 0.2          # kg m^2 -> 125 N m/rad
   max_force: 60.0                 # N: most the arm pushes against an obstacle (joint torque limits)

@@ -19,7 +19,8 @@ joint impedance):
    :math:`x_d` obeying a critically damped impedance of mass ``effective_mass``
    and stiffness :math:`k = m / \tau_c^2` (``compliance_time_constant``):
    :math:`m \ddot x_d = -\operatorname{sat}_{F_{max}}(k x_d) - 2 m \dot x_d / \tau_c + F_{ext} + m\,d(t)`
-   (rotation: ``effective_inertia``, the external torque and ``max_torque``).  The
+   (rotation: ``effective_inertia``, ``rotational_compliance_time_constant``, the
+   external torque and ``max_torque``).  The
    saturation stands for the joint torque limits: pushing on an obstacle the arm
    exerts at most ``max_force``.  Contacts and pushes deflect the arm; an
    obstacle keeps it from its goal.  :math:`d(t)`
@@ -202,6 +203,7 @@ class CartesianArm:
         self._pause_hold = self._hold
         self.omega = 1.0 / cfg.time_constant
         self.omega_c = 1.0 / cfg.compliance_time_constant
+        self.omega_r = 1.0 / cfg.rotational_compliance_time_constant
         self._disturbance = np.zeros(6)
         self._phi = math.exp(-dt / cfg.vibration_time_constant)
         self._dist_scale = math.sqrt(1 - self._phi ** 2) * np.array(
@@ -286,10 +288,24 @@ class CartesianArm:
         """Pre-draw the disturbance innovations for ``n`` steps (one (n, 6) array)."""
         return rng.standard_normal((n, 6)) * self._dist_scale
 
-    def step(self, t, force, torque, innovation):
+    def step(self, t, force, torque, innovation, wrist_force=None):
         """Advance one physics step from time ``t`` under external ``force``/``torque``
-        (base frame, sequences of 3 floats) with disturbance ``innovation`` (6,)."""
+        (base frame, sequences of 3 floats; the torque about the end effector) with
+        disturbance ``innovation`` (6,).  ``wrist_force`` (default: all of ``force``) is the
+        part applied distal to the wrist (gripper, held object, their contacts): the
+        rotational compliance turns about the wrist, ``wrist_pivot_offset`` behind the end
+        effector (tool -z), so that part also acts with the lever from the wrist, and a
+        rotation of the hand moves the end effector with it.  Forces on the arm links
+        keep their torque about the end effector (they turn the forearm, not the wrist)."""
         c, dt, om = self.cfg, self.dt, self.omega
+        L = c.wrist_pivot_offset
+        if L > 0.0:
+            Rc = quat_matrix(self._qc)
+            r = (L * Rc[:, 2]).tolist()                   # wrist -> end effector, base frame
+            fw = force if wrist_force is None else wrist_force
+            torque = [torque[0] + r[1] * fw[2] - r[2] * fw[1],
+                      torque[1] + r[2] * fw[0] - r[0] * fw[2],
+                      torque[2] + r[0] * fw[1] - r[1] * fw[0]]
         p_r, q_r, v_r, w_r = self.reference(t)
         d = self._disturbance = self._phi * self._disturbance + innovation
         d = d.tolist()
@@ -313,15 +329,22 @@ class CartesianArm:
         spring = _clip_norm([kc * xd[i] for i in range(3)], c.max_force / m)         # joint torque limits
         vd = self._vd = [vd[i] + (force[i] / m - spring[i] - dc * vd[i] + d[i]) * dt for i in range(3)]
         xd = self._xd = [xd[i] + vd[i] * dt for i in range(3)]
-        spring = _clip_norm([kc * th[i] for i in range(3)], c.max_torque / inertia)
-        thd = self._thd = [thd[i] + (torque[i] / inertia - spring[i] - dc * thd[i] + d[3 + i]) * dt
+        orr = self.omega_r
+        kr, dr = orr * orr, 2 * orr
+        spring = _clip_norm([kr * th[i] for i in range(3)], c.max_torque / inertia)
+        thd = self._thd = [thd[i] + (torque[i] / inertia - spring[i] - dr * thd[i] + d[3 + i]) * dt
                            for i in range(3)]
         th = self._th = [th[i] + thd[i] * dt for i in range(3)]
-        # 3. end effector = set-point + deflection
+        # 3. end effector = set-point + deflection (+ the hand's turn about the wrist)
         v_old = self._v
-        self._v = [vc[i] + vd[i] for i in range(3)]
+        if L > 0.0:
+            rot_p = [th[1] * r[2] - th[2] * r[1], th[2] * r[0] - th[0] * r[2], th[0] * r[1] - th[1] * r[0]]
+            rot_v = [thd[1] * r[2] - thd[2] * r[1], thd[2] * r[0] - thd[0] * r[2], thd[0] * r[1] - thd[1] * r[0]]
+        else:
+            rot_p = rot_v = (0.0, 0.0, 0.0)
+        self._v = [vc[i] + vd[i] + rot_v[i] for i in range(3)]
         self._a = [(self._v[i] - v_old[i]) / dt for i in range(3)]
-        self._p = [pc[i] + xd[i] for i in range(3)]
+        self._p = [pc[i] + xd[i] + rot_p[i] for i in range(3)]
         self._w = [wc[i] + thd[i] for i in range(3)]
         self._q = _exp_step(qc, th, 1.0)
 

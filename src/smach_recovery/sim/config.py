@@ -167,6 +167,8 @@ class ArmConfig(_Section):
     max_angular_velocity: float = 2.0
     max_angular_acceleration: float = 8.0
     compliance_time_constant: float = 0.04
+    rotational_compliance_time_constant: float = 0.04
+    wrist_pivot_offset: float = 0.0
     effective_mass: float = 3.0
     effective_inertia: float = 0.2
     max_force: float = 60.0
@@ -193,6 +195,8 @@ class ArmConfig(_Section):
         "max_angular_velocity": _pos(hi=10.0),
         "max_angular_acceleration": _pos(hi=100.0),
         "compliance_time_constant": _pos(hi=1.0),
+        "rotational_compliance_time_constant": _pos(hi=1.0),
+        "wrist_pivot_offset": _nonneg(1.0),
         "effective_mass": _pos(hi=100.0),
         "effective_inertia": _pos(hi=10.0),
         "max_force": _pos(hi=1000.0),

@@ -313,13 +313,15 @@ class Simulator:
             f_dist, t_dist = f_tool + f_held, t_tool + t_held
             if status == "slipped_out":
                 self._release(t)
+        f_wrist = f_arm
         if ext is not None:                                 # (the held-object part is in f_held)
             f_dist = f_dist + ext[1, 0]
             t_dist = t_dist + ext[1, 1]
             total = ext.sum(axis=0)
             f_arm = f_arm + total[0]
             t_arm = t_arm + total[1]
-        arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation)
+            f_wrist = f_arm - ext[0, 0]                     # arm-link pushes turn the forearm, not the hand
+        arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation, f_wrist.tolist())
         self._steps += 1
         prox = ext[0].ravel() if ext is not None else _ZERO6
         return self._row_now((f_dist, t_dist, prox))

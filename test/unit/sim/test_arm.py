@@ -119,3 +119,25 @@ def test_new_command_replaces_and_stop_holds():
     assert not sim.trajectory_active
     assert np.linalg.norm(sim.endpoint_pose()[:3] - held[:3]) < 0.002
     assert np.linalg.norm(sim.endpoint_twist()[:3]) < 0.02
+
+
+def _peak_turn(link, pivot, point):
+    from smach_recovery.sim import ExternalForce
+    from smach_recovery.sim.config import ArmConfig
+    sim = Simulator(quiet_config(seed=2, arm=ArmConfig(wrist_pivot_offset=pivot)))
+    sim.add_external_force(ExternalForce(start=0.1, duration=0.3, force=np.array([15.0, 0.0, 0.0]),
+                                         point=np.array(point), link=link))
+    peak = 0.0
+    for _ in range(12):
+        sim.advance(0.05)
+        peak = max(peak, float(np.linalg.norm(sim.endpoint_twist()[3:])))
+    return peak
+
+
+def test_wrist_pivot_turns_the_hand_under_a_push_on_the_gripper_but_not_under_one_on_the_forearm():
+    # a lateral push at the pads has no lever about the end effector; about the wrist it has
+    no_pivot, pivot = _peak_turn("tool", 0.0, [0.0, 0.0, 0.0]), _peak_turn("tool", 0.25, [0.0, 0.0, 0.0])
+    assert no_pivot < 0.05 and pivot > 4 * no_pivot and pivot > 0.1
+    # a forearm push keeps its torque about the end effector: the pivot does not change it
+    arm0, arm1 = _peak_turn("arm", 0.0, [0.0, 0.0, -0.3]), _peak_turn("arm", 0.25, [0.0, 0.0, -0.3])
+    assert arm0 > 0.1 and arm1 == pytest.approx(arm0, rel=0.05)
