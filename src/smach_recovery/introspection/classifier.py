@@ -66,8 +66,11 @@ class Calibration:
     def from_dict(cls, d, labels=None):
         if not isinstance(d, dict) or "scale" not in d or "offsets" not in d:
             raise DataError(f"calibration must be a dict with 'scale' and 'offsets', got {d!r}")
-        scale = float(d["scale"])
-        offsets = {str(k): float(v) for k, v in dict(d["offsets"]).items()}
+        try:
+            scale = float(d["scale"])
+            offsets = {str(k): float(v) for k, v in dict(d["offsets"]).items()}
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"calibration scale and offsets must be numbers, got {d!r} ({exc})") from None
         if not (np.isfinite(scale) and scale > 0) or not all(np.isfinite(v) for v in offsets.values()):
             raise DataError(f"calibration scale must be > 0 and offsets finite, got {d!r}")
         if labels is not None and sorted(offsets) != sorted(labels):

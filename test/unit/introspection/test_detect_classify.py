@@ -225,6 +225,10 @@ def test_calibration_learns_a_systematic_bias_from_held_out_scores():
     assert Calibration.from_dict(cal.to_dict()).offsets == pytest.approx(cal.offsets)
     with pytest.raises(DataError, match="scale must be > 0"):
         Calibration.from_dict({"scale": -1.0, "offsets": {"A": 0.0}})
+    with pytest.raises(DataError, match="must be numbers"):
+        Calibration.from_dict({"scale": "fast", "offsets": {"A": 0.0}})
+    with pytest.raises(DataError, match="must be numbers"):
+        Calibration.from_dict({"scale": 1.0, "offsets": [1, 2]})
     with pytest.raises(DataError, match="offsets are for"):
         AnomalyClassifier(models, calibration={"scale": 1.0, "offsets": {"A": 0.0}})
 
