@@ -28,7 +28,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
 from smach_recovery.config import default_config_path, load_yaml  # noqa: E402
-from smach_recovery.sim import AnomalyPlan, PlannedAnomaly, SensorBatch, SimConfig  # noqa: E402
+from smach_recovery.sim import AnomalyPlan, PlannedAnomaly, SimConfig  # noqa: E402
 
 RATE, SMOOTH, PRE, POST = 20.0, 5, 1.0, 0.75
 

@@ -34,20 +34,15 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="/tmp/introspection_latency.json")
     args = ap.parse_args()
-    from smach_recovery.ros.launching import free_port, private_roslaunch
+    from smach_recovery.ros.launching import free_port, include_launch, private_roslaunch
 
     redis_port = free_port()
-    xml = f"""<launch>
-  <include file="$(find smach_recovery)/launch/kitting_demo.launch">
-    <arg name="skills_dir" value="{os.path.abspath(args.skills)}"/>
-    <arg name="seed" value="{args.seed}"/>
-    <arg name="required" value="false"/>
-  </include>
-  <include file="$(find smach_recovery)/launch/introspection.launch">
-    <arg name="redis_port" value="{redis_port}"/>
-    <arg name="models_dir" value="{os.path.abspath(args.models)}"/>
-  </include>
-</launch>"""
+    xml = "\n".join([
+        "<launch>",
+        include_launch("kitting_demo.launch", skills_dir=os.path.abspath(args.skills), seed=args.seed,
+                       required="false"),
+        include_launch("introspection.launch", redis_port=redis_port, models_dir=os.path.abspath(args.models)),
+        "</launch>"])
     with private_roslaunch(xml, "/tmp/introspection_latency_launch.log"):
         return run(args)
 

@@ -31,14 +31,13 @@ def pids_of(pattern):
 
 
 def measure(rate, seconds):
-    from smach_recovery.ros.launching import private_roslaunch
+    from smach_recovery.ros.launching import include_launch, private_roslaunch
 
-    xml = f"""<launch>
-  <include file="$(find smach_recovery)/launch/mock_baxter.launch">
-    <arg name="wrench_rate" value="{rate}"/><arg name="tactile_rate" value="{rate}"/>
-  </include>
-  <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor"/>
-</launch>"""
+    xml = "\n".join([
+        "<launch>",
+        include_launch("mock_baxter.launch", wrench_rate=rate, tactile_rate=rate),
+        '  <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor"/>',
+        "</launch>"])
     with private_roslaunch(xml, f"/tmp/mock_rates_{rate}.log", timeout=30) as (_proc, port):
         time.sleep(6.0)                                 # start-up
         pids = {"mock_baxter": pids_of(f"__name:=mock_baxter.*{port}|mock_baxter.*__log") ,

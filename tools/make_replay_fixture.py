@@ -30,15 +30,11 @@ def main():
     ap.add_argument("--inject-at", type=float, default=2.5, help="s after the task starts")
     ap.add_argument("--keep", type=float, default=4.5, help="s of recording kept after the injection")
     args = ap.parse_args()
-    from smach_recovery.ros.launching import private_roslaunch
+    from smach_recovery.ros.launching import include_launch, private_roslaunch
 
     root = tempfile.mkdtemp(prefix="replay_fixture_")
-    xml = f"""<launch>
-  <include file="$(find smach_recovery)/launch/kitting_demo.launch">
-    <arg name="skills_dir" value="{REPO}/test/data/skills"/>
-    <arg name="seed" value="{args.seed}"/>
-    <arg name="objects_total" value="1"/>
-  </include>
+    xml = "<launch>\n" + include_launch("kitting_demo.launch", skills_dir=f"{REPO}/test/data/skills",
+                                         seed=args.seed, objects_total=1) + f"""
   <node pkg="smach_recovery" type="trial_recorder" name="trial_recorder" output="screen">
     <param name="root" value="{root}"/>
     <param name="topics" value="{TOPICS}"/>

@@ -51,7 +51,7 @@ def run(args):
         print("error: --trials, --nominal-trials must be >= 0 and --jobs >= 1", file=sys.stderr)
         return 2
     try:
-        m = evaluate(args.out, seed=args.seed, model=args.model, n_anomaly=n_anom, n_nominal=n_nom,
+        evaluate(args.out, seed=args.seed, model=args.model, n_anomaly=n_anom, n_nominal=n_nom,
                      jobs=args.jobs, skills_dir=args.skills, objects=args.objects,
                      anomaly_objects=args.anomaly_objects, min_nominal_runs=args.min_nominal_runs,
                      test_fraction=args.test_fraction, compare=args.compare, world_path=args.world_config,

@@ -20,7 +20,6 @@ Pipeline (``evaluate(...)``):
    with :mod:`.metrics`; classify the ±2 s window around every true-positive flag.
 """
 
-import json
 import os
 import time
 
@@ -351,11 +350,9 @@ def test_records(records, det, window=2.0, curves=None):
             counts.add(ev["node"], kind, ev.get("delay"), ev.get("extra_fp", False))
             if kind == "TP":
                 in_next += int(ev["flag_in_next"])
-                ft = ev["flag"]
-                sel = (rec.t >= ft - window) & (rec.t <= ft + window)
-                pred = det.classify(rec.X[sel]) if sel.sum() >= 2 else "unknown"
+                pred, rows = _classify_around(rec, ev["flag"], det, window)
                 cls.append((ev["node"], ev["label"], pred))
-                ev.update(true_label=ev["label"], predicted=pred, window_rows=int(sel.sum()))
+                ev.update(true_label=ev["label"], predicted=pred, window_rows=rows)
             events.append(ev)
     scoring = {"unscored_post_anomaly_executions": unscored, "tp_flagged_in_next_execution": in_next}
     return counts, cls, events, skipped_nodes, scoring
@@ -367,11 +364,17 @@ def classify_onset_windows(records, det, window=2.0):
     out = []
     for rec in records:
         for a in rec.anomalies:
-            o = float(a["onset"])
-            sel = (rec.t >= o - window) & (rec.t <= o + window)
-            if sel.sum() >= 2:
-                out.append((int(a.get("node_id") or 0), a["label"], det.classify(rec.X[sel])))
+            pred, rows = _classify_around(rec, float(a["onset"]), det, window)
+            if rows >= 2:
+                out.append((int(a.get("node_id") or 0), a["label"], pred))
     return out
+
+
+def _classify_around(rec, t, det, window):
+    """(label, rows) of the ``t ± window`` rows of a record (``unknown`` under 2 rows)."""
+    sel = (rec.t >= t - window) & (rec.t <= t + window)
+    rows = int(sel.sum())
+    return (det.classify(rec.X[sel]) if rows >= 2 else "unknown"), rows
 
 
 def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,

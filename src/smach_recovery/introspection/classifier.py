@@ -90,7 +90,7 @@ class AnomalyClassifier:
         self.models = dict(models)
         self.floors = {k: float(v) for k, v in (floors or {}).items()}
         if isinstance(calibration, dict):
-            calibration = Calibration.from_dict(calibration, self.labels)
+            calibration = Calibration.from_dict(calibration)
         if calibration is not None and sorted(calibration.offsets) != self.labels:
             raise DataError(f"calibration offsets are for {sorted(calibration.offsets)}, the models for {self.labels}")
         self.calibration = calibration

@@ -169,8 +169,7 @@ class ForwardGradientDetector:
             g1 = float(_finite(g1))
         self._ring[self.t % self.window] = g1
         self.t += 1
-        n = min(self.t, self.window)
-        g = float(self._ring.sum() / n) if n == self.window else float(self._ring[:n].sum() / n)
+        g = float(self._ring.sum() / min(self.t, self.window))     # unfilled slots are still 0
         flag = self.t > self._blind and self.flagged_at is None and g < self.threshold
         if flag:
             self.flagged_at = self.t - 1

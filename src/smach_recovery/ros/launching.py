@@ -4,7 +4,8 @@
 temporary file, points ``ROS_MASTER_URI`` (of this process, hence of rospy and of
 every child) at a free local port, starts ``roslaunch --port PORT`` and, on the way
 out, stops it with SIGINT (a clean shutdown: recorders close their bags), waits, and
-removes the file.
+removes the file.  ``include_launch(name, **args)`` writes one ``<include>`` of a launch
+file of this package with its ``<arg>`` values.
 """
 
 import contextlib
@@ -13,8 +14,17 @@ import signal
 import socket
 import subprocess
 import tempfile
+from xml.sax.saxutils import quoteattr
 
-__all__ = ["free_port", "private_roslaunch"]
+__all__ = ["free_port", "private_roslaunch", "include_launch"]
+
+
+def include_launch(name, **args):
+    """``<include file="$(find smach_recovery)/launch/NAME">`` with one ``<arg>`` per keyword."""
+    lines = [f'  <include file="$(find smach_recovery)/launch/{name}">']
+    lines += [f"    <arg name={quoteattr(k)} value={quoteattr(str(v))}/>" for k, v in args.items()]
+    lines.append("  </include>")
+    return "\n".join(lines)
 
 
 def free_port():

@@ -476,7 +476,7 @@ class AnomalyInjector:
         self._watch(check, on_timeout=lambda tt: self._miss(kind, node, "no contact happened", params))
 
     def _os(self, t, node, p):
-        sim, grip = self.sim, self.sim.gripper
+        grip = self.sim.gripper
         held = grip.held
         if held is None:
             return self._miss("OS", node, "nothing held")

@@ -337,14 +337,15 @@ class CartesianArm:
         th = self._th = [th[i] + thd[i] * dt for i in range(3)]
         # 3. end effector = set-point + deflection (+ the hand's turn about the wrist)
         v_old = self._v
+        v = [vc[i] + vd[i] for i in range(3)]
+        p = [pc[i] + xd[i] for i in range(3)]
         if L > 0.0:
-            rot_p = [th[1] * r[2] - th[2] * r[1], th[2] * r[0] - th[0] * r[2], th[0] * r[1] - th[1] * r[0]]
-            rot_v = [thd[1] * r[2] - thd[2] * r[1], thd[2] * r[0] - thd[0] * r[2], thd[0] * r[1] - thd[1] * r[0]]
-        else:
-            rot_p = rot_v = (0.0, 0.0, 0.0)
-        self._v = [vc[i] + vd[i] + rot_v[i] for i in range(3)]
-        self._a = [(self._v[i] - v_old[i]) / dt for i in range(3)]
-        self._p = [pc[i] + xd[i] + rot_p[i] for i in range(3)]
+            for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):    # + thd x r, + th x r
+                v[i] += thd[j] * r[k] - thd[k] * r[j]
+                p[i] += th[j] * r[k] - th[k] * r[j]
+        self._v = v
+        self._a = [(v[i] - v_old[i]) / dt for i in range(3)]
+        self._p = p
         self._w = [wc[i] + thd[i] for i in range(3)]
         self._q = _exp_step(qc, th, 1.0)
 

@@ -313,15 +313,16 @@ class Simulator:
             f_dist, t_dist = f_tool + f_held, t_tool + t_held
             if status == "slipped_out":
                 self._release(t)
-        f_wrist = f_arm
+        f_wrist = None                                      # None: all of f_arm acts on the hand
         if ext is not None:                                 # (the held-object part is in f_held)
             f_dist = f_dist + ext[1, 0]
             t_dist = t_dist + ext[1, 1]
             total = ext.sum(axis=0)
             f_arm = f_arm + total[0]
             t_arm = t_arm + total[1]
-            f_wrist = f_arm - ext[0, 0]                     # arm-link pushes turn the forearm, not the hand
-        arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation, f_wrist.tolist())
+            if self.cfg.arm.wrist_pivot_offset > 0.0:       # arm-link pushes turn the forearm, not the hand
+                f_wrist = (f_arm - ext[0, 0]).tolist()
+        arm.step(t, f_arm.tolist(), t_arm.tolist(), innovation, f_wrist)
         self._steps += 1
         prox = ext[0].ravel() if ext is not None else _ZERO6
         return self._row_now((f_dist, t_dist, prox))
