@@ -20,12 +20,12 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   max_linear_acceleration: 3.0    # m/s^2
   max_angular_velocity: 2.0       # rad/s
   max_angular_acceleration: 8.0   # rad/s^2
-  compliance_time_constant: 0.04  # impedance around the set-point: stiffness = mass / tc^2
-  rotational_compliance_time_constant: 0.04  # the same for rotation: stiffness = inertia / tc^2
-  wrist_pivot_offset: 0.0         # m behind the end effector (tool -z) the hand turns about; 0 = about
+  compliance_time_constant: 0.05  # impedance around the set-point: stiffness = mass / tc^2
+  rotational_compliance_time_constant: 0.11  # the same for rotation: stiffness = inertia / tc^2 (a soft wrist)
+  wrist_pivot_offset: 0.2         # m behind the end effector (tool -z) the hand turns about; 0 = about
                                   # the end effector (see docs/mock_baxter.md, "HC rotation")
-  effective_mass: 3.0             # kg -> 1875 N/m Cartesian stiffness
-  effective_inertia: 0.2          # kg m^2 -> 125 N m/rad
+  effective_mass: 3.0             # kg -> 1200 N/m Cartesian stiffness
+  effective_inertia: 0.2          # kg m^2 -> 16.5 N m/rad
   max_force: 60.0                 # N: most the arm pushes against an obstacle (joint torque limits)
   max_torque: 10.0                # N m
   vibration_accel_std: 0.3        # AR(1) acceleration disturbance -> ~0.1 mm position jitter
@@ -59,7 +59,7 @@ gripper:                          # Baxter electric parallel gripper with tactil
   release_clearance: 0.002        # opening beyond the grip width that lets go
 
 contact:                          # penalty springs: fingers, palm, held object vs table/box/objects
-  stiffness: 3000.0               # N/m
+  stiffness: 10000.0              # N/m (rubber fingertip on cardboard)
   damping: 40.0                   # N s/m
   friction: 0.3
   tangential_damping: 200.0

@@ -166,9 +166,9 @@ class ArmConfig(_Section):
     max_linear_acceleration: float = 3.0
     max_angular_velocity: float = 2.0
     max_angular_acceleration: float = 8.0
-    compliance_time_constant: float = 0.04
-    rotational_compliance_time_constant: float = 0.04
-    wrist_pivot_offset: float = 0.0
+    compliance_time_constant: float = 0.05
+    rotational_compliance_time_constant: float = 0.11
+    wrist_pivot_offset: float = 0.2
     effective_mass: float = 3.0
     effective_inertia: float = 0.2
     max_force: float = 60.0
@@ -270,7 +270,7 @@ class GripperConfig(_Section):
 @dataclass(frozen=True)
 class ContactConfig(_Section):
     """Penalty-spring contact between the tool/held object and the world."""
-    stiffness: float = 3000.0
+    stiffness: float = 10000.0
     damping: float = 40.0
     friction: float = 0.3
     tangential_damping: float = 200.0

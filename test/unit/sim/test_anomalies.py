@@ -121,6 +121,25 @@ def test_tc_a_finger_lands_on_a_neighbour_during_the_descent():
     assert sim.squish_log and sim.squish_log[0] > rec.onset
 
 
+@pytest.mark.parametrize("side", [-1, 1])
+def test_tc_a_finger_landing_near_the_neighbours_edge_stays_on_top(side):
+    # the soft wrist tilts the hand under the fingertip load; the contact must stay on the top
+    # face (not flip to the side face and slide off) for the thinnest configured overlap
+    sim, robot = sim_with_object("water_bottle", seed=5)
+    g = _hover(robot, "water_bottle")
+    robot.wait(0.3)
+    tare = robot.batches[-1].wrench[:, :3].mean(axis=0)
+    robot.batches.clear()
+    sim.inject("TC", overlap=sim.cfg.anomalies.tc_overlap[0], side=side)
+    robot.execute_trajectory([1.2], [g])
+    (rec,) = sim.anomaly_log
+    b = robot.recorded()
+    f = _tared_force(b, tare)
+    late = (b.wrench_t > rec.onset + 0.6) & (b.wrench_t < rec.onset + 1.5)
+    assert late.any() and np.median(f[late]) > 8.0                    # still pressing on the top
+    assert f.max() > 12.0
+
+
 def test_os_the_object_slips_out_tactile_drops_and_force_lowers():
     sim, robot = sim_with_object("juice_bottle", seed=6)
     pick(robot, "juice_bottle")
