@@ -43,35 +43,39 @@ def main(argv=None):
     ap.add_argument("datasets", nargs="+")
     ap.add_argument("--fold-seeds", type=int, nargs="+", default=[11, 12])
     ap.add_argument("--models", nargs="+", default=["shdp10", "shdp20", "hmm5"], choices=sorted(CANDIDATES))
+    ap.add_argument("--k-splits", type=int, nargs="+", default=[1],
+                    help="Algorithm 1 splits inside each fold fit (1: one fit on the fold's windows; 3: the "
+                         "best of 3 inner splits by held-out likelihood, as train_bundle fits class models)")
     args = ap.parse_args(argv)
-    rows = {m: [] for m in args.models}
-    print("| dataset | model | fold seed | held-out plain | held-out calibrated | s |")
-    print("|---|---|---|---|---|---|")
+    runs = [(m, k) for m in args.models for k in args.k_splits]
+    rows = {r: [] for r in runs}
+    print("| dataset | model | k_splits | fold seed | held-out plain | held-out calibrated | s |")
+    print("|---|---|---|---|---|---|---|")
     for ds in args.datasets:
         paths = sorted(glob.glob(os.path.join(ds, "anomaly_*.npz")))
         if not paths:
             print(f"error: {ds}: no anomaly_*.npz", file=sys.stderr)
             return 2
         windows = {re.search(r"anomaly_(.+)\.npz$", p).group(1): _sequences(p) for p in paths}
-        for m in args.models:
+        for m, ks in runs:
             for fs in args.fold_seeds:
                 t0 = time.perf_counter()
 
-                def fit(seqs, label, fold, p=CANDIDATES[m], fs=fs):
-                    return fit_algorithm1(seqs, p, k_splits=1, n_restarts=1, seed=fs * 10 + fold)[0]
+                def fit(seqs, label, fold, p=CANDIDATES[m], fs=fs, ks=ks):
+                    return fit_algorithm1(seqs, p, k_splits=min(ks, len(seqs)), n_restarts=1, seed=fs * 10 + fold)[0]
 
                 S, y, labels, _ = cross_fit_scores(windows, fit, folds=3, seed=fs)
                 cal = fit_calibration(S, y, labels)
                 raw, acc = cal.info["heldout_accuracy_raw"], cal.info["heldout_accuracy"]
-                rows[m].append((raw, acc))
-                print(f"| {ds} | {m} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
+                rows[(m, ks)].append((raw, acc))
+                print(f"| {ds} | {m} | {ks} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
                       f"{time.perf_counter() - t0:.0f} |", flush=True)
     print()
-    print("| model | runs | mean held-out plain | mean held-out calibrated |")
-    print("|---|---|---|---|")
-    for m, r in rows.items():
+    print("| model | k_splits | runs | mean held-out plain | mean held-out calibrated |")
+    print("|---|---|---|---|---|")
+    for (m, ks), r in rows.items():
         a = np.array(r)
-        print(f"| {m} | {len(a)} | {100 * a[:, 0].mean():.1f} % | {100 * a[:, 1].mean():.1f} % |")
+        print(f"| {m} | {ks} | {len(a)} | {100 * a[:, 0].mean():.1f} % | {100 * a[:, 1].mean():.1f} % |")
     return 0
 
 

@@ -32,6 +32,9 @@ def add_parser(sub):
                    help="s over which the detectors average the forward gradient (0 = one step, the paper's)")
     p.add_argument("--pre", type=float, default=2.0)
     p.add_argument("--post", type=float, default=2.0)
+    p.add_argument("--class-splits", type=int, default=1,
+                   help="Algorithm 1 splits of the class fits (1: each class on all its windows; 3: the paper's "
+                        "best of 3 splits on 2/3 of them)")
     p.add_argument("--no-calibration", action="store_true",
                    help="skip the cross-fitted calibration of the classifier (plain arg-max, training-window floors)")
     return p
@@ -61,7 +64,7 @@ def run(args):
             rule={"name": args.rule}, warmup=args.warmup, folds=args.folds, restarts=args.restarts,
             seed=args.seed, window=(args.pre, args.post), progress=progress,
             gradient_window=args.gradient_window, calibrate=not args.no_calibration,
-            class_hmm_params=_class_params(args))
+            class_hmm_params=_class_params(args), class_fit_splits=args.class_splits)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -133,7 +133,8 @@ DEFAULT_GRADIENT_WINDOW = 0.1
 
 def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
                  min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None,
-                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None, calibrate=True):
+                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None, calibrate=True,
+                 class_fit_splits=1):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
@@ -143,9 +144,16 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     :data:`CLASS_OVERRIDES`).  ``calibrate``: cross-fit the class models (``folds`` folds)
     and fit the classifier's :class:`~.classifier.Calibration` and open-set floors on the
     held-out scores (skipped, and said so in the manifest, when a class has fewer
-    windows than folds).
+    windows than folds).  ``class_fit_splits``: Algorithm 1 splits of the class fits.  1 (the
+    default) fits each class on all its windows -- the procedure the calibration's fold fits use,
+    and the better one on cross-fitted training windows (``bench/class_model_crossfit.py
+    --k-splits 1 3``, docs/evaluation.md); ``folds`` keeps the paper's best of k splits, each
+    fitted on (k-1)/k of the windows.
     """
     from ..hmm import fit_algorithm1
+
+    if not (isinstance(class_fit_splits, int) and not isinstance(class_fit_splits, bool) and class_fit_splits >= 1):
+        raise DataError(f"class_fit_splits must be an integer >= 1, got {class_fit_splits!r}")
 
     params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
     detector_params = dict(params, **DETECTOR_OVERRIDES)
@@ -157,6 +165,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     tmp = tempfile.mkdtemp(prefix="." + os.path.basename(out_dir) + ".", dir=parent)
     manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params, "class_hmm": class_params,
                 "rule": rule_obj.to_dict(),
+                "class_fit": {"k_splits": class_fit_splits, "restarts": restarts},
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
@@ -197,8 +206,8 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 continue
             class_windows[label] = seqs
             say(f"class {label}: fitting on {len(seqs)} windows")
-            model, report = fit_algorithm1(seqs, class_params, k_splits=min(folds, len(seqs)), n_restarts=restarts,
-                                           seed=seed)
+            model, report = fit_algorithm1(seqs, class_params, k_splits=min(class_fit_splits, len(seqs)),
+                                           n_restarts=restarts, seed=seed)
             rel = os.path.join("classes", label)
             model.save(os.path.join(tmp, rel))
             manifest["classes"][label] = {"dir": rel, "windows": len(seqs), "states": int(model.n_states_),

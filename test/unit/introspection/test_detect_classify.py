@@ -251,3 +251,30 @@ def test_cross_fit_scores_never_scores_a_window_with_a_model_that_saw_it():
     np.testing.assert_array_equal(S, S2)
     with pytest.raises(DataError, match=">= 3 windows per class"):
         cross_fit_scores({"A": windows["A"], "B": windows["B"][:2]}, fit, folds=3)
+
+
+def test_class_models_are_fitted_on_all_their_windows_by_default(tmp_path):
+    from smach_recovery.hmm import fit_algorithm1
+    from smach_recovery.introspection.bundle import CLASS_OVERRIDES, DEFAULT_HMM_PARAMS
+
+    rng = np.random.default_rng(4)
+    ds = tmp_path / "dataset"
+    wins = classes(rng)
+    for label, seqs in wins.items():
+        write_npz(ds / f"anomaly_{label}.npz", {f"w{i:02d}": s for i, s in enumerate(seqs)})
+    fast = dict(FAST, n_states=3)
+    params = dict(DEFAULT_HMM_PARAMS, **fast)
+    params.update(CLASS_OVERRIDES, n_states=3)
+    probe = wins["TC"][0]
+    scores = {}
+    for splits in (1, 3):
+        out = tmp_path / f"bundle_{splits}"
+        man = train_bundle(str(ds), str(out), hmm_params=fast, class_hmm_params={"n_states": 3},
+                           calibrate=False, class_fit_splits=splits, seed=7)
+        assert man["class_fit"] == {"k_splits": splits, "restarts": 1}
+        scores[splits] = IntrospectionBundle.load(str(out)).classifier.models["TC"].score(probe)
+        expect = fit_algorithm1(wins["TC"], dict(params, **{"n_states": 3}), k_splits=splits, seed=7)[0]
+        assert scores[splits] == pytest.approx(expect.score(probe), rel=1e-9)
+    assert scores[1] != pytest.approx(scores[3], rel=1e-6)      # the default is not the k-split fit
+    with pytest.raises(DataError, match="class_fit_splits must be an integer >= 1"):
+        train_bundle(str(ds), str(tmp_path / "bad"), hmm_params=fast, class_fit_splits=0)

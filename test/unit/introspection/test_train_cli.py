@@ -1,4 +1,4 @@
-"""``python -m smach_recovery train``: calibration on by default, ``--no-calibration`` and ``--class-K``."""
+"""``python -m smach_recovery train``: calibration on by default, ``--no-calibration``, ``--class-K`` and ``--class-splits``."""
 
 import json
 
@@ -27,9 +27,11 @@ def test_train_calibrates_by_default_and_obeys_no_calibration_and_class_k(tmp_pa
     m = json.loads((tmp_path / "b1" / "manifest.json").read_text())
     assert m["class_hmm"]["n_states"] == 2 and all(c["states"] <= 2 for c in m["classes"].values())
     assert m["calibration"]["folds"] == 2 and "classifier calibration (2-fold held-out)" in out
+    assert m["class_fit"]["k_splits"] == 1                       # classes fitted on all their windows
     assert main(["train", "--dataset", str(ds), "--out", str(tmp_path / "b2"), "--K", "3", "--class-K", "2",
-                 "--no-calibration"]) == 0
+                 "--no-calibration", "--class-splits", "2"]) == 0
     out = capsys.readouterr().out
     m = json.loads((tmp_path / "b2" / "manifest.json").read_text())
     assert m["calibration"] == {"skipped": "calibration off"} and "calibration skipped: calibration off" in out
     assert all(c["floor_from"] == "training windows" for c in m["classes"].values())
+    assert m["class_fit"]["k_splits"] == 2
