@@ -1,7 +1,7 @@
 """Compare detector settings on the *training* trials of an evaluation (inner split; no test trial used).
 
     PYTHONPATH=src .venv/bin/python bench/detector_inner_cv.py --eval-out /tmp/f0 --seed 0 \
-        [--K 10 20] [--max-nominal-runs 60 120] [--inner-test-fraction 0.5]
+        [--K 10 20] [--max-nominal-runs 60 120] [--detector-splits 3 1] [--inner-test-fraction 0.5]
 
 Reads the trial records an ``evaluate introspection`` run cached in ``EVAL_OUT/trials`` and the
 train/test split it wrote (``metrics_shdp-gauss.json`` or ``metrics.json``), splits its
@@ -36,6 +36,8 @@ def main(argv=None):
     ap.add_argument("--inner-test-fraction", type=float, default=0.5)
     ap.add_argument("--max-nominal-runs", type=int, nargs="+", default=None,
                     help="nominal runs per node to train on (default: the evaluation's)")
+    ap.add_argument("--detector-splits", type=int, nargs="+", default=[3],
+                    help="Algorithm 1 splits of the node-model fits (3: the paper's best of 3; 1: all runs)")
     args = ap.parse_args(argv)
     for name in ("metrics_shdp-gauss.json", "metrics.json"):
         path = os.path.join(args.eval_out, name)
@@ -56,27 +58,27 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix="detcv_")
     caps = args.max_nominal_runs or [m["settings"]["max_nominal_runs"]]
     print(f"# seed {args.seed}: {len(inner_train)} inner-train, {len(inner_test)} inner-test trials")
-    print("| K | nominal runs/node | AD accuracy | precision | recall | TP FP FN TN | train s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| K | nominal runs/node | splits | AD accuracy | precision | recall | TP FP FN TN | train s |")
+    print("|---|---|---|---|---|---|---|---|")
     try:
         for cap in caps:
             ds = os.path.join(work, f"dataset_{cap}")
             ev.build_dataset([recs[n] for n in inner_train], ds, 2.0, cap, args.seed)
             for p in glob.glob(os.path.join(ds, "anomaly_*.npz")):
                 os.remove(p)                               # detectors only
-            for K in args.K:
+            for K, splits in [(K, sp) for K in args.K for sp in args.detector_splits]:
                 t0 = time.perf_counter()
-                bdir = os.path.join(work, f"bundle_{cap}_{K}")
+                bdir = os.path.join(work, f"bundle_{cap}_{K}_{splits}")
                 train_bundle(ds, bdir, hmm_params={"alloc": "shdp", "obs": "gauss", "algo": "memovb",
                                                    "n_states": K},
                              rule={"name": "paper"}, warmup=5, folds=3, restarts=1, seed=args.seed,
-                             gradient_window=0.1)
+                             gradient_window=0.1, detector_fit_splits=splits)
                 t_train = time.perf_counter() - t0
                 det = ev._Detectors(bundle=IntrospectionBundle.load(bdir))
                 counts, *_ = ev.test_records([recs[n] for n in inner_test], det, 2.0)
                 s = counts.summary()
                 c = s["counts"]
-                print(f"| {K} | {cap} | {100 * s['accuracy']:.2f} % | {100 * s['precision']:.2f} % | "
+                print(f"| {K} | {cap} | {splits} | {100 * s['accuracy']:.2f} % | {100 * s['precision']:.2f} % | "
                       f"{100 * s['recall']:.2f} % | {c['TP']} {c['FP']} {c['FN']} {c['TN']} | {t_train:.0f} |",
                       flush=True)
     finally:

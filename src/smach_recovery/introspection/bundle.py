@@ -134,7 +134,7 @@ DEFAULT_GRADIENT_WINDOW = 0.1
 def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
                  min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None,
                  gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None, calibrate=True,
-                 class_fit_splits=1):
+                 class_fit_splits=1, detector_fit_splits=None):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
@@ -148,12 +148,15 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     default) fits each class on all its windows -- the procedure the calibration's fold fits use,
     and the better one on cross-fitted training windows (``bench/class_model_crossfit.py
     --k-splits 1 3``, docs/evaluation.md); ``folds`` keeps the paper's best of k splits, each
-    fitted on (k-1)/k of the windows.
+    fitted on (k-1)/k of the windows.  ``detector_fit_splits``: the same for the node models
+    (default ``folds``: the paper's Algorithm 1).
     """
     from ..hmm import fit_algorithm1
 
-    if not (isinstance(class_fit_splits, int) and not isinstance(class_fit_splits, bool) and class_fit_splits >= 1):
-        raise DataError(f"class_fit_splits must be an integer >= 1, got {class_fit_splits!r}")
+    detector_fit_splits = folds if detector_fit_splits is None else detector_fit_splits
+    for name, v in (("class_fit_splits", class_fit_splits), ("detector_fit_splits", detector_fit_splits)):
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            raise DataError(f"{name} must be an integer >= 1, got {v!r}")
 
     params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
     detector_params = dict(params, **DETECTOR_OVERRIDES)
@@ -166,6 +169,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params, "class_hmm": class_params,
                 "rule": rule_obj.to_dict(),
                 "class_fit": {"k_splits": class_fit_splits, "restarts": restarts},
+                "detector_fit": {"k_splits": detector_fit_splits, "restarts": restarts},
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
@@ -188,7 +192,8 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 manifest["skipped"][f"node_{node_id}"] = f"{len(seqs)} nominal runs < {min_nominal_runs}"
                 continue
             say(f"node {node_id}: fitting on {len(seqs)} nominal runs")
-            model, report = fit_algorithm1(seqs, detector_params, k_splits=folds, n_restarts=restarts, seed=seed)
+            model, report = fit_algorithm1(seqs, detector_params, k_splits=detector_fit_splits, n_restarts=restarts,
+                                           seed=seed)
             det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs,
                                               window=win_steps)
             rel = os.path.join("nodes", f"node_{node_id}")

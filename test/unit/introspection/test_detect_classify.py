@@ -124,6 +124,8 @@ def test_bundle_round_trip_and_atomic_failure(tmp_path, world):
     out = tmp_path / "bundle"
     manifest = train_bundle(str(ds), str(out), hmm_params=FAST, folds=2)
     assert sorted(manifest["nodes"]) == ["2"] and "node_3" in manifest["skipped"]
+    assert manifest["detector_fit"] == {"k_splits": 2, "restarts": 1}          # Algorithm 1 over `folds`
+    assert manifest["class_fit"] == {"k_splits": 1, "restarts": 1}
     bundle = IntrospectionBundle.load(str(out))
     assert bundle.detectors[2].threshold == pytest.approx(manifest["nodes"]["2"]["threshold"])
     assert bundle.classifier.labels == ["HC", "TC"]
