@@ -20,6 +20,7 @@ __all__ = [
     "atomic_write_text",
     "write_json",
     "read_json",
+    "check_schema_version",
     "write_npz",
     "read_npz",
     "sha256_bytes",
@@ -84,6 +85,15 @@ def read_json(path, what="JSON file"):
         raise ModelFileError(f"{what} not found: {path}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{what} {path} is corrupt (not valid JSON: {exc})") from None
+
+
+def check_schema_version(data, expected, source, kind):
+    """Raise :class:`ModelFileError` unless ``data`` is a dict with ``schema_version == expected``
+    (``kind`` names the file type in the message, e.g. ``"graph"``)."""
+    if isinstance(data, dict) and data.get("schema_version") == expected:
+        return data
+    got = data.get("schema_version") if isinstance(data, dict) else type(data).__name__
+    raise ModelFileError(f"{source}: unsupported {kind} schema_version {got!r} (this version reads {expected})")
 
 
 def write_npz(path, arrays):

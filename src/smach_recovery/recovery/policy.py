@@ -16,7 +16,7 @@ from typing import Dict, Mapping, Optional, Tuple
 import numpy as np
 
 from ..errors import ConfigError, ModelFileError
-from ..io import read_json, write_json
+from ..io import check_schema_version, read_json, write_json
 
 __all__ = ["ReenactmentPolicy", "PAPER_COUNTS", "POLICY_SCHEMA_VERSION", "ANOMALY_LABELS"]
 
@@ -128,10 +128,7 @@ class ReenactmentPolicy:
 
     @classmethod
     def from_dict(cls, data, source="re-enactment policy"):
-        if not isinstance(data, dict) or data.get("schema_version") != POLICY_SCHEMA_VERSION:
-            got = data.get("schema_version") if isinstance(data, dict) else type(data).__name__
-            raise ModelFileError(f"{source}: unsupported policy schema_version {got!r} "
-                                 f"(this version reads {POLICY_SCHEMA_VERSION})")
+        check_schema_version(data, POLICY_SCHEMA_VERSION, source, "policy")
         try:
             counts = {}
             for i, p in enumerate(data["policies"]):

@@ -9,7 +9,7 @@ It checks itself before the robot moves (:meth:`TaskGraph.validate`).
 from dataclasses import asdict, dataclass, field
 from typing import Dict, Iterable, List, Optional
 
-from ..io import read_json, write_json
+from ..io import check_schema_version, read_json, write_json
 from ..errors import ModelFileError
 from .errors import GraphError, UnknownNodeError
 
@@ -136,10 +136,7 @@ class TaskGraph:
 
     @classmethod
     def from_dict(cls, data, source="graph"):
-        if not isinstance(data, dict) or data.get("schema_version") != GRAPH_SCHEMA_VERSION:
-            got = data.get("schema_version") if isinstance(data, dict) else type(data).__name__
-            raise ModelFileError(f"{source}: unsupported graph schema_version {got!r} "
-                                 f"(this version reads {GRAPH_SCHEMA_VERSION})")
+        check_schema_version(data, GRAPH_SCHEMA_VERSION, source, "graph")
         try:
             nodes = [NodeSpec(**n) for n in data["nodes"]]
             return cls.from_nodes(data["name"], data["start"], nodes)
