@@ -12,7 +12,7 @@ from typing import List
 
 import numpy as np
 
-from ..io import read_json, read_npz, write_json, write_npz
+from ..io import check_schema_version, read_json, read_npz, write_json, write_npz
 
 __all__ = ["TrialRecord", "run_trial", "TRIAL_SCHEMA_VERSION"]
 
@@ -49,9 +49,7 @@ class TrialRecord:
     def load(cls, directory, name):
         base = os.path.join(directory, f"trial_{name}")
         meta = read_json(base + ".json", "trial record")
-        if meta.get("schema_version") != TRIAL_SCHEMA_VERSION:
-            from ..errors import ModelFileError
-            raise ModelFileError(f"{base}.json: unsupported trial schema_version {meta.get('schema_version')!r}")
+        check_schema_version(meta, TRIAL_SCHEMA_VERSION, f"{base}.json", "trial")
         arrays = read_npz(base + ".npz", "trial arrays", expected_sha256=meta["npz_sha256"])
         return cls(meta["name"], meta["seed"], arrays["t"], arrays["X"], arrays["tags"], meta["anomalies"],
                    meta["summary"], meta["feature_names"])

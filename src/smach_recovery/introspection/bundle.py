@@ -19,7 +19,7 @@ import tempfile
 import numpy as np
 
 from ..errors import DataError, ModelFileError
-from ..io import read_json, write_json
+from ..io import check_schema_version, read_json, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
 
@@ -69,9 +69,7 @@ class IntrospectionBundle:
         from ..hmm import IntrospectionHMM
 
         manifest = read_json(os.path.join(path, "manifest.json"), "introspection bundle manifest")
-        if manifest.get("schema_version") != BUNDLE_SCHEMA_VERSION:
-            raise ModelFileError(f"{path}/manifest.json: unsupported schema_version "
-                                 f"{manifest.get('schema_version')!r} (reads {BUNDLE_SCHEMA_VERSION})")
+        check_schema_version(manifest, BUNDLE_SCHEMA_VERSION, f"{path}/manifest.json", "bundle")
         detectors = {}
         for key, info in manifest.get("nodes", {}).items():
             model = IntrospectionHMM.load(os.path.join(path, info["dir"]))

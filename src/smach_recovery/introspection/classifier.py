@@ -63,7 +63,7 @@ class Calibration:
                 **self.info}
 
     @classmethod
-    def from_dict(cls, d, labels=None):
+    def from_dict(cls, d):
         if not isinstance(d, dict) or "scale" not in d or "offsets" not in d:
             raise DataError(f"calibration must be a dict with 'scale' and 'offsets', got {d!r}")
         try:
@@ -73,8 +73,6 @@ class Calibration:
             raise DataError(f"calibration scale and offsets must be numbers, got {d!r} ({exc})") from None
         if not (np.isfinite(scale) and scale > 0) or not all(np.isfinite(v) for v in offsets.values()):
             raise DataError(f"calibration scale must be > 0 and offsets finite, got {d!r}")
-        if labels is not None and sorted(offsets) != sorted(labels):
-            raise DataError(f"calibration offsets are for {sorted(offsets)}, the models for {sorted(labels)}")
         return cls(scale, offsets, {k: v for k, v in d.items() if k not in ("scale", "offsets")})
 
 

@@ -300,8 +300,8 @@ class CartesianArm:
         c, dt, om = self.cfg, self.dt, self.omega
         L = c.wrist_pivot_offset
         if L > 0.0:
-            Rc = quat_matrix(self._qc)
-            r = (L * Rc[:, 2]).tolist()                   # wrist -> end effector, base frame
+            w, x, y, z = self._qc                         # wrist -> end effector: L x tool z, base frame
+            r = [L * (2 * (x * z + w * y)), L * (2 * (y * z - w * x)), L * (1 - 2 * (x * x + y * y))]
             fw = force if wrist_force is None else wrist_force
             torque = [torque[0] + r[1] * fw[2] - r[2] * fw[1],
                       torque[1] + r[2] * fw[0] - r[0] * fw[2],
