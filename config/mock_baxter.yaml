@@ -10,6 +10,12 @@ rates:                            # published stream rates (Hz)
   tactile_dynamic: 1000.0         # /TactileSensor4/Dynamic
   gripper_state: 100.0            # /robot/end_effector/right_gripper/state
 
+interface:                        # batch runs only (sim.SimRobot): what the ROS link adds (the mock node ignores it)
+  command_latency: [0.05, 1.5]    # s from a node's trajectory command to the arm receiving it: goal lookup,
+                                  # DMP planning, action round trip; low + (high - low) * u^3, u ~ U(0, 1).
+                                  # Over ROS the arm starts 0.1-0.5 s after the skill tag on an idle 2-core
+                                  # machine and up to seconds on a loaded one (bench/ros_false_alarms.py)
+
 arm:                              # Baxter right arm as a compliant Cartesian tracker
   home_pose: [0.62, -0.30, 0.12, 0.0, 1.0, 0.0, 0.0]   # above, front-right of the table, pointing down
   workspace_min: [0.20, -0.90, -0.26]                  # commanded waypoints must lie in this box

@@ -28,7 +28,7 @@ class IntrospectionOnlineTest(unittest.TestCase):
         rospy.init_node("test_introspection_online")
         cls.lock = threading.Lock()
         cls.flags = []
-        cls.tags = []              # (ros time, tag) of every change
+        cls.tags = []              # (tag stamp, tag) of every change
         rospy.Subscriber(names.ANOMALY_SIGNAL, AnomalySignal, cls._on_flag)
         rospy.Subscriber(names.SKILL_TAG, SkillTag, cls._on_tag)
         for srv in (names.INJECT_ANOMALY, names.ANOMALY_GROUND_TRUTH, names.ANOMALY_CLASSIFICATION):
@@ -46,7 +46,9 @@ class IntrospectionOnlineTest(unittest.TestCase):
     def _on_tag(cls, m):
         with cls.lock:
             if not cls.tags or cls.tags[-1][1] != m.tag:
-                cls.tags.append((rospy.get_time(), m.tag))
+                # the tag's own stamp: the robot's clock, the time base of the sensor stamps
+                # (and so of the flags), which lags the wall clock on a loaded machine
+                cls.tags.append((m.header.stamp.to_sec(), m.tag))
 
     def _wait_for(self, cond, timeout, what):
         deadline = rospy.get_time() + timeout
@@ -79,7 +81,7 @@ class IntrospectionOnlineTest(unittest.TestCase):
         log = json.loads(self.truth().json)
         onset, node = float(log[0]["stamp"]), int(log[0]["node_id"])
         self.assertEqual(node, 1)
-        self._wait_for(lambda: any(onset - 0.25 <= f[0] <= onset + 2.0 for f in self.flags), 5,
+        self._wait_for(lambda: any(onset - 0.25 <= f[0] <= onset + 2.0 for f in self.flags), 20,
                        f"a flag within 2 s of the onset {onset:.3f}")
         with self.lock:
             flag = next(f for f in self.flags if onset - 0.25 <= f[0] <= onset + 2.0)

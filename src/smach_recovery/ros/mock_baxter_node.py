@@ -8,7 +8,7 @@ Parameters
 ~seed : int            overrides ``seed`` in the YAML
 ~rates/<stream> : int  overrides a stream rate (endpoint_state, wrench, tactile_static, tactile_dynamic)
 ~loop_rate : float, default 100   simulation/publication loop rate (Hz); samples are published in batches
-~settle_timeout : float, default 2  s after a trajectory's last waypoint before the action aborts (obstructed)
+~settle_timeout : float, default 2  simulated s after a trajectory's last waypoint before the action aborts (obstructed)
 ~tf_rate : float, default 30      rate of the ground-truth tf frames
 
 Publishes
@@ -64,6 +64,7 @@ class MockBaxterNode:
         self.lock = threading.RLock()
         self.loop_period = 1.0 / float(loop_rate)
         self.settle_timeout = float(settle_timeout)
+        self.lag_max = 0.0                   # s the simulation fell behind the wall clock (worst)
         self.tf_period = 1.0 / float(tf_rate)
         self.base_frame = base_frame
         self.t0 = None                      # ROS time of sim time 0
@@ -103,12 +104,16 @@ class MockBaxterNode:
             target = time.monotonic() - wall0
             with self.lock:
                 lag = target - self.sim.time
+                self.lag_max = max(self.lag_max, lag)
                 if lag > 0:
                     batch = self.sim.advance(min(lag, 0.1))   # never jump more than 100 ms at once
                 else:
                     batch = None
             if batch is not None:
                 self._publish(batch)
+            if lag > 1.0:
+                rospy.logwarn_throttle(10.0, "mock_baxter: simulation %.2f s behind the wall clock (machine "
+                                       "overloaded); sensor stamps follow the simulation" % lag)
             if self.sim.time >= next_tf:
                 self._publish_tf()
                 next_tf = self.sim.time + self.tf_period
@@ -188,7 +193,8 @@ class MockBaxterNode:
             self.action.set_aborted(result, result.error_string)
             return
         duration = float(times[-1]) if len(times) else 0.0
-        start = time.monotonic()
+        with self.lock:
+            start = self.sim.time                 # sim time: a loaded machine slows sim and deadline alike
         deadline = start + duration + self.settle_timeout
         feedback = FollowCartesianTrajectoryFeedback()
         rate = rospy.Rate(50)
@@ -203,9 +209,10 @@ class MockBaxterNode:
             with self.lock:
                 active = self.sim.trajectory_active
                 pose = self.sim.endpoint_pose()
+                now = self.sim.time
             if not active:
                 break
-            if time.monotonic() > deadline:      # obstructed: hold where we are, report it
+            if now > deadline:                   # obstructed: hold where we are, report it
                 with self.lock:
                     self.sim.stop()
                     pose_to_msg(self.sim.endpoint_pose(), result.final_pose)
@@ -214,7 +221,7 @@ class MockBaxterNode:
                                        f"{duration + self.settle_timeout:.2f} s (obstructed?)")
                 self.action.set_aborted(result, result.error_string)
                 return
-            feedback.progress = min(1.0, (time.monotonic() - start) / max(duration, 1e-6))
+            feedback.progress = min(1.0, (now - start) / max(duration, 1e-6))
             pose_to_msg(pose, feedback.pose)
             self.action.publish_feedback(feedback)
             rate.sleep()
@@ -268,6 +275,7 @@ class MockBaxterNode:
     def _on_summary(self, _req):
         with self.lock:
             summary = self.sim.world_summary()
+        summary["wall_clock_lag_max_s"] = round(float(self.lag_max), 4)
         return GetJsonResponse(json.dumps(summary, default=_json_default))
 
 

@@ -2,6 +2,7 @@
 the endpoint-state topic and the skill-tag topic."""
 
 import threading
+import time
 
 import actionlib
 import rospy
@@ -20,9 +21,19 @@ __all__ = ["RosRobot"]
 class RosRobot:
     """Implements :class:`smach_recovery.task.interfaces.RobotInterface` with ROS I/O."""
 
+    #: s without feedback or result before a trajectory counts as hung
+    stall_timeout = 5.0
+    #: a trajectory is cancelled after this multiple of its budget whatever its progress
+    hard_factor = 4.0
+    #: s between checks while waiting for a result
+    poll_period = 0.05
+
     def __init__(self, connect_timeout=30.0):
         self._lock = threading.Lock()
         self._pose = None
+        self._feedback_at = None
+        self._robot_stamp = rospy.Time(0)     # newest endpoint_state stamp: the robot's clock
+        self._tag_stamp = rospy.Time(0)
         self._tag_pub = rospy.Publisher(names.SKILL_TAG, SkillTag, queue_size=10, latch=True)
         self._sub = rospy.Subscriber(names.ENDPOINT_STATE, EndpointState, self._on_state, queue_size=1)
         self._action = actionlib.SimpleActionClient(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction)
@@ -40,20 +51,55 @@ class RosRobot:
         pose = msg_to_pose(msg.pose)
         with self._lock:
             self._pose = pose
+            self._robot_stamp = max(self._robot_stamp, msg.header.stamp)
 
     def current_pose(self):
         with self._lock:
             return self._pose.copy()
 
     def execute_trajectory(self, times, poses, timeout=None):
+        """Send the trajectory and wait for its result.
+
+        The wait is bounded by *progress*, not by a fixed wall-clock budget: on a loaded
+        machine the simulated (or real) arm may run slower than wall time, but it keeps
+        sending feedback.  The goal is cancelled (the arm holds) when
+
+        * no feedback or result arrives for ``stall_timeout`` s (a real hang: the robot's
+          side stopped answering), or
+        * the wall time exceeds ``hard_factor`` × ``timeout`` (a runaway; the robot's own
+          controller aborts an obstructed trajectory long before, in its own time).
+
+        A shutdown of ROS while waiting is reported as such, not as a timeout.
+        """
         goal = FollowCartesianTrajectoryGoal()
         goal.time_from_start = [float(t) for t in times]
         goal.poses = [pose_to_msg(p) for p in poses]
-        self._action.send_goal(goal)
-        finished = self._action.wait_for_result(rospy.Duration(timeout or 0.0))
-        if not finished:
+        budget = float(timeout) if timeout else float(times[-1]) + 10.0
+        with self._lock:
+            self._feedback_at = None
+        start = time.monotonic()
+        self._action.send_goal(goal, feedback_cb=self._on_feedback)
+        reason = None
+        while True:
+            if self._action.wait_for_result(rospy.Duration(self.poll_period)):
+                break
+            if rospy.is_shutdown():
+                reason = "interrupted: ROS is shutting down"
+                break
+            now = time.monotonic()
+            with self._lock:
+                last = self._feedback_at if self._feedback_at is not None else start
+            stalled = now - last
+            if stalled > self.stall_timeout:
+                reason = (f"no feedback from {names.TRAJECTORY_ACTION} for {stalled:.1f} s "
+                          f"(robot not responding)")
+                break
+            if now - start > self.hard_factor * budget:
+                reason = f"no result within {now - start:.1f} s ({self.hard_factor:g} x the {budget:.1f} s budget)"
+                break
+        if reason is not None:
             self._action.cancel_goal()
-            return TrajectoryResult(ABORTED, self.current_pose(), f"no result within {timeout:.1f} s")
+            return TrajectoryResult(ABORTED, self.current_pose(), reason)
         result = self._action.get_result()
         state = self._action.get_state()
         if result is None:
@@ -66,6 +112,10 @@ class RosRobot:
             status = ABORTED
         return TrajectoryResult(status, msg_to_pose(result.final_pose), result.error_string)
 
+    def _on_feedback(self, _feedback):
+        with self._lock:
+            self._feedback_at = time.monotonic()
+
     def set_gripper(self, width, timeout=None):
         resp = self._gripper(width=float(width), wait=True)
         return GripperResult(resp.width, resp.gripping, resp.message)
@@ -75,8 +125,23 @@ class RosRobot:
         return self._tag_pub.get_num_connections()
 
     def set_active_tag(self, tag, name=""):
+        """Publish the skill tag stamped on the **robot's** clock.
+
+        Feature rows are labelled by comparing their sensor stamps with the tag stamps, so
+        both must share one time base.  A robot (the mock Baxter on a loaded machine, or a
+        real one whose clock is offset) can stamp its sensors behind this node's wall clock
+        by seconds; a wall-clock tag would then label the rows of the previous skill with the
+        new one.  The tag therefore carries the newest endpoint-state stamp received (the
+        robot's "now"; the motion the node commands starts after it), kept strictly
+        increasing.  Before any endpoint state arrived, ROS time is used.
+        """
+        with self._lock:
+            stamp = self._robot_stamp if self._robot_stamp > rospy.Time(0) else rospy.Time.now()
+            if stamp <= self._tag_stamp:
+                stamp = self._tag_stamp + rospy.Duration(0, 1000)
+            self._tag_stamp = stamp
         msg = SkillTag()
-        msg.header.stamp = rospy.Time.now()
+        msg.header.stamp = stamp
         msg.tag = int(tag)
         msg.node_name = name
         self._tag_pub.publish(msg)

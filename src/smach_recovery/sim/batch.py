@@ -18,6 +18,9 @@ from .streams import SensorBatch
 
 __all__ = ["SimRobot", "SimFrames"]
 
+#: spawn key of the command-latency random stream (apart from the simulator's RNG_STREAMS)
+_LATENCY_STREAM = 1001
+
 
 class SimRobot:
     """A :class:`RobotInterface` driving a simulator in-process.
@@ -37,11 +40,23 @@ class SimRobot:
         Extra sim seconds after a trajectory's last waypoint before it is aborted.
     clock, sleep : callables
         Wall clock and sleep used when ``realtime`` (injectable for tests).
+    command_latency : (low, high) s or None
+        Simulated time between a trajectory command and the arm receiving it (default: the
+        simulator config's ``interface.command_latency``); see
+        :class:`~smach_recovery.sim.config.InterfaceConfig`.
     """
 
     def __init__(self, sim, realtime=False, chunk=0.02, on_batch: Optional[Callable] = None,
-                 keep_batches=False, settle_timeout=2.0, clock=_time.monotonic, sleep=_time.sleep):
+                 keep_batches=False, settle_timeout=2.0, clock=_time.monotonic, sleep=_time.sleep,
+                 command_latency=None):
         self.sim = sim
+        cfg = getattr(sim, "config", None)
+        if command_latency is None:
+            command_latency = cfg.interface.command_latency if cfg is not None else (0.0, 0.0)
+        self.command_latency = (float(command_latency[0]), float(command_latency[1]))
+        # its own stream (not one of the simulator's): the world's draws stay what they were
+        seed = int(getattr(cfg, "seed", 0))
+        self._latency_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_LATENCY_STREAM,)))
         self.realtime = bool(realtime)
         self.chunk = float(chunk)
         self.on_batch = on_batch
@@ -79,6 +94,13 @@ class SimRobot:
         """All kept batches joined into one :class:`SensorBatch` (``keep_batches=True``)."""
         return SensorBatch.concatenate(self.batches)
 
+    def _command_latency(self):
+        """Let the world go on for the sampled command latency (see ``InterfaceConfig``)."""
+        lo, hi = self.command_latency
+        if hi <= 0.0:
+            return
+        self.wait(lo + (hi - lo) * float(self._latency_rng.random()) ** 3)
+
     # ------------------------------------------------------------------ RobotInterface
     def current_pose(self):
         return self.sim.endpoint_pose()
@@ -86,6 +108,7 @@ class SimRobot:
     def execute_trajectory(self, times, poses, timeout=None):
         """Track the trajectory; block (in sim time) until it settles or ``timeout`` s pass."""
         times = np.asarray(times, dtype=float)
+        self._command_latency()
         self.sim.command_trajectory(times, poses)
         budget = float(timeout) if timeout is not None else float(times[-1]) + self.settle_timeout
         limit = self.sim.time + budget

@@ -155,6 +155,23 @@ class RatesConfig(_Section):
 
 
 @dataclass(frozen=True)
+class InterfaceConfig(_Section):
+    """What the batch runner's in-process robot interface (:class:`~smach_recovery.sim.SimRobot`)
+    adds to stand in for the ROS link between the task node and the robot.
+
+    ``command_latency`` [low, high] s: between a node's start of a trajectory command and the
+    arm receiving it, the world goes on for ``low + (high - low) * u**3`` s (``u`` uniform,
+    seeded from the world seed): the task node's goal lookup and DMP planning plus the
+    action round trip, which take no simulated time in a batch run but do over ROS (measured
+    by ``bench/ros_false_alarms.py``: the arm starts 0.1-0.5 s after the skill tag on an idle
+    machine, up to seconds on a loaded one).  The ROS node (the mock Baxter) ignores it:
+    there the latency is real."""
+    command_latency: Tuple[float, ...] = (0.05, 1.5)
+
+    _CHECKS = {"command_latency": lambda v, k: _interval(v, k, 0.0, 30.0)}
+
+
+@dataclass(frozen=True)
 class ArmConfig(_Section):
     """Cartesian end-effector tracker of Baxter's right arm (see ``arm.py``)."""
     home_pose: Tuple[float, ...] = (0.62, -0.30, 0.12, 0.0, 1.0, 0.0, 0.0)
@@ -623,6 +640,7 @@ class SimConfig(_Section):
     seed: int = 0
     physics_dt: float = 0.001
     rates: RatesConfig = field(default_factory=RatesConfig)
+    interface: InterfaceConfig = field(default_factory=InterfaceConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
@@ -639,6 +657,7 @@ class SimConfig(_Section):
         "seed": lambda v, k: _number(v, k, 0, 2 ** 63 - 1, integer=True),
         "physics_dt": lambda v, k: _number(v, k, 1e-5, 0.01),
         "rates": lambda v, k: RatesConfig.from_dict(v, k),
+        "interface": lambda v, k: InterfaceConfig.from_dict(v, k),
         "arm": lambda v, k: ArmConfig.from_dict(v, k),
         "gripper": lambda v, k: GripperConfig.from_dict(v, k),
         "contact": lambda v, k: ContactConfig.from_dict(v, k),

@@ -76,3 +76,26 @@ def test_realtime_mode_paces_with_the_wall_clock():
     robot = SimRobot(sim, realtime=True, clock=lambda: clock[0], sleep=sleep)
     robot.wait(0.1)
     assert slept and clock[0] == pytest.approx(0.1, abs=0.021)
+
+
+def test_command_latency_delays_the_trajectory_and_is_seeded():
+    from smach_recovery.sim import SimConfig, Simulator, SimRobot
+    from smach_recovery.sim.config import CoworkerConfig, InterfaceConfig
+
+    def start_delay(seed, latency):
+        cfg = SimConfig(seed=seed, coworker=CoworkerConfig(enabled=False),
+                        interface=InterfaceConfig(command_latency=latency))
+        sim = Simulator(cfg)
+        robot = SimRobot(sim)
+        goal = sim.endpoint_pose().copy()
+        goal[2] += 0.05
+        t0 = sim.time
+        robot.execute_trajectory([1.0], [goal])
+        return sim.time - t0
+
+    base = start_delay(3, (0.0, 0.0))
+    delays = [start_delay(3, (0.2, 1.0)) - base for _ in range(2)]
+    assert delays[0] == pytest.approx(delays[1], abs=1e-9)          # the same seed: the same latency
+    assert 0.2 - 0.02 <= delays[0] <= 1.0 + 0.02                     # within [low, high] (one chunk)
+    other = [start_delay(s, (0.2, 1.0)) - base for s in (4, 5, 6, 7)]
+    assert len({round(d, 3) for d in other}) > 1                     # other seeds: other latencies

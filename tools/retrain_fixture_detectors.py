@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Retrain the node detectors of the fixture bundle (test/data/introspection_bundle) on nominal
+batch trials, keeping its class models and calibration.
+
+The nominal trials are those ``evaluate introspection --seed SEED`` plans (the same seeds and
+co-worker variants), run on the current mock world — including the batch interface's command
+latency (``interface.command_latency`` in config/mock_baxter.yaml), which makes the batch
+node executions look like the ROS ones (the arm waits while the task node plans).  The
+detectors are trained exactly as ``train`` trains them (``train_bundle``: Algorithm 1, the
+paper's threshold rule, the same gradient window), then the bundle's ``nodes/`` and the
+manifest's ``nodes`` / ``detector_*`` entries are replaced; the manifest records where the
+detectors came from under ``detectors_from``.  The new bundle replaces the old one atomically.
+
+    source tools/env.sh
+    python3 tools/retrain_fixture_detectors.py --trials /tmp/fixture_trials      # ~10 min on 2 cores
+"""
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "src"))
+
+
+def main():
+    from smach_recovery.experiments import introspection_eval as ev
+    from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
+    from smach_recovery.experiments.trials import TrialRecord
+    from smach_recovery.io import read_json, write_json
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bundle", default=os.path.join(HERE, "..", "test", "data", "introspection_bundle"))
+    ap.add_argument("--skills", default=os.path.join(HERE, "..", "test", "data", "skills"))
+    ap.add_argument("--trials", required=True, help="trial cache directory (reused when the specs match)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args()
+    cfg = dict(ev.DEFAULTS)
+    t0 = time.monotonic()
+
+    def say(msg):
+        print(f"[{time.monotonic() - t0:6.1f} s] {msg}", flush=True)
+
+    specs = ev.plan_trials(args.seed, 0, args.nominal, cfg["objects"])
+    ev.run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=say)
+    train, _test = ev.split_trials(specs, args.seed, cfg["test_fraction"])
+    records = [TrialRecord.load(args.trials, n) for n in train]
+    old = read_json(os.path.join(args.bundle, "manifest.json"), "introspection bundle manifest")
+    work = tempfile.mkdtemp(prefix="fixture_detectors.")
+    try:
+        ds_dir = os.path.join(work, "dataset")
+        ds = ev.build_dataset(records, ds_dir, cfg["window"], cfg["max_nominal_runs"], args.seed)
+        say("dataset: " + ", ".join(f"{k.split('.')[0]} {v['sequences']}" for k, v in sorted(ds["files"].items())))
+        new_dir = os.path.join(work, "detectors")
+        man = train_bundle(ds_dir, new_dir, hmm_params=old["hmm"], rule=old["rule"], warmup=cfg["warmup"],
+                           folds=cfg["folds"], restarts=cfg["restarts"], seed=args.seed,
+                           min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
+                           progress=say, gradient_window=old["gradient_window"]["seconds"], calibrate=False)
+        # the merged bundle: new nodes/, old classes/
+        merged = os.path.join(work, "merged")
+        shutil.copytree(args.bundle, merged)
+        shutil.rmtree(os.path.join(merged, "nodes"))
+        shutil.copytree(os.path.join(new_dir, "nodes"), os.path.join(merged, "nodes"))
+        manifest = dict(old)
+        for key in ("nodes", "detector_hmm", "detector_fit", "gradient_window"):
+            manifest[key] = man[key]
+        manifest["detectors_from"] = {
+            "tool": "tools/retrain_fixture_detectors.py", "seed": args.seed, "nominal_trials": len(train),
+            "world": "config/mock_baxter.yaml (with interface.command_latency)",
+            "runs_per_node": {k: v["runs"] for k, v in man["nodes"].items()}}
+        write_json(os.path.join(merged, "manifest.json"), manifest)
+        IntrospectionBundle.load(merged)                       # it loads before it replaces anything
+        target = os.path.abspath(args.bundle)
+        old_dir = target + ".old-" + str(os.getpid())
+        os.rename(target, old_dir)
+        os.rename(merged, target)
+        shutil.rmtree(old_dir)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    for node, info in sorted(man["nodes"].items(), key=lambda kv: int(kv[0])):
+        was = old["nodes"].get(node, {}).get("threshold")
+        say(f"node {node}: {info['runs']} runs, {info['states']} states, threshold {info['threshold']:.2f} (was {was:.2f})")
+    print(json.dumps(manifest["detectors_from"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
