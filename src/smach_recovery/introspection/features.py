@@ -20,9 +20,12 @@ single bit of the result (see :mod:`.resample`).
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import logging
+
 import numpy as np
 
 from ..errors import ConfigError, DataError
+from .rejects import StampWindow, ThrottledLog
 from .resample import StreamBuffer, first_tick_at_or_after, last_tick_at_or_before, tick_times
 
 __all__ = [
@@ -287,6 +290,11 @@ class FeatureRows(NamedTuple):
 
 _RATES = {"endpoint": 100.0, "wrench": 1000.0, "tactile": 1000.0, "dynamic": 1000.0}
 
+#: largest magnitude a raw value may have (m, m/s, N, Nm, taxel counts are all far below);
+#: a larger one is a corrupt reading: its square would overflow a norm, or it would become
+#: the wrist FT's tare for the rest of the run
+MAX_ABS_VALUE = 1e9
+
 
 class FeatureStream:
     """Streaming feature extraction: push raw samples as they arrive, :meth:`poll` rows.
@@ -296,13 +304,36 @@ class FeatureStream:
     change its zero-order-hold value), or once :meth:`advance_to` declared it done.
     Output starts at the first tick at which every needed stream has a sample.
 
-    Dropped (and counted in :attr:`stats`): samples with a non-finite stamp or value,
-    samples not later than the previous accepted one of the same stream, samples at
-    or before a tick already emitted through :meth:`advance_to`.
+    Dropped (and counted in :attr:`stats`, reported through ``logger`` at most once per
+    ``log_interval_s`` per stream and reason): samples with a non-finite stamp or value
+    (``dropped_nonfinite``), with a value beyond ``max_abs`` (``dropped_implausible``),
+    stamped outside ``stamps`` (a :class:`~.rejects.StampWindow`: ``dropped_unstamped``,
+    ``dropped_stale``, ``dropped_future``), not later than the previous accepted one of the
+    same stream (``dropped_out_of_order``), at or before a tick already emitted through
+    :meth:`advance_to` (``dropped_late``).  A rejected sample never moves the stream's
+    order watermark.  Rows that come out non-finite anyway are dropped
+    (``rows_dropped_nonfinite``).
+
+    Parameters
+    ----------
+    spec : FeatureSpec (default :func:`default_spec`)
+    stamps : StampWindow or None; online use passes the node's clock (default: no clock,
+        any finite stamp -- recordings may start at 0)
+    max_abs : float, largest accepted magnitude of a raw value (default ``MAX_ABS_VALUE``)
+    logger : object with ``warning(str)`` (default: this module's logger)
     """
 
-    def __init__(self, spec=None):
+    def __init__(self, spec=None, stamps=None, max_abs=MAX_ABS_VALUE, logger=None, log_interval_s=10.0):
+        self._args = (spec, stamps, max_abs, logger, log_interval_s)
         self.spec = default_spec() if spec is None else spec
+        self.stamp_window = StampWindow(require_positive=False) if stamps is None else stamps
+        if not isinstance(self.stamp_window, StampWindow):
+            raise ConfigError(f"stamps must be a StampWindow or None, got {stamps!r}")
+        if isinstance(max_abs, bool) or not isinstance(max_abs, (int, float)) or not max_abs > 0:
+            raise ConfigError(f"max_abs must be a number > 0, got {max_abs!r}")
+        self.max_abs = float(max_abs)
+        self.log = ThrottledLog(logger if logger is not None else logging.getLogger(__name__), log_interval_s)
+        self.rows_dropped_nonfinite = 0
         self._buffers = {s: StreamBuffer(s, STREAMS[s],
                                          max_samples=int(self.spec.max_buffer_seconds * _RATES[s]) + 64)
                          for s in self.spec.streams}
@@ -316,8 +347,9 @@ class FeatureStream:
                                           & {getattr(b, "source", None) for b in self.spec.blocks})
 
     # ------------------------------------------------------------------ input
-    def _push(self, stream, stamps, values):
-        buf = self._buffers.get(stream)
+    def _checked(self, stream, stamps, values):
+        """Shape-checked ``(stamps (n,), values (n, width))`` of the admissible samples, or None for a
+        stream the spec does not use.  Raises DataError for a chunk of the wrong shape."""
         stamps = np.asarray(stamps, dtype=np.float64).reshape(-1)
         values = np.asarray(values, dtype=np.float64)
         width = STREAMS[stream]
@@ -326,9 +358,52 @@ class FeatureStream:
         if values.ndim < 2 or values.shape[0] != len(stamps) or int(np.prod(values.shape[1:])) != width:
             raise DataError(f"{stream} samples: expected stamps (n,) and values (n, {width}) worth "
                             f"{width} numbers per sample, got stamps {stamps.shape} and values {values.shape}")
-        if buf is None:
+        if stream not in self._buffers:
+            return None
+        return self._admit(stream, stamps, values.reshape(len(stamps), width))
+
+    def _admit(self, stream, stamps, values):
+        """Drop (count, report) samples with a bad value or a stamp outside the stamp window:
+        one vectorised test per chunk, the reasons only worked out when something is wrong."""
+        if len(stamps) == 0:
+            return stamps, values
+        with np.errstate(invalid="ignore"):
+            ok = (np.abs(values) <= self.max_abs).all(axis=1)       # False for NaN and inf too
+        ok &= np.isfinite(stamps)
+        unstamped, stale, future, now = self.stamp_window.classify(stamps)
+        ok &= ~(unstamped | stale | future)
+        if ok.all():
+            return stamps, values
+        stats = self._buffers[stream].stats
+        nonfinite = ~(np.isfinite(stamps) & np.isfinite(values).all(axis=1))
+        implausible = ~nonfinite & ~ok & ~(unstamped | stale | future)
+        for reason, mask in (("nonfinite", nonfinite), ("implausible", implausible),
+                             ("unstamped", unstamped & ~nonfinite), ("stale", stale & ~nonfinite),
+                             ("future", future & ~nonfinite)):
+            n = int(np.count_nonzero(mask))
+            if n:
+                stats["dropped_" + reason] += n
+                self._report(stream, reason, n, stamps[mask], now)
+        return stamps[ok], values[ok]
+
+    def _report(self, stream, reason, n, stamps, now):
+        def message():
+            what = {"nonfinite": "with a non-finite stamp or value",
+                    "implausible": f"with a value beyond +-{self.max_abs:g}",
+                    "unstamped": "stamped <= 0 (no stamp)",
+                    "stale": f"stamped more than {self.stamp_window.max_age_s:g} s before the clock",
+                    "future": f"stamped more than {self.stamp_window.max_future_s:g} s after the clock"}[reason]
+            at = f"stamp {stamps[0]:.6f}" + (f", clock {now:.6f}" if now is not None else "")
+            total = self._buffers[stream].stats["dropped_" + reason]
+            return (f"feature stream: {stream}: rejected {n} sample(s) {what} ({at}); "
+                    f"{total} rejected for this reason so far")
+        self.log.warn((stream, reason), message)
+
+    def _push(self, stream, stamps, values):
+        checked = self._checked(stream, stamps, values)
+        if checked is None:
             return 0
-        return buf.push(stamps, values.reshape(len(stamps), width), self._horizon)
+        return self._buffers[stream].push(*checked, self._horizon)
 
     def push_wrench(self, stamps, wrench):
         """Wrist FT samples: stamps (m,), wrench (m, 6) [fx fy fz tx ty tz].
@@ -337,13 +412,10 @@ class FeatureStream:
         (their mean) is known; every sample is then reported minus that offset."""
         if self.spec.tare_seconds <= 0 or "wrench" not in self._buffers:
             return self._push("wrench", stamps, wrench)
+        stamps, values = self._checked("wrench", stamps, wrench)   # bad samples never reach the tare
         if self._tare is not None:
-            return self._push("wrench", stamps, np.asarray(wrench, dtype=np.float64).reshape(-1, 6) - self._tare)
-        stamps = np.asarray(stamps, dtype=np.float64).reshape(-1)
-        values = np.asarray(wrench, dtype=np.float64)
-        if values.size != 6 * len(stamps):
-            return self._push("wrench", stamps, values)          # raises the shape error
-        self._tare_pending.append((stamps, values.reshape(-1, 6)))
+            return self._buffers["wrench"].push(stamps, values - self._tare, self._horizon)
+        self._tare_pending.append((stamps, values))
         t = np.concatenate([p[0] for p in self._tare_pending])
         v = np.concatenate([p[1] for p in self._tare_pending])
         ok = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
@@ -363,7 +435,7 @@ class FeatureStream:
     def _settle_tare(self, t, v, window):
         self._tare = v[window].mean(axis=0)
         self._tare_pending = []
-        return self._push("wrench", t, v - self._tare)
+        return self._buffers["wrench"].push(t, v - self._tare, self._horizon)
 
     def finish_tare(self):
         """End a tare early on whatever has arrived (a recording shorter than ``tare_seconds``)."""
@@ -418,7 +490,7 @@ class FeatureStream:
     def reset(self):
         """Forget every sample, counter and the tick position (e.g. after the ROS clock jumped
         back when a bag restarts: later samples would otherwise all be dropped as out of order)."""
-        self.__init__(self.spec)
+        self.__init__(*self._args)
 
     def advance_to(self, t):
         """Declare that no sample with stamp ``<= t`` will arrive any more: ticks up to ``t``
@@ -430,10 +502,17 @@ class FeatureStream:
     # ----------------------------------------------------------------- output
     @property
     def stats(self):
-        """Per-stream counters plus ``ticks_emitted``."""
+        """Per-stream counters plus ``ticks_emitted`` and ``rows_dropped_nonfinite``."""
         out = {s: dict(b.stats) for s, b in self._buffers.items()}
         out["ticks_emitted"] = self.ticks_emitted
+        out["rows_dropped_nonfinite"] = self.rows_dropped_nonfinite
         return out
+
+    @property
+    def newest_stamp(self):
+        """The latest stamp any stream has seen in order (accepted or late), or None."""
+        s = max(b.last_stamp for b in self._buffers.values())
+        return None if s == -np.inf else float(s)
 
     def poll(self):
         """Rows for every tick completed since the last call (possibly none)."""
@@ -452,10 +531,20 @@ class FeatureStream:
         for name, buf in self._buffers.items():
             sampled[name], last_idx = buf.sample(ticks, self.spec.average_of(name))
             buf.discard_before(last_idx - (self.spec.average_of(name) - 1))
-        raw = np.concatenate([b.compute(sampled) for b in self.spec.blocks], axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):    # an overflow is caught on the row below
+            raw = np.concatenate([b.compute(sampled) for b in self.spec.blocks], axis=1)
         X = self._smooth(raw)
         self._k_next = k_last + 1
         self.ticks_emitted += len(ticks)
+        good = np.isfinite(X).all(axis=1)
+        if not good.all():         # a derived feature overflowed: such a row never leaves the stream
+            bad = ticks[~good]
+            self.rows_dropped_nonfinite += len(bad)
+            self.log.warn("rows", lambda: (
+                f"feature stream: dropped {len(bad)} non-finite feature row(s) at {bad[0]:.6f}..{bad[-1]:.6f} "
+                f"(columns {sorted({self.spec.feature_names[j] for j in np.flatnonzero(~np.isfinite(X[~good]).all(axis=0))})}"
+                f"); {self.rows_dropped_nonfinite} so far"))
+            return FeatureRows(ticks[good], X[good])
         return FeatureRows(ticks, X)
 
     def _smooth(self, raw):

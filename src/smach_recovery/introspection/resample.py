@@ -117,8 +117,9 @@ class StreamBuffer:
         self.offset = 0
         self.last_stamp = -np.inf
         self.first_stamp = None
-        self.stats = {"accepted": 0, "dropped_nonfinite": 0, "dropped_out_of_order": 0,
-                      "dropped_late": 0, "overflow": 0}
+        self.stats = {"accepted": 0, "dropped_nonfinite": 0, "dropped_implausible": 0,
+                      "dropped_unstamped": 0, "dropped_stale": 0, "dropped_future": 0,
+                      "dropped_out_of_order": 0, "dropped_late": 0, "overflow": 0}
 
     @property
     def stamps(self):
