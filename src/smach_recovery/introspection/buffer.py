@@ -21,7 +21,9 @@ dropped and counted), reconnection is retried with exponential backoff
 (``backoff_initial_s`` doubling up to ``backoff_max_s``) from inside
 :meth:`write` / :meth:`window` calls, one warning is logged per outage and one
 info line when it ends.  Nothing here raises into the caller's loop except
-:class:`~smach_recovery.errors.DataError` for rows of the wrong shape.
+:class:`~smach_recovery.errors.DataError` for rows of the wrong shape.  Rows with a
+non-finite value or stamp are dropped and counted (``rows_dropped_nonfinite``,
+``rows_dropped_out_of_order``), so every row a window reads back is finite.
 """
 
 import json
@@ -34,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ConfigError, DataError
+from .rejects import ThrottledLog
 
 __all__ = ["RedisFeatureBuffer", "Window", "stream_id", "BUFFER_SCHEMA_VERSION"]
 
@@ -126,7 +129,9 @@ class RedisFeatureBuffer:
         self._next_try = -math.inf
         self._meta_written = False
         self.last_read_complete = True
-        self.stats = {"rows_written": 0, "rows_dropped_out_of_order": 0, "rows_dropped_disconnected": 0,
+        self._throttled = ThrottledLog(self.log, 10.0, clock)
+        self.stats = {"rows_written": 0, "rows_dropped_out_of_order": 0, "rows_dropped_nonfinite": 0,
+                      "rows_dropped_disconnected": 0,
                       "rows_duplicate": 0, "rows_rejected": 0, "write_failures": 0, "read_failures": 0,
                       "outages": 0}
 
@@ -143,9 +148,16 @@ class RedisFeatureBuffer:
         except ValueError:
             raise DataError(f"RedisFeatureBuffer.write: node_id must be an int or {len(stamps)} ints, "
                             f"got {node_id!r}") from None
+        finite = np.isfinite(rows).all(axis=1)
+        if not finite.all():          # a non-finite row would fail every window that covers it
+            bad = stamps[~finite]
+            self.stats["rows_dropped_nonfinite"] += len(bad)
+            self._throttled.warn("nonfinite", lambda: (
+                f"feature buffer {self.address} key {self.key!r}: dropped {len(bad)} non-finite row(s) "
+                f"stamped {bad[0]:.6f}..{bad[-1]:.6f}; {self.stats['rows_dropped_nonfinite']} so far"))
         packed = rows.astype(self.dtype)
         accepted = 0
-        for i in range(len(stamps)):
+        for i in np.flatnonzero(finite):
             s = float(stamps[i])
             if not (math.isfinite(s) and s >= 0.0):
                 self.stats["rows_dropped_out_of_order"] += 1
@@ -269,6 +281,27 @@ class RedisFeatureBuffer:
         for _, sid, fields in self._pending:
             got.setdefault(sid, {k.encode(): (v.encode() if isinstance(v, str) else v) for k, v in fields.items()})
         return self._decode(got, t_start, t_end)
+
+    def span(self):
+        """``(oldest, newest)`` stamps of the rows held (Redis plus the queue), or None if it holds
+        none or Redis cannot be read.  Two one-entry reads, so a caller can tell at once whether
+        a time is still held."""
+        self.flush()
+        got = {}
+        if self._down_since is not None and self._clock() < self._next_try:
+            return None                  # Redis may hold rows we cannot see: unknown
+        try:
+            for sid, fields in (list(self._client.xrange(self.key, count=1)) +
+                                list(self._client.xrevrange(self.key, count=1))):
+                got[sid.decode() if isinstance(sid, bytes) else sid] = fields
+            self._recovered()
+        except self._errors as exc:
+            self._failed("read", exc)
+            return None
+        for _, sid, fields in (self._pending[0], self._pending[-1]) if self._pending else ():
+            got.setdefault(sid, {k.encode(): (v.encode() if isinstance(v, str) else v) for k, v in fields.items()})
+        t = self._decode(got, -math.inf, math.inf).t
+        return (float(t[0]), float(t[-1])) if len(t) else None
 
     def _decode(self, got, t_start, t_end):
         order = sorted(got, key=lambda s: tuple(int(p) for p in s.split("-")))

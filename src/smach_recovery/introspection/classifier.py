@@ -162,14 +162,20 @@ class ClassificationSession:
         self._scorers = [classifier.models[k].chunk_scorer() for k in classifier.labels]
         self.rows = 0
 
-    def feed(self, X):
+    def feed(self, X, t=None):
+        """Score rows ``X (n, D)``; ``t (n,)``: their stamps, named in the error about a bad row."""
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None, :]
         if X.ndim != 2 or len(X) == 0:
             return self
-        if not np.all(np.isfinite(X)):
-            raise DataError("classification rows must be finite")
+        finite = np.isfinite(X)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite.all(axis=1))[0])
+            where = (f"the row stamped {float(np.asarray(t, float).reshape(-1)[i]):.6f}" if t is not None
+                     else f"row {self.rows + i} of the window")
+            raise DataError(f"classification rows must be finite: {where} has "
+                            f"{X[i][~finite[i]].tolist()} in columns {np.flatnonzero(~finite[i]).tolist()}")
         for s in self._scorers:
             s.feed(X)
         self.rows += len(X)

@@ -35,7 +35,13 @@ __all__ = ["ClassificationService", "main"]
 
 
 class ClassificationService:
-    def __init__(self, bundle, buffer, pre, post, rate, max_wait=5.0, min_coverage=0.5):
+    """``clock``, ``sleep``, ``is_shutdown``: the node's time (rospy's by default; a test injects its own)."""
+
+    def __init__(self, bundle, buffer, pre, post, rate, max_wait=5.0, min_coverage=0.5,
+                 clock=None, sleep=None, is_shutdown=None):
+        self.clock = clock or rospy.get_time
+        self.sleep = sleep or rospy.sleep
+        self.is_shutdown = is_shutdown or rospy.is_shutdown
         self.bundle, self.buffer = bundle, buffer
         self.known_nodes = set(int(n) for n in bundle.detectors)
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
@@ -65,19 +71,21 @@ class ClassificationService:
             raise ValueError(f"unknown node {node}: the bundle has models for nodes {sorted(self.known_nodes)} "
                              f"(0 = not given)")
         t_end = t + self.post
-        now = rospy.get_time()
+        now = self.clock()
         if t_end - now > self.max_wait:
             raise ValueError(f"anomaly time {t:.3f} is {t - now:.1f} s in the future; the post-window "
                              f"would not be in the buffer within ~max_wait {self.max_wait:.1f} s")
+        expected = (self.pre + self.post) * self.rate
+        self._check_held(t, self._span())       # a time already gone is answered at once
         # score the window while it arrives: every ~20 ms read the new rows and feed the
         # class filters, so once the post-window is in only its last rows remain
         session = self.bundle.classifier.session()
         cursor = t - self.pre            # rows with stamp >= cursor are still to feed
         n_rows = 0
-        while rospy.get_time() < t_end + 0.02 and not rospy.is_shutdown():
-            cursor, n = self._feed(session, cursor, min(rospy.get_time(), t_end))
+        while self.clock() < t_end + 0.02 and not self.is_shutdown():
+            cursor, n = self._feed(session, cursor, min(self.clock(), t_end))
             n_rows += n
-            rospy.sleep(0.02)
+            self.sleep(0.02)
         t0 = time.perf_counter()          # the clock has passed t + post
         # rows sit on the absolute grid k / rate: the window's last row is the last grid point <= t + post
         last_row = math.floor(t_end * self.rate + 1e-6) / self.rate
@@ -88,14 +96,17 @@ class ClassificationService:
             t_in = time.perf_counter()     # the post-window is in (or we give up waiting)
             if cursor > last_row or time.monotonic() > deadline:
                 break
+            span = self._span()            # rows arrive in stamp order: once the buffer holds a
+            if span is not None and span[1] >= last_row:   # later one, no more can come for the window
+                cursor, n = self._feed(session, cursor, t_end)
+                n_rows += n
+                break
             time.sleep(0.005)
-        expected = (self.pre + self.post) * self.rate
         if n_rows < self.min_coverage * expected:
-            with self.lock:
-                held = self.buffer.window(0.0, 1e12)
-            span = f"[{held.t[0]:.3f}, {held.t[-1]:.3f}]" if len(held.t) else "nothing"
+            span = self._span()
+            held = f"[{span[0]:.3f}, {span[1]:.3f}]" if span else "nothing"
             raise ValueError(f"anomaly time {t:.3f}: the buffer holds {n_rows} of ~{expected:.0f} rows for "
-                             f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {span}); the time is outside "
+                             f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {held}); the time is outside "
                              f"the buffer or the feature stream stopped")
         res = session.result()
         done = time.perf_counter()
@@ -106,6 +117,22 @@ class ClassificationService:
             ok=True, message="", predicted_label=res.label, predicted_proba=res.confidence,
             best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=n_rows)
 
+    def _span(self):
+        with self.lock:
+            return self.buffer.span()
+
+    def _check_held(self, t, span):
+        """Raise at once if the rows the window needs are already trimmed: the buffer only grows
+        at its newest end, so rows before its oldest will never come back."""
+        if span is None:
+            return                           # nothing held yet (or Redis away): wait and see
+        lo, hi = t - self.pre, t + self.post
+        coverable = hi - max(lo, span[0])      # seconds of the window the buffer can still hold
+        if coverable < self.min_coverage * (self.pre + self.post):
+            raise ValueError(f"anomaly time {t:.3f} is outside the buffer: its window [{lo:.3f}, {hi:.3f}] "
+                             f"needs {self.min_coverage:.0%} coverage, the buffer holds [{span[0]:.3f}, "
+                             f"{span[1]:.3f}] ({span[0] - t:.1f} s to {span[1] - t:.1f} s from the time)")
+
     def _feed(self, session, cursor, t_hi):
         """Feed the rows with ``cursor <= stamp <= t_hi``; returns (new cursor, rows fed)."""
         if t_hi < cursor:
@@ -115,7 +142,7 @@ class ClassificationService:
         keep = win.t >= cursor
         if not keep.any():
             return cursor, 0
-        session.feed(win.X[keep])
+        session.feed(win.X[keep], win.t[keep])
         return float(win.t[keep][-1]) + 0.5 / self.rate, int(keep.sum())
 
     def stats(self):

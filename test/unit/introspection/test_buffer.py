@@ -153,3 +153,26 @@ def test_a_key_of_the_wrong_type_is_counted_and_logged_once(redis_server):
         buf.write([k / 100.0], np.ones((1, 2)), 1)     # never raises
     assert buf.stats["rows_rejected"] == 20 and len(buf.log.warnings) == 1
     assert len(buf.window(0, 1).t) == 0 and buf.stats["read_failures"] >= 1
+
+
+def test_a_non_finite_row_never_enters_the_buffer(redis_server, rng):
+    """An inf feature row once in Redis failed every classification whose window covered it."""
+    buf = make(redis_server, dim=3, key="t:inf")
+    X = rng.normal(size=(10, 3))
+    X[4, 1] = np.inf
+    X[7, 0] = np.nan
+    t = 100.0 + np.arange(10) / 200.0
+    assert buf.write(t, X, 1) == 8
+    assert buf.stats["rows_dropped_nonfinite"] == 2
+    assert len(buf.log.warnings) == 1 and "100.020000" in buf.log.warnings[0]
+    win = buf.window(0, 1e12)
+    assert np.isfinite(win.X).all()
+    np.testing.assert_array_equal(win.t, np.delete(t, [4, 7]))
+
+
+def test_span_is_the_oldest_and_newest_row_held(redis_server):
+    buf = make(redis_server, dim=2, key="t:span")
+    assert buf.span() is None
+    t = 50.0 + np.arange(100) / 200.0
+    buf.write(t, np.zeros((100, 2)), 1)
+    assert buf.span() == (t[0], t[-1])

@@ -1,0 +1,147 @@
+"""The classification service on a stand-in buffer and clock (no roscore): a time already outside
+the buffer is answered at once, a future one is waited for, a bad row is named by its stamp."""
+
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("smach_recovery.srv")
+
+from smach_recovery.introspection.buffer import Window  # noqa: E402
+from smach_recovery.introspection.classifier import AnomalyClassifier  # noqa: E402
+from smach_recovery.ros.classification_node import ClassificationService  # noqa: E402
+
+RATE = 200.0
+
+
+class Scorer:
+    def __init__(self, mean):
+        self.mean, self.L = mean, 0.0
+
+    def feed(self, X):
+        self.L += float(-0.5 * np.sum((X - self.mean) ** 2))
+
+
+class Model:
+    def __init__(self, mean):
+        self.mean = mean
+
+    def chunk_scorer(self):
+        return Scorer(self.mean)
+
+
+class Clock:
+    """Simulated ROS time; ``sleep`` advances it."""
+
+    def __init__(self, now):
+        self.now = now
+
+    def __call__(self):
+        return self.now
+
+    def sleep(self, dt):
+        self.now += dt
+
+
+class Buffer:
+    """Rows on the 200 Hz grid from ``start`` up to the clock (minus ``lag``), at most to ``stop``;
+    ``bad``: stamps whose row is NaN (a row written by a writer without the finite check)."""
+
+    def __init__(self, clock, start, stop=np.inf, lag=0.01, bad=()):
+        self.clock, self.start, self.stop, self.lag, self.bad = clock, start, stop, lag, set(bad)
+        self.reads = 0
+
+    def _t(self):
+        hi = min(self.clock() - self.lag, self.stop)
+        k0, k1 = int(np.ceil(self.start * RATE)), int(np.floor(hi * RATE))
+        return np.arange(k0, k1 + 1) / RATE
+
+    def window(self, t0, t1):
+        self.reads += 1
+        t = self._t()
+        t = t[(t >= t0) & (t <= t1)]
+        X = np.zeros((len(t), 2))
+        X[np.isin(t, list(self.bad))] = np.nan
+        return Window(t, X, np.ones(len(t), dtype=np.int64))
+
+    def span(self):
+        t = self._t()
+        return (float(t[0]), float(t[-1])) if len(t) else None
+
+
+def service(clock, buffer, max_wait=5.0):
+    bundle = SimpleNamespace(detectors={1: None},
+                             classifier=AnomalyClassifier({"HC": Model(0.0), "TC": Model(1.0)}))
+    return ClassificationService(bundle, buffer, pre=2.0, post=2.0, rate=RATE, max_wait=max_wait,
+                                 clock=clock, sleep=clock.sleep, is_shutdown=lambda: False)
+
+
+def request(t):
+    return SimpleNamespace(anomaly_start_time_in_secs=t, node_id=1)
+
+
+def test_a_time_already_outside_the_buffer_is_answered_at_once():
+    clock = Clock(1000.0)
+    srv = service(clock, Buffer(clock, start=990.0))        # holds the last 10 s
+    t0 = time.monotonic()
+    res = srv.handle(request(900.0))
+    assert time.monotonic() - t0 < 1.0                      # not max_wait (5 s)
+    assert not res.ok
+    assert "900.000" in res.message and "990.000" in res.message and "outside the buffer" in res.message
+
+
+def test_a_window_half_trimmed_below_the_coverage_is_answered_at_once():
+    clock = Clock(1000.0)
+    srv = service(clock, Buffer(clock, start=990.0))
+    t0 = time.monotonic()
+    res = srv.handle(request(989.5))                        # [987.5, 991.5]: 1.5 of 4 s still held
+    assert time.monotonic() - t0 < 1.0 and not res.ok and "989.500" in res.message
+
+
+def test_a_past_window_fully_held_is_answered_without_waiting():
+    clock = Clock(1000.0)
+    srv = service(clock, Buffer(clock, start=990.0))
+    res = srv.handle(request(995.0))
+    assert res.ok and res.window_rows == 801
+
+
+def test_a_past_window_whose_last_row_is_missing_does_not_wait_max_wait():
+    """The feature stage drops a bad row: the buffer has passed the window's end, nothing more comes."""
+    clock = Clock(1000.0)
+    buf = Buffer(clock, start=990.0)
+    buf.stop = 996.995                     # the row at 997.000 never came; then the stream went on
+    buf.span = lambda: (990.0, 999.99)
+    t0 = time.monotonic()
+    res = srv_handle(clock, buf, 995.0)
+    assert time.monotonic() - t0 < 1.0
+    assert res.ok and res.window_rows == 800
+
+
+def srv_handle(clock, buf, t, **kw):
+    return service(clock, buf, **kw).handle(request(t))
+
+
+def test_a_future_time_still_waits_for_its_post_window():
+    clock = Clock(1000.0)
+    buf = Buffer(clock, start=990.0)
+    res = srv_handle(clock, buf, 1001.0)          # post-window ends at 1003: 3 s of simulated waiting
+    assert res.ok and res.window_rows == 801
+    assert clock.now >= 1003.0
+
+
+def test_a_stopped_stream_is_waited_for_up_to_max_wait():
+    clock = Clock(1000.0)
+    buf = Buffer(clock, start=990.0, stop=997.5)   # the feature stream stopped at 997.5
+    t0 = time.monotonic()
+    res = srv_handle(clock, buf, 999.0, max_wait=1.5)
+    assert time.monotonic() - t0 >= 1.5
+    assert not res.ok and "stopped" in res.message
+
+
+def test_a_bad_row_is_named_by_its_stamp():
+    clock = Clock(1000.0)
+    buf = Buffer(clock, start=990.0, bad=[995.5])
+    res = srv_handle(clock, buf, 995.0)
+    assert not res.ok and "995.500000" in res.message
