@@ -7,11 +7,15 @@ without a model are not scored).  After a flag the detector keeps watching; flag
 than ``min_flag_gap`` seconds to the previous one are not reported again.
 """
 
+import bisect
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Flag", "NodeSwitchingDetector", "node_ids_at"]
+from .rejects import StampWindow, ThrottledLog
+
+__all__ = ["Flag", "NodeSwitchingDetector", "TagTimeline", "node_ids_at"]
 
 
 class Flag(NamedTuple):
@@ -72,3 +76,68 @@ def node_ids_at(change_stamps, change_ids, stamps):
     ids = np.concatenate([[0], np.asarray(change_ids, np.int64)])
     idx = np.searchsorted(t, np.asarray(stamps, float), side="right") - 1
     return ids[np.maximum(idx, 0)]
+
+
+class TagTimeline:
+    """The skill-tag changes a live node labels its rows with, kept in stamp order.
+
+    :meth:`add` inserts a change by its stamp, not at the end: a tag that arrives late (after a
+    later one) labels the rows stamped after it and before the next change, and the rows after
+    that change keep theirs.  Rejected and counted in :attr:`stats` (reported through
+    ``logger``, rate-limited): a non-finite stamp, a stamp ``<= 0`` (ROS: none), one outside
+    ``stamps`` (a :class:`~.rejects.StampWindow`: ahead of the clock or stale) -- such a tag
+    would relabel every later row.  Accepted but counted as ``late``: a tag stamped before
+    the newest row already labelled by :meth:`ids_at` (those rows keep their label; rows
+    not yet labelled get the right one).  At most ``keep`` changes are kept (the newest by stamp).
+    """
+
+    def __init__(self, stamps=None, keep=100, logger=None, log_interval_s=10.0):
+        self.stamp_window = StampWindow() if stamps is None else stamps
+        self.keep = int(keep)
+        self._t, self._id = [], []
+        self._labelled_until = -math.inf
+        self.log = ThrottledLog(logger, log_interval_s)
+        self.stats = {"accepted": 0, "rejected_nonfinite": 0, "rejected_unstamped": 0,
+                      "rejected_stale": 0, "rejected_future": 0, "late": 0}
+
+    def add(self, stamp, node):
+        """Insert the change ``(stamp, node)``; returns False if it was rejected."""
+        stamp = float(stamp)
+        if not math.isfinite(stamp):
+            return self._reject("nonfinite", stamp, node, None)
+        unstamped, stale, future, now = self.stamp_window.classify(np.array([stamp]))
+        for reason, mask in (("unstamped", unstamped), ("stale", stale), ("future", future)):
+            if mask[0]:
+                return self._reject(reason, stamp, node, now)
+        i = bisect.bisect_right(self._t, stamp)
+        self._t.insert(i, stamp)
+        self._id.insert(i, int(node))
+        if len(self._t) > self.keep:
+            del self._t[:-self.keep], self._id[:-self.keep]
+        self.stats["accepted"] += 1
+        if stamp < self._labelled_until:
+            self.stats["late"] += 1
+            self.log.warn("late", lambda: (
+                f"skill tag {int(node)} stamped {stamp:.6f} arrived after rows up to {self._labelled_until:.6f} "
+                f"were labelled; those keep their label ({self.stats['late']} late tags so far)"))
+        return True
+
+    def _reject(self, reason, stamp, node, now):
+        self.stats["rejected_" + reason] += 1
+        self.log.warn(reason, lambda: (
+            f"skill tag {int(node)}: rejected its stamp {stamp!r} ({reason}"
+            + (f", clock {now:.6f}" if now is not None else "") + f"); "
+            f"{self.stats['rejected_' + reason]} rejected for this reason so far"))
+        return False
+
+    def ids_at(self, stamps):
+        """The node active at each of ``stamps`` (0 before the first change)."""
+        stamps = np.asarray(stamps, float)
+        if len(stamps):
+            self._labelled_until = max(self._labelled_until, float(stamps.max()))
+        return node_ids_at(self._t, self._id, stamps)
+
+    @property
+    def changes(self):
+        """``[(stamp, node)]`` in stamp order."""
+        return list(zip(self._t, self._id))

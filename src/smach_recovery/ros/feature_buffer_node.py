@@ -15,6 +15,9 @@ Parameters
 ~max_latency : float, default 0.25     a sensor that sent nothing for this long (s) is silent: it holds
                                        its last value once the other sensors' stamps are this far past it
 ~loop_rate : float, default 100        processing loop (Hz)
+~max_future : float, default 0.5       a sample or skill tag stamped more than this (s) after the node's
+                                       clock is rejected (it would block its stream until restart)
+~max_age : float, default 30           ... and one stamped more than this (s) before it (stamp 0 always)
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
 
@@ -29,13 +32,19 @@ Publishes
 
 Provides
 --------
-~stats (smach_recovery/GetJson): rows written, drops per stream, Redis state, loop timing.
+~stats (smach_recovery/GetJson): rows written, drops per stream and reason (``stream.<name>.dropped_*``),
+    non-finite rows, malformed messages, rejected skill tags, Redis state, loop timing.
+
+Bad input (docs/introspection.md, "Bad input"): every message is either used or rejected with
+a reason, counted in ``~stats`` and logged (at most once per 10 s per reason); no single
+message can stop a stream or the node.
 """
 
 import json
 import logging
 import threading
 import time
+import traceback
 
 import numpy as np
 import rospy
@@ -46,20 +55,28 @@ from smach_recovery.srv import GetJson, GetJsonResponse
 
 from ..errors import SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
-from ..introspection.online import NodeSwitchingDetector, node_ids_at
+from ..introspection.online import NodeSwitchingDetector, TagTimeline
+from ..introspection.rejects import StampWindow, ThrottledLog
 from . import names
 from .logbridge import bridge_logging
 
 __all__ = ["FeatureBufferNode", "main"]
 
 
+_LOG = logging.getLogger("smach_recovery.ros.feature_buffer")
+
+#: what a malformed message raises when its fields are read (wrong types or sizes)
+_MALFORMED = (AttributeError, TypeError, ValueError, IndexError)
+
+
 class _Inbox:
-    """Thread-safe per-stream lists filled by callbacks, drained by the loop (no numpy in callbacks)."""
+    """Thread-safe per-stream lists filled by callbacks, drained by the loop (no numpy in callbacks).
+    Every item of a stream has the same fixed shape: callbacks reject the rest."""
 
     def __init__(self):
         self.lock = threading.Lock()
         self.data = {"wrench": [], "tactile": [], "endpoint": []}
-        self.malformed = {"wrench": 0, "tactile": 0, "endpoint": 0}
+        self.malformed = {"wrench": 0, "tactile": 0, "endpoint": 0, "skill_tag": 0}
 
     def put(self, stream, item):
         with self.lock:
@@ -73,21 +90,28 @@ class _Inbox:
 
 class FeatureBufferNode:
     def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
-                 retention=10.0, max_latency=0.25, loop_rate=100.0, bundle=None, min_flag_gap=1.0):
+                 retention=10.0, max_latency=0.25, loop_rate=100.0, bundle=None, min_flag_gap=1.0,
+                 max_future=0.5, max_age=30.0, clock=None, buffer=None):
+        self.clock = clock or rospy.get_time
         self.spec = default_spec(rate)
-        self.stream = FeatureStream(self.spec)
-        self.buffer = RedisFeatureBuffer(self.spec.dim, key=redis_key, host=redis_host, port=redis_port,
-                                         retention_s=retention, feature_names=self.spec.feature_names,
-                                         logger=logging.getLogger("smach_recovery.introspection.buffer"))
+        window = StampWindow(clock=self.clock, max_future_s=max_future, max_age_s=max_age)
+        self.stream = FeatureStream(self.spec, stamps=window,
+                                    logger=logging.getLogger("smach_recovery.introspection.features"))
+        self.buffer = buffer if buffer is not None else RedisFeatureBuffer(
+            self.spec.dim, key=redis_key, host=redis_host, port=redis_port, retention_s=retention,
+            feature_names=self.spec.feature_names, logger=logging.getLogger("smach_recovery.introspection.buffer"))
         self.max_latency = float(max_latency)
-        self.data_time = -np.inf              # newest sensor stamp received
+        self.data_time = -np.inf              # newest sensor stamp accepted (in order)
         self.last_arrival = {}                # stream -> time.monotonic() of its last message
         self._push = {"wrench": self.stream.push_wrench, "tactile": self.stream.push_tactile,
                       "endpoint": self.stream.push_endpoint}
         self.loop_period = 1.0 / float(loop_rate)
         self.inbox = _Inbox()
-        self.tags = [(0.0, 0)]              # (stamp, node id) changes
+        self.tags = TagTimeline(window, logger=logging.getLogger("smach_recovery.introspection.tags"))
         self.tag_lock = threading.Lock()
+        self.log = ThrottledLog(_LOG)
+        self.batches_dropped = {k: 0 for k in self._push}
+        self.loop_errors = 0
         self.loop_times = []
         self.rows_total = 0
         self.bundle = bundle
@@ -102,33 +126,55 @@ class FeatureBufferNode:
         rospy.Subscriber(names.SKILL_TAG, SkillTag, self._on_tag, queue_size=50)
         rospy.Service("~stats", GetJson, lambda _r: GetJsonResponse(json.dumps(self.stats())))
 
-    # callbacks: copy plain numbers only ---------------------------------------------------
+    # callbacks: copy plain numbers only; a message that cannot be read is counted, never raised --
+    # values and stamps are judged by the FeatureStream (counted per stream and reason) ---------------
+    def _malformed(self, stream, why):
+        self.inbox.malformed[stream] += 1
+        self.log.warn(("malformed", stream), lambda: (
+            f"feature_buffer: dropped a malformed {stream} message ({why}); "
+            f"{self.inbox.malformed[stream]} so far"))
+
     def _on_wrench(self, m):
-        f, t = m.wrench.force, m.wrench.torque
-        self.inbox.put("wrench", (m.header.stamp.to_sec(), (f.x, f.y, f.z, t.x, t.y, t.z)))
+        try:
+            f, t = m.wrench.force, m.wrench.torque
+            item = (float(m.header.stamp.to_sec()), (float(f.x), float(f.y), float(f.z),
+                                                      float(t.x), float(t.y), float(t.z)))
+        except _MALFORMED as exc:
+            return self._malformed("wrench", exc)
+        self.inbox.put("wrench", item)
 
     def _on_tactile(self, m):
-        if len(m.taxels) != 2 or len(m.taxels[0].values) != 28 or len(m.taxels[1].values) != 28:
-            self.inbox.malformed["tactile"] += 1          # one bad message never stops the node
-            return
-        self.inbox.put("tactile", (m.header.stamp.to_sec(), m.taxels[0].values + m.taxels[1].values))
+        try:
+            sizes = [len(a.values) for a in m.taxels]
+            if sizes != [28, 28]:
+                return self._malformed("tactile", f"expected 2 fingers x 28 taxels, got sizes {sizes}")
+            item = (float(m.header.stamp.to_sec()), (*m.taxels[0].values, *m.taxels[1].values))
+        except _MALFORMED as exc:
+            return self._malformed("tactile", exc)
+        self.inbox.put("tactile", item)
 
     def _on_endpoint(self, m):
-        p, q, v, w = m.pose.position, m.pose.orientation, m.twist.linear, m.twist.angular
-        self.inbox.put("endpoint", (m.header.stamp.to_sec(), (p.x, p.y, p.z, q.w, q.x, q.y, q.z),
-                                    (v.x, v.y, v.z, w.x, w.y, w.z)))
+        try:
+            p, q, v, w = m.pose.position, m.pose.orientation, m.twist.linear, m.twist.angular
+            item = (float(m.header.stamp.to_sec()),
+                    tuple(float(a) for a in (p.x, p.y, p.z, q.w, q.x, q.y, q.z)),
+                    tuple(float(a) for a in (v.x, v.y, v.z, w.x, w.y, w.z)))
+        except _MALFORMED as exc:
+            return self._malformed("endpoint", exc)
+        self.inbox.put("endpoint", item)
 
     def _on_tag(self, m):
+        try:
+            stamp, tag = float(m.header.stamp.to_sec()), int(m.tag)
+        except _MALFORMED as exc:
+            return self._malformed("skill_tag", exc)
         with self.tag_lock:
-            self.tags.append((m.header.stamp.to_sec(), int(m.tag)))
-            del self.tags[:-100]
+            self.tags.add(stamp, tag)        # in stamp order; bad stamps rejected and counted
 
     # loop ----------------------------------------------------------------------------------
     def node_ids_at(self, stamps):
         with self.tag_lock:
-            t_change = [t for t, _ in self.tags]
-            ids = [n for _, n in self.tags]
-        return node_ids_at(t_change, ids, stamps)
+            return self.tags.ids_at(stamps)
 
     def step(self):
         data = self.inbox.drain()
@@ -136,19 +182,24 @@ class FeatureBufferNode:
         for name, push in self._push.items():
             if not data[name]:
                 continue
-            t, *values = zip(*data[name])
-            push(np.array(t), *(np.array(v) for v in values))
             self.last_arrival[name] = now
-            newest = max(t)
-            if np.isfinite(newest):
-                self.data_time = max(self.data_time, newest)
+            t, *values = zip(*data[name])
+            try:
+                push(np.array(t), *(np.array(v) for v in values))
+            except (SmachRecoveryError, ValueError) as exc:    # cannot happen with checked callbacks
+                self.batches_dropped[name] += 1
+                self.log.warn(("batch", name), f"feature_buffer: dropped a batch of {len(t)} {name} "
+                                               f"messages: {exc}")
+        newest = self.stream.newest_stamp       # accepted stamps only: a bogus one cannot move it
+        if newest is not None:
+            self.data_time = max(self.data_time, newest)
         # Rows normally leave when every stream has passed their time.  A stream that has sent
         # nothing for max_latency (wall clock) is silent: it is held at its last value once the
         # other streams' data is max_latency past it.  A stream that is alive but lagging (a
         # loaded machine) is waited for, so none of its samples is dropped as late.
         silent = any(now - self.last_arrival.get(n, -np.inf) > self.max_latency for n in self._push)
         if silent and np.isfinite(self.data_time):
-            self.stream.advance_to(min(rospy.get_time(), self.data_time) - self.max_latency)
+            self.stream.advance_to(min(self.clock(), self.data_time) - self.max_latency)
         rows = self.stream.poll()
         if len(rows.t):
             nodes = self.node_ids_at(rows.t)
@@ -181,8 +232,10 @@ class FeatureBufferNode:
             t0 = time.perf_counter()
             try:
                 self.step()
-            except (SmachRecoveryError, ValueError) as exc:    # bad data: log, count, keep going
-                rospy.logwarn_throttle(5.0, f"feature_buffer: dropped a batch: {exc}")
+            except Exception:     # noqa: BLE001 -- the last guard of a node that must outlive any input
+                self.loop_errors += 1
+                self.log.warn("loop", lambda: f"feature_buffer: loop iteration failed ({self.loop_errors} "
+                                              f"so far):\n{traceback.format_exc()}")
             dt = time.perf_counter() - t0
             self.loop_times.append(dt)
             del self.loop_times[:-2000]
@@ -192,7 +245,9 @@ class FeatureBufferNode:
         lt = np.array(self.loop_times) if self.loop_times else np.zeros(1)
         return {"rows_written": self.rows_total, "feature_rate": self.spec.rate, "dim": self.spec.dim,
                 "feature_names": self.spec.feature_names, "stream": self.stream.stats,
-                "malformed": dict(self.inbox.malformed), "redis": dict(self.buffer.stats),
+                "malformed": dict(self.inbox.malformed), "batches_dropped": dict(self.batches_dropped),
+                "loop_errors": self.loop_errors, "skill_tags": dict(self.tags.stats),
+                "redis": dict(self.buffer.stats),
                 "redis_connected": self.buffer.connected, "redis_length": self.buffer.length(),
                 "flags": self.flags[-20:], "rows_skipped_nonfinite": self.online.skipped_nonfinite,
                 "filter_us_median": round(1e6 * float(np.median(self.filter_times)), 1) if self.filter_times else None,
@@ -214,7 +269,8 @@ def main():
             rate=_num("~rate", 200.0), redis_host=rospy.get_param("~redis_host", "127.0.0.1"),
             redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
             retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.25),
-            loop_rate=_num("~loop_rate", 100.0), bundle=bundle)
+            loop_rate=_num("~loop_rate", 100.0), bundle=bundle, max_future=_num("~max_future", 0.5),
+            max_age=_num("~max_age", 30.0))
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)

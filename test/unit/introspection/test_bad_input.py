@@ -167,3 +167,41 @@ def test_reports_are_rate_limited():
         log.warn("k", f"bad {i}")
     assert len(lines) == 5                         # t = 0, 10, 20, 30, 40
     assert "suppressed" in lines[1] and lines[0] == "bad 0"
+
+
+# ---------------------------------------------------------------- skill tags
+def test_a_late_tag_labels_rows_by_stamp():
+    """Tags were appended in arrival order and searched as if sorted: a tag arriving 3 s late
+    relabelled every later row with its node."""
+    from smach_recovery.introspection.online import TagTimeline
+    tags = TagTimeline()
+    tags.add(10.0, 1)
+    tags.add(20.0, 2)
+    assert tags.ids_at([21.0]).tolist() == [2]
+    tags.add(17.0, 5)                        # stamped 17, arrives after the one stamped 20
+    assert tags.ids_at([5.0, 15.0, 18.0, 21.0, 30.0]).tolist() == [0, 1, 5, 2, 2]
+    assert tags.stats["late"] == 1           # rows up to 21 were already labelled
+    assert tags.changes == [(10.0, 1), (17.0, 5), (20.0, 2)]
+
+
+@pytest.mark.parametrize("stamp,reason", [(0.0, "unstamped"), (-1.0, "unstamped"), (np.nan, "nonfinite"),
+                                          (EPOCH + 1000.0, "future"), (EPOCH - 3600.0, "stale")])
+def test_a_tag_with_a_bad_stamp_is_rejected(stamp, reason, caplog):
+    from smach_recovery.introspection.online import TagTimeline
+    tags = TagTimeline(StampWindow(clock=Clock(EPOCH + 5.0)))
+    tags.add(EPOCH + 1.0, 1)
+    with caplog.at_level(logging.WARNING, logger="smach_recovery.introspection"):
+        assert not tags.add(stamp, 7)
+    assert tags.stats["rejected_" + reason] == 1
+    assert tags.ids_at([EPOCH + 2.0, EPOCH + 2000.0]).tolist() == [1, 1]
+    assert any("skill tag 7" in r.getMessage() for r in caplog.records)
+
+
+def test_only_the_newest_tags_are_kept():
+    from smach_recovery.introspection.online import TagTimeline
+    tags = TagTimeline(keep=3)
+    for k in range(1, 10):
+        tags.add(float(k), k)
+    tags.add(0.5, 99)                        # older than everything kept: trimmed at once
+    assert [n for _, n in tags.changes] == [7, 8, 9]
+    assert tags.ids_at([8.5]).tolist() == [8]

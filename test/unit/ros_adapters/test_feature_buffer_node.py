@@ -1,0 +1,179 @@
+"""The feature node fed plain messages through its callbacks (no roscore, a stand-in buffer): no
+single message -- stamped ahead, malformed, NaN, a bad skill tag -- stops a stream or the node."""
+
+import logging
+
+import numpy as np
+import pytest
+
+pytest.importorskip("smach_recovery.msg")
+
+import rospy  # noqa: E402
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+
+from smach_recovery.msg import EndpointState, SkillTag, StaticData, TaxelArray  # noqa: E402
+from smach_recovery.ros import feature_buffer_node as fbn  # noqa: E402
+
+EPOCH = 1.7e9
+
+
+class Stub:
+    def __init__(self, *a, **kw):
+        pass
+
+    def publish(self, msg):
+        pass
+
+
+class Buffer:
+    """Stands in for the Redis buffer: keeps what is written."""
+
+    def __init__(self):
+        self.t, self.X, self.node = [], [], []
+        self.stats, self.connected = {}, True
+
+    def write(self, t, X, node):
+        self.t.extend(t)
+        self.X.extend(X)
+        self.node.extend(node)
+
+    def length(self):
+        return len(self.t)
+
+
+class Clock:
+    def __init__(self, now):
+        self.now = now
+
+    def __call__(self):
+        return self.now
+
+
+@pytest.fixture
+def make_node(monkeypatch):
+    for name in ("Publisher", "Subscriber", "Service"):
+        monkeypatch.setattr(rospy, name, Stub)
+
+    def make(clock):
+        return fbn.FeatureBufferNode(clock=clock, buffer=Buffer(), max_latency=1e9)
+    return make
+
+
+def wrench(t, values):
+    m = WrenchStamped()
+    m.header.stamp = rospy.Time.from_sec(t) if t >= 0 else rospy.Time(0)
+    f, tq = m.wrench.force, m.wrench.torque
+    f.x, f.y, f.z, tq.x, tq.y, tq.z = (float(v) for v in values)
+    return m
+
+
+def tactile(t, values, sizes=(28, 28)):
+    m = StaticData()
+    m.header.stamp = rospy.Time.from_sec(t)
+    m.taxels = [TaxelArray(values=list(values[:n])) for n in sizes]
+    return m
+
+
+def endpoint(t, twist):
+    m = EndpointState()
+    m.header.stamp = rospy.Time.from_sec(t)
+    m.pose.orientation.w = 1.0
+    v, w = m.twist.linear, m.twist.angular
+    v.x, v.y, v.z, w.x, w.y, w.z = (float(a) for a in twist)
+    return m
+
+
+def tag(t, value):
+    m = SkillTag()
+    m.header.stamp = rospy.Time.from_sec(t)
+    m.tag = value
+    return m
+
+
+def run(node, clock, seconds=2.0, extra=(), seed=3):
+    """1 kHz wrench and tactile, 100 Hz endpoint for ``seconds`` from EPOCH, stepped every 10 ms;
+    ``extra``: (time, callback name, message) delivered once the clock passes time."""
+    rng = np.random.default_rng(seed)
+    extra = sorted(extra, key=lambda e: e[0])
+    for k in range(int(seconds * 100)):
+        t0 = EPOCH + k * 0.01
+        clock.now = t0 + 0.012
+        while extra and extra[0][0] <= t0:
+            _, cb, msg = extra.pop(0)
+            getattr(node, cb)(msg)
+        node._on_endpoint(endpoint(t0, rng.normal(size=6)))
+        for j in range(10):
+            t = t0 + j * 0.001
+            node._on_wrench(wrench(t, rng.normal(size=6)))
+            node._on_tactile(tactile(t, rng.gamma(2.0, 1.0, size=56)))
+        node.step()
+    return np.array(node.buffer.t), np.array(node.buffer.X), np.array(node.buffer.node)
+
+
+def test_a_wrench_stamped_1000_s_ahead_does_not_freeze_the_wrench_features(make_node, caplog):
+    clock = Clock(EPOCH)
+    clean_t, clean_X, _ = run(make_node(clock), clock)
+    node = make_node(clock)
+    with caplog.at_level(logging.WARNING, logger="smach_recovery"):
+        t, X, _ = run(node, clock, extra=[(EPOCH + 1.0, "_on_wrench", wrench(EPOCH + 1000.0, np.ones(6)))])
+    np.testing.assert_array_equal(t, clean_t)
+    np.testing.assert_array_equal(X, clean_X)
+    late = t > EPOCH + 1.1
+    assert np.ptp(X[late, 0]) > 0                            # force_x still moves
+    stats = node.stats()
+    assert stats["stream"]["wrench"]["dropped_future"] == 1
+    assert stats["stream"]["wrench"]["dropped_out_of_order"] == 0
+    assert any("after the clock" in r.getMessage() for r in caplog.records)
+
+
+def test_malformed_and_nan_messages_are_counted_and_the_streams_go_on(make_node, caplog):
+    clock = Clock(EPOCH)
+    clean_t, _, _ = run(make_node(clock), clock)
+    node = make_node(clock)
+    bad = [(EPOCH + 0.5, "_on_tactile", tactile(EPOCH + 0.5005, np.ones(56), sizes=(28, 27))),
+           (EPOCH + 0.6, "_on_tactile", tactile(EPOCH + 0.6005, np.ones(56), sizes=(28,))),
+           (EPOCH + 0.7, "_on_wrench", wrench(EPOCH + 0.7005, [np.nan, 0, 0, 0, 0, 0])),
+           (EPOCH + 0.8, "_on_endpoint", endpoint(EPOCH + 0.8005, [1e200, 0, 0, 0, 0, 0])),
+           (EPOCH + 0.9, "_on_wrench", object())]                    # not even a message
+    with caplog.at_level(logging.WARNING, logger="smach_recovery"):
+        t, X, _ = run(node, clock, extra=bad)
+    np.testing.assert_array_equal(t, clean_t)
+    assert np.isfinite(X).all()
+    stats = node.stats()
+    assert stats["malformed"]["tactile"] == 2 and stats["malformed"]["wrench"] == 1
+    assert stats["stream"]["wrench"]["dropped_nonfinite"] == 1
+    assert stats["stream"]["endpoint"]["dropped_implausible"] == 1
+    text = " ".join(r.getMessage() for r in caplog.records)
+    assert "malformed tactile" in text and "malformed wrench" in text
+
+
+def test_skill_tags_label_rows_by_stamp_and_bad_ones_are_rejected(make_node):
+    clock = Clock(EPOCH)
+    node = make_node(clock)
+    tags = [(EPOCH + 0.3, "_on_tag", tag(EPOCH + 0.3, 1)),
+            (EPOCH + 0.4, "_on_tag", tag(0.0, 9)),                     # no stamp
+            (EPOCH + 0.5, "_on_tag", tag(EPOCH + 1000.0, 9)),          # far ahead
+            (EPOCH + 1.0, "_on_tag", tag(EPOCH + 1.0, 2)),
+            (EPOCH + 1.2, "_on_tag", tag(EPOCH + 0.9, 3))]             # arrives 0.3 s late
+    t, X, nodes = run(node, clock, extra=tags)
+    stats = node.stats()["skill_tags"]
+    assert stats["rejected_unstamped"] == 1 and stats["rejected_future"] == 1 and stats["late"] == 1
+    assert 9 not in nodes
+    assert (nodes[(t >= EPOCH + 0.3) & (t < EPOCH + 0.9)] == 1).all()
+    assert (nodes[t >= EPOCH + 1.3] == 2).all()                  # the late tag relabels nothing after 1.0
+
+
+def test_the_loop_survives_an_exception(make_node, monkeypatch):
+    clock = Clock(EPOCH)
+    node = make_node(clock)
+    node.loop_period = 0.0
+    calls = []
+
+    def step():
+        calls.append(1)
+        raise IndexError("boom")
+
+    monkeypatch.setattr(node, "step", step)
+    monkeypatch.setattr(rospy, "is_shutdown", lambda: len(calls) >= 3)
+    node.spin()
+    assert node.loop_errors == 3
