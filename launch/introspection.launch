@@ -8,6 +8,8 @@
   <arg name="retention" default="10"/>
   <arg name="models_dir" default=""/>
   <arg name="max_latency" default="0.25"/>  <!-- s a silent sensor is waited for (in data time) before its last value is held -->
+  <arg name="max_future" default="0.5"/>    <!-- s a sample or skill tag may be stamped after the node's clock -->
+  <arg name="max_age" default="30"/>        <!-- s it may be stamped before it (older: rejected as stale) -->
 
   <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"
@@ -18,6 +20,8 @@
     <param name="retention" value="$(arg retention)" type="double"/>
     <param name="models_dir" value="$(arg models_dir)"/>
     <param name="max_latency" value="$(arg max_latency)" type="double"/>
+    <param name="max_future" value="$(arg max_future)" type="double"/>
+    <param name="max_age" value="$(arg max_age)" type="double"/>
   </node>
   <node if="$(eval models_dir != '')" pkg="smach_recovery" type="anomaly_classification"
         name="anomaly_classification" output="log">
