@@ -148,8 +148,10 @@ class RedisFeatureBuffer:
         except ValueError:
             raise DataError(f"RedisFeatureBuffer.write: node_id must be an int or {len(stamps)} ints, "
                             f"got {node_id!r}") from None
-        finite = np.isfinite(rows).all(axis=1)
-        if not finite.all():          # a non-finite row would fail every window that covers it
+        keep = range(len(stamps))
+        if not np.isfinite(rows).all():       # a non-finite row would fail every window that covers it
+            finite = np.isfinite(rows).all(axis=1)
+            keep = np.flatnonzero(finite)
             bad = stamps[~finite]
             self.stats["rows_dropped_nonfinite"] += len(bad)
             self._throttled.warn("nonfinite", lambda: (
@@ -157,7 +159,7 @@ class RedisFeatureBuffer:
                 f"stamped {bad[0]:.6f}..{bad[-1]:.6f}; {self.stats['rows_dropped_nonfinite']} so far"))
         packed = rows.astype(self.dtype)
         accepted = 0
-        for i in np.flatnonzero(finite):
+        for i in keep:
             s = float(stamps[i])
             if not (math.isfinite(s) and s >= 0.0):
                 self.stats["rows_dropped_out_of_order"] += 1

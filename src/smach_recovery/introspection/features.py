@@ -364,20 +364,21 @@ class FeatureStream:
 
     def _admit(self, stream, stamps, values):
         """Drop (count, report) samples with a bad value or a stamp outside the stamp window:
-        one vectorised test per chunk, the reasons only worked out when something is wrong."""
+        a few vectorised comparisons per chunk, the reasons only worked out when something is wrong."""
         if len(stamps) == 0:
             return stamps, values
-        with np.errstate(invalid="ignore"):
-            ok = (np.abs(values) <= self.max_abs).all(axis=1)       # False for NaN and inf too
-        ok &= np.isfinite(stamps)
-        unstamped, stale, future, now = self.stamp_window.classify(stamps)
-        ok &= ~(unstamped | stale | future)
-        if ok.all():
+        now = self.stamp_window.now()
+        lo, hi = self.stamp_window.limits(now)
+        m = self.max_abs
+        # four reductions; a NaN anywhere makes its comparison False and takes the slow path
+        if lo <= stamps.min() and stamps.max() <= hi and -m <= values.min() and values.max() <= m:
             return stamps, values
+        ok = (np.abs(values) <= m).all(axis=1) & self.stamp_window.accept(stamps, now)
         stats = self._buffers[stream].stats
         nonfinite = ~(np.isfinite(stamps) & np.isfinite(values).all(axis=1))
-        implausible = ~nonfinite & ~ok & ~(unstamped | stale | future)
-        for reason, mask in (("nonfinite", nonfinite), ("implausible", implausible),
+        unstamped, stale, future = self.stamp_window.classify(stamps, now)
+        bad_stamp = unstamped | stale | future
+        for reason, mask in (("nonfinite", nonfinite), ("implausible", ~ok & ~nonfinite & ~bad_stamp),
                              ("unstamped", unstamped & ~nonfinite), ("stale", stale & ~nonfinite),
                              ("future", future & ~nonfinite)):
             n = int(np.count_nonzero(mask))
@@ -531,13 +532,12 @@ class FeatureStream:
         for name, buf in self._buffers.items():
             sampled[name], last_idx = buf.sample(ticks, self.spec.average_of(name))
             buf.discard_before(last_idx - (self.spec.average_of(name) - 1))
-        with np.errstate(over="ignore", invalid="ignore"):    # an overflow is caught on the row below
-            raw = np.concatenate([b.compute(sampled) for b in self.spec.blocks], axis=1)
+        raw = np.concatenate([b.compute(sampled) for b in self.spec.blocks], axis=1)
         X = self._smooth(raw)
         self._k_next = k_last + 1
         self.ticks_emitted += len(ticks)
-        good = np.isfinite(X).all(axis=1)
-        if not good.all():         # a derived feature overflowed: such a row never leaves the stream
+        if not np.isfinite(X).all():   # a derived feature overflowed (max_abs raised): the row never leaves
+            good = np.isfinite(X).all(axis=1)
             bad = ticks[~good]
             self.rows_dropped_nonfinite += len(bad)
             self.log.warn("rows", lambda: (

@@ -105,7 +105,8 @@ class TagTimeline:
         stamp = float(stamp)
         if not math.isfinite(stamp):
             return self._reject("nonfinite", stamp, node, None)
-        unstamped, stale, future, now = self.stamp_window.classify(np.array([stamp]))
+        now = self.stamp_window.now()
+        unstamped, stale, future = self.stamp_window.classify(np.array([stamp]), now)
         for reason, mask in (("unstamped", unstamped), ("stale", stale), ("future", future)):
             if mask[0]:
                 return self._reject(reason, stamp, node, now)

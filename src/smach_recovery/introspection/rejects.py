@@ -27,6 +27,9 @@ from ..errors import ConfigError
 
 __all__ = ["StampWindow", "ThrottledLog"]
 
+_TINY = 5e-324                       # the smallest float > 0: ``s >= _TINY`` is ``s > 0``
+_BIG = float(np.finfo(np.float64).max)
+
 
 @dataclass(frozen=True)
 class StampWindow:
@@ -48,26 +51,36 @@ class StampWindow:
         if self.clock is not None and not callable(self.clock):
             raise ConfigError(f"clock must be a callable returning seconds, got {self.clock!r}")
 
-    def bounds(self):
-        """``(lo, hi, now)``: stamps ``lo <= s <= hi`` are in the window (no clock: ``lo`` only)."""
-        lo = 0.0 if self.require_positive else -math.inf
+    def now(self):
+        """The clock's time, or None without a usable reference (no clock, or it reads <= 0)."""
         if self.clock is None:
-            return lo, math.inf, None
+            return None
         now = float(self.clock())
-        if not (math.isfinite(now) and now > 0):
-            return lo, math.inf, None
-        return max(lo, now - self.max_age_s), now + self.max_future_s, now
+        return now if math.isfinite(now) and now > 0 else None
 
-    def classify(self, stamps):
-        """Masks ``(unstamped, stale, future)`` of finite ``stamps (n,)`` outside the window, and ``now``
-        (None without a reference).  A non-finite stamp is in none of them (the caller counts it)."""
-        lo, hi, now = self.bounds()
-        with np.errstate(invalid="ignore"):
-            unstamped = stamps <= 0.0 if self.require_positive else np.zeros(len(stamps), bool)
-            stale = (stamps < lo) & ~unstamped
-            future = stamps > hi
-        future &= np.isfinite(stamps)
-        return unstamped, stale, future, now
+    def limits(self, now):
+        """``(lo, hi)``: a stamp ``s`` is in the window at clock time ``now`` (from :meth:`now`) iff
+        ``lo <= s <= hi`` -- both finite, so the test is False for NaN and +-inf stamps too."""
+        lo = _TINY if self.require_positive else -_BIG
+        if now is None:
+            return lo, _BIG
+        return max(lo, now - self.max_age_s), now + self.max_future_s
+
+    def accept(self, stamps, now):
+        """Mask of the stamps ``(n,)`` in the window at clock time ``now``."""
+        lo, hi = self.limits(now)
+        return (stamps >= lo) & (stamps <= hi)
+
+    def classify(self, stamps, now):
+        """Masks ``(unstamped, stale, future)`` of the finite stamps outside the window (the reasons,
+        worked out only when :meth:`accept` found something); a non-finite stamp is in none."""
+        finite = np.isfinite(stamps)
+        unstamped = finite & (stamps <= 0.0) if self.require_positive else np.zeros(len(stamps), bool)
+        if now is None:
+            return unstamped, np.zeros(len(stamps), bool), np.zeros(len(stamps), bool)
+        stale = finite & ~unstamped & (stamps < now - self.max_age_s)
+        future = finite & (stamps > now + self.max_future_s)
+        return unstamped, stale, future
 
 
 class ThrottledLog:

@@ -136,7 +136,8 @@ def test_a_twist_of_1e200_never_becomes_an_inf_row(data):
     np.testing.assert_array_equal(X[~held], clean_X[~held])
     # with the magnitude check off, the overflowing rows themselves are dropped and counted
     fs = FeatureStream(FeatureSpec(), stamps=StampWindow(clock=clock), max_abs=np.inf)
-    t, X = replay(bad, fs, clock)
+    with np.errstate(over="ignore"):
+        t, X = replay(bad, fs, clock)
     assert np.isfinite(X).all()
     assert fs.stats["rows_dropped_nonfinite"] == np.count_nonzero(held)
     np.testing.assert_array_equal(t, clean_t[~held])
