@@ -9,7 +9,7 @@
   <arg name="models_dir" default=""/>
   <arg name="max_latency" default="0.25"/>  <!-- s a silent sensor is waited for (in data time) before its last value is held -->
   <arg name="max_future" default="0.5"/>    <!-- s a sample or skill tag may be stamped after the node's clock -->
-  <arg name="max_age" default="30"/>        <!-- s it may be stamped before it (older: rejected as stale) -->
+  <arg name="max_age" default="120"/>       <!-- s it may be stamped before it (older: rejected as stale; a robot on an overloaded machine can lag by tens of s) -->
 
   <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"

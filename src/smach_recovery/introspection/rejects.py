@@ -40,7 +40,7 @@ class StampWindow:
     """
     clock: object = None
     max_future_s: float = 0.5
-    max_age_s: float = 30.0
+    max_age_s: float = 120.0
     require_positive: bool = True
 
     def __post_init__(self):

@@ -17,7 +17,7 @@ Parameters
 ~loop_rate : float, default 100        processing loop (Hz)
 ~max_future : float, default 0.5       a sample or skill tag stamped more than this (s) after the node's
                                        clock is rejected (it would block its stream until restart)
-~max_age : float, default 30           ... and one stamped more than this (s) before it (stamp 0 always)
+~max_age : float, default 120          ... and one stamped more than this (s) before it (stamp 0 always)
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
 
@@ -91,7 +91,7 @@ class _Inbox:
 class FeatureBufferNode:
     def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
                  retention=10.0, max_latency=0.25, loop_rate=100.0, bundle=None, min_flag_gap=1.0,
-                 max_future=0.5, max_age=30.0, clock=None, buffer=None):
+                 max_future=0.5, max_age=120.0, clock=None, buffer=None):
         self.clock = clock or rospy.get_time
         self.spec = default_spec(rate)
         window = StampWindow(clock=self.clock, max_future_s=max_future, max_age_s=max_age)
@@ -270,7 +270,7 @@ def main():
             redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
             retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.25),
             loop_rate=_num("~loop_rate", 100.0), bundle=bundle, max_future=_num("~max_future", 0.5),
-            max_age=_num("~max_age", 30.0))
+            max_age=_num("~max_age", 120.0))
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)
