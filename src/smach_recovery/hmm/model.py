@@ -18,17 +18,21 @@ point parameters: the posterior means of W (A or mu), Sigma and of the
 transition rows / initial distribution.
 """
 
+import os
 import time
 
 import numpy as np
 
-from ..errors import DataError, ConfigError
+from ..errors import ConfigError, DataError, ModelFileError
 from ._blas import single_threaded_blas
-from .alloc import FiniteHMM, StickyHDPHMM
+from .alloc import AllocGlobal, FiniteHMM, StickyHDPHMM
+from .files import JSON_NAME, read_model_files, save_model
 from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
 from .memovb import MemoVB
-from .obs import AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
-from .vb import Composite, SeqBatch, run_vb, total
+from .obs import MNIW, AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
+from .params import check_params
+from .state import check_state_arrays, jsonable, parse_state_header
+from .vb import Composite, Globals, SeqBatch, run_vb, total
 
 __all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
 
@@ -185,16 +189,7 @@ class IntrospectionHMM:
         return OBSERVATIONS[self.obs](sF=self.sF, nu=self.nu, cov_floor=self.cov_floor)
 
     def _check_hyper(self):
-        if self.algo not in ALGORITHMS:
-            raise ConfigError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
-        if int(self.n_states) < 1:
-            raise ConfigError(f"n_states must be >= 1, got {self.n_states}")
-        if not 0.0 <= float(self.outlier_rate) < 1.0 or float(self.var_floor) < 0.0:
-            raise ConfigError(f"outlier_rate must be in [0, 1) and var_floor >= 0 "
-                              f"(got {self.outlier_rate}, {self.var_floor})")
-        for m in self.moves:
-            if m not in ("birth", "merge", "delete"):
-                raise ConfigError(f"unknown move {m!r}; expected birth, merge or delete")
+        check_params(self.get_params())
 
     # ------------------------------------------------------------ fitting
     def _init_labels(self, seqs, K, rng):
@@ -426,12 +421,86 @@ class IntrospectionHMM:
         return OnlineFilter(np.log(self.startprob_), self.transmat_, kernel)
 
     # ------------------------------------------------------------ files
-    def save(self, directory):
-        """Write ``model.npz`` + ``model.json`` (schema-versioned, no pickle)."""
-        from .files import save_model
-        save_model(self, directory)
+    def save(self, directory, atomic=True):
+        """Write ``model.npz`` + ``model.json`` (schema-versioned, no pickle); ``atomic``: replace
+        ``directory`` as one unit (see :func:`~smach_recovery.hmm.files.save_model`)."""
+        save_model(self, directory, atomic=atomic)
 
     @classmethod
     def load(cls, directory):
-        from .files import load_model
-        return load_model(directory)
+        """Read a model written by :meth:`save` (:class:`ModelFileError` naming the file otherwise)."""
+        header, arrays = read_model_files(directory)
+        return cls.from_state(header, arrays, source=os.path.join(os.fspath(directory), JSON_NAME))
+
+    def to_state(self):
+        """``(header, arrays)``: the JSON-able description and the float arrays of a fitted model."""
+        self._check_fitted()
+        g = self.globals_
+        D = self.n_features_in_
+        arrays = {
+            "obs_nu": g.obs.nu, "obs_B": g.obs.B, "obs_M": g.obs.M, "obs_V": g.obs.V,
+            "prior_nu": self.obs_prior_.nu, "prior_B": self.obs_prior_.B,
+            "prior_M": self.obs_prior_.M, "prior_V": self.obs_prior_.V,
+            "alloc_prior_rows": g.alloc.prior_rows, "alloc_prior_start": g.alloc.prior_start,
+            "alloc_theta_rows": g.alloc.theta_rows, "alloc_theta_start": g.alloc.theta_start,
+            "init_cov": self.init_cov_, "shift": self.shift_, "scale": self.scale_,
+            "state_counts": self.state_counts_,
+            "known_dims": np.asarray(getattr(self, "known_", np.ones(D, bool)), float),
+            "stuck_run": np.asarray(getattr(self, "stuck_run_", np.full(D, 2)), float),
+        }
+        if g.alloc.beta is not None:
+            arrays["alloc_beta"] = g.alloc.beta
+        header = {
+            "alloc": self.allocation_.name,
+            "alloc_params": jsonable(self.allocation_.get_params()),
+            "obs": self.observation_.name,
+            "obs_params": jsonable(self.observation_.get_params()),
+            "params": {k: jsonable(v) for k, v in self.get_params().items()
+                       if k not in ("alloc", "obs", "random_state")},
+            "n_features": int(D),
+            "n_states": int(g.K),
+            "n_active_states": int(self.n_states_),
+            "elbo": float(self.elbo_),
+            "n_iter": int(self.n_iter_),
+        }
+        return header, arrays
+
+    @classmethod
+    def from_state(cls, header, arrays, source="model state"):
+        """The model described by :meth:`to_state`'s ``(header, arrays)``; every hyperparameter is
+        range-checked and every array's shape checked.  :class:`ModelFileError` naming ``source``."""
+        alloc, obs, params, D, K = parse_state_header(header, source, ALLOCATIONS, OBSERVATIONS)
+        try:
+            allocation = ALLOCATIONS[alloc](**check_params(header["alloc_params"], source, allow_default=False))
+            observation = OBSERVATIONS[obs](**check_params(header["obs_params"], source, allow_default=False))
+            model = cls(alloc=alloc, obs=obs, **check_params(params, source))
+        except (ConfigError, TypeError) as exc:
+            raise ModelFileError(f"{source}: invalid model parameters ({exc})") from None
+        a = check_state_arrays(arrays, observation.n_regressors(D), D, K, source)
+        try:
+            model.obs_prior_ = MNIW(a["prior_nu"], a["prior_B"], a["prior_M"], a["prior_V"])
+            obs_post = MNIW(a["obs_nu"], a["obs_B"], a["obs_M"], a["obs_V"])
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ModelFileError(f"{source}: model parameters are invalid ({exc})") from None
+        ag = AllocGlobal(a["alloc_prior_rows"], a["alloc_prior_start"], a["alloc_theta_rows"],
+                         a["alloc_theta_start"], a.get("alloc_beta"))
+        if np.any(a["scale"] <= 0):
+            raise ModelFileError(f"{source}: scale must be positive, got {a['scale'].tolist()}")
+        model.allocation_, model.observation_ = allocation, observation
+        model.init_cov_, model.shift_, model.scale_ = a["init_cov"], a["shift"], a["scale"]
+        model.state_counts_ = a["state_counts"]
+        model.known_ = a["known_dims"] > 0.5 if "known_dims" in a else np.ones(D, dtype=bool)
+        model.stuck_run_ = (np.rint(a["stuck_run"]).astype(np.int64) if "stuck_run" in a
+                            else np.full(D, 2, dtype=np.int64))
+        model.globals_ = Globals(ag, obs_post)
+        model.elbo_ = float(header.get("elbo", float("nan")))
+        model.elbo_history_ = []
+        model.n_iter_ = int(header.get("n_iter", 0))
+        model.n_features_in_ = D
+        model.fit_time_ = float("nan")
+        try:
+            model._set_point()
+        except np.linalg.LinAlgError as exc:
+            raise ModelFileError(f"{source}: model parameters are invalid ({exc})") from None
+        return model
+
