@@ -281,16 +281,16 @@ _CHILD = textwrap.dedent("""
 def sigkill_writer(script, args, rng, ready, min_delay=0.0, max_delay=0.3):
     """Start ``script`` with ``args``, wait until it printed ``ready`` lines, SIGKILL it after a
     random delay; returns the number of lines it printed."""
-    proc = subprocess.Popen([sys.executable, "-c", script, *args], stdout=subprocess.PIPE, text=True)
-    try:
-        for _ in range(ready):
-            assert proc.stdout.readline(), "the writer died before it was ready"
-        time.sleep(rng.uniform(min_delay, max_delay))
-        proc.send_signal(signal.SIGKILL)
-        rest = proc.stdout.read()
-    finally:
-        proc.kill()
-        proc.wait()
+    with subprocess.Popen([sys.executable, "-c", script, *args], stdout=subprocess.PIPE, text=True) as proc:
+        try:
+            for _ in range(ready):
+                assert proc.stdout.readline(), "the writer died before it was ready"
+            time.sleep(rng.uniform(min_delay, max_delay))
+            proc.send_signal(signal.SIGKILL)
+            rest = proc.stdout.read()
+        finally:
+            proc.kill()
+            proc.wait()
     assert proc.returncode == -signal.SIGKILL
     return ready + len(rest.split())
 
