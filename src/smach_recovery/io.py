@@ -51,6 +51,7 @@ __all__ = [
     "atomic_directory",
     "recover_directory",
     "restore_missing",
+    "writer_lock",
     "exchange_paths",
     "STALE_AGE",
     "atomic_write_bytes",
@@ -348,6 +349,20 @@ def _swap_in(tmp, target, parent, name):
     finally:
         os.close(fd)
     return old
+
+
+@contextmanager
+def writer_lock(target):
+    """Hold an exclusive ``flock`` on ``<parent>/.<name>.lock`` -- for writers that read the
+    current version of ``target`` and write the next (read-modify-write), one at a time."""
+    target, parent, name = _split_target(target)
+    os.makedirs(parent, exist_ok=True)
+    fd = os.open(os.path.join(parent, f".{name}.lock"), os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 @contextmanager

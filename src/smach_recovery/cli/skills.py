@@ -16,7 +16,8 @@ def add_parser(sub):
     learn.add_argument("--n-weights", type=int, default=None, help="basis functions per dimension")
     ls = s.add_parser("list", help="list the skills of a library")
     ls.add_argument("library")
-    ck = s.add_parser("check", help="exit 0 only if every skill of the graph loads from the library")
+    ck = s.add_parser("check", help="exit 0 only if every file of the library matches the checksum of its "
+                                    "index and every skill of the graph loads")
     ck.add_argument("library")
     ck.add_argument("--graph", default=None, help="task graph JSON (default: the nominal kitting graph)")
     return p
@@ -74,13 +75,18 @@ def _list(args):
 
 
 def _check(args):
+    from ..errors import ModelFileError
     from ..skills import SkillLibrary
     from ..task.graph import TaskGraph
     from ..task.kitting import kitting_graph
 
     graph = TaskGraph.load(args.graph) if args.graph else kitting_graph()
     lib = SkillLibrary(args.library)
+    problems = lib.verify()           # every listed file against the index's checksum
+    if problems:
+        raise ModelFileError(f"skill library {args.library} is inconsistent: " + "; ".join(problems))
     for spec in graph.nodes.values():
         lib.load(spec.skill)          # ModelFileError names the file and the cause
-    print(f"{args.library}: all {len(graph.nodes)} skills of graph '{graph.name}' load")
+    print(f"{args.library}: all {len(graph.nodes)} skills of graph '{graph.name}' load, "
+          f"every file matches index.json")
     return 0

@@ -4,7 +4,7 @@ Layout::
 
     <library>/index.json     schema_version + one record per skill
     <library>/<name>.npz     the skill's arrays (CartesianSkill.to_arrays), read with allow_pickle=False
-    <library>/.lock          advisory lock taken while saving (one writer at a time)
+    <parent>/.<library>.lock advisory lock taken while saving (one writer at a time)
 
 An index record::
 
@@ -14,27 +14,28 @@ An index record::
      "dmp": {"n_weights_per_dim": ..., "goal_phase": ..., "alpha_y": [6], "beta_y": [6]},
      "fit": {"pos_rmse": ..., ...}, "adaptive_goal": [7] | null, "metadata": {...}}
 
-Writes are crash-safe: every file is written atomically (temp file + rename,
-:mod:`smach_recovery.io`).  Overwriting an existing skill is two-phase: the
-index first records the new file's digest as ``pending_sha256``, then the npz
-is replaced, then the index is finalised; a crash at any point leaves a
-library whose every listed skill loads (old or new version), never a
-checksum failure.  A new skill's npz is written before it is listed.
+The library changes as one unit: :meth:`SkillLibrary.save_all` writes the
+next version of the whole directory (the skills it keeps, the new ones, the
+index) next to it and swaps it in atomically
+(:func:`smach_recovery.io.atomic_directory`), so a crash (even SIGKILL) leaves
+the old library or the new one, never skills of two recordings under one
+index.  :meth:`SkillLibrary.verify` checks every listed file against the
+index's checksum (``skills check``).  Libraries written by earlier versions,
+whose interrupted overwrite left a ``pending_sha256`` in a record, still load.
 """
 
 import datetime
-import fcntl
 import io as _io
 import json
 import os
 import re
 import time
-from contextlib import contextmanager
 
 import numpy as np
 
 from ..errors import DataError, ModelFileError
-from ..io import atomic_write_bytes, read_json, read_npz, sha256_bytes, write_json
+from ..io import (atomic_directory, atomic_write_bytes, read_json, read_npz, restore_missing, sha256_bytes,
+                  write_json, writer_lock)
 from .dmp import CartesianSkill
 
 __all__ = ["SkillLibrary", "SCHEMA_VERSION", "INDEX_NAME"]
@@ -76,6 +77,7 @@ class SkillLibrary:
 
     # ------------------------------------------------------------------ index
     def exists(self):
+        restore_missing(self.path)
         return os.path.isfile(self.index_path)
 
     def _empty_index(self):
@@ -154,39 +156,34 @@ class SkillLibrary:
         except DataError as exc:
             raise ModelFileError(f"skill file {path} is incompatible or corrupt: {exc}") from None
 
+    def verify(self):
+        """Problems of the library as a list of messages (empty: every file listed in the index
+        is there with the checksum the index records, and no unlisted skill file is present)."""
+        index = self._read_index()
+        problems, listed = [], set()
+        for name, record in sorted(index["skills"].items()):
+            path = os.path.join(self.path, os.path.basename(record["file"]))
+            listed.add(os.path.basename(record["file"]))
+            try:
+                with open(path, "rb") as handle:
+                    digest = sha256_bytes(handle.read())
+            except FileNotFoundError:
+                problems.append(f"skill {name!r}: file {path} is missing")
+                continue
+            if digest not in (record["sha256"], record.get("pending_sha256")):
+                problems.append(f"skill {name!r}: {path} has sha256 {digest}, the index records "
+                                f"{record['sha256']} (a file from another version of the library)")
+        for extra in sorted(set(os.listdir(self.path)) - listed):
+            if extra.endswith(".npz"):
+                problems.append(f"{os.path.join(self.path, extra)} is not listed in {self.index_path}")
+        return problems
+
     # ------------------------------------------------------------------ write
-    @contextmanager
-    def _lock(self):
-        os.makedirs(self.path, exist_ok=True)
-        fd = os.open(os.path.join(self.path, ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            yield
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-            os.close(fd)
-
-    def save(self, skill, source_bag=None, metadata=None):
-        """Write ``skill`` as ``<name>.npz`` and list it in the index; returns its record.
-
-        ``source_bag``: path of the recording it was learned from (or None);
-        ``metadata``: extra JSON-serialisable demo metadata (e.g. seed, context).
-        """
-        if not isinstance(skill, CartesianSkill):
-            raise DataError(f"SkillLibrary.save expects a CartesianSkill, got {type(skill).__name__}")
-        name = _check_name(skill.name)
-        try:
-            metadata = json.loads(json.dumps(metadata if metadata is not None else {}))
-        except (TypeError, ValueError) as exc:
-            raise DataError(f"metadata of skill {name!r} is not JSON-serialisable: {exc}") from None
-        data = _npz_bytes(skill.to_arrays())
-        digest = sha256_bytes(data)
-        filename = name + ".npz"
-        created = datetime.datetime.fromtimestamp(self._clock(), datetime.timezone.utc).isoformat()
-        record = {
-            "file": filename,
+    def _new_record(self, skill, digest, source_bag, metadata):
+        return {
+            "file": skill.name + ".npz",
             "sha256": digest,
-            "created": created,
+            "created": datetime.datetime.fromtimestamp(self._clock(), datetime.timezone.utc).isoformat(),
             "source_bag": None if source_bag is None else os.fspath(source_bag),
             "demo": {
                 "duration": skill.duration,
@@ -205,18 +202,54 @@ class SkillLibrary:
             "adaptive_goal": None if skill.adaptive_goal is None else skill.adaptive_goal.to_list(),
             "metadata": metadata,
         }
-        with self._lock():
+
+    def save(self, skill, source_bag=None, metadata=None):
+        """Write ``skill`` as ``<name>.npz`` and list it in the index; returns its record.
+
+        ``source_bag``: path of the recording it was learned from (or None);
+        ``metadata``: extra JSON-serialisable demo metadata (e.g. seed, context).
+        """
+        return self.save_all([skill], source_bag=source_bag, metadata=metadata)[0]
+
+    def save_all(self, skills, source_bag=None, metadata=None):
+        """Add or replace ``skills`` (CartesianSkill objects) in one atomic change of the library;
+        the other skills are kept.  Returns their records."""
+        skills = list(skills)
+        for skill in skills:
+            if not isinstance(skill, CartesianSkill):
+                raise DataError(f"SkillLibrary.save expects a CartesianSkill, got {type(skill).__name__}")
+            _check_name(skill.name)
+        names = [s.name for s in skills]
+        if len(set(names)) != len(names):
+            raise DataError(f"SkillLibrary.save_all: skill names must be distinct, got {names}")
+        try:
+            metadata = json.loads(json.dumps(metadata if metadata is not None else {}))
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"metadata of skills {names} is not JSON-serialisable: {exc}") from None
+        blobs = [_npz_bytes(s.to_arrays()) for s in skills]
+        records = [self._new_record(s, sha256_bytes(b), source_bag, metadata) for s, b in zip(skills, blobs)]
+        with writer_lock(self.path), atomic_directory(self.path, marker=INDEX_NAME) as tmp:
             index = self._read_index(missing_ok=True)
-            old = index["skills"].get(name)
-            old_path = None if old is None else os.path.join(self.path, old["file"])
-            if old is not None and os.path.exists(old_path):
-                if old.get("pending_sha256"):  # an earlier overwrite was interrupted
-                    with open(old_path, "rb") as handle:
-                        if sha256_bytes(handle.read()) == old["pending_sha256"]:
-                            old = dict(old, sha256=old["pending_sha256"])
-                index["skills"][name] = dict(old, pending_sha256=digest)
-                write_json(self.index_path, index)
-            atomic_write_bytes(os.path.join(self.path, filename), data)
-            index["skills"][name] = record
-            write_json(self.index_path, index)
-        return json.loads(json.dumps(record))
+            for name, old in sorted(index["skills"].items()):
+                if name not in names:          # kept: copied into the next version as it is
+                    index["skills"][name] = self._copy_kept(name, old, tmp)
+            for skill, data, record in zip(skills, blobs, records):
+                atomic_write_bytes(os.path.join(tmp, record["file"]), data)
+                index["skills"][skill.name] = record
+            write_json(os.path.join(tmp, INDEX_NAME), index)
+        return json.loads(json.dumps(records))
+
+    def _copy_kept(self, name, record, tmp):
+        src = os.path.join(self.path, os.path.basename(record["file"]))
+        try:
+            with open(src, "rb") as handle:
+                data = handle.read()
+        except FileNotFoundError:
+            raise ModelFileError(f"skill file not found: {src} (listed in {self.index_path}); "
+                                 f"not writing a library that lists a missing file") from None
+        digest = sha256_bytes(data)
+        record = dict(record)
+        if record.pop("pending_sha256", None) == digest:       # an old interrupted overwrite
+            record["sha256"] = digest
+        atomic_write_bytes(os.path.join(tmp, os.path.basename(record["file"])), data)
+        return record

@@ -66,8 +66,7 @@ def learn_skills_from_recording(stamps, poses, tag_stamps, tags, graph, library,
     if missing:   # save nothing: a library missing skills would only fail later, on the robot
         raise DataError(f"the recording{' ' + str(source) if source else ''} holds no demonstration for "
                         f"{missing} (tags seen: {sorted(int(t) for t in segments)})")
-    for skill in learned:
-        library.save(skill, source_bag=source)
+    library.save_all(learned, source_bag=source)
     return report
 
 

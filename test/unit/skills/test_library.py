@@ -170,11 +170,20 @@ def _read(path):
         return handle.read()
 
 
+def _snapshot(path):
+    return {name: _read(os.path.join(path, name)) for name in _listing(path)}
+
+
+def _variant(skill, name=None, shift=1.0):
+    out = CartesianSkill.from_arrays(name or skill.name, skill.to_arrays())
+    out.weights = out.weights + shift
+    return out
+
+
 def test_crash_during_write_keeps_old_files(library, skill, monkeypatch):
     path = library.path
-    before = {name: _read(os.path.join(path, name)) for name in _listing(path) if name != ".lock"}
-    changed = CartesianSkill.from_arrays(skill.name, skill.to_arrays())
-    changed.weights = changed.weights + 1.0
+    before = _snapshot(path)
+    changed = _variant(skill)
 
     def boom(src, dst):
         raise OSError("simulated crash")
@@ -183,37 +192,116 @@ def test_crash_during_write_keeps_old_files(library, skill, monkeypatch):
     with pytest.raises(OSError, match="simulated crash"):
         library.save(changed)
     monkeypatch.undo()
-    assert _listing(path) == sorted(list(before) + [".lock"])      # no stray temp files
-    for name, data in before.items():
-        assert _read(os.path.join(path, name)) == data
+    assert _snapshot(path) == before                                     # untouched, no stray temp files
+    assert sorted(os.listdir(os.path.dirname(path))) == [".skills.lock", "skills"]
     _assert_same(library.load(skill.name), skill)
 
 
-@pytest.mark.parametrize("crash_at", [1, 2])
-def test_crash_between_npz_and_index(library, skill, monkeypatch, crash_at):
-    """Overwrite interrupted after the pending index (1) or after the npz (2): still loads."""
-    changed = CartesianSkill.from_arrays(skill.name, skill.to_arrays())
-    changed.weights = changed.weights + 1.0
-    real_replace = os.replace
-    calls = []
+@pytest.mark.parametrize("crash_at", range(5))
+def test_crash_after_any_file_keeps_the_whole_old_library(library, skill, monkeypatch, crash_at):
+    """Learning a recording (three skills: two replaced, one kept, one new) interrupted after
+    file ``crash_at``: the library is the old one, every file as it was."""
+    library.save(_variant(skill, "place", 2.0))
+    library.save(_variant(skill, "pick", 3.0))
+    before = _snapshot(library.path)
+    real, calls = srio.atomic_write_bytes, []
 
-    def replace(src, dst):
-        calls.append(dst)
+    def failing(path, data):
+        calls.append(path)
         if len(calls) > crash_at:
             raise OSError("simulated crash")
-        real_replace(src, dst)
+        real(path, data)
 
-    monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(OSError):
-        library.save(changed)
+    import smach_recovery.skills.library as library_module
+    monkeypatch.setattr(srio, "atomic_write_bytes", failing)              # write_json's
+    monkeypatch.setattr(library_module, "atomic_write_bytes", failing)    # the skill files'
+    with pytest.raises(OSError, match="simulated crash"):      # 1 kept + 3 new files + the index
+        library.save_all([_variant(skill), _variant(skill, "place", 5.0), _variant(skill, "new", 6.0)])
     monkeypatch.undo()
-    assert not [n for n in os.listdir(library.path) if n.endswith(".tmp")]
-    loaded = library.load(skill.name)
-    expected = skill if crash_at == 1 else changed
-    _assert_same(loaded, expected)
-    library.save(changed)  # the next save completes normally
+    assert _snapshot(library.path) == before
+    assert library.verify() == []
+    _assert_same(library.load("place"), _variant(skill, "place", 2.0))
+
+
+def test_save_all_replaces_several_skills_in_one_step(library, skill):
+    library.save(_variant(skill, "place", 2.0), source_bag="/a.bag")
+    records = library.save_all([_variant(skill, shift=4.0), _variant(skill, "place", 5.0)], source_bag="/b.bag")
+    assert [r["source_bag"] for r in records] == ["/b.bag", "/b.bag"]
+    assert {library.info(n)["source_bag"] for n in library.names()} == {"/b.bag"}
+    _assert_same(library.load("place"), _variant(skill, "place", 5.0))
+    assert library.verify() == []
+    with pytest.raises(DataError, match="distinct"):
+        library.save_all([skill, skill])
+
+
+def test_a_mixed_library_is_detected(library, skill, tmp_path):
+    """A skill file of another version (here: of another library) under this index."""
+    other = SkillLibrary(tmp_path / "other")
+    other.save(_variant(skill))
+    with open(os.path.join(library.path, "move_to_box.npz"), "wb") as handle:
+        handle.write(_read(os.path.join(other.path, "move_to_box.npz")))
+    problems = library.verify()
+    assert len(problems) == 1 and "'move_to_box'" in problems[0] and "another version" in problems[0]
+    with open(os.path.join(library.path, "stray.npz"), "wb") as handle:
+        handle.write(b"x")
+    assert any("stray.npz is not listed" in p for p in library.verify())
+
+
+def test_library_with_an_interrupted_old_style_overwrite_still_loads(library, skill):
+    """Libraries written before the atomic swap could hold a ``pending_sha256`` record."""
+    changed = _variant(skill)
+    srio.write_npz(os.path.join(library.path, "move_to_box.npz"), changed.to_arrays())
+    index = srio.read_json(library.index_path)
+    data = _read(os.path.join(library.path, "move_to_box.npz"))
+    index["skills"]["move_to_box"]["pending_sha256"] = srio.sha256_bytes(data)
+    srio.write_json(library.index_path, index)
     _assert_same(library.load(skill.name), changed)
+    assert library.verify() == []
+    library.save(_variant(skill, "place"))                  # the next save finalises the record
     assert "pending_sha256" not in library.info(skill.name)
+    _assert_same(library.load(skill.name), changed)
+
+
+_LEARN_LOOP = """
+import sys
+sys.path.insert(0, {src!r})
+from smach_recovery.skills import CartesianSkill, SkillLibrary
+from smach_recovery.io import read_npz
+base = CartesianSkill.from_arrays("base", read_npz(sys.argv[2]))
+lib = SkillLibrary(sys.argv[1])
+def variant(name, shift):
+    s = CartesianSkill.from_arrays(name, base.to_arrays())
+    s.weights = s.weights + shift
+    return s
+print("ready", flush=True)
+i = 0
+while True:
+    lib.save_all([variant(n, i) for n in ("a", "b", "c", "d", "e")], source_bag=f"/rec_{{i}}.bag")
+    i += 1
+"""
+
+
+def test_sigkill_during_learn_never_mixes_recordings(tmp_path, skill):
+    """A child learns 'recordings' in a loop (five skills each) and is SIGKILLed at a seeded
+    random moment, ten times: every skill of the library always comes from one recording."""
+    import random
+    from test.unit.test_io import ROOT, sigkill_writer
+    base = tmp_path / "base.npz"
+    srio.write_npz(base, skill.to_arrays())
+    target = tmp_path / "lib"
+    script = _LEARN_LOOP.format(src=os.path.join(ROOT, "src"))
+    rng = random.Random(99)
+    for _ in range(10):
+        sigkill_writer(script, [str(target), str(base)], rng, ready=1, max_delay=0.2)
+        lib = SkillLibrary(target)
+        if not lib.exists():
+            continue
+        assert lib.verify() == []
+        sources = {lib.info(n)["source_bag"] for n in lib.names()}
+        assert len(sources) == 1 and lib.names() == ["a", "b", "c", "d", "e"], sources
+        i = int(sources.pop()[len("/rec_"):-len(".bag")])
+        for n in lib.names():
+            _assert_same(lib.load(n), _variant(CartesianSkill.from_arrays(n, skill.to_arrays()), shift=i))
 
 
 def test_new_skill_is_listed_only_after_its_file(tmp_path, skill, monkeypatch):
@@ -230,3 +318,20 @@ def test_new_skill_is_listed_only_after_its_file(tmp_path, skill, monkeypatch):
         lib.save(skill)
     monkeypatch.undo()
     assert "move_to_box" not in lib
+
+
+def test_skills_check_detects_a_mixed_library(tmp_path, capsys):
+    """``skills check``: the fixture library passes; with one file of another library it exits 2."""
+    import shutil
+    from smach_recovery.cli import main
+    from test.unit.test_io import ROOT
+    lib = tmp_path / "skills"
+    shutil.copytree(os.path.join(ROOT, "test", "data", "skills"), lib)
+    assert main(["skills", "check", str(lib)]) == 0
+    assert "every file matches index.json" in capsys.readouterr().out
+    other = SkillLibrary(tmp_path / "other")
+    other.save(_variant(SkillLibrary(lib).load("place")))
+    (lib / "place.npz").write_bytes(_read(tmp_path / "other" / "place.npz"))
+    assert main(["skills", "check", str(lib)]) == 2
+    err = capsys.readouterr().err
+    assert "error: skill library" in err and "'place'" in err and "another version" in err
