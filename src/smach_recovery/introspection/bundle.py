@@ -6,20 +6,20 @@ A bundle directory::
     nodes/node_<id>/         nominal sHDP-VAR-HMM of each node (hmm model files)
     classes/<LABEL>/         one sHDP-VAR-HMM per anomaly class
 
-is written into a temporary sibling directory and renamed into place, so a
-crash never leaves a half-written bundle.
+is one artifact: :func:`train_bundle` writes it into a temporary sibling and
+swaps it in atomically (:func:`smach_recovery.io.atomic_directory`), so a
+crash (even SIGKILL) leaves the old bundle or the new one, and the leftovers
+of a killed run are removed by the next ``train`` to the same path.
 """
 
 import glob
 import os
 import re
-import shutil
-import tempfile
 
 import numpy as np
 
 from ..errors import DataError, ModelFileError
-from ..io import check_schema_version, read_json, write_json
+from ..io import atomic_directory, check_schema_version, read_json, restore_missing, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
 
@@ -68,6 +68,7 @@ class IntrospectionBundle:
     def load(cls, path):
         from ..hmm import IntrospectionHMM
 
+        restore_missing(path)
         manifest = read_json(os.path.join(path, "manifest.json"), "introspection bundle manifest")
         check_schema_version(manifest, BUNDLE_SCHEMA_VERSION, f"{path}/manifest.json", "bundle")
         detectors = {}
@@ -161,9 +162,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     class_params = dict(params, **(CLASS_OVERRIDES if class_hmm_params is None else class_hmm_params))
     rule_obj = rule_from_dict(rule)
     say = progress or (lambda *_: None)
-    parent = os.path.dirname(os.path.abspath(out_dir))
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix="." + os.path.basename(out_dir) + ".", dir=parent)
+    nominal, anomaly = _dataset_files(dataset_dir)
     manifest = {"schema_version": BUNDLE_SCHEMA_VERSION, "hmm": params, "detector_hmm": detector_params, "class_hmm": class_params,
                 "rule": rule_obj.to_dict(),
                 "class_fit": {"k_splits": class_fit_splits, "restarts": restarts},
@@ -171,19 +170,18 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
-    try:
-        ds_manifest = os.path.join(dataset_dir, "manifest.json")
-        rate = 200.0
-        if os.path.exists(ds_manifest):
-            dsm = read_json(ds_manifest, "dataset manifest")
-            manifest["features"] = dsm.get("features")
-            rate = float(dsm.get("rate", rate))
-        if not (isinstance(gradient_window, (int, float)) and 0 <= gradient_window <= 2.0):
-            raise DataError(f"gradient_window must be in [0, 2] s, got {gradient_window!r}")
-        win_steps = max(1, int(round(float(gradient_window) * rate)))
-        manifest["gradient_window"] = {"seconds": float(gradient_window), "steps": win_steps, "rate": rate}
-        for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
-            node_id = int(re.search(r"nominal_node_(\d+)\.npz$", path).group(1))
+    ds_manifest = os.path.join(dataset_dir, "manifest.json")
+    rate = 200.0
+    if os.path.exists(ds_manifest):
+        dsm = read_json(ds_manifest, "dataset manifest")
+        manifest["features"] = dsm.get("features")
+        rate = float(dsm.get("rate", rate))
+    if not (isinstance(gradient_window, (int, float)) and 0 <= gradient_window <= 2.0):
+        raise DataError(f"gradient_window must be in [0, 2] s, got {gradient_window!r}")
+    win_steps = max(1, int(round(float(gradient_window) * rate)))
+    manifest["gradient_window"] = {"seconds": float(gradient_window), "steps": win_steps, "rate": rate}
+    with atomic_directory(out_dir, marker="manifest.json") as tmp:
+        for node_id, path in nominal:
             seqs = _sequences(path)
             dims.update(s.shape[1] for s in seqs)
             if len(seqs) < min_nominal_runs:
@@ -195,13 +193,12 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             det = ForwardGradientDetector.fit(model, seqs, rule_obj, warmup, min_runs=min_nominal_runs,
                                               window=win_steps)
             rel = os.path.join("nodes", f"node_{node_id}")
-            model.save(os.path.join(tmp, rel))
+            model.save(os.path.join(tmp, rel), atomic=False)    # the bundle is swapped in as a whole
             manifest["nodes"][str(node_id)] = {"dir": rel, "threshold": det.threshold, "warmup": warmup,
                                                "gradient_window_steps": win_steps,
                                                "runs": len(seqs), "states": int(model.n_states_)}
         class_windows = {}
-        for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
-            label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
+        for label, path in anomaly:
             seqs = _sequences(path)
             dims.update(s.shape[1] for s in seqs)
             if len(seqs) < 2:
@@ -212,7 +209,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             model, report = fit_algorithm1(seqs, class_params, k_splits=min(class_fit_splits, len(seqs)),
                                            n_restarts=restarts, seed=seed)
             rel = os.path.join("classes", label)
-            model.save(os.path.join(tmp, rel))
+            model.save(os.path.join(tmp, rel), atomic=False)
             manifest["classes"][label] = {"dir": rel, "windows": len(seqs), "states": int(model.n_states_),
                                           "floor": AnomalyClassifier.floor_from_training(model, seqs),
                                           "floor_from": "training windows"}
@@ -227,14 +224,28 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             raise DataError(f"{dataset_dir}: sequences disagree on the feature dimension: {sorted(dims)}")
         manifest["dim"] = dims.pop()
         write_json(os.path.join(tmp, "manifest.json"), manifest)
-        if os.path.exists(out_dir):
-            old = tmp + ".old"
-            os.rename(out_dir, old)
-            os.rename(tmp, out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return manifest
+
+
+_NOMINAL_RE = re.compile(r"^nominal_node_(\d+)\.npz$")
+_ANOMALY_RE = re.compile(r"^anomaly_(.+)\.npz$")
+
+
+def _dataset_files(dataset_dir):
+    """``([(node id, path)], [(label, path)])`` of a dataset directory, sorted as before;
+    :class:`DataError` if the directory is missing or a file name does not parse."""
+    if not os.path.exists(dataset_dir):
+        raise DataError(f"dataset directory not found: {dataset_dir}")
+    if not os.path.isdir(dataset_dir):
+        raise DataError(f"dataset {dataset_dir} is not a directory (expected a directory of "
+                        f"nominal_node_<id>.npz and anomaly_<LABEL>.npz files)")
+    nominal, anomaly = [], []
+    for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
+        m = _NOMINAL_RE.match(os.path.basename(path))
+        if m is None:
+            raise DataError(f"dataset file {path}: expected a name nominal_node_<integer node id>.npz, "
+                            f"got {os.path.basename(path)!r}")
+        nominal.append((int(m.group(1)), path))
+    for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
+        anomaly.append((_ANOMALY_RE.match(os.path.basename(path)).group(1), path))
+    return nominal, anomaly
