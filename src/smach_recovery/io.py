@@ -123,6 +123,12 @@ def read_json(path, what="JSON file"):
         raise ModelFileError(f"{what} not found: {path}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{what} {path} is corrupt (not valid JSON: {exc})") from None
+    except RecursionError:
+        raise ModelFileError(f"{what} {path} is corrupt (JSON nested too deeply to read, "
+                             f"expected at most a few hundred levels)") from None
+    except OSError as exc:
+        raise ModelFileError(f"{what} {path} cannot be read ({exc.strerror or exc}; expected a readable "
+                             f"file)") from None
 
 
 def check_schema_version(data, expected, source, kind):
@@ -154,6 +160,9 @@ def read_npz(path, what="array file", expected_sha256=None):
             data = handle.read()
     except FileNotFoundError:
         raise ModelFileError(f"{what} not found: {path}") from None
+    except OSError as exc:       # a directory, no permission, ...
+        raise ModelFileError(f"{what} {path} cannot be read ({exc.strerror or exc}; expected a readable "
+                             f".npz file)") from None
     if expected_sha256 is not None and sha256_bytes(data) != expected_sha256:
         raise ModelFileError(
             f"{what} {path} does not match its recorded checksum (tampered or truncated)")

@@ -35,11 +35,12 @@ def run(args):
             return 0
         graph = _load(args.graph)
         if args.graph_command == "show":
+            graph.validate(goal_rules=default_rules())     # an invalid graph: its errors, exit 2
             print(f"graph '{graph.name}', start: {graph.start}")
             for spec in sorted(graph.nodes.values(), key=lambda s: s.node_id):
                 extra = f", parent {spec.parent}" if spec.parent else ""
-                print(f"  [{spec.node_id}] {spec.name:18s} {spec.kind:8s} skill {spec.skill:18s} "
-                      f"goal {spec.goal_rule:9s} behaviour {spec.behavior} -> {', '.join(spec.successors)}"
+                print(f"  [{spec.node_id}] {spec.name!s:18s} {spec.kind!s:8s} skill {spec.skill!s:18s} "
+                      f"goal {spec.goal_rule!s:9s} behaviour {spec.behavior} -> {', '.join(spec.successors)}"
                       f" ({spec.successor_rule}{extra})")
             return 0
         skills = None

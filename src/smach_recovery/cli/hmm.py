@@ -93,13 +93,21 @@ def run(args):
 def _fit(args):
     import time
 
-    from ..errors import ConfigError
-    from ..io import write_json
+    from ..errors import ConfigError, ModelFileError
+    from ..hmm.params import MAX_STATES, check_n_states_for_data
     from ..hmm.train import fit_algorithm1
+    from ..io import atomic_directory, write_json
 
     if args.K < 1 or args.restarts < 1 or args.folds < 1:
         raise ConfigError(f"--K, --restarts and --folds must be >= 1 (got {args.K}, {args.restarts}, {args.folds})")
+    if args.K > MAX_STATES:
+        raise ConfigError(f"--K {args.K} is too large: at most {MAX_STATES} states (the forward pass stores "
+                          f"a T x K and a K x K array)")
+    if os.path.lexists(args.out) and not os.path.isdir(args.out):
+        raise ModelFileError(f"--out {args.out} exists and is not a directory (expected a model directory "
+                             f"or a new path)")
     keys, seqs = load_sequences(args.data)
+    check_n_states_for_data(args.K, sum(s.shape[0] for s in seqs), source=f"--K for {args.data}")
     t0 = time.perf_counter()
     params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
               "max_iter": args.max_iter, "robust": not args.no_robust}
@@ -107,7 +115,6 @@ def _fit(args):
     model, report = fit_algorithm1(seqs, params, k_splits=args.folds, n_restarts=args.restarts,
                                    seed=args.seed, log=log)
     wall = time.perf_counter() - t0
-    model.save(args.out)
     summary = {
         "schema_version": 1,
         "data": os.path.abspath(args.data),
@@ -125,7 +132,9 @@ def _fit(args):
         "moves_accepted": getattr(model, "moves_accepted_", {}),
         "folds_report": report["folds"],
     }
-    write_json(os.path.join(args.out, "fit.json"), summary)
+    with atomic_directory(args.out, marker="model.json") as tmp:   # model and fit.json: one unit
+        model.save(tmp, atomic=False)
+        write_json(os.path.join(tmp, "fit.json"), summary)
     print(f"fitted {args.alloc}/{args.obs}/{args.algo} on {len(seqs)} sequences in {wall:.2f} s: "
           f"{model.n_states_} active states, ELBO {model.elbo_:.3f}; model in {args.out}")
     return 0
