@@ -252,7 +252,7 @@ def _anomaly_pairs(rec):
 def build_dataset(records, out_dir, window=2.0, max_nominal_runs=30, seed=0):
     """DatasetWriter files from the training records (nominal runs capped per node, seeded)."""
     from ..introspection import DatasetWriter
-    from ..io import read_npz, write_npz
+    from ..io import atomic_directory, read_npz, write_npz
 
     # trials have no recovery: what follows an anomaly is not nominal
     w = DatasetWriter(records[0].feature_names, 200.0, pre=window, post=window, min_gap=0.0,
@@ -261,20 +261,21 @@ def build_dataset(records, out_dir, window=2.0, max_nominal_runs=30, seed=0):
         pairs = _anomaly_pairs(rec)
         w.add_trial(rec.name, rec.t, rec.X, rec.tags, [p[0] for p in pairs], [p[1] for p in pairs],
                     source=f"trial_{rec.name}")
-    manifest = w.write(out_dir)
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(3,)))
-    capped = {}
-    for name, info in sorted(manifest["files"].items()):
-        if info["kind"] != "nominal" or info["sequences"] <= max_nominal_runs:
-            continue
-        path = os.path.join(out_dir, name)
-        data = read_npz(path, "dataset file")
-        keys = sorted(data)
-        keep = sorted(keys[i] for i in rng.choice(len(keys), max_nominal_runs, replace=False))
-        write_npz(path, {k: data[k] for k in keep})
-        capped[name] = {"available": len(keys), "used": max_nominal_runs}
-    manifest["capped"] = capped
-    write_json(os.path.join(out_dir, "manifest.json"), manifest)
+    with atomic_directory(out_dir, marker="manifest.json") as tmp:   # capped files and manifest: one unit
+        manifest = w.write(tmp, atomic=False)
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(3,)))
+        capped = {}
+        for name, info in sorted(manifest["files"].items()):
+            if info["kind"] != "nominal" or info["sequences"] <= max_nominal_runs:
+                continue
+            path = os.path.join(tmp, name)
+            data = read_npz(path, "dataset file")
+            keys = sorted(data)
+            keep = sorted(keys[i] for i in rng.choice(len(keys), max_nominal_runs, replace=False))
+            write_npz(path, {k: data[k] for k in keep})
+            capped[name] = {"available": len(keys), "used": max_nominal_runs}
+        manifest["capped"] = capped
+        write_json(os.path.join(tmp, "manifest.json"), manifest)
     return manifest
 
 

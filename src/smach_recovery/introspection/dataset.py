@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ConfigError, DataError
-from ..io import write_json, write_npz
+from ..io import atomic_directory, write_json, write_npz
 
 __all__ = [
     "KNOWN_LABELS",
@@ -309,8 +309,15 @@ class DatasetWriter:
         self._trials.append(rec)
         return rec
 
-    def write(self, directory):
-        """Write every npz plus ``manifest.json`` into ``directory``; returns the manifest."""
+    def write(self, directory, atomic=True):
+        """Write every npz plus ``manifest.json`` into ``directory``; returns the manifest.
+
+        ``atomic`` (default): the files form one artifact and replace ``directory`` as a
+        unit (:func:`smach_recovery.io.atomic_directory`); ``False``: write into ``directory``
+        as it is (e.g. the temporary directory of a caller's own atomic write)."""
+        if atomic:
+            with atomic_directory(directory, marker="manifest.json") as tmp:
+                return self.write(tmp, atomic=False)
         files = {}
         for node, seqs in sorted(self._nominal.items()):
             name = f"nominal_node_{node}.npz"

@@ -29,7 +29,7 @@ from ..errors import DataError, SmachRecoveryError
 from ..introspection.dataset import DatasetWriter, align_tags, read_anomaly_labels
 from ..introspection.features import Components, FeatureSpec, FeatureStream, Norm, default_spec
 from ..introspection.resample import accept_mask
-from ..io import write_json, write_npz
+from ..io import atomic_directory, write_json, write_npz
 from . import names
 
 __all__ = [
@@ -318,17 +318,17 @@ def extract_trials(trial_dirs, out_dir, spec=None, pre=2.0, post=2.0, min_gap=1.
                 log(f"    skipped window {s['label']} at {s['stamp']:.3f}: {s['reason']}")
         else:
             log(f"{head}: DISCARDED: {rec['reason']}")
-    manifest = writer.write(out_dir)
-    manifest["failed_trials"] = failed
-    s = manifest["summary"]
-    s["trials_failed"] = len(failed)
-    s["trials_total"] = len(trials)
-    s["anomaly_windows"] = {f["label"]: f["sequences"] for f in manifest["files"].values()
-                            if f["kind"] == "anomaly"}
-    s["nominal_segments"] = {str(f["node"]): f["sequences"] for f in manifest["files"].values()
-                             if f["kind"] == "nominal"}
-    write_json(os.path.join(out_dir, "manifest.json"), manifest)
-    _warn_stale(out_dir, manifest["files"], log)
+    with atomic_directory(out_dir, marker="manifest.json") as tmp:   # replaced as one unit
+        manifest = writer.write(tmp, atomic=False)
+        manifest["failed_trials"] = failed
+        s = manifest["summary"]
+        s["trials_failed"] = len(failed)
+        s["trials_total"] = len(trials)
+        s["anomaly_windows"] = {f["label"]: f["sequences"] for f in manifest["files"].values()
+                                if f["kind"] == "anomaly"}
+        s["nominal_segments"] = {str(f["node"]): f["sequences"] for f in manifest["files"].values()
+                                 if f["kind"] == "nominal"}
+        write_json(os.path.join(tmp, "manifest.json"), manifest)
     log(f"total: {len(trials)} trials: {s['trials_used']} used, {s['trials_discarded']} discarded, "
         f"{len(failed)} failed; anomaly windows {s['anomaly_windows'] or '{}'}; nominal segments per "
         f"node {s['nominal_segments'] or '{}'}; {time.monotonic() - t_start:.1f} s -> {out_dir}")
@@ -450,14 +450,6 @@ def _fmt_skipped(skipped):
     return ", ".join(f"tag {k}: {v['segments']} runs / {v['messages']} rows" for k, v in skipped.items())
 
 
-def _warn_stale(out_dir, files, log):
-    """Warn about .npz files in ``out_dir`` that this run did not write (an earlier run's)."""
-    stale = sorted(f for f in os.listdir(out_dir) if f.endswith(".npz") and f not in files)
-    if stale:
-        log(f"warning: {out_dir} also holds {stale}, not written by this run and not in its "
-            "manifest (use a fresh --out directory)")
-
-
 def _safe_key(name):
     import re
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("_") or "bag"
@@ -506,38 +498,38 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
             f"skipped (tag <= 0) {_fmt_skipped(rec['skipped_tags'])}"
             + (f"; dropped {rec['dropped_messages']} messages" if rec["dropped_messages"] else "")
             + (f"; {len(rec['short_segments'])} short segments left out" if rec["short_segments"] else ""))
-    files = {}
-    for k in sorted(seqs):
-        name = f"tag_{k}.npz"
-        files[name] = {"tag": k, "sequences": len(seqs[k]),
-                       "sha256": write_npz(os.path.join(out_dir, name), seqs[k])}
-    skipped = {}
-    for r in bag_recs:
-        for k, v in r.get("skipped_tags", {}).items():
-            d = skipped.setdefault(k, {"segments": 0, "messages": 0})
-            d["segments"] += v["segments"]
-            d["messages"] += v["messages"]
-    manifest = {
-        "schema_version": IMPORT_SCHEMA_VERSION,
-        "kind": "tag_multimodal_import",
-        "format": "one 2-D float64 array (T_i x D) per key; sequences in sorted key order",
-        "source_topic": topic, "source_type": TAG_MULTIMODAL_TYPE,
-        "feature_names": spec.feature_names, "dim": spec.dim,
-        "alignment": "per_message" if rate is None else "zero_order_hold",
-        "rate": 100.0 if rate is None else float(rate),
-        "features": spec.to_dict(),
-        "tags": {"0": "idle", "-1": "anomaly handling", "-2": "rollback", "-3": "human demonstration",
-                 ">0": "skill id", ">=1000": "recovery skill"},
-        "files": files, "bags": bag_recs,
-        "summary": {"bags": len(bags), "bags_used": sum(r.get("status") == "used" for r in bag_recs),
-                    "bags_failed": sum(r.get("status") == "failed" for r in bag_recs),
-                    "sequences_per_tag": {str(k): len(v) for k, v in sorted(seqs.items())},
-                    "skipped_tags": {str(k): v for k, v in sorted(skipped.items())}},
-    }
-    if rate is None:
-        manifest["features"]["alignment"] = "per_message"
-    write_json(os.path.join(out_dir, "manifest.json"), manifest)
-    _warn_stale(out_dir, files, log)
+    with atomic_directory(out_dir, marker="manifest.json") as tmp:   # replaced as one unit
+        files = {}
+        for k in sorted(seqs):
+            name = f"tag_{k}.npz"
+            files[name] = {"tag": k, "sequences": len(seqs[k]),
+                           "sha256": write_npz(os.path.join(tmp, name), seqs[k])}
+        skipped = {}
+        for r in bag_recs:
+            for k, v in r.get("skipped_tags", {}).items():
+                d = skipped.setdefault(k, {"segments": 0, "messages": 0})
+                d["segments"] += v["segments"]
+                d["messages"] += v["messages"]
+        manifest = {
+            "schema_version": IMPORT_SCHEMA_VERSION,
+            "kind": "tag_multimodal_import",
+            "format": "one 2-D float64 array (T_i x D) per key; sequences in sorted key order",
+            "source_topic": topic, "source_type": TAG_MULTIMODAL_TYPE,
+            "feature_names": spec.feature_names, "dim": spec.dim,
+            "alignment": "per_message" if rate is None else "zero_order_hold",
+            "rate": 100.0 if rate is None else float(rate),
+            "features": spec.to_dict(),
+            "tags": {"0": "idle", "-1": "anomaly handling", "-2": "rollback", "-3": "human demonstration",
+                     ">0": "skill id", ">=1000": "recovery skill"},
+            "files": files, "bags": bag_recs,
+            "summary": {"bags": len(bags), "bags_used": sum(r.get("status") == "used" for r in bag_recs),
+                        "bags_failed": sum(r.get("status") == "failed" for r in bag_recs),
+                        "sequences_per_tag": {str(k): len(v) for k, v in sorted(seqs.items())},
+                        "skipped_tags": {str(k): v for k, v in sorted(skipped.items())}},
+        }
+        if rate is None:
+            manifest["features"]["alignment"] = "per_message"
+        write_json(os.path.join(tmp, "manifest.json"), manifest)
     s = manifest["summary"]
     log(f"total: {len(bags)} bags ({s['bags_failed']} failed); sequences per tag "
         f"{s['sequences_per_tag'] or '{}'}; skipped (tag <= 0) {_fmt_skipped(s['skipped_tags'])}; "

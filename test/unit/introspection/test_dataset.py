@@ -99,3 +99,36 @@ def test_writer_without_recovery_keeps_no_nominal_run_after_the_first_anomaly(tm
         kept[after] = [(n["node"], round(n["t_start"])) for n in rec["nominal"]]
     assert kept[True] == [(1, 2), (1, 14), (2, 20)]                  # after recovery: later runs are nominal
     assert kept[False] == [(1, 2)]                                    # no recovery: only what came before
+
+
+@pytest.mark.parametrize("k", range(3))       # nominal_node_1.npz, nominal_node_2.npz, manifest.json
+def test_writer_replaces_the_dataset_as_one_unit(tmp_path, monkeypatch, k):
+    import os
+    import smach_recovery.io as srio
+    rate = 100.0
+    t = np.arange(0, 3000) / rate
+    tags = align_tags([0.0, 2.0, 8.0, 14.0, 20.0, 26.0], [0, 1, 2, 1, 2, 0], t)
+
+    def writer(offset):
+        w = DatasetWriter(feature_names=["a", "b"], rate=rate, pre=1.0, post=1.0)
+        w.add_trial("trial", t, np.stack([np.sin(t), np.cos(t)], axis=1) + offset, tags, [], [])
+        return w
+
+    out = tmp_path / "ds"
+    old = writer(0.0).write(out)
+    before = {n: (out / n).read_bytes() for n in os.listdir(out)}
+    real, calls = srio.atomic_write_bytes, []
+
+    def failing(path, data):
+        calls.append(path)
+        if len(calls) > k:
+            raise OSError("simulated crash")
+        real(path, data)
+
+    monkeypatch.setattr(srio, "atomic_write_bytes", failing)
+    with pytest.raises(OSError, match="simulated crash"):
+        writer(1.0).write(out)
+    monkeypatch.undo()
+    assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
+    assert sorted(os.listdir(tmp_path)) == ["ds"]
+    assert sorted(old["files"]) == ["nominal_node_1.npz", "nominal_node_2.npz"]
