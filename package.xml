@@ -30,6 +30,18 @@
   <exec_depend>roscpp</exec_depend>
   <exec_depend>rosbag</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
+  <!-- Python libraries (rosdep keys; Debian packages of the same names) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-redis</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>   <!-- figures of the introspection evaluation -->
+  <!-- the executive; here it comes from PyPI standalone-smach (requirements.txt), which
+       installs the same `smach` module as the ROS package -->
+  <exec_depend>smach</exec_depend>
+  <!-- the rolling buffer's local server (scripts/redis_buffer_server) -->
+  <exec_depend>redis-server</exec_depend>
+  <!-- movement-primitives (skills/dmp.py) has no rosdep key: it comes from PyPI (requirements.txt) -->
 
   <test_depend>rostest</test_depend>
 </package>

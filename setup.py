@@ -1,16 +1,15 @@
 # Used by catkin_python_setup(); do not call directly.
-from setuptools import setup
+# The package list is derived (every directory under src/ holding an __init__.py),
+# so a new subpackage cannot be left out of the install space; test/unit/test_packaging.py
+# checks that every directory of .py files under src/smach_recovery is in it.
+import os
+
+from setuptools import find_packages, setup
 from catkin_pkg.python_setup import generate_distutils_setup
 
+SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "src")
+
 setup(**generate_distutils_setup(
-    packages=[
-        "smach_recovery",
-        "smach_recovery.cli",
-        "smach_recovery.hmm",
-        "smach_recovery.ros",
-        "smach_recovery.sim",
-        "smach_recovery.skills",
-        "smach_recovery.task",
-    ],
+    packages=sorted(find_packages(SRC)),
     package_dir={"": "src"},
 ))

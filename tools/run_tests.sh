@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
-# Every pytest (libraries, no ROS) and every rostest (test/ros/*.test).
-# Usage: tools/run_tests.sh [unit|ros|all]   — exits non-zero on any failure.
+# Every pytest (libraries, no ROS), every rostest (test/ros/*.test) and the install-space check
+# (tools/check_install.sh: catkin_make install, imports and a launch file from the install space).
+# Usage: tools/run_tests.sh [unit|ros|install|all]   — exits non-zero on any failure.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 # shellcheck disable=SC1091
 source tools/env.sh
 what="${1:-all}"
+case "$what" in
+  unit|ros|install|all) ;;
+  *) echo "usage: tools/run_tests.sh [unit|ros|install|all] (got '$what')" >&2; exit 2 ;;
+esac
 failed=()
 start=$(date +%s)
 
@@ -24,6 +29,11 @@ if [ "$what" = all ] || [ "$what" = ros ]; then
       failed+=("rostest $(basename "$t")")
     fi
   done
+fi
+
+if [ "$what" = all ] || [ "$what" = install ]; then
+  echo "=== install space (tools/check_install.sh) ==="
+  tools/check_install.sh || failed+=("install")
 fi
 
 echo "=== tests finished in $(( $(date +%s) - start )) s ==="

@@ -18,9 +18,29 @@ def repo_root():
     return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+def _config_dirs():
+    """Where ``config/`` can be: the source tree, then an install space's share dir."""
+    yield os.path.join(repo_root(), "config")
+    # install space: <prefix>/lib/python3/dist-packages/smach_recovery/config.py
+    #             -> <prefix>/share/smach_recovery/config (CMakeLists' install(DIRECTORY config))
+    prefix = os.path.dirname(os.path.abspath(__file__))
+    for _ in range(4):
+        prefix = os.path.dirname(prefix)
+    yield os.path.join(prefix, "share", "smach_recovery", "config")
+
+
 def default_config_path(name):
-    """Path of ``config/<name>`` in the package."""
-    return os.path.join(repo_root(), "config", name)
+    """Path of ``config/<name>`` in the package (source tree or install space).
+
+    The source tree's path is returned when the file is in neither place, so the
+    error of :func:`load_yaml` names where it was looked for first.
+    """
+    dirs = list(_config_dirs())
+    for d in dirs:
+        path = os.path.join(d, name)
+        if os.path.isfile(path):
+            return path
+    return os.path.join(dirs[0], name)
 
 
 def load_yaml(path):
