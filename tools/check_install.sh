@@ -7,7 +7,7 @@
 #      private ROS master and /mock_baxter/world_summary + the endpoint_state topic come up.
 # Usage: tools/check_install.sh            — exits non-zero with a message on any failure.
 # Env:   SR_INSTALL_CHECK_PORT (default 11599), the private master's port.
-# Quick (seconds) on a re-run when no package file changed: the build is skipped.
+# On a re-run with no package file changed the build is skipped (a second); the launch takes ~20 s.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -40,7 +40,7 @@ done
 cmp -s package.xml "$PKG/package.xml" || cp package.xml "$PKG/package.xml"
 
 # 2. build + install, skipped when nothing that is installed changed
-SRC_HASH="$( { find package.xml CMakeLists.txt setup.py msg srv action scripts launch config src test/ros \
+SRC_HASH="$( { find package.xml CMakeLists.txt setup.py msg srv action scripts launch config src \
                  -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum;
                echo "$PY"; } | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$PREFIX/setup.bash" ] || [ "$(cat "$IWS/.install.sha256" 2>/dev/null)" != "$SRC_HASH" ]; then
