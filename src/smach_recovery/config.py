@@ -62,7 +62,8 @@ def deep_update(base, overlay):
     """Merge ``overlay`` into ``base`` (returned); nested mappings are copied, never shared."""
     for key, value in overlay.items():
         if isinstance(value, dict):
-            base[key] = deep_update(dict(base.get(key) or {}), value)
+            below = base.get(key)   # a non-mapping below is replaced
+            base[key] = deep_update(dict(below) if isinstance(below, dict) else {}, value)
         else:
             base[key] = value
     return base

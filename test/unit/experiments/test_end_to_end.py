@@ -28,7 +28,7 @@ def tiny(tmp_path_factory):
 
 def test_tiny_run_writes_metrics_and_figures(tiny):
     out, r = tiny
-    m = json.load(open(out / "metrics.json"))
+    m = json.loads((out / "metrics.json").read_text())
     for key in ("ad.accuracy", "ad.precision", "ad.recall", "ac.accuracy", "ac.onset_accuracy", "ad.median_delay_s",
                 "ad", "ac", "ac_onset_windows",
                 "paper", "seeds", "timings", "model_settings", "settings", "trials"):
@@ -46,13 +46,13 @@ def test_tiny_run_writes_metrics_and_figures(tiny):
 
 def test_rerun_reuses_cached_trials_and_baseline(tiny):
     out, _ = tiny
-    m0 = json.load(open(out / "metrics.json"))
+    m0 = json.loads((out / "metrics.json").read_text())
     name = m0["trials"]["train"][0]
     before = TrialRecord.load(str(out / "trials"), name)
     mtime = os.path.getmtime(out / "trials" / f"trial_{name}.npz")
     r = _cli(*TINY, "--out", str(out), "--model", "naive")
     assert r.returncode == 0, r.stdout + r.stderr
-    m = json.load(open(out / "metrics.json"))
+    m = json.loads((out / "metrics.json").read_text())
     assert m["model"] == "naive"
     assert m["trials"]["run"]["ran"] == 0 and m["trials"]["run"]["cached"] == 8
     assert m["trials"]["train"] == m0["trials"]["train"] and m["seeds"] == m0["seeds"]

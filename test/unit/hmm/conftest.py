@@ -1,4 +1,4 @@
-"""Shared fixtures of the hmm tests: small seeded switching-VAR data; warnings are errors."""
+"""Shared fixtures of the hmm tests: small seeded switching-VAR data (warnings are errors: test/unit/conftest.py)."""
 
 import numpy as np
 import pytest
@@ -6,12 +6,6 @@ import pytest
 from smach_recovery.hmm.synth import random_var_params, sample_switching_var
 
 SEED = 1234
-
-
-def pytest_collection_modifyitems(items):
-    for item in items:
-        if "unit/hmm" in str(item.fspath).replace("\\", "/"):
-            item.add_marker(pytest.mark.filterwarnings("error"))
 
 
 def pytest_report_header(config):

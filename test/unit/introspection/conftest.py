@@ -1,4 +1,4 @@
-"""Fixtures of the introspection tests: a throw-away redis-server; warnings are errors."""
+"""Fixtures of the introspection tests: a throw-away redis-server (warnings are errors: test/unit/conftest.py)."""
 
 import os
 import shutil
@@ -11,12 +11,6 @@ import pytest
 
 SEED = 20261213
 REDIS_SERVER = os.environ.get("SMACH_RECOVERY_REDIS_SERVER", "/usr/bin/redis-server")
-
-
-def pytest_collection_modifyitems(items):
-    for item in items:
-        if "unit/introspection" in str(item.fspath).replace("\\", "/"):
-            item.add_marker(pytest.mark.filterwarnings("error"))
 
 
 def pytest_report_header(config):

@@ -5,8 +5,6 @@ from smach_recovery.errors import DataError
 from smach_recovery.geometry import pose_compose, quat_from_axis_angle
 from smach_recovery.skills import AdaptiveGoal
 
-pytestmark = pytest.mark.filterwarnings("error")
-
 
 def _pose(xyz, axis, angle):
     return np.r_[xyz, quat_from_axis_angle(axis, angle)]

@@ -6,8 +6,6 @@ from smach_recovery.skills import (CartesianSkill, ScriptedTeacher, resample, se
                                    trim_standstill, validate_demonstration)
 from smach_recovery.skills._quat import quat_angles
 
-pytestmark = pytest.mark.filterwarnings("error")
-
 
 def _recording(kitting_poses, noise=0.0, rate=100.0):
     """idle 0.5 s | tag 1: 0.4 s still + move_to_pre_pick + 0.3 s still | idle 0.5 s |

@@ -8,8 +8,6 @@ from smach_recovery.geometry import quat_from_axis_angle, quat_multiply
 from smach_recovery.skills import CartesianSkill
 from smach_recovery.skills._quat import quat_angles
 
-pytestmark = pytest.mark.filterwarnings("error")
-
 
 def _errors(poses, reference):
     dpos = np.linalg.norm(poses[:, :3] - reference[:, :3], axis=1)

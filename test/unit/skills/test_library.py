@@ -9,8 +9,6 @@ from smach_recovery.errors import DataError, ModelFileError
 from smach_recovery.skills import AdaptiveGoal, CartesianSkill, SkillLibrary
 from smach_recovery.skills.library import SCHEMA_VERSION
 
-pytestmark = pytest.mark.filterwarnings("error")
-
 
 @pytest.fixture
 def library(tmp_path, skill):

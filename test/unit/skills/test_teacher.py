@@ -5,7 +5,6 @@ from smach_recovery.errors import DataError
 from smach_recovery.skills import KITTING_SKILLS, ScriptedTeacher, gripper_down_quat, object_yaw
 from smach_recovery.skills._quat import quat_angles
 
-pytestmark = pytest.mark.filterwarnings("error")
 
 WALL = {"wall_top_z": 0.20, "object_hang": 0.04, "clearance": 0.04}
 

@@ -1,4 +1,5 @@
-"""Synthetic switching-VAR data: states, AR matrices, births, merges/deletes, classification."""
+"""Parameter recovery of the HMM on synthetic switching-VAR data: states, AR matrices,
+births, merges/deletes, classification."""
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment

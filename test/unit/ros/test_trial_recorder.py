@@ -28,12 +28,12 @@ def test_child_is_interrupted_when_the_recorder_dies(tmp_path):
               f"p = subprocess.Popen([sys.executable, '-c', {child!r}], preexec_fn=_interrupt_with_parent)\n"
               "print(p.pid, flush=True)\n"
               "time.sleep(30)\n")
-    proc = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True,
-                            env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
-    int(proc.stdout.readline())
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    with subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True,
+                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))) as proc:
+        int(proc.stdout.readline())
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
     deadline = time.monotonic() + 5.0
     while not flag.exists() and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -232,12 +232,14 @@ def test_no_usable_trial_exits_2(tmp_path, capsys):
 def test_interrupted_recordings_are_reindexed_on_a_copy(tmp_path, kind):
     d = make_trial(tmp_path, f"experiment_at_{kind}", bag=kind)
     bag_file = os.path.join(d, "record.bag.active" if kind == "active" else "record.bag")
-    before = open(bag_file, "rb").read()
+    with open(bag_file, "rb") as f:
+        before = f.read()
     with pytest.raises(rosbag.ROSBagUnindexedException):
         rosbag.Bag(bag_file)
     logs = []
     man = extract_trials([d], str(tmp_path / "ds"), log=logs.append)
-    assert open(bag_file, "rb").read() == before                     # the original is untouched
+    with open(bag_file, "rb") as f:
+        assert f.read() == before                                    # the original is untouched
     rec = man["trials"][0]
     assert rec["status"] == "used", rec
     assert "reindexed a temporary copy" in rec["bag"]["note"]
