@@ -2,7 +2,8 @@
 
 A bundle directory::
 
-    manifest.json            schema_version, features, window, per-node detectors, per-class floors
+    manifest.json            schema_version, features, window, per-node detectors, per-class floors,
+                             dataset (its name and a digest of its npz files, not its path)
     nodes/node_<id>/         nominal sHDP-VAR-HMM of each node (hmm model files)
     classes/<LABEL>/         one sHDP-VAR-HMM per anomaly class
 
@@ -11,6 +12,7 @@ crash never leaves a half-written bundle.
 """
 
 import glob
+import hashlib
 import os
 import re
 import shutil
@@ -19,7 +21,7 @@ import tempfile
 import numpy as np
 
 from ..errors import DataError, ModelFileError
-from ..io import check_schema_version, read_json, write_json
+from ..io import check_schema_version, read_json, sha256_bytes, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
 
@@ -125,6 +127,20 @@ def _sequences(path):
     return [np.asarray(data[k], dtype=float) for k in sorted(data)]
 
 
+def _dataset_record(dataset_dir, paths):
+    """What a bundle was trained on: the dataset directory's name and a digest of its npz files.
+
+    Not its absolute path: that is machine-specific and often a temporary directory that is
+    gone.  The digest is sha256 over the sorted ``<file name> NUL <file sha256>`` lines, so the
+    same files give the same digest wherever they are.
+    """
+    h = hashlib.sha256()
+    for path in sorted(paths, key=os.path.basename):
+        with open(path, "rb") as handle:
+            h.update(f"{os.path.basename(path)}\0{sha256_bytes(handle.read())}\n".encode())
+    return {"name": os.path.basename(os.path.normpath(os.path.abspath(dataset_dir))), "sha256": h.hexdigest()}
+
+
 #: default gradient window of the detectors (s); see detector.py
 DEFAULT_GRADIENT_WINDOW = 0.1
 
@@ -168,8 +184,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 "rule": rule_obj.to_dict(),
                 "class_fit": {"k_splits": class_fit_splits, "restarts": restarts},
                 "detector_fit": {"k_splits": detector_fit_splits, "restarts": restarts},
-                "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
-                "dataset": os.path.abspath(dataset_dir)}
+                "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {}}
     dims = set()
     try:
         ds_manifest = os.path.join(dataset_dir, "manifest.json")
@@ -182,7 +197,10 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
             raise DataError(f"gradient_window must be in [0, 2] s, got {gradient_window!r}")
         win_steps = max(1, int(round(float(gradient_window) * rate)))
         manifest["gradient_window"] = {"seconds": float(gradient_window), "steps": win_steps, "rate": rate}
-        for path in sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz"))):
+        nominal_files = sorted(glob.glob(os.path.join(dataset_dir, "nominal_node_*.npz")))
+        anomaly_files = sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz")))
+        manifest["dataset"] = _dataset_record(dataset_dir, nominal_files + anomaly_files)
+        for path in nominal_files:
             node_id = int(re.search(r"nominal_node_(\d+)\.npz$", path).group(1))
             seqs = _sequences(path)
             dims.update(s.shape[1] for s in seqs)
@@ -200,7 +218,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                                                "gradient_window_steps": win_steps,
                                                "runs": len(seqs), "states": int(model.n_states_)}
         class_windows = {}
-        for path in sorted(glob.glob(os.path.join(dataset_dir, "anomaly_*.npz"))):
+        for path in anomaly_files:
             label = re.search(r"anomaly_(.+)\.npz$", path).group(1)
             seqs = _sequences(path)
             dims.update(s.shape[1] for s in seqs)

@@ -3,8 +3,8 @@
 For an anomaly of class ``x`` during node ``i`` the critic decides, in this order:
 
 1. **Adaptive node.**  If the graph already holds the adaptive node learned for this pair --
-   found by the compound key ``nominal_node_(i)_anomaly_type_(x)`` (:func:`adaptive_key`), the
-   adaptive node's name -- it runs (``R_A: S_Ni | F_x -> N_ij``).  The key uses the id of the node
+   found by the compound key ``nominal_node_<i>_anomaly_type_<x>``, e.g.
+   ``nominal_node_5_anomaly_type_TC`` (:func:`adaptive_key`), the adaptive node's name -- it runs (``R_A: S_Ni | F_x -> N_ij``).  The key uses the id of the node
    the anomaly happened in, so an anomaly during an adaptive node ``N_ij`` finds a nested
    ``N_ijk``.
 2. **Persistence.**  Every anomaly is accidental until re-enactment failed to resolve it twice in

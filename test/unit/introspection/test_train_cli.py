@@ -1,6 +1,7 @@
 """``python -m smach_recovery train``: calibration on by default, ``--no-calibration``, ``--class-K`` and ``--class-splits``."""
 
 import json
+import shutil
 
 import numpy as np
 
@@ -35,3 +36,22 @@ def test_train_calibrates_by_default_and_obeys_no_calibration_and_class_k(tmp_pa
     assert m["calibration"] == {"skipped": "calibration off"} and "calibration skipped: calibration off" in out
     assert all(c["floor_from"] == "training windows" for c in m["classes"].values())
     assert m["class_fit"]["k_splits"] == 2
+
+
+def test_bundle_records_the_dataset_by_name_and_content_not_by_path(tmp_path):
+    from smach_recovery.introspection.bundle import _dataset_record
+
+    rng = np.random.default_rng(5)
+    ds = tmp_path / "ds"
+    _dataset(ds, rng)
+    assert main(["train", "--dataset", str(ds), "--out", str(tmp_path / "b"), "--K", "2", "--class-K", "2",
+                 "--no-calibration"]) == 0
+    text = (tmp_path / "b" / "manifest.json").read_text()
+    assert str(tmp_path) not in text                             # no absolute (temporary) path
+    record = json.loads(text)["dataset"]
+    assert record["name"] == "ds" and len(record["sha256"]) == 64
+    moved = tmp_path / "elsewhere" / "ds"                        # the same files elsewhere: same record
+    shutil.copytree(ds, moved)
+    assert _dataset_record(str(moved), sorted(moved.glob("*.npz"))) == record
+    write_npz(moved / "anomaly_HC.npz", {"w00": np.zeros((40, 3))})   # other contents: another digest
+    assert _dataset_record(str(moved), sorted(moved.glob("*.npz")))["sha256"] != record["sha256"]
