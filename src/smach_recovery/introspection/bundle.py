@@ -13,13 +13,14 @@ of a killed run are removed by the next ``train`` to the same path.
 """
 
 import glob
+import hashlib
 import os
 import re
 
 import numpy as np
 
 from ..errors import DataError, ModelFileError
-from ..io import atomic_directory, check_schema_version, read_json, restore_missing, write_json
+from ..io import atomic_directory, check_schema_version, read_json, restore_missing, sha256_bytes, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
 
@@ -126,6 +127,20 @@ def _sequences(path):
     return [np.asarray(data[k], dtype=float) for k in sorted(data)]
 
 
+def _dataset_record(dataset_dir, paths):
+    """What a bundle was trained on: the dataset directory's name and a digest of its npz files.
+
+    Not its absolute path: that is machine-specific and often a temporary directory that is
+    gone.  The digest is sha256 over the sorted ``<file name> NUL <file sha256>`` lines, so the
+    same files give the same digest wherever they are.
+    """
+    h = hashlib.sha256()
+    for path in sorted(paths, key=os.path.basename):
+        with open(path, "rb") as handle:
+            h.update(f"{os.path.basename(path)}\0{sha256_bytes(handle.read())}\n".encode())
+    return {"name": os.path.basename(os.path.normpath(os.path.abspath(dataset_dir))), "sha256": h.hexdigest()}
+
+
 #: default gradient window of the detectors (s); see detector.py
 DEFAULT_GRADIENT_WINDOW = 0.1
 
@@ -168,7 +183,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 "class_fit": {"k_splits": class_fit_splits, "restarts": restarts},
                 "detector_fit": {"k_splits": detector_fit_splits, "restarts": restarts},
                 "window": {"pre": window[0], "post": window[1]}, "nodes": {}, "classes": {}, "skipped": {},
-                "dataset": os.path.abspath(dataset_dir)}
+                "dataset": _dataset_record(dataset_dir, [p for _, p in nominal] + [p for _, p in anomaly])}
     dims = set()
     ds_manifest = os.path.join(dataset_dir, "manifest.json")
     rate = 200.0
