@@ -75,6 +75,14 @@ def _watch(summary, timeout):
         with open(summary) as handle:
             result = json.load(handle)
         os.unlink(summary)
+    # where each flag fell: the node execution it belongs to and how far into it
+    starts = [(stamp, tag) for stamp, tag in tags if tag > 0]
+    for i, f in enumerate(flags):
+        before = [st for st in starts if st[0] <= f[0]]
+        at = before[-1] if before else (float("nan"), 0)
+        index = sum(1 for st in starts if st[1] == at[1] and st[0] <= at[0])
+        flags[i] = {"stamp": f[0], "node": f[1], "grad": f[2], "threshold": f[3],
+                    "execution": index, "into_node_s": round(f[0] - at[0], 3)}
     executions = {}
     prev = None
     for _, tag in tags:
@@ -116,7 +124,8 @@ def main():
         runs.append(r)
         print(f"run {i + 1}/{args.runs} seed {seed}: {r['outcome']}, {r['cycles']} cycles, "
               f"{sum(r['node_executions'].values())} node executions, {len(r['flags'])} flags "
-              f"{[(f[1], round(f[2], 2), round(f[3], 2)) for f in r['flags']]}, sim lag max {r['sim_lag_max_s']} s "
+              f"{[(f['node'], f['execution'], f['into_node_s'], round(f['grad'], 2), round(f['threshold'], 2)) for f in r['flags']]}"
+              f" (node, its n-th execution, s into it, grad, threshold), sim lag max {r['sim_lag_max_s']} s "
               f"[{time.monotonic() - t0:.0f} s]", flush=True)
     out = {"runs": runs, "hogs": args.hogs, "objects": args.objects, "models": os.path.abspath(args.models),
            "cycles": sum(r["cycles"] for r in runs),

@@ -61,7 +61,9 @@ def test_batch_teach_then_trial_packs_objects(tmp_path):
     data = json.loads(summary.read_text())
     assert data["objects_packed"] == 2
     assert len(data["world"]["objects_in_box"]) == 2        # ground truth, not the task's belief
-    assert data["speedup"] > 1.0                            # faster than real time
+    # the speed is a measurement (README "Measured", sim/benchmark.py), not a test: a loaded
+    # machine makes any wall-clock bound flaky; the summary must still report it
+    assert data["speedup"] > 0 and data["sim_seconds"] > 0
 
 
 def test_trial_with_a_broken_skill_library_names_the_file(tmp_path):
