@@ -192,27 +192,6 @@ class IntrospectionHMM:
         check_params(self.get_params())
 
     # ------------------------------------------------------------ fitting
-    def _init_labels(self, seqs, K, rng):
-        """Random contiguous blocks, each given a random state."""
-        out = []
-        for s in seqs:
-            T = s.shape[0]
-            mean_len = max(10.0, T / max(K, 1))
-            z = np.empty(T, dtype=int)
-            t = 0
-            while t < T:
-                n = int(rng.geometric(1.0 / mean_len))
-                z[t:t + n] = rng.integers(K)
-                t += n
-            out.append(z)
-        return out
-
-    @staticmethod
-    def _batches(seqs, n_b):
-        """Deal the sequences, longest first, round-robin into n_b similar batches."""
-        order = np.argsort([-s.shape[0] for s in seqs], kind="stable")
-        return [[seqs[j] for j in order[i::n_b]] for i in range(n_b)]
-
     def fit(self, X, lengths=None):
         """Fit by memoized VB (with moves) or plain VB from a random block initialisation.
 
@@ -224,91 +203,129 @@ class IntrospectionHMM:
             return self._fit(X, lengths)
 
     def _fit(self, X, lengths):
+        """The fixed training loop: initialise, run the VB algorithm, tidy up, store."""
         self._check_hyper()
         t0 = time.perf_counter()
         seqs = check_sequences(X, lengths)
         rng = np.random.default_rng(self.random_state)
-        allocation = self._make_allocation()
-        observation = self._make_observation()
-        Xall = np.concatenate(seqs, axis=0)
-        D = Xall.shape[1]
-        if self.robust:
-            # dead-sensor handling: stuck values (exact repeats, incl. the first value of a
-            # run) are missing data; see docs/hmm.md "Dead sensors"
-            self.stuck_run_ = stuck_min_run(seqs)
-            stuck = [stuck_mask(s, causal=False, min_run=self.stuck_run_) for s in seqs]
-        else:
-            self.stuck_run_ = np.full(D, 2, dtype=np.int64)
-            stuck = [np.zeros(s.shape, dtype=bool) for s in seqs]
-        if self.standardize:
-            shift, scale, known = robust_standardizer(observation, seqs, stuck)
-        else:
-            shift, scale = np.zeros(D), np.ones(D)
-            known = ~np.all(np.concatenate(stuck, axis=0), axis=0)
-        std, live_rows = [], []
-        for s, st in zip(seqs, stuck):
-            z = (s - shift) / scale
-            z[st] = 0.0                          # missing -> training mean (regressors, init)
-            std.append(z)
-            live_rows.append(~np.any(st[:, known], axis=1))
-        rows = np.concatenate(live_rows)
-        Zall = np.concatenate(std, axis=0)
-        prior, C = observation.make_prior(Zall[rows] if rows.sum() >= 2 else Zall)
+        allocation, observation = self._make_allocation(), self._make_observation()
+        stuck_run, stuck = self._init_missing(seqs)
+        shift, scale, known = self._init_standardizer(observation, seqs, stuck)
+        std, live = self._standardize(seqs, stuck, shift, scale, known)
+        prior, C = self._init_prior(observation, std, live)
         comp = Composite(allocation, observation, prior)
-        logjac = -float(np.sum(np.log(scale)))
-        n_b = max(1, min(int(self.n_batches), len(std)))
-        if self.algo == "vb":
-            n_b = 1
-        order = np.argsort([-s.shape[0] for s in std], kind="stable")
-        groups = [[std[j] for j in order[i::n_b]] for i in range(n_b)]
-        row_groups = [[live_rows[j] for j in order[i::n_b]] for i in range(n_b)]
-        batches = [SeqBatch(g, observation, logjac, C, live=r) for g, r in zip(groups, row_groups)]
-        K = int(self.n_states)
-        max_states = int(self.max_states) if self.max_states is not None else max(K, 10)
-        labels = self._init_labels([s for g in groups for s in g], K, rng)
-        stats, pos = [], 0
-        for b, g in zip(batches, groups):
-            lab = np.concatenate(labels[pos:pos + len(g)])
-            pos += len(g)
-            stats.append(comp.hard_stats(b, lab, K))
-        glob = comp.global_step(total(stats), allocation.init_beta(K))
-        log = print if self.verbose else None
-        if self.algo == "memovb":
-            driver = MemoVB(comp, batches, moves=self.moves, max_laps=int(self.max_iter),
-                            tol=self.tol, max_states=max_states, log=log)
-            glob, mon, stats = driver.run(glob, stats)
-            self.n_iter_ = driver.n_laps
-            self.moves_accepted_ = dict(driver.accepted)
-            self.moves_proposed_ = dict(driver.proposed)
-        else:
-            glob, mon, stats = run_vb(comp, batches, glob, max_iter=int(self.max_iter), tol=self.tol)
-            self.n_iter_ = len(mon.history)
-            self.moves_accepted_ = {}
-            self.moves_proposed_ = {}
-        ss = total(stats)
-        counts = ss["N"] + ss["start"]
-        empty = np.flatnonzero(counts < 1e-6)
-        if allocation.supports_moves and 0 < empty.size < ss.K:
-            # states with no mass left: drop them (changes the bound by ~0)
-            beta = allocation.beta_delete(glob.alloc.beta, empty)
-            ss = ss.remove_states(empty)
-            glob = comp.global_step(ss, beta)
-            mon.report(comp.elbo(ss, glob), allow_drop=True)
-        self.allocation_ = allocation
-        self.observation_ = observation
-        self.obs_prior_ = prior
-        self.init_cov_ = C
-        self.shift_ = shift
-        self.scale_ = scale
-        self.known_ = known
+        batches = self._init_batches(observation, std, live, -float(np.sum(np.log(scale))), C)
+        glob, stats = self._init_globals(comp, batches, rng)
+        glob, mon, stats = self._run_algorithm(comp, batches, glob, stats)
+        ss, glob = self._drop_empty_states(comp, total(stats), glob, mon)
+        self.allocation_, self.observation_ = allocation, observation
+        self.obs_prior_, self.init_cov_ = prior, C
+        self.shift_, self.scale_, self.known_, self.stuck_run_ = shift, scale, known, stuck_run
         self.globals_ = glob
         self.state_counts_ = ss["N"].copy() if observation.first_step_modelled else ss["N"] + ss["start"]
-        self.elbo_ = float(mon.history[-1])
-        self.elbo_history_ = list(mon.history)
-        self.n_features_in_ = int(Xall.shape[1])
+        self.elbo_, self.elbo_history_ = float(mon.history[-1]), list(mon.history)
+        self.n_features_in_ = int(seqs[0].shape[1])
         self.fit_time_ = time.perf_counter() - t0
         self._set_point()
         return self
+
+    def _init_missing(self, seqs):
+        """``(stuck_run (D,), [missing mask (T_n, D)])``.
+
+        Robust fits treat stuck values (exact repeats, incl. the first value of a run)
+        as missing data (docs/hmm.md, "Dead sensors"); otherwise nothing is missing."""
+        if self.robust:
+            run = stuck_min_run(seqs)
+            return run, [stuck_mask(s, causal=False, min_run=run) for s in seqs]
+        D = seqs[0].shape[1]
+        return np.full(D, 2, dtype=np.int64), [np.zeros(s.shape, dtype=bool) for s in seqs]
+
+    def _init_standardizer(self, observation, seqs, stuck):
+        """``(shift, scale, known)``, each (D,); ``known``: the dimension has a live training value."""
+        if self.standardize:
+            return robust_standardizer(observation, seqs, stuck)
+        D = seqs[0].shape[1]
+        return np.zeros(D), np.ones(D), ~np.all(np.concatenate(stuck, axis=0), axis=0)
+
+    @staticmethod
+    def _standardize(seqs, stuck, shift, scale, known):
+        """Standardised training sequences and their live rows (no missing known value).
+
+        Missing values become 0, the training mean (used as regressors and by the
+        initialisation; the rows are not explained by the states)."""
+        std, live = [], []
+        for s, st in zip(seqs, stuck):
+            z = (s - shift) / scale
+            z[st] = 0.0
+            std.append(z)
+            live.append(~np.any(st[:, known], axis=1))
+        return std, live
+
+    @staticmethod
+    def _init_prior(observation, std, live):
+        """The data-dependent observation prior and first-step covariance, from the live rows."""
+        rows = np.concatenate(live)
+        Z = np.concatenate(std, axis=0)
+        return observation.make_prior(Z[rows] if rows.sum() >= 2 else Z)
+
+    def _init_batches(self, observation, std, live, logjac, init_cov):
+        """Deal the sequences, longest first, round-robin into ``n_batches`` similar
+        :class:`SeqBatch` es (one for plain VB)."""
+        n_b = 1 if self.algo == "vb" else max(1, min(int(self.n_batches), len(std)))
+        order = np.argsort([-s.shape[0] for s in std], kind="stable")
+        return [SeqBatch([std[j] for j in order[i::n_b]], observation, logjac, init_cov,
+                         live=[live[j] for j in order[i::n_b]])
+                for i in range(n_b)]
+
+    def _init_globals(self, comp, batches, rng):
+        """Globals (and per-batch statistics) of a random block labelling with ``n_states`` states."""
+        K = int(self.n_states)
+        stats = [comp.hard_stats(b, np.concatenate(self._init_labels(b.lengths, K, rng)), K)
+                 for b in batches]
+        return comp.global_step(total(stats), comp.allocation.init_beta(K)), stats
+
+    @staticmethod
+    def _init_labels(lengths, K, rng):
+        """Random contiguous blocks, each given a random state; one label array per sequence."""
+        out = []
+        for T in lengths:
+            T = int(T)
+            mean_len = max(10.0, T / max(K, 1))
+            z = np.empty(T, dtype=int)
+            t = 0
+            while t < T:
+                n = int(rng.geometric(1.0 / mean_len))
+                z[t:t + n] = rng.integers(K)
+                t += n
+            out.append(z)
+        return out
+
+    def _run_algorithm(self, comp, batches, glob, stats):
+        """Memoized VB with moves or plain VB (each: local step -> global step -> ELBO ->
+        monitor, until converged) -> ``(globals, ELBOMonitor, per-batch statistics)``."""
+        if self.algo == "memovb":
+            max_states = int(self.max_states) if self.max_states is not None else max(int(self.n_states), 10)
+            driver = MemoVB(comp, batches, moves=self.moves, max_laps=int(self.max_iter), tol=self.tol,
+                            max_states=max_states, log=print if self.verbose else None)
+            glob, mon, stats = driver.run(glob, stats)
+            self.n_iter_ = driver.n_laps
+            self.moves_accepted_, self.moves_proposed_ = dict(driver.accepted), dict(driver.proposed)
+        else:
+            glob, mon, stats = run_vb(comp, batches, glob, max_iter=int(self.max_iter), tol=self.tol)
+            self.n_iter_ = len(mon.history)
+            self.moves_accepted_, self.moves_proposed_ = {}, {}
+        return glob, mon, stats
+
+    @staticmethod
+    def _drop_empty_states(comp, ss, glob, mon):
+        """Remove the states with no mass left (changes the bound by ~0) -> ``(ss, glob)``."""
+        empty = np.flatnonzero(ss["N"] + ss["start"] < 1e-6)
+        if comp.allocation.supports_moves and 0 < empty.size < ss.K:
+            beta = comp.allocation.beta_delete(glob.alloc.beta, empty)
+            ss = ss.remove_states(empty)
+            glob = comp.global_step(ss, beta)
+            mon.report(comp.elbo(ss, glob), allow_drop=True)
+        return ss, glob
 
     def _set_point(self):
         g = self.globals_
