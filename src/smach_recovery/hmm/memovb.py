@@ -35,6 +35,7 @@ is higher than the current ELBO:
 import numpy as np
 from scipy.special import xlogy
 
+from ..errors import ConfigError
 from .vb import ELBOMonitor, SeqBatch, total
 
 __all__ = ["MemoVB"]
@@ -80,6 +81,11 @@ class MemoVB:
                  tol=1e-5, max_states=10, birth_states=1, birth_window=None, birth_refine=6,
                  birth_local_iters=8,
                  n_merge=4, max_merges_per_lap=4, delete_frac=0.2, moves_start_lap=2, log=None):
+        # the proposal of each move, by name (:meth:`_moves` decides the order)
+        self._proposals = {"delete": self._try_delete, "merge": self._try_merge, "birth": self._try_birth}
+        unknown = sorted(set(moves) - set(self._proposals))
+        if unknown:
+            raise ConfigError(f"moves must be a subset of {sorted(self._proposals)}, got unknown {unknown}")
         self.comp = comp
         self.batches = batches
         self.moves = tuple(moves) if comp.allocation.supports_moves else ()
@@ -160,7 +166,7 @@ class MemoVB:
         for name in plan:
             if name not in self.moves or (name == "merge" and merge_failed):
                 continue
-            res = getattr(self, "_try_" + name)(glob, L)
+            res = self._proposals[name](glob, L)
             if res is None:
                 merge_failed = merge_failed or name == "merge"
                 continue

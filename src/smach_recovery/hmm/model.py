@@ -334,11 +334,10 @@ class IntrospectionHMM:
         self._kernel = self._make_kernel()
 
     def _make_kernel(self):
-        known = getattr(self, "known_", None)
         return self.observation_.point_kernel(
             self.globals_.obs, self.init_cov_, self.shift_, self.scale_, robust=bool(self.robust),
-            known=known, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor),
-            min_run=getattr(self, "stuck_run_", 2))
+            known=self.known_, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor),
+            min_run=self.stuck_run_)
 
     def _check_fitted(self):
         if not hasattr(self, "globals_"):
@@ -428,7 +427,7 @@ class IntrospectionHMM:
     def chunk_scorer(self):
         """A fresh :class:`~smach_recovery.hmm.forward.ChunkScorer` (incremental ``score``)."""
         self._check_fitted()
-        run = np.max(np.atleast_1d(getattr(self, "stuck_run_", 2)))
+        run = np.max(self.stuck_run_)
         return ChunkScorer(np.log(self.startprob_), np.log(self.transmat_), self._kernel, int(run) + 2)
 
     def online_filter(self):
@@ -462,8 +461,8 @@ class IntrospectionHMM:
             "alloc_theta_rows": g.alloc.theta_rows, "alloc_theta_start": g.alloc.theta_start,
             "init_cov": self.init_cov_, "shift": self.shift_, "scale": self.scale_,
             "state_counts": self.state_counts_,
-            "known_dims": np.asarray(getattr(self, "known_", np.ones(D, bool)), float),
-            "stuck_run": np.asarray(getattr(self, "stuck_run_", np.full(D, 2)), float),
+            "known_dims": np.asarray(self.known_, float),
+            "stuck_run": np.asarray(self.stuck_run_, float),
         }
         if g.alloc.beta is not None:
             arrays["alloc_beta"] = g.alloc.beta

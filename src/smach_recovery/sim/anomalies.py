@@ -210,6 +210,9 @@ class AnomalyInjector:
         self.next_time = math.inf
         self._flap_node = None
         self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
+        # what each anomaly class (ANOMALY_KINDS) does to the world
+        self._injectors = {"HC": self._inject_hc, "TC": self._inject_tc, "OS": self._inject_os,
+                           "NO": self._inject_no, "WC": self._inject_wc}
 
     # ------------------------------------------------------------------ driving
     def on_tag(self, t, tag):
@@ -309,7 +312,11 @@ class AnomalyInjector:
         self._watch(seen, on_timeout=lambda tt: self._miss(kind, node, "no trajectory in the node"))
 
     def _act(self, kind, t, node, params):
-        getattr(self, "_" + kind.lower())(t, node, dict(params))
+        try:
+            inject = self._injectors[kind]
+        except KeyError:
+            raise DataError(f"anomaly kind must be one of {ANOMALY_KINDS}, got {kind!r}") from None
+        inject(t, node, dict(params))
 
     # ------------------------------------------------------------------ geometry helpers
     def _tool(self):
@@ -367,7 +374,7 @@ class AnomalyInjector:
         self._watch(check, timeout=horizon)
 
     # ------------------------------------------------------------------ the classes
-    def _hc(self, t, node, p):
+    def _inject_hc(self, t, node, p):
         c, rng, sim = self.cfg, self.rng, self.sim
         grip = sim.gripper
         holding = grip.held is not None
@@ -411,7 +418,7 @@ class AnomalyInjector:
         if holding:
             self._hold_lost_watch(node, "HC", horizon=duration + 2.0)
 
-    def _tc(self, t, node, p):
+    def _inject_tc(self, t, node, p):
         sim, rng, w = self.sim, self.rng, self.sim.world
         g = sim.cfg.gripper
         target = p.get("target") or self._target_below()
@@ -475,7 +482,7 @@ class AnomalyInjector:
 
         self._watch(check, on_timeout=lambda tt: self._miss(kind, node, "no contact happened", params))
 
-    def _os(self, t, node, p):
+    def _inject_os(self, t, node, p):
         grip = self.sim.gripper
         held = grip.held
         if held is None:
@@ -510,7 +517,7 @@ class AnomalyInjector:
         self._watch(check, on_timeout=timeout)
         return None
 
-    def _no(self, t, node, p):
+    def _inject_no(self, t, node, p):
         sim, rng, w = self.sim, self.rng, self.sim.world
         target = p.get("target") or self._target_below()
         if target is None:
@@ -545,7 +552,7 @@ class AnomalyInjector:
         self._watch(check, on_timeout=lambda tt: self._miss("NO", node, "the gripper never closed", params))
         return None
 
-    def _wc(self, t, node, p):
+    def _inject_wc(self, t, node, p):
         sim, w = self.sim, self.sim.world
         box = sim.cfg.world.box
         wall_top = w.box_origin[2] + box.wall_height

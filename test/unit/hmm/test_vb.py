@@ -59,3 +59,10 @@ def test_finite_hmm_memovb_has_no_moves(switching_var):
         switching_var["train"][:2])
     assert m.moves_proposed_ == {"birth": 0, "merge": 0, "delete": 0}
     assert m.transmat_.shape == (3, 3)
+
+
+def test_memovb_rejects_unknown_moves():
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.hmm.memovb import MemoVB
+    with pytest.raises(ConfigError, match=r"subset of \['birth', 'delete', 'merge'\], got unknown \['split'\]"):
+        MemoVB(None, [], moves=("birth", "split"))

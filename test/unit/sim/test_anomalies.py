@@ -8,7 +8,7 @@ import pytest
 from smach_recovery.errors import ConfigError, DataError
 from smach_recovery.sim import (SCENARIOS, AnomalyPlan, PlannedAnomaly, SensorBatch, SimConfig, Simulator,
                                 SimRobot, anomaly_labels_text)
-from smach_recovery.sim.config import AnomalyConfig
+from smach_recovery.sim.config import ANOMALY_KINDS, AnomalyConfig
 from smach_recovery.task.interfaces import ABORTED
 
 from sim_scenarios import above, grasp_pose, pick, quiet_config, sim_with_object
@@ -244,6 +244,10 @@ def test_plan_selection_and_labels_text():
     sim = Simulator(quiet_config())
     with pytest.raises(DataError, match="kind"):
         sim.inject("slip")
+    # every class has its injector, found by its label
+    assert sorted(sim.anomalies._injectors) == sorted(ANOMALY_KINDS)
+    with pytest.raises(DataError, match=r"one of \('HC'.*got 'XX'"):
+        sim.anomalies._act("XX", 0.0, 1, {})
     # an injection whose anomaly cannot happen is listed as missed, never labelled
     sim.inject("OS")
     sim.advance(0.01)
