@@ -26,12 +26,15 @@ import numpy as np
 from ..errors import ConfigError, DataError, ModelFileError
 from ._blas import single_threaded_blas
 from .alloc import AllocGlobal, FiniteHMM, StickyHDPHMM
+from .ar1_obs import AR1Obs
 from .files import JSON_NAME, read_model_files, save_model
 from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
+from .gauss_obs import GaussObs
 from .memovb import MemoVB
-from .obs import MNIW, AR1Obs, GaussObs, robust_standardizer, stuck_mask, stuck_min_run
+from .mniw import MNIW
 from .params import check_params
 from .state import check_state_arrays, jsonable, parse_state_header
+from .stuck import robust_standardizer, stuck_mask, stuck_min_run
 from .vb import Composite, Globals, SeqBatch, run_vb, total
 
 __all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
