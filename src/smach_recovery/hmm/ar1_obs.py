@@ -7,7 +7,7 @@ predecessor and is scored by the state-independent :math:`\mathcal N(0, C)`.
 import numpy as np
 
 from .mniw import LinearGaussObs
-from .stuck import safe_scale
+from .stuck import live_mean, safe_scale
 
 __all__ = ["AR1Obs"]
 
@@ -52,12 +52,7 @@ class AR1Obs(LinearGaussObs):
         if live is None:
             mu = X.mean(axis=0) if self.center else np.zeros(X.shape[1])
             return mu, safe_scale(np.max(np.abs(X - mu), axis=0), np.abs(mu))
-        w = live.astype(float)
-        n = w.sum(axis=0)
-        if self.center:
-            mu = np.where(n > 0, (w * X).sum(axis=0) / np.maximum(n, 1), X.mean(axis=0))
-        else:
-            mu = np.zeros(X.shape[1])
+        mu = live_mean(X, live)[0] if self.center else np.zeros(X.shape[1])
         spread = np.max(np.where(live, np.abs(X - mu), 0.0), axis=0)
         return mu, safe_scale(spread, np.abs(mu))
 

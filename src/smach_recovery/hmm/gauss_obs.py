@@ -3,7 +3,7 @@
 import numpy as np
 
 from .mniw import LinearGaussObs
-from .stuck import safe_scale
+from .stuck import live_mean, safe_scale
 
 __all__ = ["GaussObs"]
 
@@ -38,9 +38,7 @@ class GaussObs(LinearGaussObs):
         if live is None:
             mu = X.mean(axis=0)
             return mu, safe_scale(X.std(axis=0), np.abs(mu))
-        w = live.astype(float)
-        n = w.sum(axis=0)
-        mu = np.where(n > 0, (w * X).sum(axis=0) / np.maximum(n, 1), X.mean(axis=0))
+        mu, w, n = live_mean(X, live)
         sd = np.sqrt((w * (X - mu) ** 2).sum(axis=0) / np.maximum(n, 1))
         return mu, safe_scale(sd, np.abs(mu))
 

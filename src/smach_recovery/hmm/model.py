@@ -368,14 +368,18 @@ class IntrospectionHMM:
     def _log_b(self, seq):
         return self._kernel.log_b(seq)
 
+    def _log_params(self):
+        """``(log startprob (K,), log transmat (K, K))`` of the point parameters."""
+        self._check_fitted()
+        return np.log(self.startprob_), np.log(self.transmat_)
+
     def _prepare(self, X, lengths):
         self._check_fitted()
         return check_sequences(X, lengths, n_features=self.n_features_in_)
 
     def loglik_curve(self, X, lengths=None):
         """Per-step curves ``L_t = log p(x_{1:t})``, one array (T_n,) per sequence."""
-        lpi = np.log(self.startprob_)
-        lP = np.log(self.transmat_)
+        lpi, lP = self._log_params()
         seqs = self._prepare(X, lengths)
         with single_threaded_blas():
             return [forward_curve(lpi, lP, self._log_b(s)) for s in seqs]
@@ -394,8 +398,7 @@ class IntrospectionHMM:
 
     def score_samples(self, X, lengths=None):
         """hmmlearn-style: (total log-likelihood, posteriors (sum T, K))."""
-        lpi = np.log(self.startprob_)
-        lP = np.log(self.transmat_)
+        lpi, lP = self._log_params()
         total_ll, post = 0.0, []
         for s in self._prepare(X, lengths):
             lb = self._log_b(s)
@@ -414,8 +417,7 @@ class IntrospectionHMM:
 
     def decode(self, X, lengths=None):
         """Viterbi: (log-probability of the best paths, concatenated state path)."""
-        lpi = np.log(self.startprob_)
-        lP = np.log(self.transmat_)
+        lpi, lP = self._log_params()
         lp, paths = 0.0, []
         for s in self._prepare(X, lengths):
             v, p = viterbi(lpi, lP, self._log_b(s))
@@ -431,7 +433,7 @@ class IntrospectionHMM:
         """A fresh :class:`~smach_recovery.hmm.forward.ChunkScorer` (incremental ``score``)."""
         self._check_fitted()
         run = np.max(self.stuck_run_)
-        return ChunkScorer(np.log(self.startprob_), np.log(self.transmat_), self._kernel, int(run) + 2)
+        return ChunkScorer(*self._log_params(), self._kernel, int(run) + 2)
 
     def online_filter(self):
         """A fresh :class:`~smach_recovery.hmm.forward.OnlineFilter` on this model."""

@@ -7,7 +7,7 @@ the causal :func:`stuck_mask` decides which values are marginalised out.
 
 import numpy as np
 
-__all__ = ["run_lengths", "stuck_min_run", "stuck_mask", "robust_standardizer", "safe_scale"]
+__all__ = ["run_lengths", "stuck_min_run", "stuck_mask", "robust_standardizer", "live_mean", "safe_scale"]
 
 
 def run_lengths(X):
@@ -87,6 +87,15 @@ def robust_standardizer(obs, seqs, stuck):
     shift, scale = obs.standardizer(X, live=~S)
     scale = np.where(known, scale, 1.0)
     return shift, scale, known
+
+
+def live_mean(X, live):
+    """``(mean, weights, counts)``: per feature of X (T, D), the mean over the values where
+    ``live`` (T, D) is True (the plain mean for a feature without a live value), the 0/1
+    weights (T, D) and the number of live values (D,)."""
+    w = live.astype(float)
+    n = w.sum(axis=0)
+    return np.where(n > 0, (w * X).sum(axis=0) / np.maximum(n, 1), X.mean(axis=0)), w, n
 
 
 def safe_scale(spread, level):

@@ -18,6 +18,13 @@ import numpy as np
 __all__ = ["SuffStats"]
 
 
+def _take_states(a, keep, n):
+    """``a`` restricted to the states ``keep`` along each of its first ``n`` (state) axes."""
+    for ax in range(n):
+        a = np.take(a, keep, axis=ax)
+    return a
+
+
 class SuffStats:
     """Named sufficient statistics.
 
@@ -100,9 +107,7 @@ class SuffStats:
                 a = np.moveaxis(a, ax, 0)
                 a[k] = a[k] + a[l]
                 a = np.moveaxis(a, 0, ax)
-            for ax in range(n):
-                a = np.take(a, keep, axis=ax)
-            out.set(name, a, n)
+            out.set(name, _take_states(a, keep, n), n)
         return out
 
     def remove_states(self, idx):
@@ -112,10 +117,7 @@ class SuffStats:
         out = SuffStats(len(keep))
         for name, arr in self._arrays.items():
             n = self._naxes[name]
-            a = arr
-            for ax in range(n):
-                a = np.take(a, keep, axis=ax)
-            out.set(name, a, n)
+            out.set(name, _take_states(arr, keep, n), n)
         return out
 
     def reorder(self, perm):

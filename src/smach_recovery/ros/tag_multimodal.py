@@ -29,10 +29,6 @@ TAG_MULTIMODAL_TYPE = "birl_baxter_tasks/Tag_MultiModal"
 IMPORT_SCHEMA_VERSION = 1
 
 
-def _quiet(*_a, **_k):
-    pass
-
-
 def tag_multimodal_spec(rate=100.0):
     """Force, torque, linear and angular velocity plus their norms (D = 16, the paper's
     features without the tactile block: these recordings have no tactile sensor)."""
@@ -121,7 +117,7 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
     chronological); tags ``<= 0`` are skipped and counted; runs shorter than ``min_rows``
     are left out.  A bag that cannot be read is reported and skipped.  Returns the manifest.
     """
-    log = log or _quiet
+    log = log or (lambda *_a, **_k: None)
     spec = tag_multimodal_spec(100.0 if rate is None else rate)
     seqs = {}
     bag_recs = []

@@ -27,10 +27,6 @@ TRIAL_BAG = "record.bag"
 TRIAL_LABELS = "anomaly_labels.txt"
 
 
-def _quiet(*_a, **_k):
-    pass
-
-
 def trial_bag_path(trial_dir):
     """``record.bag`` of a trial folder, else ``record.bag.active`` (interrupted), else None."""
     for name in (TRIAL_BAG, TRIAL_BAG + ".active"):
@@ -114,7 +110,7 @@ def extract_trials(trial_dirs, out_dir, spec=None, pre=2.0, post=2.0, min_gap=1.
     ``out_dir/manifest.json``), with ``failed_trials`` and per-trial ``bag`` notes added.
     """
     spec = default_spec() if spec is None else spec
-    log = log or _quiet
+    log = log or (lambda *_a, **_k: None)
     writer = DatasetWriter(spec.feature_names, spec.rate, pre=pre, post=post, min_gap=min_gap,
                            precursor=precursor, features=spec.to_dict())
     failed = []
