@@ -62,25 +62,21 @@ def main():
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=args.seed,
                            min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
                            progress=say, gradient_window=old["gradient_window"]["seconds"], calibrate=False)
-        # the merged bundle: new nodes/, old classes/
-        merged = os.path.join(work, "merged")
-        shutil.copytree(args.bundle, merged)
-        shutil.rmtree(os.path.join(merged, "nodes"))
-        shutil.copytree(os.path.join(new_dir, "nodes"), os.path.join(merged, "nodes"))
-        manifest = dict(old)
-        for key in ("nodes", "detector_hmm", "detector_fit", "gradient_window"):
-            manifest[key] = man[key]
-        manifest["detectors_from"] = {
-            "tool": "tools/retrain_fixture_detectors.py", "seed": args.seed, "nominal_trials": len(train),
-            "world": "config/mock_baxter.yaml (with interface.command_latency)",
-            "runs_per_node": {k: v["runs"] for k, v in man["nodes"].items()}}
-        write_json(os.path.join(merged, "manifest.json"), manifest)
-        IntrospectionBundle.load(merged)                       # it loads before it replaces anything
-        target = os.path.abspath(args.bundle)
-        old_dir = target + ".old-" + str(os.getpid())
-        os.rename(target, old_dir)
-        os.rename(merged, target)
-        shutil.rmtree(old_dir)
+        # the merged bundle (new nodes/, old classes/), checked to load, then swapped in as one unit
+        from smach_recovery.io import atomic_directory
+        with atomic_directory(os.path.abspath(args.bundle), marker="manifest.json") as merged:
+            shutil.copytree(args.bundle, merged, dirs_exist_ok=True)
+            shutil.rmtree(os.path.join(merged, "nodes"))
+            shutil.copytree(os.path.join(new_dir, "nodes"), os.path.join(merged, "nodes"))
+            manifest = dict(old)
+            for key in ("nodes", "detector_hmm", "detector_fit", "gradient_window"):
+                manifest[key] = man[key]
+            manifest["detectors_from"] = {
+                "tool": "tools/retrain_fixture_detectors.py", "seed": args.seed, "nominal_trials": len(train),
+                "world": "config/mock_baxter.yaml (with interface.command_latency)",
+                "runs_per_node": {k: v["runs"] for k, v in man["nodes"].items()}}
+            write_json(os.path.join(merged, "manifest.json"), manifest)
+            IntrospectionBundle.load(merged)                   # it loads before it replaces anything
     finally:
         shutil.rmtree(work, ignore_errors=True)
     for node, info in sorted(man["nodes"].items(), key=lambda kv: int(kv[0])):
