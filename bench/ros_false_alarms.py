@@ -55,7 +55,7 @@ def _watch(summary, timeout):
     from smach_recovery.ros import names
     from smach_recovery.srv import GetJson
 
-    rospy.init_node("ros_false_alarms_bench", anonymous=True)
+    rospy.init_node("ros_false_alarms_bench", anonymous=True, disable_signals=True)
     flags, tags = [], []
     rospy.Subscriber(names.ANOMALY_SIGNAL, AnomalySignal,
                      lambda m: flags.append((m.header.stamp.to_sec(), m.node_id, m.score, m.threshold)))
@@ -114,8 +114,11 @@ def main():
         for h in hogs:
             h.start()
         try:
-            r = one_run(seed, args.objects, os.path.abspath(args.skills), os.path.abspath(args.models),
-                        f"/tmp/ros_false_alarms_{seed}.log", args.timeout)
+            # one process per run: rospy initialises once per process and stays on its master
+            with multiprocessing.get_context("spawn").Pool(1) as pool:
+                r = pool.apply(one_run, (seed, args.objects, os.path.abspath(args.skills),
+                                         os.path.abspath(args.models), f"/tmp/ros_false_alarms_{seed}.log",
+                                         args.timeout))
         finally:
             for h in hogs:
                 h.terminate()

@@ -15,6 +15,8 @@ interface:                        # batch runs only (sim.SimRobot): what the ROS
                                   # DMP planning, action round trip; low + (high - low) * u^3, u ~ U(0, 1).
                                   # Over ROS the arm starts 0.1-0.5 s after the skill tag on an idle 2-core
                                   # machine and up to seconds on a loaded one (bench/ros_false_alarms.py)
+  startup_delay: [1.0, 8.0]       # s the world runs before the task starts (ROS: the kitting node comes up
+                                  # 3-8 s after the mock Baxter), uniform
 
 arm:                              # Baxter right arm as a compliant Cartesian tracker
   home_pose: [0.62, -0.30, 0.12, 0.0, 1.0, 0.0, 0.0]   # above, front-right of the table, pointing down

@@ -80,6 +80,7 @@ def trial(sim_cfg, task_cfg, skills_dir, objects_total=None):
     runtime, _cell, total = runtime_from_config(task_cfg, robot, frames, SkillLibrary(skills_dir),
                                                 clock=lambda: sim.time, sleep=robot.wait)
     wall0 = time.perf_counter()
+    robot.start_up()                         # the task node comes up after the robot (as over ROS)
     outcome, ctx = run_graph(kitting_graph(), runtime, objects_total or total)
     wall = time.perf_counter() - wall0
     summary = ctx.summary()

@@ -93,6 +93,7 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
                                                 clock=lambda: sim.time, sleep=robot.wait,
                                                 shutdown_requested=stop_requested)
     wall0 = time.perf_counter()
+    robot.start_up()                         # the task node comes up after the robot (as over ROS)
     outcome, ctx = run_graph(kitting_graph(), runtime, objects_total or total)
     robot.wait(0.5)                          # let the last rows complete
     if stop_after is not None and sim.anomaly_log:

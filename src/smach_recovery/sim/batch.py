@@ -94,6 +94,16 @@ class SimRobot:
         """All kept batches joined into one :class:`SensorBatch` (``keep_batches=True``)."""
         return SensorBatch.concatenate(self.batches)
 
+    def start_up(self):
+        """Let the world run for the sampled start-up delay before a task starts (see
+        ``InterfaceConfig.startup_delay``); returns the delay (s)."""
+        cfg = getattr(self.sim, "config", None)
+        lo, hi = cfg.interface.startup_delay if cfg is not None else (0.0, 0.0)
+        delay = lo + (hi - lo) * float(self._latency_rng.random()) if hi > 0 else 0.0
+        if delay > 0:
+            self.wait(delay)
+        return delay
+
     def _command_latency(self):
         """Let the world go on for the sampled command latency (see ``InterfaceConfig``)."""
         lo, hi = self.command_latency

@@ -164,11 +164,19 @@ class InterfaceConfig(_Section):
     seeded from the world seed): the task node's goal lookup and DMP planning plus the
     action round trip, which take no simulated time in a batch run but do over ROS (measured
     by ``bench/ros_false_alarms.py``: the arm starts 0.1-0.5 s after the skill tag on an idle
-    machine, up to seconds on a loaded one).  The ROS node (the mock Baxter) ignores it:
-    there the latency is real."""
-    command_latency: Tuple[float, ...] = (0.05, 1.5)
+    machine, up to seconds on a loaded one).
 
-    _CHECKS = {"command_latency": lambda v, k: _interval(v, k, 0.0, 30.0)}
+    ``startup_delay`` [low, high] s: the world (the co-worker, the sensors) runs for a uniform
+    draw from this interval before the task starts, as the ROS nodes come up after the robot
+    (the kitting node starts 3-8 s after the mock Baxter): the first move-to-pre-pick then
+    often finds an object already waiting instead of starting at t = 0 with an empty bin.
+
+    The ROS node (the mock Baxter) ignores both: there they are real."""
+    command_latency: Tuple[float, ...] = (0.05, 1.5)
+    startup_delay: Tuple[float, ...] = (1.0, 8.0)
+
+    _CHECKS = {"command_latency": lambda v, k: _interval(v, k, 0.0, 30.0),
+               "startup_delay": lambda v, k: _interval(v, k, 0.0, 600.0)}
 
 
 @dataclass(frozen=True)
