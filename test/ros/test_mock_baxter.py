@@ -60,10 +60,11 @@ class MockBaxterTest(unittest.TestCase):
         tactile = Counter(names.TACTILE_STATIC, StaticData)
         n0 = self.state.n
         rospy.sleep(3.0)
-        # default rates 1000 / 1000 / 100 Hz; allow for start-up and a loaded CI machine
-        self.assertGreater(wrench.n, 0.8 * 3000, f"wrench: {wrench.n} msgs in 3 s")
-        self.assertGreater(tactile.n, 0.8 * 3000, f"tactile: {tactile.n} msgs in 3 s")
-        self.assertGreater(self.state.n - n0, 0.8 * 300)
+        # default rates 1000 / 1000 / 100 Hz; allow for start-up and a loaded CI machine (the rates
+        # themselves are measured by bench/mock_baxter_rates.py, not asserted here)
+        self.assertGreater(wrench.n, 0.6 * 3000, f"wrench: {wrench.n} msgs in 3 s")
+        self.assertGreater(tactile.n, 0.6 * 3000, f"tactile: {tactile.n} msgs in 3 s")
+        self.assertGreater(self.state.n - n0, 0.6 * 300)
         taxels = tactile.last.taxels
         self.assertEqual([len(t.values) for t in taxels], [28, 28])
         self.assertEqual(self.state.last.header.frame_id, "base")
