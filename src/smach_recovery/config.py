@@ -1,16 +1,34 @@
 """Loading and checking configuration dictionaries (from YAML or rosparam).
 
-Every getter names the full key path and what it expected, so a wrong launch
-argument or YAML value fails before anything moves.
+Two ways in, one set of checks:
+
+* :class:`Section` -- a frozen dataclass whose ``from_dict`` checks every field with a
+  per-field checker table (``_CHECKS``), rejects unknown keys and has ``to_dict``: the
+  validated settings trees (:class:`~smach_recovery.sim.SimConfig`,
+  :class:`~smach_recovery.introspection.settings.IntrospectionSettings`) are built from it.
+* :class:`ConfigReader` -- typed look-ups in a nested dict
+  (``r.float('arm.max_speed', 0.5, min=0)``) for the task configuration.
+
+Both raise :class:`~smach_recovery.errors.ConfigError` through the same checkers
+(:func:`check_number`, :func:`check_vector`, ...), so every message reads
+``<full.key.path>: expected <what>, got <value>`` and a wrong launch argument or YAML
+value fails before anything moves.
 """
 
+import math
 import os
+from dataclasses import fields
 
 import yaml
 
 from .errors import ConfigError
 
-__all__ = ["load_yaml", "deep_update", "ConfigReader", "repo_root", "default_config_path"]
+__all__ = ["load_yaml", "deep_update", "ConfigReader", "repo_root", "default_config_path",
+           "Section", "check_number", "check_vector", "check_interval", "check_choice", "check_boolean",
+           "check_string", "check_identifier", "check_mapping", "number", "positive", "nonneg", "vector",
+           "interval", "choice", "boolean", "string", "optional", "section"]
+
+_INF = float("inf")
 
 
 def repo_root():
@@ -48,14 +66,167 @@ def deep_update(base, overlay):
     return base
 
 
+# ----------------------------------------------------------------------------- checkers
+# ``check_*(value, key, ...)`` return the checked value (normalised: floats, tuples) or raise
+# ConfigError "<key>: expected <what>, got <value>".
+def _got(value):
+    return f"{type(value).__name__} {value!r}"
+
+
+def check_number(value, key, lo=-_INF, hi=_INF, integer=False, lo_open=False):
+    """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); ``integer``: a whole number."""
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}: expected {kind}, got {_got(value)}")
+    if not math.isfinite(value) or (integer and float(value) != int(value)):
+        raise ConfigError(f"{key}: expected {kind}, got {value!r}")
+    value = int(value) if integer else float(value)
+    if value < lo or value > hi or (lo_open and value == lo):
+        left = "(" if lo_open else "["
+        raise ConfigError(f"{key}: expected {kind} in {left}{lo}, {hi}], got {value!r}")
+    return value
+
+
+def check_vector(value, key, length, lo=-_INF, hi=_INF):
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise ConfigError(f"{key}: expected a list of {length} numbers, got {value!r}")
+    return tuple(check_number(v, f"{key}[{i}]", lo, hi) for i, v in enumerate(value))
+
+
+def check_interval(value, key, lo=-_INF, hi=_INF):
+    out = check_vector(value, key, 2, lo, hi)
+    if out[0] > out[1]:
+        raise ConfigError(f"{key}: expected [low, high] with low <= high, got {list(value)!r}")
+    return out
+
+
+def check_choice(value, key, choices):
+    if isinstance(value, bool) or value not in choices:
+        raise ConfigError(f"{key}: expected one of {sorted(choices)}, got {value!r}")
+    return value
+
+
+def check_boolean(value, key):
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}: expected true/false, got {_got(value)}")
+    return value
+
+
+def check_string(value, key, nonempty=False):
+    if not isinstance(value, str) or (nonempty and not value):
+        raise ConfigError(f"{key}: expected a{' non-empty' if nonempty else ''} string, got {_got(value)}")
+    return value
+
+
+def check_identifier(value, key):
+    if not isinstance(value, str) or not value.isidentifier():
+        raise ConfigError(f"{key}: expected an identifier-like string (letters, digits, _), got {value!r}")
+    return value
+
+
+def check_mapping(value, key):
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key}: expected a mapping, got {_got(value)}")
+    return value
+
+
+# checker factories for ``_CHECKS`` tables: each returns ``f(value, key)``
+def number(lo=-_INF, hi=_INF, integer=False, lo_open=False):
+    return lambda v, k: check_number(v, k, lo, hi, integer=integer, lo_open=lo_open)
+
+
+def positive(hi=_INF):
+    """A number in (0, hi]."""
+    return number(0.0, hi, lo_open=True)
+
+
+def nonneg(hi=_INF):
+    """A number in [0, hi]."""
+    return number(0.0, hi)
+
+
+def vector(length, lo=-_INF, hi=_INF):
+    return lambda v, k: check_vector(v, k, length, lo, hi)
+
+
+def interval(lo=-_INF, hi=_INF):
+    return lambda v, k: check_interval(v, k, lo, hi)
+
+
+def choice(*choices):
+    return lambda v, k: check_choice(v, k, set(choices))
+
+
+def boolean(v, k):
+    return check_boolean(v, k)
+
+
+def string(nonempty=False):
+    return lambda v, k: check_string(v, k, nonempty)
+
+
+def optional(check):
+    """``None`` (YAML ``null``) or what ``check`` accepts."""
+    return lambda v, k: None if v is None else check(v, k)
+
+
+def section(cls):
+    """A nested :class:`Section` (its keys are checked under ``key``)."""
+    return lambda v, k: cls.from_dict(v, k)
+
+
+class Section:
+    """Mixin of a frozen dataclass: built from a dict with a per-field checker table ``_CHECKS``
+    (``{field name: f(value, full key path)}``); missing keys take the field defaults,
+    unknown keys are errors (usually typos) naming the path and the keys it has."""
+
+    _CHECKS = {}
+
+    @classmethod
+    def from_dict(cls, data, path):
+        data = check_mapping({} if data is None else data, path)
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(names), key=str)
+        if unknown:
+            raise ConfigError(f"{path}: unknown key(s) {unknown}; expected some of {sorted(names)}")
+        kwargs = {name: cls._CHECKS[name](data[name], f"{path}.{name}") for name in names if name in data}
+        obj = cls(**kwargs)
+        obj._check(path)
+        return obj
+
+    def _check(self, path):
+        """Cross-field checks (override)."""
+
+    def to_dict(self):
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Section):
+                v = v.to_dict()
+            elif isinstance(v, tuple) and v and isinstance(v[0], Section):
+                v = [x.to_dict() for x in v]
+            elif isinstance(v, tuple):
+                v = [list(x) if isinstance(x, tuple) else x for x in v]
+            elif isinstance(v, dict):
+                v = dict(v)
+            out[f.name] = v
+        return out
+
+
+# ----------------------------------------------------------------------------- ConfigReader
 class ConfigReader:
-    """Typed access to a nested dict: ``r.float('arm.max_speed', 0.5, min=0)``."""
+    """Typed access to a nested dict: ``r.float('arm.max_speed', 0.5, min=0)``.
+
+    Errors name ``<source>: <dotted key>`` and come from the same checkers as :class:`Section`."""
 
     def __init__(self, data, source="config"):
         if not isinstance(data, dict):
-            raise ConfigError(f"{source} must be a mapping, got {type(data).__name__}")
+            raise ConfigError(f"{source}: expected a mapping, got {_got(data)}")
         self._data = data
         self.source = source
+
+    def _key(self, key):
+        return f"{self.source}: {key}"
 
     def _lookup(self, key, default):
         node = self._data
@@ -65,13 +236,12 @@ class ConfigReader:
             elif default is not _REQUIRED:
                 return default
             else:
-                raise ConfigError(f"{self.source}: missing required key '{key}'")
+                raise ConfigError(f"{self._key(key)}: missing required key")
         return node
 
     def sub(self, key):
         value = self._lookup(key, {})
-        if not isinstance(value, dict):
-            raise ConfigError(f"{self.source}: '{key}' must be a mapping, got {value!r}")
+        check_mapping(value, self._key(key))
         return ConfigReader(value, f"{self.source}.{key}")
 
     def get(self, key, default=None):
@@ -79,45 +249,25 @@ class ConfigReader:
 
     def float(self, key, default=None, min=None, max=None):
         value = self._lookup(key, _REQUIRED if default is None else default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{self.source}: '{key}' must be a number, got {value!r} ({type(value).__name__})")
-        value = float(value)
-        if min is not None and value < min:
-            raise ConfigError(f"{self.source}: '{key}' must be >= {min}, got {value}")
-        if max is not None and value > max:
-            raise ConfigError(f"{self.source}: '{key}' must be <= {max}, got {value}")
-        return value
+        return check_number(value, self._key(key), -_INF if min is None else min, _INF if max is None else max)
 
     def bool(self, key, default=None):
-        value = self._lookup(key, _REQUIRED if default is None else default)
-        if not isinstance(value, bool):
-            raise ConfigError(f"{self.source}: '{key}' must be true or false, got {value!r}")
-        return value
+        return check_boolean(self._lookup(key, _REQUIRED if default is None else default), self._key(key))
 
     def int(self, key, default=None, min=None, max=None):
         value = self._lookup(key, _REQUIRED if default is None else default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{self.source}: '{key}' must be an integer, got {value!r} ({type(value).__name__})")
-        if min is not None and value < min:
-            raise ConfigError(f"{self.source}: '{key}' must be >= {min}, got {value}")
-        if max is not None and value > max:
-            raise ConfigError(f"{self.source}: '{key}' must be <= {max}, got {value}")
-        return value
+        return check_number(value, self._key(key), -_INF if min is None else min, _INF if max is None else max,
+                            integer=True)
 
     def str(self, key, default=None, choices=None):
-        value = self._lookup(key, _REQUIRED if default is None else default)
-        if not isinstance(value, str):
-            raise ConfigError(f"{self.source}: '{key}' must be a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise ConfigError(f"{self.source}: '{key}' must be one of {sorted(choices)}, got {value!r}")
+        value = check_string(self._lookup(key, _REQUIRED if default is None else default), self._key(key))
+        if choices is not None:
+            check_choice(value, self._key(key), set(choices))
         return value
 
     def vector(self, key, length, default=None):
         value = self._lookup(key, _REQUIRED if default is None else default)
-        if (not isinstance(value, (list, tuple)) or len(value) != length
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise ConfigError(f"{self.source}: '{key}' must be a list of {length} numbers, got {value!r}")
-        return [float(v) for v in value]
+        return list(check_vector(value, self._key(key), length))
 
 
 _REQUIRED = object()

@@ -11,9 +11,11 @@ Units: metres, seconds, kilograms, newtons, radians; rates in Hz.
 """
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Tuple
 
+from ..config import (Section, check_boolean, check_choice, check_identifier, check_interval, check_mapping,
+                      check_number, check_vector, nonneg, number)
 from ..errors import ConfigError
 
 __all__ = [
@@ -37,107 +39,22 @@ __all__ = [
 
 _INF = float("inf")
 
-
-# ----------------------------------------------------------------------------- checks
-def _number(value, key, lo=-_INF, hi=_INF, integer=False, lo_open=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(f"{key}: expected {kind}, got {type(value).__name__} {value!r}")
-    if integer and float(value) != int(value):
-        raise ConfigError(f"{key}: expected an integer, got {value!r}")
-    value = int(value) if integer else float(value)
-    if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
-        left = "(" if lo_open else "["
-        raise ConfigError(f"{key}: expected a value in {left}{lo}, {hi}], got {value!r}")
-    return value
+# the checkers and the Section machinery are the shared ones (smach_recovery.config); the short
+# names keep the tables below readable
+_number, _vector, _interval = check_number, check_vector, check_interval
+_choice, _boolean, _identifier, _mapping = check_choice, check_boolean, check_identifier, check_mapping
+_Section = Section
+_nonneg = nonneg
 
 
-def _vector(value, key, length, lo=-_INF, hi=_INF):
-    if not isinstance(value, (list, tuple)) or len(value) != length:
-        raise ConfigError(f"{key}: expected a list of {length} numbers, got {value!r}")
-    return tuple(_number(v, f"{key}[{i}]", lo, hi) for i, v in enumerate(value))
-
-
-def _interval(value, key, lo=-_INF, hi=_INF):
-    out = _vector(value, key, 2, lo, hi)
-    if out[0] > out[1]:
-        raise ConfigError(f"{key}: expected [low, high] with low <= high, got {list(value)!r}")
-    return out
-
-
-def _choice(value, key, choices):
-    if value not in choices:
-        raise ConfigError(f"{key}: expected one of {sorted(choices)}, got {value!r}")
-    return value
-
-
-def _boolean(value, key):
-    if not isinstance(value, bool):
-        raise ConfigError(f"{key}: expected true/false, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _identifier(value, key):
-    if not isinstance(value, str) or not value.isidentifier():
-        raise ConfigError(f"{key}: expected an identifier-like string (letters, digits, _), got {value!r}")
-    return value
+def _pos(lo_open=True, hi=_INF):
+    return number(0.0, hi, lo_open=lo_open)
 
 
 def _slots(value, key):
     if not isinstance(value, (list, tuple)) or not value:
         raise ConfigError(f"{key}: expected a non-empty list of [x, y, z] slot positions, got {value!r}")
     return tuple(_vector(v, f"{key}[{i}]", 3) for i, v in enumerate(value))
-
-
-def _mapping(value, key):
-    if not isinstance(value, dict):
-        raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__} {value!r}")
-    return value
-
-
-class _Section:
-    """Mixin: build a dataclass from a dict using a per-field checker table ``_CHECKS``."""
-
-    _CHECKS = {}
-
-    @classmethod
-    def from_dict(cls, data, path):
-        data = _mapping({} if data is None else data, path)
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ConfigError(f"{path}: unknown key(s) {unknown}; expected some of {sorted(names)}")
-        kwargs = {}
-        for name in names:
-            if name in data:
-                kwargs[name] = cls._CHECKS[name](data[name], f"{path}.{name}")
-        obj = cls(**kwargs)
-        obj._check(path)
-        return obj
-
-    def _check(self, path):
-        """Cross-field checks (override)."""
-
-    def to_dict(self):
-        out = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, _Section):
-                v = v.to_dict()
-            elif isinstance(v, tuple) and v and isinstance(v[0], _Section):
-                v = [x.to_dict() for x in v]
-            elif isinstance(v, tuple):
-                v = [list(x) if isinstance(x, tuple) else x for x in v]
-            out[f.name] = v
-        return out
-
-
-def _pos(lo_open=True, hi=_INF):
-    return lambda v, k: _number(v, k, 0.0, hi, lo_open=lo_open)
-
-
-def _nonneg(hi=_INF):
-    return lambda v, k: _number(v, k, 0.0, hi)
 
 
 # ----------------------------------------------------------------------------- sections

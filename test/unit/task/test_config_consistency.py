@@ -42,5 +42,5 @@ def test_config_reader_bool_is_strict():
     r = ConfigReader({"gripper": {"verify_grasp": False, "bad": "yes"}}, "task")
     assert r.bool("gripper.verify_grasp", True) is False
     assert r.bool("gripper.missing", True) is True
-    with pytest.raises(ConfigError, match="'gripper.bad' must be true or false"):
+    with pytest.raises(ConfigError, match=r"task: gripper\.bad: expected true/false, got str 'yes'"):
         r.bool("gripper.bad", True)
