@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import ConfigError, DataError
 from ..io import atomic_directory, write_json, write_npz
+from ..labels import ANOMALY_LABELS, LABEL_NAMES
 
 __all__ = [
     "KNOWN_LABELS",
@@ -52,11 +53,8 @@ __all__ = [
 ]
 
 MANIFEST_SCHEMA_VERSION = 1
-KNOWN_LABELS = ("HC", "TC", "OS", "NO", "WC")
-_ALIASES = {
-    "human_collision": "HC", "tool_collision": "TC", "object_slip": "OS", "no_object": "NO",
-    "wall_collision": "WC",
-}
+KNOWN_LABELS = ANOMALY_LABELS              # (the old name)
+_ALIASES = {name: label for label, name in LABEL_NAMES.items()}
 
 
 def normalize_label(label):

@@ -17,11 +17,11 @@ import numpy as np
 
 from ..errors import ConfigError, ModelFileError
 from ..io import check_schema_version, read_json, write_json
+from ..labels import ANOMALY_LABELS
 
 __all__ = ["ReenactmentPolicy", "PAPER_COUNTS", "POLICY_SCHEMA_VERSION", "ANOMALY_LABELS"]
 
 POLICY_SCHEMA_VERSION = 1
-ANOMALY_LABELS = ("HC", "TC", "OS", "NO", "WC")
 
 #: the paper's table of human re-enactment choices: (source behaviour, anomaly) -> {target: count}
 PAPER_COUNTS: Dict[Tuple[int, str], Dict[int, int]] = {

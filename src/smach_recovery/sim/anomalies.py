@@ -53,6 +53,7 @@ import numpy as np
 
 from ..errors import DataError
 from .arm import quat_matrix
+from ..labels import LABEL_NAMES
 from .config import ANOMALY_KINDS
 from .contact import ARM, HELD_OBJECT, TOOL, ExternalForce
 from .coworker import footprints_overlap
@@ -60,9 +61,6 @@ from .world import IN_BIN, IN_BOX, ON_TABLE, PENDING, quat_yaw, yaw_quat
 
 __all__ = ["AnomalyRecord", "PlannedAnomaly", "AnomalyPlan", "AnomalyInjector", "SCENARIOS",
            "LABEL_NAMES", "anomaly_labels_text"]
-
-LABEL_NAMES = {"HC": "human_collision", "TC": "tool_collision", "OS": "object_slip",
-               "NO": "no_object", "WC": "wall_collision"}
 
 #: the paper's Exp. 3 per-node lists in our node ids (paper node 2 = our 2 and 3,
 #: paper node 3 = our 4, paper node 4 = our 5); ``exp3_wc`` adds WC on move-to-box.

@@ -17,6 +17,7 @@ from typing import Tuple
 from ..config import (Section, check_boolean, check_choice, check_identifier, check_interval, check_mapping,
                       check_number, check_vector, nonneg, number)
 from ..errors import ConfigError
+from ..labels import ANOMALY_LABELS
 
 __all__ = [
     "SimConfig",
@@ -429,7 +430,7 @@ class CoworkerConfig(_Section):
     }
 
 
-ANOMALY_KINDS = ("HC", "TC", "OS", "NO", "WC")
+ANOMALY_KINDS = ANOMALY_LABELS      # the labels an injected anomaly can have
 
 
 def _probabilities(value, key):
