@@ -57,25 +57,26 @@ def main(argv=None):
     recs = {n: TrialRecord.load(trials, n) for n in inner_train + inner_test}
     work = tempfile.mkdtemp(prefix="detcv_")
     caps = args.max_nominal_runs or [m["settings"]["max_nominal_runs"]]
+    window = m["settings"].get("window") or ev.evaluation_config()["window"]   # the evaluation's window
     print(f"# seed {args.seed}: {len(inner_train)} inner-train, {len(inner_test)} inner-test trials")
     print("| K | nominal runs/node | splits | AD accuracy | precision | recall | TP FP FN TN | train s |")
     print("|---|---|---|---|---|---|---|---|")
     try:
         for cap in caps:
             ds = os.path.join(work, f"dataset_{cap}")
-            ev.build_dataset([recs[n] for n in inner_train], ds, 2.0, cap, args.seed)
+            ev.build_dataset([recs[n] for n in inner_train], ds, window, cap, args.seed)
             for p in glob.glob(os.path.join(ds, "anomaly_*.npz")):
                 os.remove(p)                               # detectors only
             for K, splits in [(K, sp) for K in args.K for sp in args.detector_splits]:
                 t0 = time.perf_counter()
                 bdir = os.path.join(work, f"bundle_{cap}_{K}_{splits}")
+                # rule, warm-up, folds, restarts, gradient window: config/introspection.yaml
                 train_bundle(ds, bdir, hmm_params={"alloc": "shdp", "obs": "gauss", "algo": "memovb",
                                                    "n_states": K},
-                             rule={"name": "paper"}, warmup=5, folds=3, restarts=1, seed=args.seed,
-                             gradient_window=0.1, detector_fit_splits=splits)
+                             seed=args.seed, detector_fit_splits=splits)
                 t_train = time.perf_counter() - t0
                 det = ev._Detectors(bundle=IntrospectionBundle.load(bdir))
-                counts, *_ = ev.test_records([recs[n] for n in inner_test], det, 2.0)
+                counts, *_ = ev.test_records([recs[n] for n in inner_test], det, window)
                 s = counts.summary()
                 c = s["counts"]
                 print(f"| {K} | {cap} | {splits} | {100 * s['accuracy']:.2f} % | {100 * s['precision']:.2f} % | "

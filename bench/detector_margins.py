@@ -51,7 +51,7 @@ def load_trial(path):
         from smach_recovery.ros.bag_dataset import features_from_streams, open_bag, read_trial_streams, trial_bag_path
         with open_bag(trial_bag_path(path)) as (bag, _note):
             streams = read_trial_streams(bag)
-        spec = default_spec(200.0)
+        spec = default_spec()           # the rate of config/introspection.yaml
         (t, X), _stats = features_from_streams(spec, streams)
         return t, X, align_tags(*streams["tag"], t), spec.feature_names
     from smach_recovery.experiments.trials import TrialRecord
@@ -60,8 +60,12 @@ def load_trial(path):
     return rec.t, rec.X, rec.tags, rec.feature_names
 
 
-def margins(bundle, t, X, tags, names, rate=200.0):
+def margins(bundle, t, X, tags, names, rate=None):
+    """``rate`` (Hz) of the rows: default the bundle's training rate."""
     from smach_recovery.introspection.detector import blind_steps, windowed_gradient
+
+    if rate is None:
+        rate = float(bundle.manifest["gradient_window"]["rate"])
 
     speed = names.index(SPEED_FEATURE)
     out = []

@@ -55,7 +55,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--chunk-ms", type=int, default=10)
-    p.add_argument("--rate", type=float, default=200.0)
+    p.add_argument("--rate", type=float, default=None, help="feature rate, Hz (default: config/introspection.yaml)")
     p.add_argument("--smooth", action="store_true", help="raw_average wrench/tactile 5, output_average 5")
     p.add_argument("--redis-port", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)

@@ -41,7 +41,7 @@ def main():
     ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    cfg = dict(ev.DEFAULTS)
+    cfg = ev.evaluation_config()          # DEFAULTS + config/introspection.yaml
     t0 = time.monotonic()
 
     def say(msg):
@@ -60,7 +60,7 @@ def main():
         new_dir = os.path.join(work, "detectors")
         man = train_bundle(ds_dir, new_dir, hmm_params=old["hmm"], rule=old["rule"], warmup=cfg["warmup"],
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=args.seed,
-                           min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
+                           min_nominal_runs=cfg["min_nominal_runs"], window=tuple(cfg["window"]),
                            progress=say, gradient_window=old["gradient_window"]["seconds"], calibrate=False)
         # the merged bundle: new nodes/, old classes/
         merged = os.path.join(work, "merged")

@@ -17,7 +17,7 @@ value fails before anything moves.
 
 import math
 import os
-from dataclasses import fields
+from dataclasses import MISSING, fields
 
 import yaml
 
@@ -177,8 +177,9 @@ def section(cls):
 
 class Section:
     """Mixin of a frozen dataclass: built from a dict with a per-field checker table ``_CHECKS``
-    (``{field name: f(value, full key path)}``); missing keys take the field defaults,
-    unknown keys are errors (usually typos) naming the path and the keys it has."""
+    (``{field name: f(value, full key path)}``); missing keys take the field defaults (a field
+    without a default is required), unknown keys are errors (usually typos) naming the path and
+    the keys it has."""
 
     _CHECKS = {}
 
@@ -189,6 +190,10 @@ class Section:
         unknown = sorted(set(data) - set(names), key=str)
         if unknown:
             raise ConfigError(f"{path}: unknown key(s) {unknown}; expected some of {sorted(names)}")
+        required = [f.name for f in fields(cls)
+                    if f.default is MISSING and f.default_factory is MISSING and f.name not in data]
+        if required:
+            raise ConfigError(f"{path}: missing required key(s) {required}")
         kwargs = {name: cls._CHECKS[name](data[name], f"{path}.{name}") for name in names if name in data}
         obj = cls(**kwargs)
         obj._check(path)

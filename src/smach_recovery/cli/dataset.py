@@ -20,9 +20,13 @@ def add_parser(sub):
                     help="trial folder experiment_at_<time>/ with record.bag and anomaly_labels.txt "
                          "(a folder of such folders is expanded)")
     ex.add_argument("--out", required=True, help="output directory (created if missing)")
-    ex.add_argument("--rate", type=float, default=200.0, help="feature rate, Hz (default 200)")
-    ex.add_argument("--pre", type=float, default=2.0, help="seconds before an anomaly stamp (default 2)")
-    ex.add_argument("--post", type=float, default=2.0, help="seconds after an anomaly stamp (default 2)")
+    ex.add_argument("--settings", default=None,
+                    help="introspection settings YAML overlaid on config/introspection.yaml (default: that file)")
+    ex.add_argument("--rate", type=float, default=None, help="feature rate, Hz (default: the settings file's)")
+    ex.add_argument("--pre", type=float, default=None,
+                    help="seconds before an anomaly stamp (default: the settings file's window.pre)")
+    ex.add_argument("--post", type=float, default=None,
+                    help="seconds after an anomaly stamp (default: the settings file's window.post)")
     ex.add_argument("--min-gap", type=float, default=1.0,
                     help="anomaly stamps closer than this to their precursor are one anomaly (default 1 s)")
     ex.add_argument("--precursor", choices=("raw", "kept"), default="raw",
@@ -77,9 +81,20 @@ def _load_spec(path, rate):
     return FeatureSpec.from_dict(d, source=path)
 
 
+def extract_defaults(args):
+    """Fill ``--rate``/``--pre``/``--post`` left unset from the settings file (returns ``args``)."""
+    from ..introspection.settings import load_settings
+    s = load_settings(args.settings)
+    for name, value in (("rate", s.features.rate), ("pre", s.window.pre), ("post", s.window.post)):
+        if getattr(args, name) is None:
+            setattr(args, name, value)
+    return args
+
+
 def _extract(args):
     from ..errors import ConfigError
     from ..ros.bag_dataset import extract_trials
+    extract_defaults(args)
     for name in ("rate", "pre", "post", "min_gap"):
         v = getattr(args, name)
         if not v >= 0 or (name == "rate" and not v > 0):

@@ -29,6 +29,9 @@ def add_parser(sub):
     q.add_argument("--test-fraction", type=float, default=None, help="share of trials held out (default 0.3)")
     q.add_argument("--rule", choices=["paper", "quantile"], default=None,
                    help="detector threshold rule (default paper: grad_min - range/2; quantile: q=1e-3 - IQR)")
+    q.add_argument("--settings", default=None,
+                   help="introspection settings YAML overlaid on config/introspection.yaml (rate, window, detector, "
+                        "training; default: that file)")
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     return p
@@ -37,6 +40,7 @@ def add_parser(sub):
 def run(args):
     from ..errors import SmachRecoveryError
     from ..experiments.introspection_eval import DEFAULTS, evaluate
+    from ..introspection.settings import load_settings
 
     t0 = time.monotonic()
 
@@ -55,7 +59,8 @@ def run(args):
                      jobs=args.jobs, skills_dir=args.skills, objects=args.objects,
                      anomaly_objects=args.anomaly_objects, min_nominal_runs=args.min_nominal_runs,
                      test_fraction=args.test_fraction, compare=args.compare, world_path=args.world_config,
-                     task_path=args.task_config, rule=args.rule, say=say)
+                     task_path=args.task_config, rule=args.rule, say=say,
+                     settings=load_settings(args.settings))
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -13,7 +13,7 @@ Pipeline (``evaluate(...)``):
    :class:`TrialRecord`, the parent reads it back).  ``<out>/trials`` is a cache: a record
    whose stored spec equals the planned one is reused.
 3. **Split** by trial (seeded, stratified by scenario entry / nominal) into train and test.
-4. **Train** on the training trials: nominal per-node segments and ±2 s windows around the
+4. **Train** on the training trials: nominal per-node segments and ±window windows around the
    ground-truth onsets (``DatasetWriter``), then ``train_bundle`` (sHDP-VAR-HMM or a finite
    Gaussian HMM) or the naive baseline (:class:`NaiveModel`).
 5. **Test**: every node execution of every test trial through its node's detector; score
@@ -31,7 +31,7 @@ from .metrics import IdentificationCounts, classification_summary, node_executio
 from .trials import TrialRecord, run_trial
 
 __all__ = ["COWORKERS", "MODELS", "PAPER", "plan_trials", "trial_seed", "run_trials", "split_trials",
-           "evaluate", "NaiveModel", "DEFAULTS"]
+           "evaluate", "NaiveModel", "DEFAULTS", "evaluation_config", "LEGACY_TRIAL_RATE"]
 
 PAPER = {"ad.accuracy": 0.9309, "ad.precision": 0.9409, "ad.recall": 0.9798, "ac.accuracy": 0.9615}
 
@@ -58,9 +58,33 @@ MODELS = {
 #: the finite-HMM baseline keeps its own K = 5 for the classes too
 CLASS_MODELS = {"hmm-gauss": {"obs": "gauss"}}
 
+#: the experiment's own settings (trials, split); the introspection settings (rate, window,
+#: detector, training) come from config/introspection.yaml: see :func:`evaluation_config`
 DEFAULTS = {"n_anomaly": 200, "n_nominal": 40, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
-            "test_fraction": 0.3, "max_nominal_runs": 60, "min_nominal_runs": 7, "window": 2.0,
-            "folds": 3, "restarts": 1, "warmup": 5, "rule": "paper", "gradient_window": 0.1}
+            "test_fraction": 0.3, "max_nominal_runs": 60}
+
+#: trial records cached before the feature rate was part of a trial's spec were made at this rate
+LEGACY_TRIAL_RATE = 200.0
+
+
+def evaluation_config(settings=None, **overrides):
+    """The evaluation's configuration: :data:`DEFAULTS` plus the introspection settings
+    (``settings``, default the settings file), then ``overrides`` that are not None."""
+    from ..introspection.settings import load_settings
+
+    s = settings if settings is not None else load_settings()
+    cfg = dict(DEFAULTS, rate=s.features.rate, window=[s.window.pre, s.window.post],
+               min_nominal_runs=s.model.min_nominal_runs, folds=s.model.folds, restarts=s.model.restarts,
+               warmup=s.detector.warmup, rule=s.detector.rule, gradient_window=s.detector.gradient_window)
+    cfg.update({k: v for k, v in overrides.items() if v is not None})
+    return cfg
+
+
+def _pre_post(window):
+    """``w`` or ``(pre, post)`` -> ``(pre, post)`` floats."""
+    if isinstance(window, (list, tuple)):
+        return float(window[0]), float(window[1])
+    return float(window), float(window)
 
 
 # ---------------------------------------------------------------------------- planning
@@ -69,24 +93,26 @@ def trial_seed(seed, kind, index):
     return int(np.random.SeedSequence(int(seed), spawn_key=(int(kind), int(index))).generate_state(1)[0])
 
 
-def plan_trials(seed, n_anomaly, n_nominal, objects=6, anomaly_objects=1, stop_after=4.5):
-    """Specs (plain dicts) of every trial."""
+def plan_trials(seed, n_anomaly, n_nominal, objects=6, anomaly_objects=1, stop_after=4.5, feature_rate=None):
+    """Specs (plain dicts) of every trial (``feature_rate``: default the settings file's)."""
+    from ..introspection.settings import load_settings
     from ..sim.anomalies import SCENARIOS
 
+    rate = float(load_settings().features.rate if feature_rate is None else feature_rate)
     entries = SCENARIOS["exp3_wc"]
     specs = []
     for i in range(int(n_nominal)):
         cw = i % len(COWORKERS)
         specs.append({"name": f"nom_{i:03d}_cw{cw}", "kind": "nominal", "index": i, "coworker": cw,
                       "seed": trial_seed(seed, 0, i), "objects": int(objects), "scenario_index": -1,
-                      "label": None, "node": None, "stop_after": None})
+                      "label": None, "node": None, "stop_after": None, "feature_rate": rate})
     for i in range(int(n_anomaly)):
         e = i % len(entries)
         cw = (i // len(entries)) % len(COWORKERS)
         label, node = entries[e]
         specs.append({"name": f"ano_{i:03d}_{label}{node}_cw{cw}", "kind": "anomaly", "index": i, "coworker": cw,
                       "seed": trial_seed(seed, 1, i), "objects": int(anomaly_objects), "scenario_index": e,
-                      "label": label, "node": node, "stop_after": float(stop_after)})
+                      "label": label, "node": node, "stop_after": float(stop_after), "feature_rate": rate})
     return specs
 
 
@@ -119,7 +145,8 @@ def _trial_job(spec, trials_dir, skills_dir, world_path, task_path):
     quiet_smach()
     t0 = time.perf_counter()
     sim_cfg, task_cfg = _configs(spec, world_path, task_path)
-    rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], spec["objects"], stop_after=spec["stop_after"])
+    rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], spec["objects"], stop_after=spec["stop_after"],
+                    feature_rate=spec.get("feature_rate", LEGACY_TRIAL_RATE))
     rec.summary["spec"] = spec
     rec.save(trials_dir)
     return spec["name"], time.perf_counter() - t0
@@ -134,7 +161,10 @@ def _cached(trials_dir, spec):
         meta = read_json(path, "trial record")
     except Exception:          # a broken cache file is simply re-run
         return False
-    return meta.get("summary", {}).get("spec") == spec and os.path.exists(path[:-5] + ".npz")
+    stored = meta.get("summary", {}).get("spec")
+    if isinstance(stored, dict) and "feature_rate" not in stored:          # cached before the rate was planned
+        stored = dict(stored, feature_rate=LEGACY_TRIAL_RATE)
+    return stored == spec and os.path.exists(path[:-5] + ".npz")
 
 
 def run_trials(specs, trials_dir, skills_dir, jobs=2, world_path=None, task_path=None, say=print):
@@ -249,13 +279,19 @@ def _anomaly_pairs(rec):
     return [(float(a["onset"]), a["label"]) for a in rec.anomalies]
 
 
-def build_dataset(records, out_dir, window=2.0, max_nominal_runs=30, seed=0):
-    """DatasetWriter files from the training records (nominal runs capped per node, seeded)."""
+def build_dataset(records, out_dir, window=None, max_nominal_runs=30, seed=0):
+    """DatasetWriter files from the training records (nominal runs capped per node, seeded).
+    ``window``: ``w`` or ``(pre, post)`` s (default the settings file's)."""
     from ..introspection import DatasetWriter
+    from ..introspection.settings import load_settings
     from ..io import atomic_directory, read_npz, write_npz
 
+    if window is None:
+        window = (load_settings().window.pre, load_settings().window.post)
+    pre, post = _pre_post(window)
+    rate = float(records[0].summary.get("feature_rate", LEGACY_TRIAL_RATE))
     # trials have no recovery: what follows an anomaly is not nominal
-    w = DatasetWriter(records[0].feature_names, 200.0, pre=window, post=window, min_gap=0.0,
+    w = DatasetWriter(records[0].feature_names, rate, pre=pre, post=post, min_gap=0.0,
                       nominal_after_anomaly=False)
     for rec in records:
         pairs = _anomaly_pairs(rec)
@@ -316,7 +352,7 @@ class _Detectors:
         return self.naive.classify(X) if self.naive.centroids else "unknown"
 
 
-def test_records(records, det, window=2.0, curves=None):
+def test_records(records, det, window, curves=None):
     """Identification + classification over the test records (scored by :func:`score_trial`)."""
     counts = IdentificationCounts()
     cls = []
@@ -359,8 +395,8 @@ def test_records(records, det, window=2.0, curves=None):
     return counts, cls, events, skipped_nodes, scoring
 
 
-def classify_onset_windows(records, det, window=2.0):
-    """Every test anomaly's ±window around its ground-truth onset, classified: the same
+def classify_onset_windows(records, det, window):
+    """Every test anomaly's window (``w`` or ``(pre, post)`` s) around its ground-truth onset, classified: the same
     windows for every model, whatever its detector found (``[(node, true, predicted)]``)."""
     out = []
     for rec in records:
@@ -372,29 +408,31 @@ def classify_onset_windows(records, det, window=2.0):
 
 
 def _classify_around(rec, t, det, window):
-    """(label, rows) of the ``t ± window`` rows of a record (``unknown`` under 2 rows)."""
-    sel = (rec.t >= t - window) & (rec.t <= t + window)
+    """(label, rows) of the ``[t - pre, t + post]`` rows of a record (``unknown`` under 2 rows)."""
+    pre, post = _pre_post(window)
+    sel = (rec.t >= t - pre) & (rec.t <= t + post)
     rows = int(sel.sum())
     return (det.classify(rec.X[sel]) if rows >= 2 else "unknown"), rows
 
 
 def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None, jobs=2, skills_dir=None,
              objects=None, anomaly_objects=None, min_nominal_runs=None, test_fraction=None, compare=False,
-             world_path=None, task_path=None, rule=None, say=print):
-    """The whole evaluation; returns the metrics dict (of ``model``; with ``compare`` all models)."""
-    cfg = dict(DEFAULTS)
-    for k, v in (("n_anomaly", n_anomaly), ("n_nominal", n_nominal), ("objects", objects),
-                 ("anomaly_objects", anomaly_objects), ("min_nominal_runs", min_nominal_runs),
-                 ("test_fraction", test_fraction), ("rule", rule)):
-        if v is not None:
-            cfg[k] = v
+             world_path=None, task_path=None, rule=None, say=print, settings=None):
+    """The whole evaluation; returns the metrics dict (of ``model``; with ``compare`` all models).
+    ``settings``: the introspection settings (default the settings file); see :func:`evaluation_config`."""
+    from ..introspection.settings import load_settings
+
+    settings = settings if settings is not None else load_settings()
+    cfg = evaluation_config(settings, n_anomaly=n_anomaly, n_nominal=n_nominal, objects=objects,
+                            anomaly_objects=anomaly_objects, min_nominal_runs=min_nominal_runs,
+                            test_fraction=test_fraction, rule=rule)
     if model not in MODELS:
         raise DataError(f"unknown model {model!r}; choose from {sorted(MODELS)}")
     skills_dir = skills_dir or _default_skills()
     t_start = time.perf_counter()
     trials_dir = os.path.join(out_dir, "trials")
     specs = plan_trials(seed, cfg["n_anomaly"], cfg["n_nominal"], cfg["objects"], cfg["anomaly_objects"],
-                        cfg["stop_after"])
+                        cfg["stop_after"], cfg["rate"])
     run_info = run_trials(specs, trials_dir, skills_dir, jobs, world_path, task_path, say)
     records = {s["name"]: TrialRecord.load(trials_dir, s["name"]) for s in specs}
     train, test = split_trials(specs, seed, cfg["test_fraction"])
@@ -402,7 +440,7 @@ def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None
     models = list(MODELS) if compare else [model]
     results = {}
     for m in models:
-        results[m] = _evaluate_model(m, cfg, seed, out_dir, records, train, test, say)
+        results[m] = _evaluate_model(m, cfg, seed, out_dir, records, train, test, say, settings)
         results[m]["seeds"] = {"seed": int(seed), "trials": {s["name"]: s["seed"] for s in specs}}
         results[m]["trials"] = {"planned": len(specs), "train": train, "test": test, "run": run_info,
                                 "anomalies_happened": sum(len(records[n].anomalies) for n in records),
@@ -411,7 +449,7 @@ def evaluate(out_dir, seed=0, model="shdp-gauss", n_anomaly=None, n_nominal=None
                                                                    and not records[s["name"]].anomalies],
                                 "labels_happened": _label_counts(records.values())}
         results[m]["settings"] = dict(cfg, seed=int(seed), model=m, skills=os.path.abspath(skills_dir),
-                                      coworkers=list(COWORKERS), jobs=jobs)
+                                      coworkers=list(COWORKERS), jobs=jobs, introspection=settings.to_dict())
         results[m]["timings"]["trials_s"] = run_info["wall_seconds"]
         results[m]["timings"]["total_s"] = round(time.perf_counter() - t_start, 2)
     if compare:
@@ -465,7 +503,7 @@ def comparison_table(results):
     return "\n".join(lines) + "\n"
 
 
-def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
+def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say, settings=None):
     from ..introspection.bundle import IntrospectionBundle, train_bundle
 
     t0 = time.perf_counter()
@@ -495,9 +533,9 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say):
         bdir = os.path.join(work, "bundle")
         man = train_bundle(ds_dir, bdir, hmm_params=MODELS[m], rule={"name": cfg["rule"]}, warmup=cfg["warmup"],
                            folds=cfg["folds"], restarts=cfg["restarts"], seed=seed,
-                           min_nominal_runs=cfg["min_nominal_runs"], window=(cfg["window"], cfg["window"]),
+                           min_nominal_runs=cfg["min_nominal_runs"], window=_pre_post(cfg["window"]),
                            progress=lambda s: say(f"[{m}] {s}"), gradient_window=cfg["gradient_window"],
-                           class_hmm_params=CLASS_MODELS.get(m))
+                           class_hmm_params=CLASS_MODELS.get(m), settings=settings)
         bundle = IntrospectionBundle.load(bdir)
         det = _Detectors(bundle=bundle)
         model_info = {"kind": "bundle", "hmm": man["hmm"], "rule": man["rule"], "nodes": man["nodes"],

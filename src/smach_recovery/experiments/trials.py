@@ -55,7 +55,7 @@ class TrialRecord:
                    meta["summary"], meta["feature_names"])
 
 
-def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=200.0, stop_after=None):
+def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=None, stop_after=None):
     """Run the kitting machine once on the batch simulator and record it.
 
     ``sim_cfg`` carries the world seed and the anomaly plan (``anomalies`` section).
@@ -63,6 +63,7 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     started after ``onset + stop_after`` (the running node finishes), and the
     recording is extended to at least ``last onset + stop_after`` — enough for the
     ±2 s windows of evaluation, at a fraction of the cost of the whole task.
+    ``feature_rate`` (Hz): default the settings file's ``features.rate``.
     """
     from ..introspection import FeatureStream, default_spec
     from ..introspection.dataset import align_tags
@@ -106,6 +107,6 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     anomalies = [r.to_dict() for r in sim.anomaly_log]
     summary = {"outcome": outcome, "objects_packed": ctx.objects_packed, "objects_total": ctx.objects_total,
                "error": ctx.error, "stopped_early": bool(stop_requested()), "sim_seconds": round(sim.time, 3),
-               "wall_seconds": round(time.perf_counter() - wall0, 3),
+               "wall_seconds": round(time.perf_counter() - wall0, 3), "feature_rate": spec.rate,
                "world": sim.world_summary(), "nodes": [h.node_id for h in ctx.history]}
     return TrialRecord(str(name), int(sim_cfg.seed), t, X, tags, anomalies, summary, spec.feature_names)

@@ -21,36 +21,28 @@ import numpy as np
 from ..errors import DataError, ModelFileError
 from ..io import atomic_directory, check_schema_version, read_json, restore_missing, write_json
 from .classifier import AnomalyClassifier
-from .detector import ForwardGradientDetector, MIN_NOMINAL_RUNS, rule_from_dict
+from .detector import ForwardGradientDetector, rule_from_dict
 
 __all__ = ["IntrospectionBundle", "train_bundle", "DEFAULT_GRADIENT_WINDOW", "BUNDLE_SCHEMA_VERSION", "DEFAULT_HMM_PARAMS"]
 
 BUNDLE_SCHEMA_VERSION = 1
-# The introspection default: sticky HDP-HMMs with Gaussian emissions for the detectors and the
-# class models.  The paper's VAR(1) emissions stay available (``obs="ar1"``); measured on
-# ``evaluate introspection --compare`` (docs/introspection.md) they explain a slow or
-# sustained level change (an object slipping out, an empty grasp lifted) as persistence
-# and miss it, where the Gaussian states flag the unexpected level.
-DEFAULT_HMM_PARAMS = {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10}
-# The forward-gradient detector needs the full Gaussian penalty of an unexpected reading
-# (the paper's anomalies drive grad L to -100s..-1000s): the robust scoring's outlier
-# contamination caps every step at ~log(1/eps) and hides them.  Nominal (detector)
-# models therefore keep the dead-sensor handling but no contamination; class models
-# keep the default contamination, which protects a window's score from one bad reading.
-DETECTOR_OVERRIDES = {"outlier_rate": 0.0}
-# Class models are sticky HDP-HMMs with Gaussian (not VAR(1)) emissions.  Measured on the
-# evaluation's windows (docs/introspection.md, "Class models"): VAR(1) class models fitted
-# on 7-33 windows of 200 Hz zero-order-held data learn mostly the resampling's innovation
-# pattern, and the class with the most windows (HC) out-scores the others on nearly every
-# window (63 % accuracy, seed 0); Gaussian emissions score the levels that tell the
-# classes apart (93 %).  A class window holds the skill's nominal motion before and after
-# the anomaly, and a class like HC spans every skill: with the K = 10 truncation every
-# class but NO used all 10 states.  K = 20: on cross-fitted *training* windows of the
-# 200-trial evaluation (bench/class_model_crossfit.py, seeds 0 and 1 x 2 fold seeds) the
-# calibrated held-out accuracy is 96.3 % with K = 20, 95.2 % with K = 10 and 94.1 % with a
-# finite K = 5 HMM (plain arg-max 94.3 / 94.5 / 87.1 %): within the noise of 135 windows,
-# but the same direction on both seeds.  Twice the training time of K = 10.
-CLASS_OVERRIDES = {"obs": "gauss", "n_states": 20}
+
+# The HMM defaults (and why they are what they are) live in config/introspection.yaml
+# (``model``: ``hmm``, ``detector_overrides``, ``class_overrides``); these old names read it.
+_FROM_SETTINGS = {
+    "DEFAULT_HMM_PARAMS": lambda s: dict(s.model.hmm),
+    "DETECTOR_OVERRIDES": lambda s: dict(s.model.detector_overrides),
+    "CLASS_OVERRIDES": lambda s: dict(s.model.class_overrides),
+    "DEFAULT_GRADIENT_WINDOW": lambda s: s.detector.gradient_window,
+}
+
+
+def __getattr__(name):
+    """The old module constants, read from the settings file on access."""
+    if name in _FROM_SETTINGS:
+        from .settings import IntrospectionSettings
+        return _FROM_SETTINGS[name](IntrospectionSettings.load_default())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class IntrospectionBundle:
@@ -61,8 +53,13 @@ class IntrospectionBundle:
 
     @property
     def window(self):
-        w = self.manifest.get("window", {})
-        return float(w.get("pre", 2.0)), float(w.get("post", 2.0))
+        """(pre, post) s the class models were trained on (a manifest without: the settings file's)."""
+        w = self.manifest.get("window") or {}
+        if "pre" not in w or "post" not in w:
+            from .settings import IntrospectionSettings
+            d = IntrospectionSettings.load_default().window
+            w = dict({"pre": d.pre, "post": d.post}, **w)
+        return float(w["pre"]), float(w["post"])
 
     @classmethod
     def load(cls, path):
@@ -126,21 +123,21 @@ def _sequences(path):
     return [np.asarray(data[k], dtype=float) for k in sorted(data)]
 
 
-#: default gradient window of the detectors (s); see detector.py
-DEFAULT_GRADIENT_WINDOW = 0.1
-
-
-def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, folds=3, restarts=1, seed=0,
-                 min_nominal_runs=MIN_NOMINAL_RUNS, window=(2.0, 2.0), progress=None,
-                 gradient_window=DEFAULT_GRADIENT_WINDOW, class_hmm_params=None, calibrate=True,
-                 class_fit_splits=1, detector_fit_splits=None):
+def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, folds=None, restarts=None, seed=0,
+                 min_nominal_runs=None, window=None, progress=None, gradient_window=None, class_hmm_params=None,
+                 calibrate=True, class_fit_splits=None, detector_fit_splits=None, settings=None):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
+
+    Every argument left ``None`` comes from ``settings`` (an
+    :class:`~.settings.IntrospectionSettings`; default ``config/introspection.yaml``):
+    ``hmm_params`` overrides ``model.hmm`` for both model kinds, the detectors add
+    ``model.detector_overrides``; ``rule`` is ``{"name": detector.rule}`` by default.
 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
     the manifest's ``skipped``); at least one node or class must be trainable.
     ``gradient_window`` (s) is converted to steps with the dataset's feature rate.
     ``class_hmm_params`` overrides ``hmm_params`` for the class models (default
-    :data:`CLASS_OVERRIDES`).  ``calibrate``: cross-fit the class models (``folds`` folds)
+    ``model.class_overrides``).  ``calibrate``: cross-fit the class models (``folds`` folds)
     and fit the classifier's :class:`~.classifier.Calibration` and open-set floors on the
     held-out scores (skipped, and said so in the manifest, when a class has fewer
     windows than folds).  ``class_fit_splits``: Algorithm 1 splits of the class fits.  1 (the
@@ -148,18 +145,30 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
     and the better one on cross-fitted training windows (``bench/class_model_crossfit.py
     --k-splits 1 3``, docs/evaluation.md); ``folds`` keeps the paper's best of k splits, each
     fitted on (k-1)/k of the windows.  ``detector_fit_splits``: the same for the node models
-    (default ``folds``: the paper's Algorithm 1).
+    (default ``model.detector_fit_splits``, null = ``folds``: the paper's Algorithm 1).
     """
     from ..hmm import fit_algorithm1
+    from .settings import IntrospectionSettings
 
-    detector_fit_splits = folds if detector_fit_splits is None else detector_fit_splits
+    s = settings if settings is not None else IntrospectionSettings.load_default()
+    m = s.model
+    rule = {"name": s.detector.rule} if rule is None else rule
+    warmup = s.detector.warmup if warmup is None else warmup
+    gradient_window = s.detector.gradient_window if gradient_window is None else gradient_window
+    window = (s.window.pre, s.window.post) if window is None else window
+    folds = m.folds if folds is None else folds
+    restarts = m.restarts if restarts is None else restarts
+    min_nominal_runs = m.min_nominal_runs if min_nominal_runs is None else min_nominal_runs
+    class_fit_splits = m.class_fit_splits if class_fit_splits is None else class_fit_splits
+    if detector_fit_splits is None:
+        detector_fit_splits = folds if m.detector_fit_splits is None else m.detector_fit_splits
     for name, v in (("class_fit_splits", class_fit_splits), ("detector_fit_splits", detector_fit_splits)):
         if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
             raise DataError(f"{name} must be an integer >= 1, got {v!r}")
 
-    params = dict(DEFAULT_HMM_PARAMS, **(hmm_params or {}))
-    detector_params = dict(params, **DETECTOR_OVERRIDES)
-    class_params = dict(params, **(CLASS_OVERRIDES if class_hmm_params is None else class_hmm_params))
+    params = dict(m.hmm, **(hmm_params or {}))
+    detector_params = m.detector_params(params)
+    class_params = m.class_params(params, class_hmm_params)
     rule_obj = rule_from_dict(rule)
     say = progress or (lambda *_: None)
     nominal, anomaly = _dataset_files(dataset_dir)
@@ -171,7 +180,7 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=5, fol
                 "dataset": os.path.abspath(dataset_dir)}
     dims = set()
     ds_manifest = os.path.join(dataset_dir, "manifest.json")
-    rate = 200.0
+    rate = s.features.rate          # a dataset without a manifest: the configured rate
     if os.path.exists(ds_manifest):
         dsm = read_json(ds_manifest, "dataset manifest")
         manifest["features"] = dsm.get("features")

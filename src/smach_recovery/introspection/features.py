@@ -165,7 +165,8 @@ class FeatureSpec:
     Parameters
     ----------
     blocks : sequence of Components / Norm / TactileStd
-    rate : float, output ticks per second (default 200)
+    rate : float, output ticks per second (default ``None``: ``features.rate`` of
+        ``config/introspection.yaml``)
     raw_average : dict stream -> int, causal moving average over that many raw
         samples before zero-order hold (1 = none; e.g. ``{"wrench": 5}``)
     output_average : int, causal moving average over that many output rows (1 = none;
@@ -175,7 +176,7 @@ class FeatureSpec:
         to a sample count with the mock Baxter's nominal rates (100 Hz endpoint, 1 kHz others)
     """
     blocks: tuple = None
-    rate: float = 200.0
+    rate: float = None
     raw_average: tuple = ()
     output_average: int = 1
     max_buffer_seconds: float = 30.0
@@ -193,6 +194,9 @@ class FeatureSpec:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"feature names must be unique, got duplicates {dup}")
+        if self.rate is None:
+            from .settings import IntrospectionSettings
+            object.__setattr__(self, "rate", IntrospectionSettings.load_default().features.rate)
         if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) or not self.rate > 0:
             raise ConfigError(f"feature rate must be a positive number (Hz), got {self.rate!r}")
         object.__setattr__(self, "rate", float(self.rate))
@@ -265,7 +269,7 @@ class FeatureSpec:
                     blocks.append(_BLOCK_KINDS[b["kind"]](**args))
                 except TypeError as exc:
                     raise ConfigError(f"{source}.blocks[{i}]: {exc}") from None
-        spec = cls(blocks=blocks, rate=d.get("rate", 200.0), raw_average=d.get("raw_average", {}) or {},
+        spec = cls(blocks=blocks, rate=d.get("rate"), raw_average=d.get("raw_average", {}) or {},
                    output_average=d.get("output_average", 1),
                    max_buffer_seconds=d.get("max_buffer_seconds", 30.0),
                    tare_seconds=d.get("tare_seconds", 0.0))
@@ -275,8 +279,8 @@ class FeatureSpec:
         return spec
 
 
-def default_spec(rate=200.0, tare_seconds=0.5):
-    """The paper's 17 features at ``rate`` Hz, the wrist FT zeroed on its first
+def default_spec(rate=None, tare_seconds=0.5):
+    """The paper's 17 features at ``rate`` Hz (default: the settings file's), the wrist FT zeroed on its first
     ``tare_seconds`` (start introspection with the arm at rest and the hand empty, as
     one zeroes a Robotiq sensor before a task)."""
     return FeatureSpec(rate=rate, tare_seconds=tare_seconds)

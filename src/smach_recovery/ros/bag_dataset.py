@@ -279,7 +279,7 @@ def _trial_name(trial_dir):
     return os.path.basename(os.path.normpath(trial_dir))
 
 
-def extract_trials(trial_dirs, out_dir, spec=None, pre=2.0, post=2.0, min_gap=1.0, precursor="raw",
+def extract_trials(trial_dirs, out_dir, spec=None, pre=None, post=None, min_gap=1.0, precursor="raw",
                    log=print, progress_every=100000):
     """Extract the Appendix-B dataset from trial folders into ``out_dir``.
 
@@ -287,7 +287,13 @@ def extract_trials(trial_dirs, out_dir, spec=None, pre=2.0, post=2.0, min_gap=1.
     label/stamp counts that differ) is reported through ``log`` and recorded in the
     manifest; the others are processed.  Returns the manifest dict (also written as
     ``out_dir/manifest.json``), with ``failed_trials`` and per-trial ``bag`` notes added.
+    ``spec`` (default :func:`default_spec`), ``pre``, ``post``: default from the settings file.
     """
+    if pre is None or post is None:
+        from ..introspection.settings import IntrospectionSettings
+        window = IntrospectionSettings.load_default().window
+        pre = window.pre if pre is None else pre
+        post = window.post if post is None else post
     spec = default_spec() if spec is None else spec
     log = log or _quiet
     writer = DatasetWriter(spec.feature_names, spec.rate, pre=pre, post=post, min_gap=min_gap,

@@ -2,11 +2,16 @@
 
 Parameters
 ----------
+Defaults come from the settings file (``config/introspection.yaml``: ``features.rate``,
+``buffer``, ``classification``); a ``~param`` that is set overrides its value.
+
 ~models_dir : str (required)      an introspection bundle (smach_recovery.introspection.bundle)
+~settings : str, default config/introspection.yaml   introspection settings file
+~rate : float                     feature rate of the buffer (Hz)
 ~redis_host, ~redis_port, ~redis_key   the feature buffer (as the feature_buffer node)
-~pre, ~post : float               window before/after the anomaly time (default: the bundle's, ±2 s)
-~max_wait : float, default 5      longest wait for the post-window to arrive (s)
-~min_coverage : float, default 0.5  fraction of the expected rows the window must hold
+~pre, ~post : float               window before/after the anomaly time (default: the bundle's)
+~max_wait : float                 longest wait for the post-window to arrive (s)
+~min_coverage : float             fraction of the expected rows the window must hold
 
 Provides
 --------
@@ -26,19 +31,50 @@ import rospy
 from smach_recovery.srv import (AnomalyClassification, AnomalyClassificationResponse, GetJson,
                                 GetJsonResponse)
 
-from ..errors import SmachRecoveryError
+from ..config import check_number, check_string, nonneg, positive
+from ..errors import ConfigError, SmachRecoveryError
 from ..introspection import RedisFeatureBuffer
 from ..introspection.bundle import IntrospectionBundle
+from ..introspection.settings import load_settings
 from . import names
+from .params import private_params
 
-__all__ = ["ClassificationService", "main"]
+__all__ = ["ClassificationService", "service_options", "OPTION_CHECKS", "main"]
+
+#: the node's overridable ~params and their checks (defaults: the settings file, the bundle's window)
+OPTION_CHECKS = {
+    "rate": positive(), "pre": nonneg(), "post": nonneg(), "max_wait": positive(),
+    "min_coverage": lambda v, k: check_number(v, k, 0.0, 1.0),
+    "redis_host": lambda v, k: check_string(v, k, nonempty=True),
+    "redis_port": lambda v, k: check_number(v, k, 1, 65535, integer=True),
+    "redis_key": lambda v, k: check_string(v, k, nonempty=True),
+}
+
+
+def service_options(settings, window, overrides=None):
+    """The node's options: ``window`` (the bundle's (pre, post)), ``features.rate``, ``buffer`` and
+    ``classification`` of ``settings``, overridden by ``overrides`` (``{~param name: value}``)."""
+    b, c = settings.buffer, settings.classification
+    opts = {"pre": float(window[0]), "post": float(window[1]), "rate": settings.features.rate,
+            "max_wait": c.max_wait, "min_coverage": c.min_coverage,
+            "redis_host": b.redis_host, "redis_port": b.redis_port, "redis_key": b.redis_key}
+    for name, value in (overrides or {}).items():
+        if name not in OPTION_CHECKS:
+            raise ConfigError(f"~{name}: unknown option; expected one of {sorted(OPTION_CHECKS)}")
+        opts[name] = OPTION_CHECKS[name](value, "~" + name)
+    return opts
 
 
 class ClassificationService:
-    """``clock``, ``sleep``, ``is_shutdown``: the node's time (rospy's by default; a test injects its own)."""
+    """``clock``, ``sleep``, ``is_shutdown``: the node's time (rospy's by default; a test injects its own).
+    ``max_wait``, ``min_coverage``: default the settings file's ``classification`` section."""
 
-    def __init__(self, bundle, buffer, pre, post, rate, max_wait=5.0, min_coverage=0.5,
+    def __init__(self, bundle, buffer, pre, post, rate, max_wait=None, min_coverage=None,
                  clock=None, sleep=None, is_shutdown=None):
+        if max_wait is None or min_coverage is None:
+            c = load_settings().classification
+            max_wait = c.max_wait if max_wait is None else max_wait
+            min_coverage = c.min_coverage if min_coverage is None else min_coverage
         self.clock = clock or rospy.get_time
         self.sleep = sleep or rospy.sleep
         self.is_shutdown = is_shutdown or rospy.is_shutdown
@@ -159,15 +195,13 @@ def main():
     try:
         models_dir = rospy.get_param("~models_dir")
         bundle = IntrospectionBundle.load(models_dir)
-        pre, post = bundle.window
-        pre = float(rospy.get_param("~pre", pre))
-        post = float(rospy.get_param("~post", post))
-        buffer = RedisFeatureBuffer(int(bundle.manifest["dim"]), key=rospy.get_param("~redis_key", "introspection:features"),
-                                    host=rospy.get_param("~redis_host", "127.0.0.1"),
-                                    port=int(rospy.get_param("~redis_port", 6379)))
-        service = ClassificationService(bundle, buffer, pre, post, rate=float(rospy.get_param("~rate", 200.0)),
-                                        max_wait=float(rospy.get_param("~max_wait", 5.0)),
-                                        min_coverage=float(rospy.get_param("~min_coverage", 0.5)))
+        o = service_options(load_settings(rospy.get_param("~settings", "")), bundle.window,
+                            private_params(OPTION_CHECKS))
+        pre, post = o["pre"], o["post"]
+        buffer = RedisFeatureBuffer(int(bundle.manifest["dim"]), key=o["redis_key"], host=o["redis_host"],
+                                    port=o["redis_port"])
+        service = ClassificationService(bundle, buffer, pre, post, rate=o["rate"], max_wait=o["max_wait"],
+                                        min_coverage=o["min_coverage"])
     except KeyError as exc:
         rospy.logfatal("anomaly_classification: missing required parameter %s", exc)
         raise SystemExit(2)

@@ -7,17 +7,20 @@ keeps the last ``~retention`` seconds.
 
 Parameters
 ----------
-~rate : float, default 200             feature rate (Hz)
-~redis_host : str, default 127.0.0.1
-~redis_port : int, default 6379
-~redis_key : str, default introspection:features
-~retention : float, default 10         seconds kept in Redis (trimmed continuously)
-~max_latency : float, default 0.25     a sensor that sent nothing for this long (s) is silent: it holds
+Defaults come from the settings file (``features.rate`` and the ``buffer`` section of
+``config/introspection.yaml``, which says why each is what it is); a ``~param`` that is set
+overrides its value.
+
+~settings : str, default config/introspection.yaml   introspection settings file
+~rate : float                          feature rate (Hz)
+~redis_host : str, ~redis_port : int, ~redis_key : str   the Redis Stream
+~retention : float                     seconds kept in Redis (trimmed continuously)
+~max_latency : float                   a sensor that sent nothing for this long (s) is silent: it holds
                                        its last value once the other sensors' stamps are this far past it
-~loop_rate : float, default 100        processing loop (Hz)
-~max_future : float, default 0.5       a sample or skill tag stamped more than this (s) after the node's
+~loop_rate : float                     processing loop (Hz)
+~max_future : float                    a sample or skill tag stamped more than this (s) after the node's
                                        clock is rejected (it would block its stream until restart)
-~max_age : float, default 120          ... and one stamped more than this (s) before it (stamp 0 always)
+~max_age : float                       ... and one stamped more than this (s) before it (stamp 0 always)
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
 
@@ -53,14 +56,41 @@ from geometry_msgs.msg import WrenchStamped
 from smach_recovery.msg import AnomalySignal, EndpointState, SkillTag, StaticData
 from smach_recovery.srv import GetJson, GetJsonResponse
 
-from ..errors import SmachRecoveryError
+from ..config import check_number, check_string, positive
+from ..errors import ConfigError, SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
+from ..introspection.settings import load_settings
 from ..introspection.online import NodeSwitchingDetector, TagTimeline
 from ..introspection.rejects import StampWindow, ThrottledLog
 from . import names
 from .logbridge import bridge_logging
+from .params import private_params
 
-__all__ = ["FeatureBufferNode", "main"]
+__all__ = ["FeatureBufferNode", "node_options", "OPTION_CHECKS", "main"]
+
+#: the node's overridable ~params and their checks (defaults: the settings file)
+OPTION_CHECKS = {
+    "rate": positive(), "retention": positive(), "max_latency": positive(), "loop_rate": positive(),
+    "max_future": positive(), "max_age": positive(),
+    "redis_host": lambda v, k: check_string(v, k, nonempty=True),
+    "redis_port": lambda v, k: check_number(v, k, 1, 65535, integer=True),
+    "redis_key": lambda v, k: check_string(v, k, nonempty=True),
+}
+
+
+def node_options(settings, overrides=None):
+    """:class:`FeatureBufferNode` options: ``features.rate`` and the ``buffer`` section of ``settings``
+    (an :class:`~smach_recovery.introspection.settings.IntrospectionSettings`), overridden by
+    ``overrides`` (``{~param name: value}``, each checked; errors name ``~param``)."""
+    b = settings.buffer
+    opts = {"rate": settings.features.rate, "redis_host": b.redis_host, "redis_port": b.redis_port,
+            "redis_key": b.redis_key, "retention": b.retention, "max_latency": b.max_latency,
+            "loop_rate": b.loop_rate, "max_future": b.max_future, "max_age": b.max_age}
+    for name, value in (overrides or {}).items():
+        if name not in OPTION_CHECKS:
+            raise ConfigError(f"~{name}: unknown option; expected one of {sorted(OPTION_CHECKS)}")
+        opts[name] = OPTION_CHECKS[name](value, "~" + name)
+    return opts
 
 
 _LOG = logging.getLogger("smach_recovery.ros.feature_buffer")
@@ -89,9 +119,14 @@ class _Inbox:
 
 
 class FeatureBufferNode:
-    def __init__(self, rate=200.0, redis_host="127.0.0.1", redis_port=6379, redis_key="introspection:features",
-                 retention=10.0, max_latency=0.25, loop_rate=100.0, bundle=None, min_flag_gap=1.0,
-                 max_future=0.5, max_age=120.0, clock=None, buffer=None):
+    """``settings`` (default the settings file) gives every option; ``**overrides`` (the names of
+    :data:`OPTION_CHECKS`) override them."""
+
+    def __init__(self, bundle=None, min_flag_gap=1.0, clock=None, buffer=None, settings=None, **overrides):
+        o = node_options(settings if settings is not None else load_settings(), overrides)
+        rate, redis_host, redis_port, redis_key = o["rate"], o["redis_host"], o["redis_port"], o["redis_key"]
+        retention, max_latency, loop_rate = o["retention"], o["max_latency"], o["loop_rate"]
+        max_future, max_age = o["max_future"], o["max_age"]
         self.clock = clock or rospy.get_time
         self.spec = default_spec(rate)
         window = StampWindow(clock=self.clock, max_future_s=max_future, max_age_s=max_age)
@@ -265,20 +300,9 @@ def main():
         if models_dir:
             from ..introspection.bundle import IntrospectionBundle
             bundle = IntrospectionBundle.load(models_dir)
-        node = FeatureBufferNode(
-            rate=_num("~rate", 200.0), redis_host=rospy.get_param("~redis_host", "127.0.0.1"),
-            redis_port=int(_num("~redis_port", 6379)), redis_key=rospy.get_param("~redis_key", "introspection:features"),
-            retention=_num("~retention", 10.0), max_latency=_num("~max_latency", 0.25),
-            loop_rate=_num("~loop_rate", 100.0), bundle=bundle, max_future=_num("~max_future", 0.5),
-            max_age=_num("~max_age", 120.0))
+        node = FeatureBufferNode(bundle=bundle, settings=load_settings(rospy.get_param("~settings", "")),
+                                 **private_params(OPTION_CHECKS))
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)
     node.spin()
-
-
-def _num(name, default):
-    value = rospy.get_param(name, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)

@@ -7,7 +7,12 @@ import rospy
 from ..config import default_config_path, load_yaml
 from ..errors import ConfigError
 
-__all__ = ["load_node_config"]
+__all__ = ["load_node_config", "private_params"]
+
+
+def private_params(names):
+    """``{name: value}`` of the private parameters ``~name`` that are set (the others left out)."""
+    return {name: rospy.get_param("~" + name) for name in names if rospy.has_param("~" + name)}
 
 
 def load_node_config(default_file, overlay_keys=()):

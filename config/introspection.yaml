@@ -1,0 +1,70 @@
+# Online introspection (smach_recovery.introspection): the one home of its settings.
+# Read through smach_recovery.introspection.settings.IntrospectionSettings (validated: a wrong key or
+# value names its path).  Every consumer takes its defaults from here: `train` (flags override),
+# `evaluate introspection`, `dataset extract`, the batch trials, and the feature_buffer and
+# anomaly_classification nodes (launch/introspection.launch passes this file as ~settings; a
+# launch <arg> / node ~param overrides one value).  Units: s, Hz.  See docs/introspection.md.
+
+features:
+  rate: 200.0                 # Hz: feature rows t_k = k / rate (the paper's stack; any rate works, the
+                              # cost is linear in it).  Trained bundles record the rate of their dataset.
+
+window:                       # the anomaly window: class models are trained on, and classify, [t - pre, t + post]
+  pre: 2.0                    # s before the anomaly stamp (the paper's ±2 s)
+  post: 2.0                   # s after it: the classification answer waits for it
+
+detector:                     # the per-node forward-gradient detectors (introspection/detector.py)
+  rule: paper                 # threshold: paper = grad_min - range/2 over the nominal runs; quantile = q 1e-3 - IQR
+  warmup: 5                   # steps ignored at the start of a node (the filter is still settling)
+  gradient_window: 0.1        # s over which the forward gradient is averaged (0 = one step, the paper's)
+
+model:                        # the sHDP-HMMs (hmm/params.py lists every key and its range)
+  # The introspection default: sticky HDP-HMMs with Gaussian emissions for the detectors and the
+  # class models.  The paper's VAR(1) emissions stay available (obs: ar1); measured on
+  # `evaluate introspection --compare` (docs/introspection.md) they explain a slow or sustained
+  # level change (an object slipping out, an empty grasp lifted) as persistence and miss it,
+  # where the Gaussian states flag the unexpected level.
+  hmm: {alloc: shdp, obs: gauss, algo: memovb, n_states: 10}
+  # The forward-gradient detector needs the full Gaussian penalty of an unexpected reading (the
+  # paper's anomalies drive grad L to -100s..-1000s): the robust scoring's outlier contamination
+  # caps every step at ~log(1/eps) and hides them.  Nominal (detector) models therefore keep the
+  # dead-sensor handling but no contamination; class models keep the default contamination,
+  # which protects a window's score from one bad reading.
+  detector_overrides: {outlier_rate: 0.0}
+  # Class models are sticky HDP-HMMs with Gaussian (not VAR(1)) emissions.  Measured on the
+  # evaluation's windows (docs/introspection.md, "Class models"): VAR(1) class models fitted on
+  # 7-33 windows of 200 Hz zero-order-held data learn mostly the resampling's innovation pattern,
+  # and the class with the most windows (HC) out-scores the others on nearly every window (63 %
+  # accuracy, seed 0); Gaussian emissions score the levels that tell the classes apart (93 %).
+  # A class window holds the skill's nominal motion before and after the anomaly, and a class
+  # like HC spans every skill: with the K = 10 truncation every class but NO used all 10 states.
+  # K = 20: on cross-fitted *training* windows of the 200-trial evaluation
+  # (bench/class_model_crossfit.py, seeds 0 and 1 x 2 fold seeds) the calibrated held-out
+  # accuracy is 96.3 % with K = 20, 95.2 % with K = 10 and 94.1 % with a finite K = 5 HMM (plain
+  # arg-max 94.3 / 94.5 / 87.1 %): within the noise of 135 windows, but the same direction on
+  # both seeds.  Twice the training time of K = 10.
+  class_overrides: {obs: gauss, n_states: 20}
+  folds: 3                    # Algorithm 1's k (node models) and the class calibration's cross-fitting folds
+  restarts: 1                 # fits per split
+  class_fit_splits: 1         # 1: each class on all its windows (the calibration's fold fits do the same, and
+                              # it is the better one on cross-fitted training windows: bench/class_model_crossfit.py
+                              # --k-splits 1 3, docs/evaluation.md); `folds`: the paper's best of k splits
+  detector_fit_splits: null   # null = folds: the paper's Algorithm 1
+  min_nominal_runs: 7         # the paper trains every nominal model from >= 7 executions
+
+buffer:                       # the feature_buffer node and the Redis rolling buffer
+  redis_host: 127.0.0.1
+  redis_port: 6379
+  redis_key: "introspection:features"   # a Redis Stream
+  retention: 10.0             # s kept in Redis (trimmed continuously): must exceed pre + post + max_wait
+  max_latency: 0.25           # s: a sensor that sent nothing for this long is silent; it holds its last
+                              # value once the other sensors' stamps are this far past it
+  loop_rate: 100.0            # Hz processing loop
+  max_future: 0.5             # s a sample or skill tag may be stamped after the node's clock (later ones
+                              # would block their stream until restart)
+  max_age: 120.0              # s it may be stamped before it (older: rejected as stale; a mock Baxter on an
+                              # overloaded machine was seen 15 s behind the wall clock)
+
+classification:               # the anomaly_classification service
+  max_wait: 5.0               # s longest wait for the post-window to arrive in the buffer
+  min_coverage: 0.5           # fraction of the (pre + post) * rate rows the window must hold
