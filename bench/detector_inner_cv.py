@@ -23,7 +23,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
-from smach_recovery.experiments import introspection_eval as ev  # noqa: E402
+from smach_recovery.experiments import introspection_eval as ev  # noqa: E402  (evaluation_config, scoring)
+from smach_recovery.experiments.datasets import build_dataset  # noqa: E402
+from smach_recovery.experiments.plan import plan_trials, split_trials  # noqa: E402
 from smach_recovery.experiments.trials import TrialRecord  # noqa: E402
 from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle  # noqa: E402
 
@@ -49,10 +51,10 @@ def main(argv=None):
     with open(path) as f:
         m = json.load(f)
     train = m["trials"]["train"]
-    specs = [s for s in ev.plan_trials(args.seed, m["settings"]["n_anomaly"], m["settings"]["n_nominal"],
+    specs = [s for s in plan_trials(args.seed, m["settings"]["n_anomaly"], m["settings"]["n_nominal"],
                                         m["settings"]["objects"], m["settings"]["anomaly_objects"],
                                         m["settings"]["stop_after"]) if s["name"] in set(train)]
-    inner_train, inner_test = ev.split_trials(specs, args.seed + 1000, args.inner_test_fraction)
+    inner_train, inner_test = split_trials(specs, args.seed + 1000, args.inner_test_fraction)
     trials = os.path.join(args.eval_out, "trials")
     recs = {n: TrialRecord.load(trials, n) for n in inner_train + inner_test}
     work = tempfile.mkdtemp(prefix="detcv_")
@@ -64,7 +66,7 @@ def main(argv=None):
     try:
         for cap in caps:
             ds = os.path.join(work, f"dataset_{cap}")
-            ev.build_dataset([recs[n] for n in inner_train], ds, window, cap, args.seed)
+            build_dataset([recs[n] for n in inner_train], ds, window, cap, args.seed)
             for p in glob.glob(os.path.join(ds, "anomaly_*.npz")):
                 os.remove(p)                               # detectors only
             for K, splits in [(K, sp) for K in args.K for sp in args.detector_splits]:

@@ -29,6 +29,9 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 def main():
     from smach_recovery.experiments import introspection_eval as ev
+    from smach_recovery.experiments.datasets import build_dataset
+    from smach_recovery.experiments.plan import plan_trials, split_trials
+    from smach_recovery.experiments.runner import run_trials
     from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
     from smach_recovery.experiments.trials import TrialRecord
     from smach_recovery.io import read_json, write_json
@@ -47,15 +50,15 @@ def main():
     def say(msg):
         print(f"[{time.monotonic() - t0:6.1f} s] {msg}", flush=True)
 
-    specs = ev.plan_trials(args.seed, 0, args.nominal, cfg["objects"])
-    ev.run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=say)
-    train, _test = ev.split_trials(specs, args.seed, cfg["test_fraction"])
+    specs = plan_trials(args.seed, 0, args.nominal, cfg["objects"])
+    run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=say)
+    train, _test = split_trials(specs, args.seed, cfg["test_fraction"])
     records = [TrialRecord.load(args.trials, n) for n in train]
     old = read_json(os.path.join(args.bundle, "manifest.json"), "introspection bundle manifest")
     work = tempfile.mkdtemp(prefix="fixture_detectors.")
     try:
         ds_dir = os.path.join(work, "dataset")
-        ds = ev.build_dataset(records, ds_dir, cfg["window"], cfg["max_nominal_runs"], args.seed)
+        ds = build_dataset(records, ds_dir, cfg["window"], cfg["max_nominal_runs"], args.seed)
         say("dataset: " + ", ".join(f"{k.split('.')[0]} {v['sequences']}" for k, v in sorted(ds["files"].items())))
         new_dir = os.path.join(work, "detectors")
         man = train_bundle(ds_dir, new_dir, hmm_params=old["hmm"], rule=old["rule"], warmup=cfg["warmup"],

@@ -17,7 +17,11 @@ Pipeline (``evaluate(...)``):
    ground-truth onsets (``DatasetWriter``), then ``train_bundle`` (sHDP-VAR-HMM or a finite
    Gaussian HMM) or the naive baseline (:class:`NaiveModel`).
 5. **Test**: every node execution of every test trial through its node's detector; score
-   with :mod:`.metrics`; classify the ±2 s window around every true-positive flag.
+   with :mod:`.metrics`; classify the ±window around every true-positive flag.
+
+One job per module: :mod:`.plan` (1, 3), :mod:`.runner` (2, the cache), :mod:`.datasets` and
+:mod:`.baselines` (4), :mod:`.metrics` (scoring), :mod:`.figures`; this module keeps
+:func:`evaluate` and the glue, and re-exports the old names.
 """
 
 import os
@@ -26,27 +30,20 @@ import time
 import numpy as np
 
 from ..errors import DataError
-from ..io import read_json, write_json
+from ..io import write_json
+from .baselines import NaiveModel, window_stats
+from .datasets import build_dataset, load_sequences as _load_sequences, pre_post as _pre_post
+from .figures import figures as _figures, fmt_percent as _fmt
 from .metrics import IdentificationCounts, classification_summary, node_executions, score_trial
-from .trials import TrialRecord, run_trial
+from .plan import COWORKERS, plan_trials, split_trials, trial_configs as _configs, trial_seed
+from .runner import LEGACY_TRIAL_RATE, _cached, run_trials
+from .trials import TrialRecord
 
 __all__ = ["COWORKERS", "MODELS", "PAPER", "plan_trials", "trial_seed", "run_trials", "split_trials",
-           "evaluate", "NaiveModel", "DEFAULTS", "evaluation_config", "LEGACY_TRIAL_RATE"]
+           "evaluate", "NaiveModel", "DEFAULTS", "evaluation_config", "LEGACY_TRIAL_RATE", "build_dataset",
+           "test_records", "classify_onset_windows", "comparison_table", "window_stats"]
 
 PAPER = {"ad.accuracy": 0.9309, "ad.precision": 0.9409, "ad.recall": 0.9798, "ac.accuracy": 0.9615}
-
-#: five simulated co-workers: overrides of the world config (``coworker``, ``anomalies`` sections)
-COWORKERS = (
-    {},
-    {"coworker": {"delay": [0.5, 3.0]}, "anomalies": {"hc_force": [20.0, 45.0], "hc_tool_probability": 0.3}},
-    {"coworker": {"delay": [2.0, 8.0]}, "anomalies": {"hc_force": [10.0, 30.0], "os_grip_ratio": [0.6, 0.9],
-                                                     "no_knock_probability": 0.8}},
-    {"coworker": {"yaw_range": [-0.6, 0.6]}, "anomalies": {"hc_duration": [0.3, 0.6],
-                                                           "tc_overlap": [0.008, 0.012]}},
-    {"coworker": {"first_delay": [0.2, 1.0]}, "anomalies": {"hc_force": [15.0, 40.0],
-                                                            "hc_held_object_probability": 0.5,
-                                                            "no_knock_probability": 0.1}},
-)
 
 MODELS = {
     "shdp-gauss": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10},
@@ -63,10 +60,6 @@ CLASS_MODELS = {"hmm-gauss": {"obs": "gauss"}}
 DEFAULTS = {"n_anomaly": 200, "n_nominal": 40, "objects": 6, "anomaly_objects": 1, "stop_after": 4.5,
             "test_fraction": 0.3, "max_nominal_runs": 60}
 
-#: trial records cached before the feature rate was part of a trial's spec were made at this rate
-LEGACY_TRIAL_RATE = 200.0
-
-
 def evaluation_config(settings=None, **overrides):
     """The evaluation's configuration: :data:`DEFAULTS` plus the introspection settings
     (``settings``, default the settings file), then ``overrides`` that are not None."""
@@ -80,250 +73,6 @@ def evaluation_config(settings=None, **overrides):
     return cfg
 
 
-def _pre_post(window):
-    """``w`` or ``(pre, post)`` -> ``(pre, post)`` floats."""
-    if isinstance(window, (list, tuple)):
-        return float(window[0]), float(window[1])
-    return float(window), float(window)
-
-
-# ---------------------------------------------------------------------------- planning
-def trial_seed(seed, kind, index):
-    """World seed of trial ``index`` of ``kind`` (0 nominal, 1 anomaly): a SeedSequence child."""
-    return int(np.random.SeedSequence(int(seed), spawn_key=(int(kind), int(index))).generate_state(1)[0])
-
-
-def plan_trials(seed, n_anomaly, n_nominal, objects=6, anomaly_objects=1, stop_after=4.5, feature_rate=None):
-    """Specs (plain dicts) of every trial (``feature_rate``: default the settings file's)."""
-    from ..introspection.settings import load_settings
-    from ..sim.anomalies import SCENARIOS
-
-    rate = float(load_settings().features.rate if feature_rate is None else feature_rate)
-    entries = SCENARIOS["exp3_wc"]
-    specs = []
-    for i in range(int(n_nominal)):
-        cw = i % len(COWORKERS)
-        specs.append({"name": f"nom_{i:03d}_cw{cw}", "kind": "nominal", "index": i, "coworker": cw,
-                      "seed": trial_seed(seed, 0, i), "objects": int(objects), "scenario_index": -1,
-                      "label": None, "node": None, "stop_after": None, "feature_rate": rate})
-    for i in range(int(n_anomaly)):
-        e = i % len(entries)
-        cw = (i // len(entries)) % len(COWORKERS)
-        label, node = entries[e]
-        specs.append({"name": f"ano_{i:03d}_{label}{node}_cw{cw}", "kind": "anomaly", "index": i, "coworker": cw,
-                      "seed": trial_seed(seed, 1, i), "objects": int(anomaly_objects), "scenario_index": e,
-                      "label": label, "node": node, "stop_after": float(stop_after), "feature_rate": rate})
-    return specs
-
-
-def _configs(spec, world_path=None, task_path=None):
-    from ..config import deep_update, default_config_path, load_yaml
-    from ..sim import SimConfig
-
-    world = load_yaml(world_path or default_config_path("mock_baxter.yaml"))
-    task = load_yaml(task_path or default_config_path("task.yaml"))
-    world = deep_update(world, COWORKERS[spec["coworker"]])
-    world["seed"] = int(spec["seed"])
-    an = dict(world.get("anomalies") or {})
-    if spec["kind"] == "anomaly":
-        an.update(enabled=True, scenario="exp3_wc", scenario_index=int(spec["scenario_index"]), visit=0)
-    else:
-        an.update(enabled=False, scenario="none")
-    world["anomalies"] = an
-    # the paper's stack: a pick that closed on nothing goes on (lifts air) and is left to
-    # the introspection, instead of the gripper's own check failing the node at once
-    task = deep_update(task, {"gripper": {"verify_grasp": False}})
-    return SimConfig.from_dict(world), task
-
-
-def _trial_job(spec, trials_dir, skills_dir, world_path, task_path):
-    """Worker: run one trial and write its record; returns (name, wall seconds)."""
-    from ..task.runner import quiet_smach
-    import logging
-
-    logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
-    quiet_smach()
-    t0 = time.perf_counter()
-    sim_cfg, task_cfg = _configs(spec, world_path, task_path)
-    rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], spec["objects"], stop_after=spec["stop_after"],
-                    feature_rate=spec.get("feature_rate", LEGACY_TRIAL_RATE))
-    rec.summary["spec"] = spec
-    rec.save(trials_dir)
-    return spec["name"], time.perf_counter() - t0
-
-
-
-def _cached(trials_dir, spec):
-    path = os.path.join(trials_dir, f"trial_{spec['name']}.json")
-    if not os.path.exists(path):
-        return False
-    try:
-        meta = read_json(path, "trial record")
-    except Exception:          # a broken cache file is simply re-run
-        return False
-    stored = meta.get("summary", {}).get("spec")
-    if isinstance(stored, dict) and "feature_rate" not in stored:          # cached before the rate was planned
-        stored = dict(stored, feature_rate=LEGACY_TRIAL_RATE)
-    return stored == spec and os.path.exists(path[:-5] + ".npz")
-
-
-def run_trials(specs, trials_dir, skills_dir, jobs=2, world_path=None, task_path=None, say=print):
-    """Run the specs not yet cached (in ``jobs`` processes); returns timing info."""
-    import multiprocessing as mp
-
-    os.makedirs(trials_dir, exist_ok=True)
-    todo = [s for s in specs if not _cached(trials_dir, s)]
-    info = {"planned": len(specs), "cached": len(specs) - len(todo), "ran": len(todo)}
-    t0 = time.perf_counter()
-    if todo:
-        say(f"trials: {len(specs) - len(todo)} cached, running {len(todo)} in {jobs} process(es)")
-        args = [(s, trials_dir, skills_dir, world_path, task_path) for s in todo]
-        done = 0
-        if jobs <= 1:
-            results = (_trial_job(*a) for a in args)
-            pool = None
-        else:
-            pool = mp.get_context("spawn").Pool(jobs)
-            results = pool.imap_unordered(_star_job, args)
-        try:
-            for name, _wall in results:
-                done += 1
-                el = time.perf_counter() - t0
-                eta = el / done * (len(todo) - done)
-                if done == len(todo) or done % max(1, len(todo) // 20) == 0:
-                    say(f"trials {done}/{len(todo)} done, {el:.0f} s elapsed, ETA {eta:.0f} s")
-        finally:
-            if pool is not None:
-                pool.close()
-                pool.join()
-    info["wall_seconds"] = round(time.perf_counter() - t0, 2)
-    return info
-
-
-def _star_job(a):
-    return _trial_job(*a)
-
-
-def split_trials(specs, seed, test_fraction=0.3):
-    """Seeded split by trial, stratified by scenario entry (nominal trials are one stratum)."""
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(2,)))
-    strata = {}
-    for s in specs:
-        strata.setdefault(s["scenario_index"] if s["kind"] == "anomaly" else "nominal", []).append(s["name"])
-    single = [k for k in sorted(strata, key=str) if len(strata[k]) < 2]
-    if len(single) > 1:                     # singleton strata are pooled (small runs)
-        strata["pooled"] = [n for k in single for n in strata.pop(k)]
-    train, test = [], []
-    for key in sorted(strata, key=str):
-        names = sorted(strata[key])
-        order = [names[i] for i in rng.permutation(len(names))]
-        n_test = int(round(test_fraction * len(names)))
-        if len(names) >= 2:
-            n_test = min(max(n_test, 1), len(names) - 1)
-        else:
-            n_test = 0
-        test += order[:n_test]
-        train += order[n_test:]
-    return sorted(train), sorted(test)
-
-
-# ---------------------------------------------------------------------------- the naive baseline
-def window_stats(X):
-    X = np.asarray(X, float)
-    return np.concatenate([X.mean(0), X.std(0), X.max(0)])
-
-
-class NaiveModel:
-    """Force-norm threshold per node (max over nominal training runs + 10 % of the nominal
-    range) and a nearest-centroid classifier on standardised (mean, std, max) window stats."""
-
-    MARGIN = 0.1
-
-    def __init__(self, feature_names, warmup=5):
-        self.col = list(feature_names).index("force_norm")
-        self.warmup = warmup
-        self.thresholds, self.centroids, self.mu, self.sd = {}, {}, None, None
-
-    def fit_node(self, node, sequences):
-        f = np.concatenate([np.asarray(s, float)[self.warmup:, self.col] for s in sequences])
-        self.thresholds[int(node)] = float(f.max() + self.MARGIN * (f.max() - f.min()))
-
-    def fit_classes(self, windows):
-        """``windows``: label -> list of (T, D)."""
-        feats = {k: np.array([window_stats(w) for w in v]) for k, v in windows.items() if v}
-        if not feats:
-            return
-        allf = np.concatenate(list(feats.values()))
-        self.mu, self.sd = allf.mean(0), allf.std(0)
-        self.sd[self.sd < 1e-12] = 1.0
-        self.centroids = {k: ((v - self.mu) / self.sd).mean(0) for k, v in feats.items()}
-
-    def run(self, node, X):
-        f = np.asarray(X, float)[:, self.col]
-        hit = np.flatnonzero(f[self.warmup:] > self.thresholds[int(node)])
-        return f, (int(hit[0]) + self.warmup if len(hit) else None)
-
-    def classify(self, X):
-        z = (window_stats(X) - self.mu) / self.sd
-        labels = sorted(self.centroids)
-        d = [float(np.linalg.norm(z - self.centroids[k])) for k in labels]
-        return labels[int(np.argmin(d))]
-
-    def to_dict(self):
-        return {"kind": "naive", "margin": self.MARGIN, "thresholds": {str(k): v for k, v in self.thresholds.items()},
-                "classes": sorted(self.centroids)}
-
-
-# ---------------------------------------------------------------------------- datasets
-def _anomaly_pairs(rec):
-    return [(float(a["onset"]), a["label"]) for a in rec.anomalies]
-
-
-def build_dataset(records, out_dir, window=None, max_nominal_runs=30, seed=0):
-    """DatasetWriter files from the training records (nominal runs capped per node, seeded).
-    ``window``: ``w`` or ``(pre, post)`` s (default the settings file's)."""
-    from ..introspection import DatasetWriter
-    from ..introspection.settings import load_settings
-    from ..io import atomic_directory, read_npz, write_npz
-
-    if window is None:
-        window = (load_settings().window.pre, load_settings().window.post)
-    pre, post = _pre_post(window)
-    rate = float(records[0].summary.get("feature_rate", LEGACY_TRIAL_RATE))
-    # trials have no recovery: what follows an anomaly is not nominal
-    w = DatasetWriter(records[0].feature_names, rate, pre=pre, post=post, min_gap=0.0,
-                      nominal_after_anomaly=False)
-    for rec in records:
-        pairs = _anomaly_pairs(rec)
-        w.add_trial(rec.name, rec.t, rec.X, rec.tags, [p[0] for p in pairs], [p[1] for p in pairs],
-                    source=f"trial_{rec.name}")
-    with atomic_directory(out_dir, marker="manifest.json") as tmp:   # capped files and manifest: one unit
-        manifest = w.write(tmp, atomic=False)
-        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(3,)))
-        capped = {}
-        for name, info in sorted(manifest["files"].items()):
-            if info["kind"] != "nominal" or info["sequences"] <= max_nominal_runs:
-                continue
-            path = os.path.join(tmp, name)
-            data = read_npz(path, "dataset file")
-            keys = sorted(data)
-            keep = sorted(keys[i] for i in rng.choice(len(keys), max_nominal_runs, replace=False))
-            write_npz(path, {k: data[k] for k in keep})
-            capped[name] = {"available": len(keys), "used": max_nominal_runs}
-        manifest["capped"] = capped
-        write_json(os.path.join(tmp, "manifest.json"), manifest)
-    return manifest
-
-
-def _load_sequences(path):
-    from ..io import read_npz
-    if not os.path.exists(path):
-        return []
-    data = read_npz(path, "dataset file")
-    return [np.asarray(data[k], float) for k in sorted(data)]
-
-
-# ---------------------------------------------------------------------------- evaluation
 class _Detectors:
     """Uniform interface over a bundle or the naive model."""
 
@@ -568,62 +317,3 @@ def _evaluate_model(m, cfg, seed, out_dir, records, train, test, say, settings=N
     return out
 
 
-# ---------------------------------------------------------------------------- figures
-def _figures(out_dir, m, ac, curves, det):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figs = {}
-    conf = ac["confusion"]
-    M = np.array(conf["matrix"], dtype=float)
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    if M.size:
-        norm = M / np.maximum(M.sum(1, keepdims=True), 1)
-        ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
-        for i in range(M.shape[0]):
-            for j in range(M.shape[1]):
-                ax.text(j, i, f"{int(M[i, j])}", ha="center", va="center",
-                        color="white" if norm[i, j] > 0.5 else "black")
-    ax.set_xticks(range(len(conf["cols_pred"])), conf["cols_pred"])
-    ax.set_yticks(range(len(conf["rows_true"])), conf["rows_true"])
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("true")
-    acc = ac["accuracy"]
-    ax.set_title(f"{m}: classification of TP detections (acc {_fmt(acc)})")
-    fig.tight_layout()
-    path = os.path.join(out_dir, f"confusion_{m}.png")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    figs["confusion"] = os.path.basename(path)
-
-    nodes = sorted({c["node"] for c in curves})
-    if nodes:
-        fig, axes = plt.subplots(len(nodes), 1, figsize=(8, 2.2 * len(nodes)), squeeze=False)
-        for ax, node in zip(axes[:, 0], nodes):
-            mine = [c for c in curves if c["node"] == node]
-            nom = [c for c in mine if not c["onsets"]][:6]
-            ano = [c for c in mine if c["onsets"]][:4]
-            for c in nom:
-                ax.plot(c["t"], c["g"], color="tab:blue", lw=0.7, alpha=0.7)
-            for c in ano:
-                ax.plot(c["t"], c["g"], color="tab:red", lw=0.8)
-                for o in c["onsets"]:
-                    ax.axvline(o, color="tab:red", ls=":", lw=0.8)
-            ax.axhline(det.threshold(node), color="k", ls="--", lw=0.8)
-            allg = np.concatenate([c["g"][5:] for c in nom + ano if len(c["g"]) > 5] or [np.zeros(1)])
-            allg = allg[np.isfinite(allg)]
-            if len(allg):
-                lo = min(np.percentile(allg, 0.5), det.threshold(node))
-                hi = np.percentile(allg, 99.9)
-                ax.set_ylim(lo - 0.1 * (hi - lo + 1e-9), hi + 0.1 * (hi - lo + 1e-9))
-            ax.set_ylabel(f"node {node}")
-        axes[0, 0].set_title(f"{m}: " + ("force norm (N)" if det.bundle is None else "forward gradient ∇L")
-                             + " — blue nominal, red anomalous (dotted: onset), dashed: threshold")
-        axes[-1, 0].set_xlabel("time in node execution (s)")
-        fig.tight_layout()
-        path = os.path.join(out_dir, f"curves_{m}.png")
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        figs["curves"] = os.path.basename(path)
-    return figs

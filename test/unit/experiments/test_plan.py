@@ -1,4 +1,5 @@
 from smach_recovery.experiments.introspection_eval import COWORKERS, _configs, plan_trials, split_trials, trial_seed
+from smach_recovery.experiments import introspection_eval, plan, runner
 
 
 def test_trial_seeds_deterministic_and_distinct():
@@ -39,3 +40,18 @@ def test_every_coworker_config_validates():
         cfg, _task = _configs(s)
         assert cfg.seed == s["seed"]
         assert cfg.anomalies.enabled == (s["kind"] == "anomaly")
+
+
+def test_old_names_are_re_exported_from_their_new_homes():
+    assert introspection_eval.plan_trials is plan.plan_trials and introspection_eval.run_trials is runner.run_trials
+    assert introspection_eval._configs is plan.trial_configs and introspection_eval._cached is runner._cached
+
+
+def test_cached_record_without_a_planned_rate_counts_as_legacy_rate(tmp_path):
+    import json
+    spec = plan_trials(5, 1, 0, feature_rate=runner.LEGACY_TRIAL_RATE)[0]
+    old = {k: v for k, v in spec.items() if k != "feature_rate"}
+    (tmp_path / f"trial_{spec['name']}.json").write_text(json.dumps({"summary": {"spec": old}}))
+    (tmp_path / f"trial_{spec['name']}.npz").write_bytes(b"")
+    assert runner._cached(str(tmp_path), spec)
+    assert not runner._cached(str(tmp_path), dict(spec, feature_rate=100.0))
