@@ -148,7 +148,7 @@ _ALLOWED = {
     "src/smach_recovery/sim/anomalies.py": ("range(200)",),
     "src/smach_recovery/hmm/memovb.py": ("max(10 * D, 200)",),
     "src/smach_recovery/cli/evaluate.py": ("number of anomaly trials (default 200)",),
-    "src/smach_recovery/experiments/introspection_eval.py": ("LEGACY_TRIAL_RATE = 200.0",),
+    "src/smach_recovery/experiments/runner.py": ("LEGACY_TRIAL_RATE = 200.0",),
 }
 
 
