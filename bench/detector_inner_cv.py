@@ -23,7 +23,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
-from smach_recovery.experiments import introspection_eval as ev  # noqa: E402
+from smach_recovery.experiments import introspection_eval as ev  # noqa: E402  (evaluation_config, scoring)
+from smach_recovery.experiments.datasets import build_dataset  # noqa: E402
+from smach_recovery.experiments.plan import plan_trials, split_trials  # noqa: E402
 from smach_recovery.experiments.trials import TrialRecord  # noqa: E402
 from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle  # noqa: E402
 
@@ -49,33 +51,34 @@ def main(argv=None):
     with open(path) as f:
         m = json.load(f)
     train = m["trials"]["train"]
-    specs = [s for s in ev.plan_trials(args.seed, m["settings"]["n_anomaly"], m["settings"]["n_nominal"],
+    specs = [s for s in plan_trials(args.seed, m["settings"]["n_anomaly"], m["settings"]["n_nominal"],
                                         m["settings"]["objects"], m["settings"]["anomaly_objects"],
                                         m["settings"]["stop_after"]) if s["name"] in set(train)]
-    inner_train, inner_test = ev.split_trials(specs, args.seed + 1000, args.inner_test_fraction)
+    inner_train, inner_test = split_trials(specs, args.seed + 1000, args.inner_test_fraction)
     trials = os.path.join(args.eval_out, "trials")
     recs = {n: TrialRecord.load(trials, n) for n in inner_train + inner_test}
     work = tempfile.mkdtemp(prefix="detcv_")
     caps = args.max_nominal_runs or [m["settings"]["max_nominal_runs"]]
+    window = m["settings"].get("window") or ev.evaluation_config()["window"]   # the evaluation's window
     print(f"# seed {args.seed}: {len(inner_train)} inner-train, {len(inner_test)} inner-test trials")
     print("| K | nominal runs/node | splits | AD accuracy | precision | recall | TP FP FN TN | train s |")
     print("|---|---|---|---|---|---|---|---|")
     try:
         for cap in caps:
             ds = os.path.join(work, f"dataset_{cap}")
-            ev.build_dataset([recs[n] for n in inner_train], ds, 2.0, cap, args.seed)
+            build_dataset([recs[n] for n in inner_train], ds, window, cap, args.seed)
             for p in glob.glob(os.path.join(ds, "anomaly_*.npz")):
                 os.remove(p)                               # detectors only
             for K, splits in [(K, sp) for K in args.K for sp in args.detector_splits]:
                 t0 = time.perf_counter()
                 bdir = os.path.join(work, f"bundle_{cap}_{K}_{splits}")
+                # rule, warm-up, folds, restarts, gradient window: config/introspection.yaml
                 train_bundle(ds, bdir, hmm_params={"alloc": "shdp", "obs": "gauss", "algo": "memovb",
                                                    "n_states": K},
-                             rule={"name": "paper"}, warmup=5, folds=3, restarts=1, seed=args.seed,
-                             gradient_window=0.1, detector_fit_splits=splits)
+                             seed=args.seed, detector_fit_splits=splits)
                 t_train = time.perf_counter() - t0
                 det = ev._Detectors(bundle=IntrospectionBundle.load(bdir))
-                counts, *_ = ev.test_records([recs[n] for n in inner_test], det, 2.0)
+                counts, *_ = ev.test_records([recs[n] for n in inner_test], det, window)
                 s = counts.summary()
                 c = s["counts"]
                 print(f"| {K} | {cap} | {splits} | {100 * s['accuracy']:.2f} % | {100 * s['precision']:.2f} % | "

@@ -86,34 +86,34 @@ def test_reader_defaults_apply_to_missing_keys_only(reader):
 
 
 def test_missing_required_key_names_the_full_path(reader):
-    with pytest.raises(ConfigError, match=r"^world: missing required key 'arm\.min_speed'$"):
+    with pytest.raises(ConfigError, match=r"^world: arm\.min_speed: missing required key$"):
         reader.float("arm.min_speed")
 
 
 def test_sub_reader_names_its_path_in_errors(reader):
     arm = reader.sub("arm")
     assert arm.source == "world.arm"
-    with pytest.raises(ConfigError, match=r"^world\.arm: 'max_speed' must be <= 0\.4, got 0\.5$"):
+    with pytest.raises(ConfigError, match=r"^world\.arm: max_speed: expected a number in \[-inf, 0\.4\], got 0\.5$"):
         arm.float("max_speed", max=0.4)
-    with pytest.raises(ConfigError, match=r"^world: 'rate' must be a mapping, got 200$"):
+    with pytest.raises(ConfigError, match=r"^world: rate: expected a mapping, got int 200$"):
         reader.sub("rate")
     assert reader.sub("absent").get("x", 1) == 1         # a missing section reads as empty
 
 
 @pytest.mark.parametrize("call, message", [
-    (lambda r: r.float("arm.frame"), r"'arm\.frame' must be a number, got 'base' \(str\)"),
-    (lambda r: r.float("arm.enabled"), r"'arm\.enabled' must be a number, got True \(bool\)"),
-    (lambda r: r.float("arm.max_speed", min=1), r"'arm\.max_speed' must be >= 1, got 0\.5"),
-    (lambda r: r.int("arm.max_speed"), r"'arm\.max_speed' must be an integer, got 0\.5 \(float\)"),
-    (lambda r: r.int("arm.enabled"), r"'arm\.enabled' must be an integer, got True \(bool\)"),
-    (lambda r: r.int("rate", max=100), r"'rate' must be <= 100, got 200"),
-    (lambda r: r.int("rate", min=1000), r"'rate' must be >= 1000, got 200"),
-    (lambda r: r.bool("arm.joints"), r"'arm\.joints' must be true or false, got 7"),
-    (lambda r: r.str("rate"), r"'rate' must be a string, got 200"),
+    (lambda r: r.float("arm.frame"), r"arm\.frame: expected a number, got str 'base'"),
+    (lambda r: r.float("arm.enabled"), r"arm\.enabled: expected a number, got bool True"),
+    (lambda r: r.float("arm.max_speed", min=1), r"arm\.max_speed: expected a number in \[1, inf\], got 0\.5"),
+    (lambda r: r.int("arm.max_speed"), r"arm\.max_speed: expected an integer, got 0\.5"),
+    (lambda r: r.int("arm.enabled"), r"arm\.enabled: expected an integer, got bool True"),
+    (lambda r: r.int("rate", max=100), r"rate: expected an integer in \[-inf, 100\], got 200"),
+    (lambda r: r.int("rate", min=1000), r"rate: expected an integer in \[1000, inf\], got 200"),
+    (lambda r: r.bool("arm.joints"), r"arm\.joints: expected true/false, got int 7"),
+    (lambda r: r.str("rate"), r"rate: expected a string, got int 200"),
     (lambda r: r.str("arm.frame", choices=("tool", "world")),
-     r"'arm\.frame' must be one of \['tool', 'world'\], got 'base'"),
-    (lambda r: r.vector("arm.home", 4), r"'arm\.home' must be a list of 4 numbers, got \[0\.6, -0\.2, 0\.3\]"),
-    (lambda r: r.vector("arm.frame", 3), r"'arm\.frame' must be a list of 3 numbers, got 'base'"),
+     r"arm\.frame: expected one of \['tool', 'world'\], got 'base'"),
+    (lambda r: r.vector("arm.home", 4), r"arm\.home: expected a list of 4 numbers, got \[0\.6, -0\.2, 0\.3\]"),
+    (lambda r: r.vector("arm.frame", 3), r"arm\.frame: expected a list of 3 numbers, got 'base'"),
 ])
 def test_type_and_range_errors_name_the_key_and_the_value(reader, call, message):
     with pytest.raises(ConfigError, match=r"^world: " + message + "$"):
@@ -121,12 +121,12 @@ def test_type_and_range_errors_name_the_key_and_the_value(reader, call, message)
 
 
 def test_vector_rejects_booleans_inside():
-    with pytest.raises(ConfigError, match=r"'v' must be a list of 2 numbers, got \[1, True\]"):
+    with pytest.raises(ConfigError, match=r"v\[1\]: expected a number, got bool True"):
         ConfigReader({"v": [1, True]}).vector("v", 2)
 
 
 def test_reader_needs_a_mapping():
-    with pytest.raises(ConfigError, match=r"^launch params must be a mapping, got list$"):
+    with pytest.raises(ConfigError, match=r"^launch params: expected a mapping, got list \[1, 2\]$"):
         ConfigReader([1, 2], "launch params")
 
 
