@@ -51,7 +51,7 @@ class FeatureBufferTest(unittest.TestCase):
         self.assertLess(float(np.median(tactile)), 30.0)
         self.assertGreater(float(np.median(tactile)), 5.0)
         s = json.loads(stats().json)
-        self.assertEqual(s["malformed"], {"wrench": 0, "tactile": 0, "endpoint": 0})
+        self.assertEqual(set(s["malformed"].values()), {0}, s["malformed"])      # per stream + skill_tag
         self.assertTrue(s["redis_connected"])
         self.assertLess(s["loop_ms_p99"], 100.0)          # a pathology, not a slow machine (bench/ measures it)
 
