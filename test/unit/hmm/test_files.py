@@ -162,10 +162,18 @@ def test_header_without_digest_loads(fitted, switching_var, tmp_path):
 
 @pytest.mark.parametrize("path", FIXTURE_MODELS, ids=lambda p: os.path.relpath(os.path.dirname(p), ROOT))
 def test_committed_fixture_models_still_load(path):
-    with open(path) as handle:
-        assert "json_sha256" not in json.load(handle)          # written before the header digest
     m = IntrospectionHMM.load(os.path.dirname(path))
     assert m.n_features_in_ >= 1
+
+
+def test_fixture_models_cover_both_header_formats():
+    # the class models were written before the header digest (legacy path, range-checked), the
+    # retrained detectors after it (digest verified): both must keep loading
+    def has_digest(p):
+        with open(p) as handle:
+            return "json_sha256" in json.load(handle)
+    with_digest = [p for p in FIXTURE_MODELS if has_digest(p)]
+    assert 0 < len(with_digest) < len(FIXTURE_MODELS)
 
 
 def test_fixture_models_exist():
