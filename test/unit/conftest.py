@@ -8,6 +8,8 @@ with ``pytest.warns``; a third-party warning we cannot fix gets a narrow
 import os
 import sys
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SRC = os.path.join(ROOT, "src")
 if SRC not in sys.path:
@@ -18,3 +20,26 @@ def pytest_configure(config):
     # as the ini option `filterwarnings = error`, for the tests under test/unit (this conftest is
     # loaded only when they are collected); marks on a test still take precedence
     config.addinivalue_line("filterwarnings", "error")
+
+
+@pytest.fixture
+def fail_after_files(monkeypatch):
+    """``fail_after_files(k)``: from then on, the file after the ``k``-th one written through
+    ``io.atomic_write_bytes`` raises ``OSError("simulated crash after file k")`` -- a writer killed
+    between two files.  Returns the list of paths attempted."""
+    import smach_recovery.io as srio
+    real = srio.atomic_write_bytes
+
+    def arm(k):
+        calls = []
+
+        def failing(path, data):
+            calls.append(path)
+            if len(calls) > k:
+                raise OSError(f"simulated crash after file {k}")
+            real(path, data)
+
+        monkeypatch.setattr(srio, "atomic_write_bytes", failing)
+        return calls
+
+    return arm

@@ -129,20 +129,11 @@ def test_atomic_directory_exception_discards_new_version(tmp_path):
 
 
 @pytest.mark.parametrize("k", range(6))          # 4 parts + manifest: fail before each file, and none
-def test_failure_after_kth_file_keeps_old_version(tmp_path, monkeypatch, k):
+def test_failure_after_kth_file_keeps_old_version(tmp_path, monkeypatch, fail_after_files, k):
     target = tmp_path / "art"
     with srio.atomic_directory(target) as tmp:
         _write_version(tmp, 1)
-    real = srio.atomic_write_bytes
-    calls = []
-
-    def failing(path, data):
-        calls.append(path)
-        if len(calls) > k:
-            raise OSError(f"simulated crash after file {k}")
-        real(path, data)
-
-    monkeypatch.setattr(srio, "atomic_write_bytes", failing)
+    calls = fail_after_files(k)
     if k < 5:
         with pytest.raises(OSError, match="simulated crash"):
             with srio.atomic_directory(target) as tmp:

@@ -212,20 +212,12 @@ def test_save_onto_a_regular_file_is_refused(fitted, tmp_path):
 
 
 @pytest.mark.parametrize("k", [0, 1, 2])
-def test_failure_after_kth_file_keeps_the_old_model(fitted, switching_var, tmp_path, monkeypatch, k):
+def test_failure_after_kth_file_keeps_the_old_model(fitted, switching_var, tmp_path, monkeypatch, fail_after_files, k):
     import smach_recovery.io as srio
     d = _saved(fitted, tmp_path)
     other = IntrospectionHMM(alloc="hmm", obs="gauss", algo="vb", n_states=2, random_state=0,
                              max_iter=5).fit(switching_var["train"][:2])
-    real, calls = srio.atomic_write_bytes, []
-
-    def failing(path, data):
-        calls.append(path)
-        if len(calls) > k:
-            raise OSError(f"simulated crash after file {k}")
-        real(path, data)
-
-    monkeypatch.setattr(srio, "atomic_write_bytes", failing)
+    calls = fail_after_files(k)
     if k < 2:
         with pytest.raises(OSError, match="simulated crash"):
             other.save(d)

@@ -35,18 +35,10 @@ def trained(tmp_path):
 
 
 @pytest.mark.parametrize("k", [0, 1, 2])        # node model.npz, node model.json, manifest.json
-def test_failure_after_kth_file_keeps_the_old_bundle(trained, monkeypatch, k):
+def test_failure_after_kth_file_keeps_the_old_bundle(trained, monkeypatch, fail_after_files, k):
     tmp_path, out, manifest = trained
     ds_b = _dataset(tmp_path / "ds_b", 2)
-    real, calls = srio.atomic_write_bytes, []
-
-    def failing(path, data):
-        calls.append(path)
-        if len(calls) > k:
-            raise OSError(f"simulated crash after file {k}")
-        real(path, data)
-
-    monkeypatch.setattr(srio, "atomic_write_bytes", failing)
+    calls = fail_after_files(k)
     with pytest.raises(OSError, match="simulated crash"):
         _train(ds_b, out)
     monkeypatch.undo()
