@@ -57,8 +57,11 @@ buffer:                       # the feature_buffer node and the Redis rolling bu
   redis_port: 6379
   redis_key: "introspection:features"   # a Redis Stream
   retention: 10.0             # s kept in Redis (trimmed continuously): must exceed pre + post + max_wait
-  max_latency: 0.25           # s: a sensor that sent nothing for this long is silent; it holds its last
-                              # value once the other sensors' stamps are this far past it
+  max_latency: 1.0            # s: a sensor that sent nothing for this long is silent; it holds its last
+                              # value once the other sensors' stamps are this far past it.  0.25 s was
+                              # too short on a loaded 2-core machine: one starved subscriber thread (the
+                              # 100 Hz endpoint state) looked silent, its rows were held and its next
+                              # sample dropped as late (bag_replay.test, 1 of 3 runs beside a CPU hog)
   loop_rate: 100.0            # Hz processing loop
   max_future: 0.5             # s a sample or skill tag may be stamped after the node's clock (later ones
                               # would block their stream until restart)
