@@ -63,8 +63,9 @@ buffer:                       # the feature_buffer node and the Redis rolling bu
                               # 100 Hz endpoint state) looked silent, its rows were held and its next
                               # sample dropped as late (bag_replay.test, 1 of 3 runs beside a CPU hog)
   loop_rate: 100.0            # Hz processing loop
-  max_future: 0.5             # s a sample or skill tag may be stamped after the node's clock (later ones
-                              # would block their stream until restart)
+  max_future: 2.0             # s a sample or skill tag may be stamped after the node's clock (later ones
+                              # would block their stream until restart).  Not 0.5: under simulated time
+                              # the node's clock is its last /clock message, which a starved thread reads late
   max_age: 120.0              # s it may be stamped before it (older: rejected as stale; a mock Baxter on an
                               # overloaded machine was seen 15 s behind the wall clock)
 

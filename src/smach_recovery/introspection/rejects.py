@@ -39,7 +39,7 @@ class StampWindow:
     batch use turns it off, recordings may start at 0).
     """
     clock: object = None
-    max_future_s: float = 0.5
+    max_future_s: float = 2.0
     max_age_s: float = 120.0
     require_positive: bool = True
 

@@ -77,7 +77,7 @@ def test_the_future_tolerance_is_a_parameter(data):
     fs = online(clock, max_future_s=0.2)
     replay(data, fs, clock, inject=[(EPOCH + 1.0, "wrench", ahead)])
     assert fs.stats["wrench"]["dropped_future"] == 1
-    fs = online(clock)                     # default 0.5 s: 0.3 s ahead is within the tolerance
+    fs = online(clock)                     # default 2 s: 0.3 s ahead is within the tolerance
     replay(data, fs, clock, inject=[(EPOCH + 1.0, "wrench", ahead)])
     assert fs.stats["wrench"]["dropped_future"] == 0
     with pytest.raises(ConfigError, match="max_future_s"):
