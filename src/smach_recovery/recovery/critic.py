@@ -14,19 +14,42 @@ For an anomaly of class ``x`` during node ``i`` the critic decides, in this orde
 3. **Re-enactment.**  Otherwise the :class:`~.policy.ReenactmentPolicy` of the node's behaviour
    picks the behaviour to re-enact, and the critic names that behaviour's entry node in the graph.
 
+Two guards come before these rules:
+
+* **resume.**  The classifier's ``unknown`` (no class model explains the window) is taken as a
+  false alarm: the node goes on from where it is, and nothing is counted.
+* **halt.**  A pair that already had ``max_rounds`` recovery rounds (any of adapt / teach /
+  re-enact) without its node succeeding stops the task: recovery is not converging, a human
+  must look.  ``ask`` is reserved (a decision for a human operator's choice), never produced yet.
+
+With ``state_path`` the counts are written atomically after every change and read back at start
+(:mod:`.state`), so a respawned critic continues where it was.
+
 Pure logic over a :class:`~smach_recovery.task.graph.TaskGraph`: no ROS, no clock.
 """
 
+import logging
+import math
 from dataclasses import dataclass
 from typing import Optional
 
-from ..errors import ConfigError
+from ..errors import ConfigError, DataError, ModelFileError
+from ..introspection.classifier import UNKNOWN
+from ..labels import ANOMALY_LABELS
 from ..task.errors import GraphError
 from .policy import ReenactmentPolicy
+from .state import PairCounts, load_state, move_aside, save_state
 
-__all__ = ["RecoveryCritic", "Decision", "adaptive_key", "REENACT", "ADAPT", "TEACH"]
+__all__ = ["RecoveryCritic", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
+           "ASK", "HALT", "DECISIONS", "FALSE_ALARM", "CRITIC_LABELS"]
 
-REENACT, ADAPT, TEACH = "reenact", "adapt", "teach"
+REENACT, ADAPT, RESUME, TEACH, ASK, HALT = "reenact", "adapt", "resume", "teach", "ask", "halt"
+#: every decision the critic can name (``ask`` is reserved: not produced yet)
+DECISIONS = (REENACT, ADAPT, RESUME, TEACH, ASK, HALT)
+#: the classifier's label for a window no class model explains: a false alarm
+FALSE_ALARM = UNKNOWN
+#: the labels a decision may be asked for
+CRITIC_LABELS = tuple(ANOMALY_LABELS) + (FALSE_ALARM,)
 
 
 def adaptive_key(node_id, label):
@@ -38,14 +61,31 @@ def adaptive_key(node_id, label):
     return f"nominal_node_{node_id}_anomaly_type_{label}"
 
 
+def check_label(label):
+    """``label`` if it is an anomaly label or ``unknown``, else DataError listing the labels."""
+    if label not in CRITIC_LABELS:
+        raise DataError(f"unknown anomaly label {label!r}; expected one of {list(CRITIC_LABELS)}")
+    return label
+
+
+def _check_finite(value, what, lo=-math.inf, hi=math.inf):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DataError(f"{what} must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise DataError(f"{what} must be in [{lo}, {hi}], got {value!r}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class Decision:
     """What the critic decided for one anomaly.
 
-    ``action``: ``reenact`` (go to ``target``, a graph node name), ``adapt`` (run the adaptive
-    node ``target``) or ``teach`` (pause for a demonstration; ``key`` is the name the new
-    adaptive node must get).  ``failures``: consecutive unresolved re-enactments of the pair
-    before this anomaly.
+    ``action``: one of :data:`DECISIONS` -- ``reenact`` (go to ``target``, a graph node name),
+    ``adapt`` (run the adaptive node ``target``), ``resume`` (a false alarm: go on with
+    ``target``, the current node), ``teach`` (pause for a demonstration; ``key`` is the name the
+    new adaptive node must get), ``halt`` (stop; ``reason`` says why).  ``failures``:
+    consecutive unresolved re-enactments of the pair before this anomaly.  ``target_node_id``:
+    the id of ``target`` (0 without one).
     """
 
     action: str
@@ -55,6 +95,8 @@ class Decision:
     label: str
     failures: int
     target_behavior: Optional[int] = None
+    target_node_id: int = 0
+    reason: str = ""
 
 
 class RecoveryCritic:
@@ -71,42 +113,116 @@ class RecoveryCritic:
         persistent (the paper's 2).
     rng : numpy Generator or None
         Draw re-enactment targets from the multinomial; None takes its mode.
+    max_rounds : int
+        Recovery rounds one pair may have before the critic halts (default 3: re-enact, re-enact,
+        teach; a fourth anomaly of the pair halts).  Must exceed ``persist_after``.
+    state_path : path or None
+        The counts' JSON file (:mod:`.state`): read at start, written after every change.
+    on_corrupt_state : ``"raise"`` or ``"move_aside"``
+        A state file that cannot be read: raise its ModelFileError, or rename it
+        (:func:`.state.move_aside`), warn through ``warn`` and start with no counts.
+    warn : callable(str) or None
+        Where warnings go (default: this module's logger).
     """
 
-    def __init__(self, graph, policy=None, persist_after=2, rng=None):
-        if isinstance(persist_after, bool) or not isinstance(persist_after, int) or persist_after < 1:
-            raise ConfigError(f"persist_after must be an integer >= 1, got {persist_after!r}")
+    def __init__(self, graph, policy=None, persist_after=2, rng=None, max_rounds=3, state_path=None,
+                 on_corrupt_state="raise", warn=None):
+        for name, value in (("persist_after", persist_after), ("max_rounds", max_rounds)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+        if max_rounds <= persist_after:
+            raise ConfigError(f"max_rounds ({max_rounds}) must exceed persist_after ({persist_after}): "
+                              f"otherwise a persistent anomaly halts before it can be taught")
+        if on_corrupt_state not in ("raise", "move_aside"):
+            raise ConfigError(f"on_corrupt_state must be 'raise' or 'move_aside', got {on_corrupt_state!r}")
         self.graph = graph
         self.policy = policy if policy is not None else ReenactmentPolicy()
-        self.persist_after = persist_after
+        self.persist_after, self.max_rounds = persist_after, max_rounds
         self.rng = rng
-        self._failures = {}            # (node name, label) -> consecutive unresolved re-enactments
-        self._pending = set()          # pairs whose last decision was a re-enactment not yet resolved
+        self.state_path = None if state_path is None else str(state_path)
+        self.warn = warn or logging.getLogger(__name__).warning
+        self._pairs = {}               # (node name, label) -> PairCounts
+        if self.state_path is not None:
+            self._pairs = self._load(on_corrupt_state)
+
+    # state -------------------------------------------------------------------
+    def _load(self, on_corrupt):
+        try:
+            return load_state(self.state_path, self.graph, CRITIC_LABELS)
+        except ModelFileError as exc:
+            if on_corrupt == "raise":
+                raise
+            moved = move_aside(self.state_path)
+            self.warn(f"recovery critic: {exc}; moved it to {moved} and starting with no counts")
+            return {}
+
+    def _save(self):
+        if self.state_path is not None:
+            save_state(self.state_path, self.graph.name, self._pairs)
+
+    def counts(self):
+        """``{(node name, label): PairCounts}`` of the pairs with something to remember (copies)."""
+        return {p: PairCounts(c.failures, c.pending, c.rounds) for p, c in sorted(self._pairs.items())
+                if c.failures or c.pending or c.rounds}
 
     def failures(self, node, label):
-        return self._failures.get((self.graph.node(node).name, label), 0)
+        c = self._pairs.get((self.graph.node(node).name, label))
+        return c.failures if c else 0
 
-    def decide(self, node, label):
-        """The :class:`Decision` for anomaly ``label`` during ``node`` (graph name or id)."""
+    # decisions ---------------------------------------------------------------
+    def decide(self, node, label, confidence=None, stamp=None):
+        """The :class:`Decision` for anomaly ``label`` during ``node`` (graph name or id).
+
+        ``confidence`` (in [0, 1]) and ``stamp`` (s, >= 0), when given, are only checked.
+        Raises UnknownNodeError / DataError naming a bad argument.
+        """
         spec = self.graph.node(node)
+        check_label(label)
+        if confidence is not None:
+            _check_finite(confidence, "confidence", 0.0, 1.0)
+        if stamp is not None:
+            _check_finite(stamp, "stamp", 0.0)
+        if label == FALSE_ALARM:
+            return Decision(RESUME, spec.name, "", spec.name, label, self.failures(spec.name, label),
+                            spec.behavior or None, spec.node_id,
+                            "no anomaly class explains the window: a false alarm, the node goes on")
         key = adaptive_key(spec.node_id, label)
         pair = (spec.name, label)
-        if pair in self._pending:                   # the last re-enactment did not resolve it
-            self._failures[pair] = self._failures.get(pair, 0) + 1
-            self._pending.discard(pair)
-        failures = self._failures.get(pair, 0)
+        before = self._pairs.get(pair)
+        c = PairCounts() if before is None else PairCounts(before.failures, before.pending, before.rounds)
+        if c.pending:                              # the last re-enactment did not resolve it
+            c.failures += 1
+            c.pending = False
+        decision = self._decide(spec, label, key, c)   # on an error the counts stay as they were
+        self._pairs[pair] = c
+        self._save()
+        return decision
+
+    def _decide(self, spec, label, key, c):
+        if c.rounds >= self.max_rounds:
+            return Decision(HALT, None, key, spec.name, label, c.failures, reason=(
+                f"({spec.name}, {label}) had {c.rounds} recovery rounds without the node succeeding "
+                f"(max_rounds {self.max_rounds}): recovery is not converging"))
+        c.rounds += 1
         if key in self.graph.nodes:
-            return Decision(ADAPT, key, key, spec.name, label, failures)
-        if failures >= self.persist_after:
-            return Decision(TEACH, None, key, spec.name, label, failures)
+            target = self.graph.nodes[key]
+            return Decision(ADAPT, key, key, spec.name, label, c.failures, target.behavior or None, target.node_id,
+                            f"the adaptive node learned for ({spec.name}, {label}) exists")
+        if c.failures >= self.persist_after:
+            return Decision(TEACH, None, key, spec.name, label, c.failures, reason=(
+                f"{c.failures} re-enactments did not resolve it: persistent, demonstrate an adaptive node "
+                f"named {key}"))
         behaviour = spec.behavior
         if behaviour < 1:
             raise GraphError(f"node '{spec.name}' has no behaviour number (NodeSpec.behavior), "
                              f"so no re-enactment policy applies to it")
         target_b = self.policy.choose(behaviour, label, self.rng)
         target = self.entry_node(target_b, prefer=spec.name if target_b == behaviour else None)
-        self._pending.add(pair)
-        return Decision(REENACT, target, key, spec.name, label, failures, target_b)
+        c.pending = True
+        return Decision(REENACT, target, key, spec.name, label, c.failures, target_b,
+                        self.graph.node(target).node_id,
+                        f"accidental ({c.failures} unresolved re-enactments so far): re-enact behaviour "
+                        f"{target_b} from {target}")
 
     def entry_node(self, behaviour, prefer=None):
         """The graph node that starts behaviour ``behaviour``: ``prefer`` if it belongs to it
@@ -120,16 +236,42 @@ class RecoveryCritic:
                              f"behaviours: {sorted({s.behavior for s in self.graph.nodes.values()})}")
         return min(nominal, key=lambda s: s.node_id).name
 
+    # outcomes ----------------------------------------------------------------
+    def outcome(self, node, label, resolved):
+        """Report how the recovery of (``node``, ``label``) ended.
+
+        ``resolved``: the node reached its milestone (:meth:`node_succeeded`).  Not resolved:
+        a pending re-enactment counts as a failure now (instead of at the pair's next anomaly).
+        Returns the pair's :class:`~.state.PairCounts` after the report.
+        """
+        spec = self.graph.node(node)
+        check_label(label)
+        if not isinstance(resolved, bool):
+            raise DataError(f"resolved must be true/false, got {resolved!r}")
+        if resolved:
+            self.node_succeeded(spec.name)
+        else:
+            c = self._pairs.get((spec.name, label))
+            if c is not None and c.pending:
+                c.failures += 1
+                c.pending = False
+                self._save()
+        c = self._pairs.get((spec.name, label))
+        return PairCounts(c.failures, c.pending, c.rounds) if c else PairCounts()
+
     def node_succeeded(self, node):
-        """``node`` finished: anomalies of it that were being re-enacted are resolved."""
+        """``node`` finished: anomalies of it that were being recovered are resolved."""
         name = self.graph.node(node).name
-        for pair in [p for p in self._failures if p[0] == name]:
-            del self._failures[pair]
-        self._pending = {p for p in self._pending if p[0] != name}
+        gone = [p for p in self._pairs if p[0] == name]
+        for pair in gone:
+            del self._pairs[pair]
+        if gone:
+            self._save()
 
     def adaptive_learned(self, key):
         """A demonstration for ``key`` was turned into a graph node: the pair starts afresh."""
-        for pair in [p for p in list(self._failures) + list(self._pending)
-                     if adaptive_key(self.graph.node(p[0]).node_id, p[1]) == key]:
-            self._failures.pop(pair, None)
-            self._pending.discard(pair)
+        gone = [p for p in self._pairs if adaptive_key(self.graph.node(p[0]).node_id, p[1]) == key]
+        for pair in gone:
+            del self._pairs[pair]
+        if gone:
+            self._save()

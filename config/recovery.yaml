@@ -1,0 +1,20 @@
+# The recovery critic (scripts/recovery_critic, launch/recovery.launch; checked by
+# smach_recovery.recovery.settings.RecoverySettings).
+policy_mode: sample      # sample: draw the re-enactment target from the multinomial (seeded); mode: the most chosen
+seed: 0                  # the draws' numpy seed (~seed of the node overrides it)
+persist_after: 2         # unresolved re-enactments of one (node, anomaly) that make it persistent: teach (the paper's 2)
+max_rounds: 3            # recovery rounds of one (node, anomaly) before the critic halts (re-enact, re-enact, teach)
+
+# The paper's table of human re-enactment choices: behaviour (1 move-to-pick, 2 pick, 3 move-to-box,
+# 4 place) x anomaly -> {target behaviour: times chosen}. A pair not listed re-enacts its own
+# behaviour. Quote "NO": YAML 1.1 reads a bare NO as false.
+policies:
+  - {behavior: 1, anomaly: HC, targets: {1: 25}}
+  - {behavior: 2, anomaly: HC, targets: {2: 30}}
+  - {behavior: 3, anomaly: HC, targets: {3: 25}}
+  - {behavior: 4, anomaly: HC, targets: {4: 25}}
+  - {behavior: 2, anomaly: TC, targets: {1: 25}}
+  - {behavior: 3, anomaly: TC, targets: {3: 5}}
+  - {behavior: 2, anomaly: OS, targets: {2: 20, 1: 5}}
+  - {behavior: 3, anomaly: OS, targets: {2: 25}}
+  - {behavior: 2, anomaly: "NO", targets: {2: 24, 1: 1}}

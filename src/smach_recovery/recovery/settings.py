@@ -1,0 +1,96 @@
+"""The recovery critic's settings (``config/recovery.yaml``), checked by :class:`~smach_recovery.config.Section`.
+
+``policy_mode`` ``sample`` draws re-enactment targets from the multinomials with a numpy
+Generator seeded by ``seed`` (the paper's stochastic policy, reproducible); ``mode`` always takes
+the most chosen target.  ``policies`` is the re-enactment table (default: the paper's,
+:data:`~.policy.PAPER_COUNTS`; ``test/unit/recovery`` checks the file holds exactly it).
+"""
+
+from dataclasses import dataclass
+from typing import Dict, Tuple
+
+import numpy as np
+
+from ..config import Section, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
+from ..errors import ConfigError
+from ..labels import ANOMALY_LABELS
+from .critic import RecoveryCritic
+from .policy import ReenactmentPolicy
+
+__all__ = ["RecoverySettings", "PolicyEntry", "load_recovery_settings", "POLICY_MODES", "DEFAULT_FILE"]
+
+POLICY_MODES = ("sample", "mode")
+DEFAULT_FILE = "recovery.yaml"
+
+
+def _targets(value, key):
+    check_mapping(value, key)
+    if not value:
+        raise ConfigError(f"{key}: expected a non-empty mapping target behaviour -> count, got {{}}")
+    out = {}
+    for t, n in value.items():
+        t = check_number(t, f"{key} (target {t!r})", 1, integer=True)
+        out[t] = check_number(n, f"{key}.{t}", 0, integer=True)
+    if not sum(out.values()):
+        raise ConfigError(f"{key}: all counts are 0")
+    return out
+
+
+def _entries(value, key):
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{key}: expected a non-empty list of {{behavior, anomaly, targets}}, got {value!r}")
+    entries = tuple(PolicyEntry.from_dict(v, f"{key}[{i}]") for i, v in enumerate(value))
+    seen = {}
+    for i, e in enumerate(entries):
+        if (e.behavior, e.anomaly) in seen:
+            raise ConfigError(f"{key}[{i}]: repeats the pair ({e.behavior}, {e.anomaly}) of {key}[{seen[(e.behavior, e.anomaly)]}]")
+        seen[(e.behavior, e.anomaly)] = i
+    return entries
+
+
+@dataclass(frozen=True)
+class PolicyEntry(Section):
+    """One row of the re-enactment table: human choices of target behaviour for (behavior, anomaly)."""
+
+    behavior: int
+    anomaly: str
+    targets: Dict[int, int]
+
+    _CHECKS = {"behavior": number(1, integer=True), "anomaly": choice(*ANOMALY_LABELS), "targets": _targets}
+
+
+@dataclass(frozen=True)
+class RecoverySettings(Section):
+    policy_mode: str = "sample"
+    seed: int = 0
+    persist_after: int = 2
+    max_rounds: int = 3
+    policies: Tuple[PolicyEntry, ...] = ()      # empty: the paper's table
+
+    _CHECKS = {"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
+               "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
+               "policies": _entries}
+
+    def _check(self, path):
+        if self.max_rounds <= self.persist_after:
+            raise ConfigError(f"{path}.max_rounds: expected more than persist_after ({self.persist_after}) so a "
+                              f"persistent anomaly can be taught before the critic halts, got {self.max_rounds}")
+
+    def policy(self):
+        """The :class:`~.policy.ReenactmentPolicy` of ``policies`` (the paper's table if empty)."""
+        if not self.policies:
+            return ReenactmentPolicy()
+        return ReenactmentPolicy({(e.behavior, e.anomaly): dict(e.targets) for e in self.policies})
+
+    def critic(self, graph, seed=None, **kwargs):
+        """A :class:`~.critic.RecoveryCritic` over ``graph`` with these settings; ``seed`` overrides
+        ``self.seed``; ``kwargs`` (state_path, on_corrupt_state, warn) go to the critic."""
+        rng = np.random.default_rng(self.seed if seed is None else seed) if self.policy_mode == "sample" else None
+        return RecoveryCritic(graph, self.policy(), persist_after=self.persist_after, rng=rng,
+                              max_rounds=self.max_rounds, **kwargs)
+
+
+def load_recovery_settings(path=None):
+    """Settings from ``path`` (default ``config/recovery.yaml``); ConfigError names the file and key."""
+    path = path or default_config_path(DEFAULT_FILE)
+    return RecoverySettings.from_dict(load_yaml(path), str(path))
