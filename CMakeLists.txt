@@ -28,6 +28,8 @@ add_service_files(FILES
   GetJson.srv
   AnomalyClassification.srv
   InjectAnomaly.srv
+  RecoveryDecision.srv
+  RecoveryOutcome.srv
 )
 
 add_action_files(FILES

@@ -42,9 +42,10 @@ def _entries(value, key):
     entries = tuple(PolicyEntry.from_dict(v, f"{key}[{i}]") for i, v in enumerate(value))
     seen = {}
     for i, e in enumerate(entries):
-        if (e.behavior, e.anomaly) in seen:
-            raise ConfigError(f"{key}[{i}]: repeats the pair ({e.behavior}, {e.anomaly}) of {key}[{seen[(e.behavior, e.anomaly)]}]")
-        seen[(e.behavior, e.anomaly)] = i
+        pair = (e.behavior, e.anomaly)
+        if pair in seen:
+            raise ConfigError(f"{key}[{i}]: repeats the pair ({e.behavior}, {e.anomaly}) of {key}[{seen[pair]}]")
+        seen[pair] = i
     return entries
 
 

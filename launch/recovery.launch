@@ -1,0 +1,18 @@
+<launch>
+  <!-- The recovery critic: /recovery_critic/decide and /recovery_critic/outcome
+       (smach_recovery.ros.critic_node). Respawned if it dies; its counts are in `state_path`,
+       so the respawned critic continues where it was. -->
+  <arg name="policies" default="$(find smach_recovery)/config/recovery.yaml"/>
+  <arg name="state_path" default=""/>     <!-- empty: $ROS_HOME/smach_recovery/recovery_critic_state.json -->
+  <arg name="seed" default=""/>           <!-- empty: the seed of `policies` -->
+  <arg name="graph_path" default=""/>     <!-- empty: the kitting graph -->
+  <arg name="respawn_delay" default="1"/> <!-- s -->
+
+  <node pkg="smach_recovery" type="recovery_critic" name="recovery_critic" output="log"
+        respawn="true" respawn_delay="$(arg respawn_delay)">
+    <param name="policies" value="$(arg policies)"/>
+    <param name="state_path" value="$(arg state_path)"/>
+    <param if="$(eval seed != '')" name="seed" value="$(arg seed)" type="int"/>
+    <param name="graph_path" value="$(arg graph_path)"/>
+  </node>
+</launch>

@@ -1,0 +1,114 @@
+"""The recovery critic as a service: what to do about a classified anomaly (smach_recovery.recovery).
+
+Parameters
+----------
+~policies : str, default config/recovery.yaml    the critic's settings: policy_mode (sample | mode),
+    seed, persist_after, max_rounds and the re-enactment table (RecoverySettings)
+~state_path : str, default $ROS_HOME/smach_recovery/recovery_critic_state.json
+    the unresolved counts per (node, anomaly), written atomically after every change and read at
+    start, so a respawned critic continues where it was.  A corrupt file is moved aside to
+    ``<state_path>.corrupt-<UTC time>`` with a warning and the critic starts with no counts.
+~seed : int, default the settings' seed          seed of the sampled re-enactment targets
+~graph_path : str, default ""                    a task graph JSON file (TaskGraph.save); "": the kitting graph
+
+Provides
+--------
+/recovery_critic/decide (smach_recovery/RecoveryDecision): a decision for (node_id, label, confidence, stamp)
+/recovery_critic/outcome (smach_recovery/RecoveryOutcome): the recovery resolved the anomaly or not
+~stats (smach_recovery/GetJson): requests, errors, decisions per kind, the current counts, the state file
+
+A bad request is answered ``ok: false`` with its cause; nothing is counted and the node stays up.
+"""
+
+import json
+import os
+import threading
+
+import rospy
+
+from smach_recovery.srv import (GetJson, GetJsonResponse, RecoveryDecision, RecoveryDecisionResponse,
+                                RecoveryOutcome, RecoveryOutcomeResponse)
+
+from ..config import check_number, check_string
+from ..errors import SmachRecoveryError
+from ..recovery import DECISIONS, load_recovery_settings
+from ..task.graph import TaskGraph
+from ..task.kitting import kitting_graph
+from . import names
+from .params import private_params
+
+__all__ = ["CriticService", "main", "OPTION_CHECKS"]
+
+OPTION_CHECKS = {"policies": lambda v, k: check_string(v, k), "state_path": lambda v, k: check_string(v, k),
+                 "graph_path": lambda v, k: check_string(v, k),
+                 "seed": lambda v, k: check_number(v, k, 0, 2**32 - 1, integer=True)}
+
+
+class CriticService:
+    """The services' handlers around one :class:`~smach_recovery.recovery.RecoveryCritic` (one lock:
+    rospy answers each service in its own thread)."""
+
+    def __init__(self, critic, info):
+        self.critic, self.info = critic, dict(info)
+        self.lock = threading.Lock()
+        self.requests = self.errors = 0
+        self.decisions = {d: 0 for d in DECISIONS}
+        self.restored = len(critic.counts())
+
+    def _answer(self, respond, fail):
+        with self.lock:
+            self.requests += 1
+            try:
+                return respond()
+            except (SmachRecoveryError, ValueError, OSError) as exc:   # a bad request never takes the node down
+                self.errors += 1
+                return fail(f"{type(exc).__name__}: {exc}")
+
+    def decide(self, req):
+        def respond():
+            d = self.critic.decide(int(req.node_id), req.label, float(req.confidence), float(req.stamp))
+            self.decisions[d.action] += 1
+            return RecoveryDecisionResponse(ok=True, message="", decision=d.action, target=d.target or "",
+                                            target_node_id=d.target_node_id, key=d.key, failures=d.failures,
+                                            reason=d.reason)
+        return self._answer(respond, lambda msg: RecoveryDecisionResponse(ok=False, message=msg))
+
+    def outcome(self, req):
+        def respond():
+            c = self.critic.outcome(int(req.node_id), req.label, bool(req.resolved))
+            return RecoveryOutcomeResponse(ok=True, message=f"failures {c.failures}, rounds {c.rounds}",
+                                           failures=c.failures, rounds=c.rounds)
+        return self._answer(respond, lambda msg: RecoveryOutcomeResponse(ok=False, message=msg))
+
+    def stats(self, _req=None):
+        with self.lock:
+            counts = [dict(node=node, label=label, failures=c.failures, pending=c.pending, rounds=c.rounds)
+                      for (node, label), c in self.critic.counts().items()]
+            return GetJsonResponse(json.dumps(dict(self.info, requests=self.requests, errors=self.errors,
+                                                   decisions=self.decisions, restored_pairs=self.restored,
+                                                   counts=counts)))
+
+
+def main():
+    rospy.init_node("recovery_critic")
+    try:
+        o = private_params(OPTION_CHECKS)
+        o = {k: OPTION_CHECKS[k](v, "~" + k) for k, v in o.items()}
+        settings = load_recovery_settings(os.path.expanduser(o["policies"]) if o.get("policies") else None)
+        graph = TaskGraph.load(os.path.expanduser(o["graph_path"])) if o.get("graph_path") else kitting_graph()
+        state_path = os.path.expanduser(o.get("state_path") or os.path.join(
+            os.environ.get("ROS_HOME") or os.path.expanduser("~/.ros"), "smach_recovery", "recovery_critic_state.json"))
+        critic = settings.critic(graph, seed=o.get("seed"), state_path=state_path, on_corrupt_state="move_aside",
+                                 warn=rospy.logwarn)
+    except (SmachRecoveryError, ValueError, OSError) as exc:
+        rospy.logfatal("recovery_critic: %s", exc)
+        raise SystemExit(2)
+    seed = o.get("seed", settings.seed)
+    service = CriticService(critic, dict(state_path=state_path, graph=graph.name, policy_mode=settings.policy_mode,
+                                         seed=seed, max_rounds=settings.max_rounds))
+    rospy.Service(names.RECOVERY_DECIDE, RecoveryDecision, service.decide)
+    rospy.Service(names.RECOVERY_OUTCOME, RecoveryOutcome, service.outcome)
+    rospy.Service("~stats", GetJson, service.stats)
+    rospy.loginfo("recovery_critic: graph %s, policy %s (seed %s), %d unresolved pair(s) restored from %s",
+                  graph.name, settings.policy_mode, seed, service.restored, state_path)
+    rospy.spin()
