@@ -20,6 +20,7 @@ from smach_recovery.introspection import RedisFeatureBuffer, default_spec
 from smach_recovery.introspection.bundle import IntrospectionBundle
 from smach_recovery.introspection.online import NodeSwitchingDetector, node_ids_at
 from smach_recovery.msg import AnomalySignal
+from std_srvs.srv import SetBool
 from smach_recovery.ros import names
 from smach_recovery.ros.bag_dataset import features_from_streams, open_bag, read_trial_streams
 
@@ -51,7 +52,11 @@ class BagReplayTest(unittest.TestCase):
         self.assertGreater(float(X[near, spec.feature_names.index("force_norm")].max()), 5.0)
         t_end = float(max(streams["wrench"][0].max(), streams["endpoint"][0].max()))
 
-        # ---- online: wait for the replay to pass the end of the recording
+        # ---- online: start the (paused) replay now that the batch reference is done
+        rospy.wait_for_service("/replay/pause_playback", 60)
+        res = rospy.ServiceProxy("/replay/pause_playback", SetBool)(False)
+        self.assertTrue(res.success, res.message)
+        # ---- wait for the replay to pass the end of the recording
         deadline = time.monotonic() + 240.0            # wall clock: sim time starts at 0
         while not rospy.is_shutdown() and rospy.get_time() < t_end - 0.05:   # /clock stops with the bag
             self.assertLess(time.monotonic(), deadline, f"the replay did not reach {t_end:.3f}")
