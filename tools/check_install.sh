@@ -98,8 +98,11 @@ in_install "$PY" - <<'PYEOF' || die "an import from the install space failed (se
 import importlib, os, pkgutil, sys
 
 root, prefix = os.path.realpath(os.environ["SR_ROOT"]), os.path.realpath(os.environ["SR_PREFIX"])
+venv = os.path.realpath(sys.prefix)       # the interpreter's own environment (.venv may live in the repo)
 for entry in sys.path:
-    if entry and os.path.realpath(entry).startswith(root + os.sep) and not os.path.realpath(entry).startswith(prefix):
+    real = os.path.realpath(entry) if entry else ""
+    if (real.startswith(root + os.sep) and not real.startswith(prefix)
+            and not (real == venv or real.startswith(venv + os.sep))):
         sys.exit(f"sys.path holds {entry}, inside the repository but not the install space")
 # the subpackages the source tree has: each must be installed
 src = os.path.join(root, "src")
