@@ -26,7 +26,7 @@ from .errors import ConfigError
 __all__ = ["load_yaml", "deep_update", "ConfigReader", "repo_root", "default_config_path",
            "Section", "check_number", "check_vector", "check_interval", "check_choice", "check_boolean",
            "check_string", "check_identifier", "check_mapping", "number", "positive", "nonneg", "vector",
-           "interval", "choice", "boolean", "string", "optional", "section"]
+           "interval", "choice", "boolean", "string", "optional", "section", "checked_overrides"]
 
 _INF = float("inf")
 
@@ -119,6 +119,16 @@ def check_interval(value, key, lo=-_INF, hi=_INF):
     if out[0] > out[1]:
         raise ConfigError(f"{key}: expected [low, high] with low <= high, got {list(value)!r}")
     return out
+
+
+def checked_overrides(opts, overrides, checks, prefix="~"):
+    """``opts`` updated with ``overrides`` (``{name: value}``), each value passed through its checker in
+    ``checks``; an unknown name or a bad value raises :class:`ConfigError` naming ``prefix + name``."""
+    for name, value in (overrides or {}).items():
+        if name not in checks:
+            raise ConfigError(f"{prefix}{name}: unknown option; expected one of {sorted(checks)}")
+        opts[name] = checks[name](value, prefix + name)
+    return opts
 
 
 def check_choice(value, key, choices):

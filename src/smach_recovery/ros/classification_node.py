@@ -31,8 +31,8 @@ import rospy
 from smach_recovery.srv import (AnomalyClassification, AnomalyClassificationResponse, GetJson,
                                 GetJsonResponse)
 
-from ..config import check_number, check_string, nonneg, positive
-from ..errors import ConfigError, SmachRecoveryError
+from ..config import check_number, check_string, checked_overrides, nonneg, positive
+from ..errors import SmachRecoveryError
 from ..introspection import RedisFeatureBuffer
 from ..introspection.bundle import IntrospectionBundle
 from ..introspection.settings import load_settings
@@ -58,11 +58,7 @@ def service_options(settings, window, overrides=None):
     opts = {"pre": float(window[0]), "post": float(window[1]), "rate": settings.features.rate,
             "max_wait": c.max_wait, "min_coverage": c.min_coverage,
             "redis_host": b.redis_host, "redis_port": b.redis_port, "redis_key": b.redis_key}
-    for name, value in (overrides or {}).items():
-        if name not in OPTION_CHECKS:
-            raise ConfigError(f"~{name}: unknown option; expected one of {sorted(OPTION_CHECKS)}")
-        opts[name] = OPTION_CHECKS[name](value, "~" + name)
-    return opts
+    return checked_overrides(opts, overrides, OPTION_CHECKS)
 
 
 class ClassificationService:

@@ -56,8 +56,8 @@ from geometry_msgs.msg import WrenchStamped
 from smach_recovery.msg import AnomalySignal, EndpointState, SkillTag, StaticData
 from smach_recovery.srv import GetJson, GetJsonResponse
 
-from ..config import check_number, check_string, positive
-from ..errors import ConfigError, SmachRecoveryError
+from ..config import check_number, check_string, checked_overrides, positive
+from ..errors import SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
 from ..introspection.settings import load_settings
 from ..introspection.online import NodeSwitchingDetector, TagTimeline
@@ -86,11 +86,7 @@ def node_options(settings, overrides=None):
     opts = {"rate": settings.features.rate, "redis_host": b.redis_host, "redis_port": b.redis_port,
             "redis_key": b.redis_key, "retention": b.retention, "max_latency": b.max_latency,
             "loop_rate": b.loop_rate, "max_future": b.max_future, "max_age": b.max_age}
-    for name, value in (overrides or {}).items():
-        if name not in OPTION_CHECKS:
-            raise ConfigError(f"~{name}: unknown option; expected one of {sorted(OPTION_CHECKS)}")
-        opts[name] = OPTION_CHECKS[name](value, "~" + name)
-    return opts
+    return checked_overrides(opts, overrides, OPTION_CHECKS)
 
 
 _LOG = logging.getLogger("smach_recovery.ros.feature_buffer")
