@@ -181,6 +181,7 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   os_grip_ratio: [0.7, 1.05]      # grip friction / what the object's weight needs (< 1 slips at once; > 1 on the move's inertia)
   no_delay: [0.2, 0.8]
   no_knock_probability: 0.4       # knocked to another spot in the bin (else taken away)
+  no_requeue: true                # a taken-away object is put back into the bin later (last in the queue)
   wc_depth: [0.01, 0.08]          # m the flap top reaches above the lowest point crossing the wall
   brush_rate: 0.0                 # nominal (unlabelled) light brushes on the arm per s of a node
   brush_force: [2.0, 7.0]

@@ -4,6 +4,10 @@ policy_mode: sample      # sample: draw the re-enactment target from the multino
 seed: 0                  # the draws' numpy seed (~seed of the node overrides it)
 persist_after: 2         # unresolved re-enactments of one (node, anomaly) that make it persistent: teach (the paper's 2)
 max_rounds: 3            # recovery rounds of one (node, anomaly) before the critic halts (re-enact, re-enact, teach)
+# After these labels a re-enactment of the node's own behaviour restarts the behaviour at its entry
+# node (the grasp is lost: a re-pick re-opens the gripper and descends again); after the others it
+# re-runs the current node from where the arm stopped (the paper's self-transition).
+reenact_from_entry: [OS, "NO"]
 
 # The paper's table of human re-enactment choices: behaviour (1 move-to-pick, 2 pick, 3 move-to-box,
 # 4 place) x anomaly -> {target behaviour: times chosen}. A pair not listed re-enacts its own

@@ -1,6 +1,9 @@
 """``python -m smach_recovery evaluate introspection …``: generate seeded batch trials,
 train the introspection models on a split of them and score online anomaly
-identification and classification (see docs/evaluation.md)."""
+identification and classification (see docs/evaluation.md).
+
+``python -m smach_recovery evaluate recovery --exp 3 …``: the recovery loop's re-enactment success
+on batch trials (smach_recovery.experiments.recovery_eval, docs/recovery.md)."""
 
 import sys
 import time
@@ -34,10 +37,67 @@ def add_parser(sub):
                         "training; default: that file)")
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
+    r = s.add_parser("recovery", help="re-enactment success with the recovery loop (paper Exp. 3) on batch trials")
+    r.add_argument("--exp", type=int, choices=[3], required=True, help="the paper's experiment (3: re-enactment)")
+    r.add_argument("--seed", type=int, required=True, help="root seed (world seeds, the critic's draws)")
+    r.add_argument("--out", required=True, help="output directory (metrics.json; trials cached in OUT/trials)")
+    r.add_argument("--trials-per-cell", type=int, default=8,
+                   help="trials per (node, anomaly) cell of the exp3 scenario and modality (default 8; 9 cells)")
+    r.add_argument("--baseline-per-cell", type=int, default=2,
+                   help="of them, trials also run without recovery (default 2)")
+    r.add_argument("--nominal", type=int, default=4,
+                   help="nominal trials, each run with and without resuming false alarms (default 4)")
+    r.add_argument("--jobs", type=int, default=2, help="parallel trial processes (default 2)")
+    r.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
+    r.add_argument("--bundle", default=None,
+                   help="introspection bundle (default test/data/introspection_bundle, trained on seed 0)")
     return p
 
 
 def run(args):
+    if args.evaluate_command == "recovery":
+        return _run_recovery(args)
+    return _run_introspection(args)
+
+
+def _run_recovery(args):
+    import json
+    import os
+
+    from ..config import repo_root
+    from ..errors import SmachRecoveryError
+    from ..experiments.recovery_eval import evaluate_recovery
+
+    t0 = time.monotonic()
+
+    def say(msg):
+        print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
+
+    if args.trials_per_cell < 1 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:
+        print("error: --trials-per-cell and --jobs must be >= 1, --baseline-per-cell and --nominal >= 0",
+              file=sys.stderr)
+        return 2
+    root = repo_root()
+    skills = args.skills or os.path.join(root, "test", "data", "skills")
+    bundle = args.bundle or os.path.join(root, "test", "data", "introspection_bundle")
+    for what, path in (("skill library", skills), ("introspection bundle", bundle)):
+        if not os.path.isdir(path):
+            print(f"error: {what} {path!r} is not a directory", file=sys.stderr)
+            return 2
+    try:
+        m = evaluate_recovery(args.out, args.seed, skills, bundle, args.trials_per_cell, args.baseline_per_cell,
+                              args.nominal, jobs=args.jobs, say=say)
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for mod, mm in sorted(m["modalities"].items()):
+        say(f"{mod}: success {mm['total']['success']}/{mm['total']['n']} "
+            f"({json.dumps(mm['total']['rate'])}); AC inside {json.dumps(mm['classification']['accuracy'])}")
+    say(f"wrote {args.out}/metrics.json")
+    return 0
+
+
+def _run_introspection(args):
     from ..errors import SmachRecoveryError
     from ..experiments.introspection_eval import DEFAULTS, evaluate
     from ..introspection.settings import load_settings

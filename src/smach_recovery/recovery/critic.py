@@ -12,12 +12,19 @@ For an anomaly of class ``x`` during node ``i`` the critic decides, in this orde
    critic asks for a demonstration of an adaptive skill (``teach``).  "Resolved" means the
    milestone was reached: :meth:`RecoveryCritic.node_succeeded` for that node clears its counts.
 3. **Re-enactment.**  Otherwise the :class:`~.policy.ReenactmentPolicy` of the node's behaviour
-   picks the behaviour to re-enact, and the critic names that behaviour's entry node in the graph.
+   picks the behaviour to re-enact, and the critic names the node to go to: the current node when
+   the target is the node's own behaviour (re-run it from where the arm stopped), except after a
+   label of ``reenact_from_entry`` (default OS, NO: the grasp is lost, so the behaviour is re-run
+   from its entry node -- a re-pick re-opens the gripper and descends again); otherwise the entry
+   node of the target behaviour.
 
 Two guards come before these rules:
 
-* **resume.**  The classifier's ``unknown`` (no class model explains the window) is taken as a
-  false alarm: the node goes on from where it is, and nothing is counted.
+* **resume.**  The classifier's ``unknown`` (no class model explains the window) while the node's
+  detector statistic is back above its threshold (``signal_returned``) is a false alarm: the node
+  goes on from where it is toward the same goal, and nothing is counted.  An ``unknown`` whose
+  signal has *not* returned is an anomaly of no known class: it is re-enacted like any other
+  (a pair without a policy re-enacts its own behaviour).
 * **halt.**  A pair that already had ``max_rounds`` recovery rounds (any of adapt / teach /
   re-enact) without its node succeeding stops the task: recovery is not converging, a human
   must look.  ``ask`` is reserved (a decision for a human operator's choice), never produced yet.
@@ -40,7 +47,7 @@ from ..task.errors import GraphError
 from .policy import ReenactmentPolicy
 from .state import PairCounts, load_state, move_aside, save_state
 
-__all__ = ["RecoveryCritic", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
+__all__ = ["RecoveryCritic", "DEFAULT_REENACT_FROM_ENTRY", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
            "ASK", "HALT", "DECISIONS", "FALSE_ALARM", "CRITIC_LABELS"]
 
 REENACT, ADAPT, RESUME, TEACH, ASK, HALT = "reenact", "adapt", "resume", "teach", "ask", "halt"
@@ -50,6 +57,8 @@ DECISIONS = (REENACT, ADAPT, RESUME, TEACH, ASK, HALT)
 FALSE_ALARM = UNKNOWN
 #: the labels a decision may be asked for
 CRITIC_LABELS = tuple(ANOMALY_LABELS) + (FALSE_ALARM,)
+#: labels after which re-enacting the node's own behaviour starts at the behaviour's entry node
+DEFAULT_REENACT_FROM_ENTRY = ("OS", "NO")
 
 
 def adaptive_key(node_id, label):
@@ -123,10 +132,17 @@ class RecoveryCritic:
         (:func:`.state.move_aside`), warn through ``warn`` and start with no counts.
     warn : callable(str) or None
         Where warnings go (default: this module's logger).
+    resume_false_alarms : bool
+        False: a false alarm halts instead of resuming (what a robot without false-alarm handling
+        does; the benchmark's baseline).
+    reenact_from_entry : labels
+        After these, a re-enactment of the node's own behaviour starts at the behaviour's entry
+        node instead of the current node (default OS, NO: the object is no longer held).
     """
 
     def __init__(self, graph, policy=None, persist_after=2, rng=None, max_rounds=3, state_path=None,
-                 on_corrupt_state="raise", warn=None):
+                 on_corrupt_state="raise", warn=None, reenact_from_entry=DEFAULT_REENACT_FROM_ENTRY,
+                 resume_false_alarms=True):
         for name, value in (("persist_after", persist_after), ("max_rounds", max_rounds)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
@@ -135,6 +151,11 @@ class RecoveryCritic:
                               f"otherwise a persistent anomaly halts before it can be taught")
         if on_corrupt_state not in ("raise", "move_aside"):
             raise ConfigError(f"on_corrupt_state must be 'raise' or 'move_aside', got {on_corrupt_state!r}")
+        for label in reenact_from_entry:
+            if label not in CRITIC_LABELS:
+                raise ConfigError(f"reenact_from_entry: unknown label {label!r}; expected some of {list(CRITIC_LABELS)}")
+        self.reenact_from_entry = frozenset(reenact_from_entry)
+        self.resume_false_alarms = bool(resume_false_alarms)
         self.graph = graph
         self.policy = policy if policy is not None else ReenactmentPolicy()
         self.persist_after, self.max_rounds = persist_after, max_rounds
@@ -170,10 +191,12 @@ class RecoveryCritic:
         return c.failures if c else 0
 
     # decisions ---------------------------------------------------------------
-    def decide(self, node, label, confidence=None, stamp=None):
+    def decide(self, node, label, confidence=None, stamp=None, signal_returned=True):
         """The :class:`Decision` for anomaly ``label`` during ``node`` (graph name or id).
 
         ``confidence`` (in [0, 1]) and ``stamp`` (s, >= 0), when given, are only checked.
+        ``signal_returned``: the node's detector statistic is back above its threshold at the end
+        of the post-window (with ``unknown``: a false alarm, resumed).
         Raises UnknownNodeError / DataError naming a bad argument.
         """
         spec = self.graph.node(node)
@@ -182,7 +205,11 @@ class RecoveryCritic:
             _check_finite(confidence, "confidence", 0.0, 1.0)
         if stamp is not None:
             _check_finite(stamp, "stamp", 0.0)
-        if label == FALSE_ALARM:
+        if not isinstance(signal_returned, bool):
+            raise DataError(f"signal_returned must be true/false, got {signal_returned!r}")
+        if label == FALSE_ALARM and signal_returned and not self.resume_false_alarms:
+            return Decision(HALT, None, "", spec.name, label, 0, reason="a false alarm, and resuming false alarms is off")
+        if label == FALSE_ALARM and signal_returned:
             return Decision(RESUME, spec.name, "", spec.name, label, self.failures(spec.name, label),
                             spec.behavior or None, spec.node_id,
                             "no anomaly class explains the window: a false alarm, the node goes on")
@@ -217,7 +244,8 @@ class RecoveryCritic:
             raise GraphError(f"node '{spec.name}' has no behaviour number (NodeSpec.behavior), "
                              f"so no re-enactment policy applies to it")
         target_b = self.policy.choose(behaviour, label, self.rng)
-        target = self.entry_node(target_b, prefer=spec.name if target_b == behaviour else None)
+        own = target_b == behaviour and label not in self.reenact_from_entry
+        target = self.entry_node(target_b, prefer=spec.name if own else None)
         c.pending = True
         return Decision(REENACT, target, key, spec.name, label, c.failures, target_b,
                         self.graph.node(target).node_id,

@@ -11,10 +11,10 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from ..config import Section, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
+from ..config import Section, check_choice, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
 from ..errors import ConfigError
 from ..labels import ANOMALY_LABELS
-from .critic import RecoveryCritic
+from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, RecoveryCritic
 from .policy import ReenactmentPolicy
 
 __all__ = ["RecoverySettings", "PolicyEntry", "load_recovery_settings", "POLICY_MODES", "DEFAULT_FILE"]
@@ -34,6 +34,14 @@ def _targets(value, key):
     if not sum(out.values()):
         raise ConfigError(f"{key}: all counts are 0")
     return out
+
+
+def _labels(value, key):
+    if not isinstance(value, list):
+        raise ConfigError(f"{key}: expected a list of labels (some of {list(CRITIC_LABELS)}), got {value!r}")
+    for i, v in enumerate(value):
+        check_choice(v, f"{key}[{i}]", set(CRITIC_LABELS))
+    return tuple(value)
 
 
 def _entries(value, key):
@@ -67,10 +75,11 @@ class RecoverySettings(Section):
     persist_after: int = 2
     max_rounds: int = 3
     policies: Tuple[PolicyEntry, ...] = ()      # empty: the paper's table
+    reenact_from_entry: Tuple[str, ...] = DEFAULT_REENACT_FROM_ENTRY
 
     _CHECKS = {"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
                "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
-               "policies": _entries}
+               "policies": _entries, "reenact_from_entry": _labels}
 
     def _check(self, path):
         if self.max_rounds <= self.persist_after:
@@ -88,7 +97,7 @@ class RecoverySettings(Section):
         ``self.seed``; ``kwargs`` (state_path, on_corrupt_state, warn) go to the critic."""
         rng = np.random.default_rng(self.seed if seed is None else seed) if self.policy_mode == "sample" else None
         return RecoveryCritic(graph, self.policy(), persist_after=self.persist_after, rng=rng,
-                              max_rounds=self.max_rounds, **kwargs)
+                              max_rounds=self.max_rounds, reenact_from_entry=self.reenact_from_entry, **kwargs)
 
 
 def load_recovery_settings(path=None):

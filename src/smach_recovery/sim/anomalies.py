@@ -538,7 +538,7 @@ class AnomalyInjector:
             else:
                 action = params["action"] = "remove"
         if action == "remove":
-            sim.remove_object(target)
+            sim.remove_object(target, requeue=self.cfg.no_requeue)
         grip = sim.gripper
 
         def check(t):

@@ -13,7 +13,7 @@ from typing import Callable, List, Optional
 
 import numpy as np
 
-from ..task.interfaces import ABORTED, SUCCEEDED, GripperResult, TrajectoryResult
+from ..task.interfaces import ABORTED, PREEMPTED, SUCCEEDED, GripperResult, TrajectoryResult
 from .streams import SensorBatch
 
 __all__ = ["SimRobot", "SimFrames"]
@@ -65,6 +65,7 @@ class SimRobot:
         self.batches: List[SensorBatch] = []
         self.active_tag = 0
         self.tag_log = [(sim.time, 0)]         # (sim time, tag) whenever the tag changes
+        self.hold_log = []                     # sim times hold() stopped the arm
         self._clock, self._sleep = clock, sleep
         self._wall0 = None
         self._sim0 = None
@@ -115,14 +116,24 @@ class SimRobot:
     def current_pose(self):
         return self.sim.endpoint_pose()
 
-    def execute_trajectory(self, times, poses, timeout=None):
-        """Track the trajectory; block (in sim time) until it settles or ``timeout`` s pass."""
+    def execute_trajectory(self, times, poses, timeout=None, preempt=None):
+        """Track the trajectory; block (in sim time) until it settles or ``timeout`` s pass.
+
+        ``preempt``: a callable checked after every chunk; when it returns True the arm holds
+        where it is and the result is ``preempted`` (a flag's trip callback usually called
+        :meth:`hold` already, inside the chunk that raised it)."""
         times = np.asarray(times, dtype=float)
         self._command_latency()
+        if preempt is not None and preempt():
+            self.sim.stop()
+            return TrajectoryResult(PREEMPTED, self.sim.endpoint_pose(), "preempted before it started")
         self.sim.command_trajectory(times, poses)
         budget = float(timeout) if timeout is not None else float(times[-1]) + self.settle_timeout
         limit = self.sim.time + budget
         while self.sim.trajectory_active:
+            if preempt is not None and preempt():
+                self.sim.stop()
+                return TrajectoryResult(PREEMPTED, self.sim.endpoint_pose(), "preempted")
             if self.sim.time >= limit - 1e-9:
                 self.sim.stop()
                 return TrajectoryResult(ABORTED, self.sim.endpoint_pose(),
@@ -130,6 +141,11 @@ class SimRobot:
                                         f"(stopped at sim time {self.sim.time:.3f} s)")
             self._advance(min(self.chunk, limit - self.sim.time))
         return TrajectoryResult(SUCCEEDED, self.sim.endpoint_pose(), "")
+
+    def hold(self):
+        """Stop the arm where it is now (a flag preempts the running node)."""
+        self.sim.stop()
+        self.hold_log.append(self.sim.time)
 
     def set_gripper(self, width, timeout=None):
         """Move the fingers; block (in sim time) until they stop or ``timeout`` s (default 3) pass."""

@@ -494,6 +494,7 @@ class AnomalyConfig(_Section):
     os_grip_ratio: Tuple[float, float] = (0.7, 1.05)
     no_delay: Tuple[float, float] = (0.2, 0.8)
     no_knock_probability: float = 0.4
+    no_requeue: bool = True
     wc_depth: Tuple[float, float] = (0.01, 0.08)
     brush_rate: float = 0.0
     brush_force: Tuple[float, float] = (2.0, 7.0)
@@ -524,6 +525,7 @@ class AnomalyConfig(_Section):
         "os_grip_ratio": lambda v, k: _interval(v, k, 0.0, 10.0),
         "no_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "no_knock_probability": lambda v, k: _number(v, k, 0.0, 1.0),
+        "no_requeue": _boolean,
         "wc_depth": lambda v, k: _interval(v, k, 0.0, 0.5),
         "brush_rate": _nonneg(100.0),
         "brush_force": lambda v, k: _interval(v, k, 0.0, 100.0),

@@ -84,6 +84,13 @@ class Coworker:
                 return np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2], yaw_quat(yaw)])
         return None
 
+    def requeue(self, name, t):
+        """``name`` goes back to the end of the queue (placed after the usual delay from ``t``)."""
+        if name not in self.order:
+            self.order.append(name)
+        if not math.isfinite(self.next_time):
+            self.next_time = t + float(self.rng.uniform(*self.cfg.delay))
+
     def update(self, t, hand=None):
         """Place the next object if it is due at sim time ``t``; returns its name or None.
 

@@ -25,7 +25,7 @@ from .coworker import Coworker
 from .gripper import Gripper
 from .streams import SensorBatch, StreamClock, interp_index, interp_rows, quats_to_matrices
 from .tactile import DynamicModel, TactileModel
-from .world import HELD, IN_BIN, IN_BOX, ON_TABLE, REMOVED, World
+from .world import HELD, IN_BIN, IN_BOX, ON_TABLE, PENDING, REMOVED, World
 from .wrench import EndpointWrenchModel, FTSensor
 
 __all__ = ["Simulator", "RNG_STREAMS"]
@@ -167,8 +167,11 @@ class Simulator:
         """Ground truth: the :class:`AnomalyRecord` of every anomaly so far (onset order)."""
         return sorted(self.anomalies.log, key=lambda r: r.onset)
 
-    def remove_object(self, name):
-        """Take object ``name`` out of the world (e.g. the co-worker grabs it back)."""
+    def remove_object(self, name, requeue=False):
+        """Take object ``name`` out of the world (e.g. the co-worker grabs it back).
+
+        ``requeue``: the co-worker puts it back into the bin later (last in its queue, after its
+        usual delay); otherwise it is gone for good."""
         obj = self._object(name)
         if self.gripper.held is not None and self.gripper.held.name == name:
             self.gripper.drop_held()
@@ -176,6 +179,9 @@ class Simulator:
             self.coworker.order.remove(name)
         self.world.set_status(name, REMOVED)
         obj.pose = None
+        if requeue:
+            self.world.set_status(name, PENDING)
+            self.coworker.requeue(name, self.time)
 
     def place_object(self, name, pose):
         """Put object ``name`` at ``pose`` (7,) resting (e.g. a co-worker moving it, or a test setup).

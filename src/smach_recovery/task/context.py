@@ -1,7 +1,7 @@
 """The mutable state of one task run, shared by the nodes through SMACH userdata."""
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Set
 
 import numpy as np
 
@@ -30,6 +30,14 @@ class TaskContext:
     history: List[NodeRecord] = field(default_factory=list)
     packed_objects: List[str] = field(default_factory=list)
     error: Optional[str] = None
+    # the recovery loop (task.recovery_state) ------------------------------------------------
+    anomaly: Optional[dict] = None               # the flag being handled: flag, node, node_id, goal, time
+    recoveries: List[dict] = field(default_factory=list)   # one entry per handled flag
+    resume: Dict[str, np.ndarray] = field(default_factory=dict)   # node name -> goal to resume toward
+    reenacting: Set[str] = field(default_factory=set)      # nodes entered as a re-enactment target
+    unresolved: Dict[str, str] = field(default_factory=dict)   # node name -> label being recovered
+    rounds_this_object: int = 0                  # recovery rounds since the current object was chosen
+    released_by: Optional[str] = None            # the node that has released the object and not yet ended
 
     def summary(self):
         return {
@@ -38,4 +46,18 @@ class TaskContext:
             "packed_objects": list(self.packed_objects),
             "nodes_executed": len(self.history),
             "error": self.error,
+            "recoveries": [_jsonable_recovery(r) for r in self.recoveries],
         }
+
+
+def _jsonable_recovery(r):
+    out = {}
+    for k, v in r.items():
+        if hasattr(v, "to_dict"):
+            v = v.to_dict()
+        elif isinstance(v, np.ndarray):
+            v = np.round(v, 6).tolist()
+        elif isinstance(v, (np.floating, np.integer)):
+            v = v.item()
+        out[k] = v
+    return out

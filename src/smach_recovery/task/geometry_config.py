@@ -78,6 +78,14 @@ class CellGeometry:
             place_clearance=r.float("place_clearance", 0.02, min=0.0),
         )
 
+    def in_box(self, position, box_pose, margin=0.06):
+        """True if ``position`` lies over the box's floor (the slots' extent plus ``margin``, in the
+        box frame) and below its wall top."""
+        from ..geometry import pose_to_matrix
+        local = np.linalg.inv(pose_to_matrix(box_pose)) @ np.r_[np.asarray(position, float)[:3], 1.0]
+        half = np.max(np.abs(self.box_slots[:, :2]), axis=0) + margin
+        return bool(np.all(np.abs(local[:2]) <= half) and local[2] <= self.box_wall_height)
+
     def in_bin(self, position):
         p = np.asarray(position, dtype=float)
         return bool(np.all(p[:2] >= self.bin_lower) and np.all(p[:2] <= self.bin_upper))

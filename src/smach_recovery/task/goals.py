@@ -22,7 +22,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from ..geometry import DOWN_QUAT, pose_to_matrix, quat_from_axis_angle, quat_multiply, quat_to_matrix
-from .errors import GoalError
+from .errors import GoalError, WorkspaceViolation
 
 __all__ = ["GoalRule", "PrePickGoal", "PickGoal", "PostPickGoal", "BoxGoal", "PlaceGoal",
            "GoalProvider", "grasp_orientation", "default_rules"]
@@ -64,12 +64,21 @@ class PrePickGoal(GoalRule):
 
 
 class PickGoal(GoalRule):
+    """The tracked object's grasp pose, wherever it is now.  When it is gone (taken away: its
+    frame is unknown) or out of reach (fallen outside the workspace), the next object in the bin
+    is chosen instead -- a re-enacted pick after a no-object or a slip picks what is there."""
+
     name = "pick"
 
     def goal(self, provider, ctx):
         if ctx.current_object is None:
             raise GoalError("pick goal: no object is being tracked (pre_pick has not chosen one)")
-        grasp = provider.grasp_pose(ctx.current_object)
+        try:
+            grasp = provider.grasp_pose(ctx.current_object)
+            provider.cell.workspace.check(grasp, f"grasp pose of '{ctx.current_object}'")
+        except (GoalError, WorkspaceViolation):
+            ctx.current_object = provider.next_object()
+            grasp = provider.grasp_pose(ctx.current_object)
         ctx.grasp_pose = grasp
         ctx.held_object_size = provider.cell.object_sizes.get(ctx.current_object)
         return grasp
@@ -161,6 +170,15 @@ class GoalProvider:
             return np.asarray(self.frames.lookup(name), dtype=float)
         except LookupError as exc:
             raise GoalError(f"frame '{name}' is not available: {exc}") from None
+
+    def object_in_box(self, name):
+        """True if object ``name`` lies in the packaging box now (False if it is not in view)."""
+        try:
+            pose = self.frames.lookup(self.cell.object_prefix + name)
+            box = self.frames.lookup(self.cell.box_frame)
+        except LookupError:
+            return False
+        return self.cell.in_box(pose[:3], box)
 
     def objects_in_bin(self):
         """Object names in the bin, in queue order: right to left (ascending y)."""

@@ -5,6 +5,13 @@ and a successor rule, with the paper's members ``get_dmp_model()``,
 ``get_pose_goal()`` and ``determine_successor()`` and an integer ``node_id``.
 It commands the robot only through a :class:`RobotInterface`, so the same
 machine runs on ROS (mock or real Baxter) and in the batch simulator.
+
+With a :class:`~.recovery_state.RecoveryRuntime` (``NodeRuntime.recovery``) the nodes are
+preemptible: a node arms the runtime's :class:`~.anomaly.FlagWatch`, a flag for it makes the
+robot hold (the watch's trip callback cancels the trajectory) and the node leaves with the
+``anomaly`` outcome, the flag in ``ctx.anomaly``; the machine's ``anomaly_handling`` state
+(:class:`~.recovery_state.AnomalyHandling`) classifies it, asks the critic and transitions to
+the node it names.  Without one the machine is the nominal task of before.
 """
 
 import logging
@@ -18,12 +25,21 @@ import smach
 from ..errors import SmachRecoveryError
 from .errors import GraphError
 from .graph import TASK_DONE, TASK_FAILED, NodeSpec, TaskGraph
-from .interfaces import SUCCEEDED
+from .interfaces import PREEMPTED, SUCCEEDED
 from .context import NodeRecord
+from .anomaly import ANOMALY_TAG
+from ..geometry import quat_angle, quat_conjugate, quat_multiply, quat_slerp
 
-__all__ = ["NodeRuntime", "NominalNode", "build_state_machine", "FAILED"]
+#: skill tag of a node's recovery motion (its transit back onto the nominal path): 1000 + node id
+RECOVERY_TAG_BASE = 1000
+
+__all__ = ["NodeRuntime", "NominalNode", "build_state_machine", "FAILED", "ANOMALY", "ANOMALY_HANDLING"]
 
 FAILED = "failed"
+#: a node's outcome when a flag preempted it
+ANOMALY = "anomaly"
+#: the machine's anomaly-handling state (classification, critic, dispatch)
+ANOMALY_HANDLING = "anomaly_handling"
 _log = logging.getLogger("smach_recovery.task")
 
 
@@ -43,13 +59,16 @@ class NodeRuntime:
     clock: Callable[[], float] = time.monotonic
     logger: logging.Logger = field(default_factory=lambda: _log)
     shutdown_requested: Callable[[], bool] = lambda: False
+    recovery: object = None              # RecoveryRuntime or None (nominal machine: flags do nothing)
+    rejoin_tolerance: float = 0.01       # m: a re-enacted node farther from its nominal path transits first
 
 
 class NominalNode(smach.State):
     """A task-graph node as a SMACH state (outcomes = its successors + ``failed``)."""
 
     def __init__(self, spec: NodeSpec, runtime: NodeRuntime):
-        outcomes = list(dict.fromkeys(spec.successors + [FAILED]))
+        extra = [ANOMALY] if runtime.recovery is not None else []
+        outcomes = list(dict.fromkeys(spec.successors + [FAILED] + extra))
         super().__init__(outcomes=outcomes, io_keys=["context"])
         self.spec = spec
         self.node_id = spec.node_id
@@ -84,11 +103,6 @@ class NominalNode(smach.State):
             times, poses = skill.generate(start, goal, duration=duration, dt=self.runtime.dt)
         return times, poses
 
-    def _retreat(self, height):
-        rt = self.runtime
-        times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
-        return rt.robot.execute_trajectory(times, poses, timeout=times[-1] + rt.trajectory_timeout_margin)
-
     def _gripper(self, action):
         rt = self.runtime
         width = rt.gripper_open_width if action == "open" else rt.gripper_close_width
@@ -97,56 +111,173 @@ class NominalNode(smach.State):
     def execute(self, userdata):
         ctx = userdata.context
         rt = self.runtime
+        rec = rt.recovery
         t0 = rt.clock()
+        if rec is not None:
+            rec.watch.arm(self.node_id)
         rt.robot.set_active_tag(self.node_id)
         goal = None
+        outcome, message = FAILED, f"node {self.node_id} '{self.name}' raised"
         try:
             outcome, message, goal = self._run(ctx)
         except (SmachRecoveryError, LookupError) as exc:
             outcome, message = FAILED, f"node {self.node_id} '{self.name}': {exc}"
         finally:
-            rt.robot.set_active_tag(0)
-        if outcome == FAILED:
+            if rec is not None:
+                rec.watch.disarm()
+                if outcome != ANOMALY and rec.watch.tripped():   # tripped after the last check
+                    outcome, message = ANOMALY, ""
+            if rec is not None and outcome == ANOMALY:
+                rt.robot.set_active_tag(ANOMALY_TAG)
+            else:
+                rt.robot.set_active_tag(0)
+        ctx.reenacting.discard(self.name)
+        if outcome == ANOMALY:
+            flag = rec.watch.flag()
+            ctx.anomaly = {"flag": flag, "node": self.name, "node_id": self.node_id, "goal": goal,
+                           "time": rt.clock()}
+            message = (f"node {self.node_id} '{self.name}': anomaly flagged at {flag.stamp:.3f} "
+                       f"(score {flag.score:.2f} < threshold {flag.threshold:.2f})")
+            rt.logger.warning(message)
+        elif outcome == FAILED:
             ctx.error = message
             rt.logger.error(message)
         else:
             rt.logger.info("node %d '%s' done in %.2f s -> %s", self.node_id, self.name, rt.clock() - t0, outcome)
+            ctx.resume.pop(self.name, None)
+            ctx.released_by = None
+            if rec is not None:
+                rec.node_succeeded(self, ctx)
         ctx.history.append(NodeRecord(self.node_id, self.name, outcome, t0, rt.clock(),
                                       None if goal is None else np.round(goal, 5).tolist(), message))
         return outcome
+
+    def _flagged(self):
+        rec = self.runtime.recovery
+        return rec is not None and rec.watch.tripped()
+
+    def _trajectory(self, times, poses, timeout):
+        rt = self.runtime
+        if rt.recovery is None:
+            return rt.robot.execute_trajectory(times, poses, timeout=timeout)
+        return rt.robot.execute_trajectory(times, poses, timeout=timeout, preempt=rt.recovery.watch.tripped)
 
     def _run(self, ctx):
         rt = self.runtime
         if rt.shutdown_requested():
             return FAILED, "shutdown requested", None
-        if self.spec.on_enter_gripper:
-            self._gripper(self.spec.on_enter_gripper)
-        goal = self.get_pose_goal(ctx)
+        if ctx.released_by == self.name:
+            # re-run after the object was already released (an anomaly during the withdrawal):
+            # only the withdrawal is left to do
+            return self._after_release(ctx, ctx.goals.get(self.node_id))
+        resume = ctx.resume.get(self.name)
+        if resume is None:
+            if self.spec.on_enter_gripper:
+                self._gripper(self.spec.on_enter_gripper)
+            elif self.name in ctx.reenacting and self.spec.on_exit_gripper == "close":
+                self._gripper("open")          # re-enacting a grasp: re-open the fingers first
+            if self._flagged():
+                return ANOMALY, "", None
+            goal = self.get_pose_goal(ctx)
+        else:
+            goal = np.asarray(resume, dtype=float)     # a false alarm: on toward the same goal
         ctx.goals[self.node_id] = goal
         start = rt.robot.current_pose()
-        times, poses = self.plan(start, goal)
-        result = rt.robot.execute_trajectory(times, poses, timeout=times[-1] + rt.trajectory_timeout_margin)
+        if resume is None and self.name not in ctx.reenacting:
+            times, poses = self.plan(start, goal)
+        else:
+            times, poses = self._rejoin(start, goal)
+            if self._flagged():
+                return ANOMALY, "", goal
+        result = self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
+        if self._flagged():
+            return ANOMALY, "", goal
         if result.status != SUCCEEDED:
             return FAILED, f"node {self.node_id} '{self.name}': trajectory {result.status}: {result.message}", goal
         if self.spec.on_exit_gripper == "close":
             grip = self._gripper("close")
+            if self._flagged():
+                return ANOMALY, "", goal
             if not grip.gripping and rt.verify_grasp:
                 return FAILED, (f"node {self.node_id} '{self.name}': gripper closed to {grip.width:.3f} m "
                                 f"without gripping '{ctx.current_object}'"), goal
         elif self.spec.on_exit_gripper == "open":
             self._gripper("open")
-            if self.spec.retreat > 0:
-                result = self._retreat(self.spec.retreat)
-                if result.status != SUCCEEDED:
-                    return FAILED, (f"node {self.node_id} '{self.name}': retreat {result.status}: "
-                                    f"{result.message}"), goal
             if self.spec.goal_rule == "place":
                 ctx.objects_packed += 1
                 ctx.packed_objects.append(ctx.current_object)
                 ctx.current_object = None
                 ctx.grasp_pose = None
                 ctx.held_object_size = None
+                ctx.rounds_this_object = 0
+            ctx.released_by = self.name
+            return self._after_release(ctx, goal)
         return self.determine_successor(ctx), "", goal
+
+    def nominal_start(self, goal):
+        """Where this skill starts for ``goal`` when run nominally: the demonstration's start
+        relative to its goal (position offset in the base frame, orientation relative to the
+        goal's), applied to ``goal``."""
+        skill = self.get_dmp_model()
+        start = np.empty(7)
+        start[:3] = np.asarray(goal[:3], float) + (skill.start[:3] - skill.goal[:3])
+        start[3:] = quat_multiply(goal[3:], quat_multiply(quat_conjugate(skill.goal[3:]), skill.start[3:]))
+        return start
+
+    def _rejoin(self, start, goal):
+        """A re-enactment or a resume (the paper: the skill starts from the pose where the arm
+        stopped).  The skill's nominal rollout for ``goal`` is planned from its nominal start;
+        the arm rejoins it at the rollout point nearest to where it is -- through a short
+        straight transit (skill tag ``1000 + node id``, a recovery motion no nominal model scores)
+        when it is more than ``rejoin_tolerance`` away -- and follows the rest of the rollout, so
+        the node's own part keeps the skill's nominal speeds and directions, the ones its
+        introspection model knows.  Returns the (times, poses) left to run."""
+        rt = self.runtime
+        times, poses = self.plan(self.nominal_start(goal), goal)
+        k = int(np.argmin(np.linalg.norm(poses[:, :3] - np.asarray(start[:3], float), axis=1)))
+        k = min(k, len(times) - 2) if len(times) > 1 else 0
+        gap = float(np.linalg.norm(poses[k, :3] - start[:3]))
+        if gap > rt.rejoin_tolerance:
+            rt.robot.set_active_tag(RECOVERY_TAG_BASE + self.node_id)
+            t_tr, p_tr = _transit(start, poses[k], min(0.25, rt.max_linear_speed))
+            self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
+            rt.robot.set_active_tag(self.node_id)
+        rest_t = times[k:] - times[k]
+        rest_p = poses[k:]
+        if len(rest_t) < 2:
+            rest_t, rest_p = np.array([0.0, 0.3]), np.vstack([poses[-1], poses[-1]])
+        return rest_t, rest_p
+
+    def _after_release(self, ctx, goal):
+        if self.spec.retreat > 0:
+            result = self._retreat(self.spec.retreat)
+            if self._flagged():
+                return ANOMALY, "", goal
+            if result.status != SUCCEEDED:
+                return FAILED, (f"node {self.node_id} '{self.name}': retreat {result.status}: "
+                                f"{result.message}"), goal
+        return self.determine_successor(ctx), "", goal
+
+    def _retreat(self, height):
+        rt = self.runtime
+        times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
+        return self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
+
+
+def _transit(start, end, speed):
+    """A minimum-jerk straight line from ``start`` to ``end`` (orientation slerped): (times, poses)."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    dist = float(np.linalg.norm(end[:3] - start[:3]))
+    duration = max(0.6, 1.875 * dist / speed, 0.5 * quat_angle(start[3:], end[3:]))
+    n = int(np.ceil(duration / 0.01)) + 1
+    t = np.linspace(0.0, duration, n)
+    u = t / duration
+    s = u ** 3 * (10 - 15 * u + 6 * u ** 2)
+    poses = np.empty((n, 7))
+    poses[:, :3] = start[:3] + s[:, None] * (end[:3] - start[:3])
+    for i, si in enumerate(s):
+        poses[i, 3:] = quat_slerp(start[3:], end[3:], float(si))
+    return t, poses
 
 
 def _straight_up(start, height, speed):
@@ -185,10 +316,19 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True):
             spec = graph.nodes[name]
             transitions = {s: s for s in spec.successors}
             transitions[FAILED] = TASK_FAILED
+            if runtime.recovery is not None:
+                transitions[ANOMALY] = ANOMALY_HANDLING
             node = NominalNode(spec, runtime)
             if validate:
                 node.get_dmp_model()     # a missing/corrupt skill file fails here, before the robot moves
             smach.StateMachine.add(name, node, transitions=transitions)
+        if runtime.recovery is not None:
+            from .recovery_state import HALT, AnomalyHandling
+            handling = AnomalyHandling(graph, runtime)
+            transitions = {n: n for n in graph.nodes}
+            transitions[HALT] = TASK_FAILED
+            transitions[TASK_DONE] = TASK_DONE
+            smach.StateMachine.add(ANOMALY_HANDLING, handling, transitions=transitions)
     try:
         sm.check_consistency()
     except smach.InvalidTransitionError as exc:  # pragma: no cover - validate() catches these first

@@ -42,6 +42,9 @@ class LineSkill:
     """A stand-in DMP: straight line with slerp, for testing the graph without movement_primitives."""
 
     duration = 1.0
+    # the "demonstration": 0.1 m straight down onto its goal (nominal_start of a node is 0.1 m above)
+    start = np.r_[0.0, 0.0, 0.1, DOWN_QUAT]
+    goal = np.r_[0.0, 0.0, 0.0, DOWN_QUAT]
 
     def generate(self, start, goal, duration=None, dt=0.01):
         duration = duration or self.duration

@@ -1,0 +1,122 @@
+"""One kitting trial with the recovery loop on the batch simulator (paper, Exp. 3).
+
+The machine is the ROS node's (:func:`~smach_recovery.task.runner.run_graph` over the same
+graph, with :class:`~smach_recovery.task.recovery_state.RecoveryRuntime`); the introspection is
+the feature node's and the classification service's code in-process
+(:class:`~smach_recovery.introspection.inprocess.InProcessIntrospection`) and the critic is the
+critic node's :class:`~smach_recovery.recovery.RecoveryCritic`.  A trial returns a plain dict:
+the true anomalies (the simulator's log), every flag, every recovery round (label, source,
+decision, result), the node executions, and whether the task succeeded -- judged by the
+simulator's ground truth (the objects really in the box), not by the task's own count.
+
+Modalities: ``imperfect`` (the classifier's label), ``perfect`` (the true class for a flag
+that has one), ``none`` (no recovery: flags are raised and recorded but nothing acts on them --
+the world without the recovery loop).
+"""
+
+import time
+
+import numpy as np
+
+__all__ = ["run_recovery_trial", "true_label_of", "RECOVERY_MODALITIES", "EARLY", "LATE"]
+
+RECOVERY_MODALITIES = ("perfect", "imperfect", "none")
+#: a flag belongs to a true anomaly whose onset is at most EARLY s after and LATE s before it
+EARLY, LATE = 0.25, 2.0
+
+
+def true_label_of(flag_stamp, anomalies, early=EARLY, late=LATE):
+    """The label of the latest true anomaly with ``onset - early <= stamp <= onset + late``
+    (``anomalies``: records with ``onset`` and ``label``), or None (a false positive)."""
+    best = None
+    for a in anomalies:
+        onset = float(a.onset if hasattr(a, "onset") else a["onset"])
+        if onset - early <= flag_stamp <= onset + late and (best is None or onset > best[0]):
+            best = (onset, a.label if hasattr(a, "label") else a["label"])
+    return None if best is None else best[1]
+
+
+def _executions(tag_log, t_end):
+    """``[(node, start, end)]`` of every run of one tag > 0 in the robot's tag log."""
+    out = []
+    for (t, tag), nxt in zip(tag_log, list(tag_log[1:]) + [(t_end, 0)]):
+        if tag > 0 and nxt[0] > t:
+            if out and out[-1][0] == tag and abs(out[-1][2] - t) < 1e-9:
+                out[-1] = (tag, out[-1][1], nxt[0])
+            else:
+                out.append((int(tag), float(t), float(nxt[0])))
+    return out
+
+
+def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
+                       objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=3,
+                       hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False):
+    """Run the kitting machine once with recovery (see the module docs); returns a dict."""
+    from ..introspection.inprocess import InProcessIntrospection
+    from ..sim import SimFrames, SimRobot, Simulator
+    from ..skills import SkillLibrary
+    from ..task.anomaly import FlagWatch
+    from ..task.graph import TASK_DONE
+    from ..task.kitting import kitting_graph
+    from ..task.recovery_state import RecoveryRuntime
+    from ..task.runner import run_graph, runtime_from_config
+
+    if modality not in RECOVERY_MODALITIES:
+        raise ValueError(f"modality must be one of {RECOVERY_MODALITIES}, got {modality!r}")
+    sim = Simulator(sim_cfg)
+    robot = SimRobot(sim, chunk=0.01)
+    watch = FlagWatch(grace=0.5, clock=lambda: sim.time)
+    intro = InProcessIntrospection(bundle, robot, watch)
+    robot.on_batch = intro.on_batch
+    graph = kitting_graph()
+    frames = SimFrames(sim, robot)
+    skills = SkillLibrary(skills_dir)
+    t_start = sim.time
+    wall0 = time.perf_counter()
+
+    def stop_requested():
+        return sim_limit is not None and sim.time - t_start > sim_limit
+
+    runtime, _cell, total = runtime_from_config(task_cfg, robot, frames, skills, clock=lambda: sim.time,
+                                                sleep=robot.wait, shutdown_requested=stop_requested)
+    total = int(objects_total or total)
+    false_alarms = []
+    critic = None
+    if modality != "none":
+        watch.on_trip(lambda _flag: robot.hold())
+        critic = critic_settings.critic(graph, seed=critic_seed)
+        critic.resume_false_alarms = bool(resume_false_alarms)
+
+        def store(flag, c):
+            entry = {"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id), "rows": c.window_rows}
+            if keep_false_alarm_windows and c.window is not None:
+                entry["window"] = c.window
+            false_alarms.append(entry)
+
+        runtime.recovery = RecoveryRuntime(
+            watch=watch, classifier=intro, critic=critic, modality="perfect" if modality == "perfect" else "imperfect",
+            oracle=lambda flag: true_label_of(float(flag.stamp), sim.anomaly_log),
+            max_rounds_per_object=max_rounds_per_object, hold_timeout=hold_timeout,
+            clock=lambda: sim.time, sleep=robot.wait, store_false_alarm=store)
+    robot.start_up()
+    outcome, ctx = run_graph(graph, runtime, total)
+    robot.wait(0.5)
+    world = sim.world_summary()
+    in_box = len(world.get("objects_in_box", []))
+    anomalies = [r.to_dict() for r in sim.anomaly_log]
+    flags = [dict(f.to_dict(), true_label=true_label_of(f.stamp, sim.anomaly_log)) for f in intro.flags]
+    holds = list(robot.hold_log)
+    for f in flags:        # flag -> arm holding, in sim time (the first hold at or after the flag)
+        later = [h for h in holds if h >= f["stamp"] - 1e-9]
+        f["hold_delay"] = round(later[0] - f["stamp"], 4) if later and modality != "none" else None
+    return {
+        "name": str(name), "seed": int(sim_cfg.seed), "modality": modality, "outcome": outcome,
+        "success": bool(outcome == TASK_DONE and in_box >= total), "objects_total": total,
+        "objects_packed": ctx.objects_packed, "objects_in_box": in_box, "error": ctx.error,
+        "anomalies": anomalies, "missed_injections": list(sim.anomalies.missed), "flags": flags,
+        "recoveries": ctx.summary()["recoveries"], "false_alarms": false_alarms,
+        "executions": _executions(robot.tag_log, sim.time),
+        "critic_counts": {f"{k[0]}|{k[1]}": vars(v) for k, v in (critic.counts().items() if critic else [])},
+        "sim_seconds": round(sim.time, 3), "wall_seconds": round(time.perf_counter() - wall0, 3),
+        "nodes": [h.node_id for h in ctx.history], "world": world,
+    }

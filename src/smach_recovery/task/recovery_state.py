@@ -1,0 +1,237 @@
+"""The machine's anomaly handling: classify the flag, ask the critic, dispatch on its answer.
+
+A preempted node leaves with ``anomaly`` and the flag in ``ctx.anomaly``; the robot is holding
+where the flag stopped it and the skill tag shows anomaly handling (−1).  :class:`AnomalyHandling`
+
+1. asks the :class:`~.anomaly.Classifier` for the flag's label (it waits for the post-window).
+   With the ``perfect`` modality the simulator's true class replaces the classifier's label for
+   a flag that has one (a true positive); the classifier is asked anyway, so classification is
+   measured inside the recovery runs.  A classification that fails is retried while the robot
+   holds (a restarted service), and after ``hold_timeout`` the task halts with the reason: a
+   failed recovery, never a default label;
+2. halts when the current object already had ``max_rounds_per_object`` recovery rounds (a loop
+   of recoveries is not converging);
+3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
+   ``reenact`` / ``adapt`` go to the target node (which then starts from where the arm stopped,
+   its goal from the goal rules now; a grasping node re-opens the gripper first), ``resume``
+   goes back to the same node toward the same goal (a false alarm; its window is handed to
+   ``store_false_alarm`` as nominal data), ``teach`` / ``ask`` / ``halt`` stop the task with the
+   reason (teaching arrives with adaptive nodes).
+
+Every handled flag is one entry of ``ctx.recoveries`` (and of ``on_event``): the flag, the
+label, its source and confidence, the decision, and later its ``result`` -- ``resolved`` when
+the flagged node reaches its milestone.  No ROS: the classifier and the critic are ROS
+service clients over ROS, in-process objects in the batch runner.
+"""
+
+import logging
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import smach
+
+from ..errors import SmachRecoveryError
+from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
+from .graph import TASK_DONE
+
+__all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "MODALITIES"]
+
+HALT = "halt"
+#: classification modalities of the paper's Exp. 3: the classifier's label, or the true class
+MODALITIES = ("imperfect", "perfect")
+_log = logging.getLogger("smach_recovery.recovery")
+
+
+class Unavailable(SmachRecoveryError):
+    """A service the recovery needs did not answer (it may come back: the call is retried)."""
+
+
+@dataclass
+class RecoveryRuntime:
+    """What the recovery loop needs at run time (all injected).
+
+    ``oracle(flag)``: the true class of the anomaly behind a flag, or None for a false positive
+    (batch runs only; needed by the ``perfect`` modality).  ``clock`` / ``sleep``: the runtime's
+    time (sim time in the batch runner).  ``hold_timeout``: s a failing classifier or critic is
+    retried (every ``retry_period``) before the task halts.
+    """
+
+    watch: FlagWatch
+    classifier: object
+    critic: object
+    modality: str = "imperfect"
+    oracle: Optional[Callable[[AnomalyFlag], Optional[str]]] = None
+    max_rounds_per_object: int = 3
+    hold_timeout: float = 30.0
+    retry_period: float = 1.0
+    clock: Callable[[], float] = None
+    sleep: Callable[[float], None] = None
+    store_false_alarm: Optional[Callable[[AnomalyFlag, object], None]] = None
+    on_event: Optional[Callable[[dict], None]] = None
+    logger: logging.Logger = _log
+
+    def __post_init__(self):
+        if self.modality not in MODALITIES:
+            raise SmachRecoveryError(f"recovery modality must be one of {MODALITIES}, got {self.modality!r}")
+        if self.modality == "perfect" and self.oracle is None:
+            raise SmachRecoveryError("the perfect modality needs an oracle (the simulator's true anomaly classes)")
+        if isinstance(self.max_rounds_per_object, bool) or int(self.max_rounds_per_object) < 1:
+            raise SmachRecoveryError(f"max_rounds_per_object must be >= 1, got {self.max_rounds_per_object!r}")
+        import time
+        self.clock = self.clock or time.monotonic
+        self.sleep = self.sleep or time.sleep
+
+    # called by the nodes -------------------------------------------------------
+    def node_succeeded(self, node, ctx):
+        """``node`` reached its milestone: the recovery of its anomaly (if any) is resolved."""
+        label = ctx.unresolved.pop(node.name, None)
+        for event in ctx.recoveries:
+            if event["node"] == node.name and event.get("result") is None:
+                event["result"] = "resolved"
+                event["resolved_at"] = round(float(self.clock()), 3)
+                self._emit(dict(event, kind="resolved"))
+        if label is None:
+            return
+        try:
+            self.critic.outcome(node.node_id, label, True)
+        except SmachRecoveryError as exc:
+            self.logger.warning("recovery critic: could not report (%s, %s) resolved: %s", node.name, label, exc)
+
+    def _emit(self, event):
+        if self.on_event is not None:
+            self.on_event(event)
+
+
+class AnomalyHandling(smach.State):
+    """The ``anomaly_handling`` state (see the module docs); outcomes: every node name, ``halt``."""
+
+    def __init__(self, graph, runtime):
+        super().__init__(outcomes=list(graph.nodes) + [HALT, TASK_DONE], io_keys=["context"])
+        self.graph = graph
+        self.runtime = runtime
+
+    def execute(self, userdata):
+        ctx = userdata.context
+        rt, rec = self.runtime, self.runtime.recovery
+        anomaly, ctx.anomaly = ctx.anomaly, None
+        rt.robot.set_active_tag(ANOMALY_TAG)
+        flag = anomaly["flag"]
+        ctx.rounds_this_object += 1
+        event = {"time": round(float(anomaly["time"]), 3), "node": anomaly["node"], "node_id": anomaly["node_id"],
+                 "flag": flag.to_dict(), "round": ctx.rounds_this_object, "object": ctx.current_object,
+                 "true_label": None, "label": None, "confidence": None, "source": None,
+                 "classifier_label": None, "classifier_confidence": None, "signal_returned": None,
+                 "decision": None, "target": None, "reason": "", "result": None}
+        ctx.recoveries.append(event)
+        outcome = self._handle(ctx, anomaly, flag, event, rec)
+        event["dispatch_delay"] = round(float(rec.clock()) - float(flag.stamp), 4)
+        if outcome == HALT:
+            event["result"] = event["result"] or "halted"
+            ctx.error = f"recovery halted at node {anomaly['node_id']} '{anomaly['node']}': {event['reason']}"
+            rec.logger.error(ctx.error)
+        rec._emit(dict(event, kind="decision"))
+        return outcome
+
+    # ------------------------------------------------------------------ steps
+    def _retry(self, rec, call, what):
+        """``call()``, retried while it raises :class:`Unavailable` for up to ``hold_timeout``."""
+        deadline = rec.clock() + rec.hold_timeout
+        attempts = 0
+        while True:
+            attempts += 1
+            try:
+                return call()
+            except Unavailable as exc:
+                if rec.clock() + rec.retry_period > deadline or self.runtime.shutdown_requested():
+                    raise Unavailable(f"{what}: {exc} (holding; gave up after {attempts} attempts in "
+                                      f"{rec.hold_timeout:.0f} s)") from None
+                rec.logger.warning("%s unavailable, holding and retrying: %s", what, exc)
+                rec.sleep(rec.retry_period)
+
+    def _handle(self, ctx, anomaly, flag, event, rec):
+        # 1. classification -------------------------------------------------------
+        truth = rec.oracle(flag) if rec.oracle is not None else None
+        event["true_label"] = truth
+        c, error = None, None
+        try:
+            c = self._retry(rec, lambda: rec.classifier.classify(flag), "anomaly classification")
+        except SmachRecoveryError as exc:
+            error = str(exc)
+        if c is not None:
+            event.update(classifier_label=c.label, classifier_confidence=round(float(c.confidence), 4),
+                         signal_returned=bool(c.signal_returned), best_label=c.best_label,
+                         end_score=None if c.end_score is None else round(float(c.end_score), 3))
+        if rec.modality == "perfect" and truth is not None:
+            label, confidence, source = truth, 1.0, "oracle"
+        elif c is not None:
+            label, confidence, source = c.label, float(c.confidence), "classifier"
+        else:
+            event["reason"] = f"classification failed: {error}"
+            event["result"] = "failed"
+            return HALT
+        event.update(label=label, confidence=round(confidence, 4), source=source)
+        signal_returned = bool(c.signal_returned) if c is not None and source == "classifier" else False
+        # 2. the per-object cap ----------------------------------------------------
+        if ctx.rounds_this_object > rec.max_rounds_per_object:
+            event["decision"] = HALT
+            event["reason"] = (f"{ctx.rounds_this_object - 1} recovery rounds for the current object already "
+                               f"(max_rounds_per_object {rec.max_rounds_per_object}): recovery is not converging")
+            return HALT
+        # 3. the critic ----------------------------------------------------------
+        try:
+            d = self._retry(rec, lambda: rec.critic.decide(anomaly["node_id"], label, confidence,
+                                                           float(flag.stamp), signal_returned), "recovery critic")
+        except SmachRecoveryError as exc:
+            event["reason"] = f"recovery critic: {exc}"
+            return HALT
+        event.update(decision=d.action, target=d.target, reason=d.reason, key=d.key, failures=d.failures)
+        return self._dispatch(ctx, anomaly, flag, c, d, label, rec)
+
+    def _fell_into_box(self, ctx, target):
+        """A re-pick of an object that dropped into the box: it is packed (the goal rules see it
+        there), so the task goes on with the next object -- or is done."""
+        goals = self.runtime.goals
+        rule = self.graph.nodes[target].goal_rule
+        name = ctx.current_object
+        if name is None or rule not in ("pick", "pre_pick") or not hasattr(goals, "object_in_box") \
+                or not goals.object_in_box(name):
+            return None
+        ctx.objects_packed += 1
+        ctx.packed_objects.append(name)
+        ctx.current_object = ctx.grasp_pose = ctx.held_object_size = None
+        ctx.rounds_this_object = 0
+        ctx.recoveries[-1]["reason"] += f"; '{name}' dropped into the box: counted as packed"
+        ctx.recoveries[-1]["result"] = "resolved"
+        ctx.unresolved.pop(ctx.recoveries[-1]["node"], None)
+        if ctx.objects_packed >= ctx.objects_total:
+            return TASK_DONE
+        ctx.reenacting.add(self.graph.start)
+        return self.graph.start
+
+    def _dispatch(self, ctx, anomaly, flag, c, d, label, rec):
+        node = anomaly["node"]
+        if d.action == "resume":
+            if anomaly.get("goal") is not None:
+                ctx.resume[d.target] = anomaly["goal"]
+            if rec.store_false_alarm is not None and c is not None:
+                rec.store_false_alarm(flag, c)
+            return d.target
+        if d.action in ("reenact", "adapt"):
+            target = d.target
+            if target not in self.graph.nodes:
+                ctx.recoveries[-1]["reason"] = f"the critic named node {target!r}, which the graph does not have"
+                return HALT
+            fell_in = self._fell_into_box(ctx, target)
+            if fell_in is not None:
+                return fell_in
+            ctx.unresolved[node] = label
+            ctx.resume.pop(target, None)
+            ctx.reenacting.add(target)
+            if ctx.released_by is not None and ctx.released_by != target:
+                ctx.released_by = None
+            return target
+        if d.action in ("teach", "ask"):
+            ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: teaching adaptive nodes is not "
+                                            f"available yet")
+            return HALT
+        return HALT

@@ -1,0 +1,197 @@
+"""The recovery loop on the task machine: preemption by a flag, classification, the critic's
+dispatch, resume, the per-object cap (fakes for the robot, the classifier and the critic)."""
+
+import numpy as np
+import pytest
+import smach
+
+from smach_recovery.recovery import RecoveryCritic
+from smach_recovery.task.anomaly import ANOMALY_TAG, AnomalyFlag, ClassifiedAnomaly, FlagWatch
+from smach_recovery.task.context import TaskContext
+from smach_recovery.task.graph import TASK_DONE, TASK_FAILED
+from smach_recovery.task.interfaces import PREEMPTED, SUCCEEDED, TrajectoryResult
+from smach_recovery.task.kitting import kitting_graph
+from smach_recovery.task.machine import RECOVERY_TAG_BASE, build_state_machine
+from smach_recovery.task.recovery_state import RecoveryRuntime, Unavailable
+
+from .test_machine import make_world
+
+
+class FlaggingRobot:
+    """TeleportRobot that raises a flag during the n-th trajectory of given nodes (a script)."""
+
+    def __init__(self, robot, watch, script):
+        self.robot, self.watch, self.script = robot, watch, list(script)   # [(node id, visit)]
+        self.tag = 0
+        self.visits = {}
+        self.holds = 0
+        self.preempted = []
+
+    def __getattr__(self, name):
+        return getattr(self.robot, name)
+
+    def set_active_tag(self, tag):
+        if 0 < tag < RECOVERY_TAG_BASE and self.tag not in (tag, RECOVERY_TAG_BASE + tag):
+            self.visits[tag] = self.visits.get(tag, -1) + 1
+        self.tag = tag
+        self.robot.set_active_tag(tag)
+
+    def hold(self):
+        self.holds += 1
+
+    def execute_trajectory(self, times, poses, timeout=None, preempt=None):
+        key = (self.tag, self.visits.get(self.tag, 0))
+        if key in self.script:
+            self.script.remove(key)
+            self.watch.post(AnomalyFlag(100.0 + len(self.preempted), self.tag, -50.0, -10.0))
+            assert preempt is not None and preempt()
+            self.preempted.append(key)
+            half = len(poses) // 2
+            self.robot.pose = poses[half].copy()
+            return TrajectoryResult(PREEMPTED, self.robot.pose.copy(), "preempted")
+        return self.robot.execute_trajectory(times, poses, timeout)
+
+
+class ScriptedClassifier:
+    def __init__(self, answers):
+        self.answers = list(answers)      # label, (label, returned), or an exception to raise
+        self.calls = []
+
+    def classify(self, flag):
+        self.calls.append(flag)
+        a = self.answers.pop(0) if self.answers else "HC"
+        if isinstance(a, Exception):
+            raise a
+        label, returned = a if isinstance(a, tuple) else (a, True)
+        return ClassifiedAnomaly(label=label, confidence=0.9, best_label=label, signal_returned=returned,
+                                 window_rows=800)
+
+
+def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=None, hold_timeout=2.0):
+    frames, robot, runtime = make_world(1)
+    watch = FlagWatch()
+    frobot = FlaggingRobot(robot, watch, script)
+    watch.on_trip(lambda f: frobot.hold())
+    runtime.robot = frobot
+    runtime.goals.frames = frames
+    graph = kitting_graph()
+    clock = [0.0]
+    stored = []
+    runtime.recovery = RecoveryRuntime(
+        watch=watch, classifier=ScriptedClassifier(answers), critic=critic or RecoveryCritic(graph),
+        modality=modality, oracle=oracle, max_rounds_per_object=cap, hold_timeout=hold_timeout, retry_period=0.5,
+        clock=lambda: clock[0], sleep=lambda s: clock.__setitem__(0, clock[0] + s),
+        store_false_alarm=lambda f, c: stored.append(f))
+    sm = build_state_machine(graph, runtime)
+    ctx = TaskContext(objects_total=1)
+    ud = smach.UserData()
+    ud.context = ctx
+    return sm, ud, ctx, frobot, runtime, stored
+
+
+def test_hc_during_move_to_box_is_reenacted_and_the_task_completes():
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], ["HC"])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert robot.holds == 1 and robot.preempted == [(4, 0)]
+    assert [h.node_id for h in ctx.history] == [1, 2, 3, 4, 4, 5]
+    assert ctx.history[3].outcome == "anomaly"
+    assert ANOMALY_TAG in robot.robot.tags
+    (event,) = ctx.recoveries
+    assert (event["label"], event["decision"], event["target"], event["result"]) == \
+        ("HC", "reenact", "move_to_box", "resolved")
+    assert event["flag"]["node_id"] == 4
+    # the critic was told: nothing left to count
+    assert runtime.recovery.critic.counts() == {}
+
+
+def test_re_enactment_rejoins_the_nominal_path_through_a_recovery_transit():
+    sm, ud, ctx, robot, _, _ = machine([(4, 0)], ["HC"])
+    sm.execute(ud)
+    # the arm stopped half-way; the re-enacted node is already on its nominal path (straight line
+    # from 0.1 m above the goal): no transit.  OS re-picks from pick's entry node instead.
+    sm, ud, ctx, robot, _, _ = machine([(4, 0)], ["OS"])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [h.node_id for h in ctx.history] == [1, 2, 3, 4, 2, 3, 4, 5]
+    assert RECOVERY_TAG_BASE + 2 in robot.robot.tags      # transit from the box side onto the pick descent
+
+
+def test_a_false_alarm_resumes_toward_the_same_goal_and_is_stored():
+    sm, ud, ctx, robot, _, stored = machine([(3, 0)], [("unknown", True)])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [h.node_id for h in ctx.history] == [1, 2, 3, 3, 4, 5]
+    assert ctx.history[2].goal == ctx.history[3].goal
+    assert ctx.recoveries[0]["decision"] == "resume" and len(stored) == 1
+
+
+def test_an_unknown_window_whose_signal_did_not_return_is_reenacted_not_resumed():
+    sm, ud, ctx, robot, _, stored = machine([(3, 0)], [("unknown", False)])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert ctx.recoveries[0]["decision"] == "reenact" and stored == []
+
+
+def test_a_misclassification_is_corrected_by_the_next_flag():
+    # OS misread as HC at node 3: re-run node 3, flagged again, now OS: re-pick from node 2
+    sm, ud, ctx, robot, _, _ = machine([(3, 0), (3, 1)], ["HC", "OS"])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [e["target"] for e in ctx.recoveries] == ["pick_to_pre_pick", "pre_pick_to_pick"]
+
+
+def test_the_per_object_cap_halts_safely_instead_of_looping():
+    script = [(4, v) for v in range(10)]
+    sm, ud, ctx, robot, _, _ = machine(script, ["HC", "TC", "WC", "HC"], cap=3)
+    assert sm.execute(ud) == TASK_FAILED
+    assert len(ctx.recoveries) == 4 and ctx.recoveries[-1]["decision"] == "halt"
+    assert "max_rounds_per_object 3" in ctx.error
+
+
+def test_a_failed_classification_halts_with_the_reason_never_a_default_label():
+    from smach_recovery.task.anomaly import ClassificationError
+    sm, ud, ctx, robot, _, _ = machine([(4, 0)], [ClassificationError("the bundle has no class models")])
+    assert sm.execute(ud) == TASK_FAILED
+    assert ctx.recoveries[0]["label"] is None and "no class models" in ctx.error
+    assert robot.holds == 1
+
+
+def test_an_unavailable_classifier_is_retried_while_holding():
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], [Unavailable("service down"), Unavailable("down"), "HC"])
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert len(runtime.recovery.classifier.calls) == 3
+
+
+def test_an_unavailable_classifier_halts_after_the_hold_timeout():
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], [Unavailable("down")] * 20, hold_timeout=2.0)
+    assert sm.execute(ud) == TASK_FAILED
+    assert "gave up" in ctx.error and 2 <= len(runtime.recovery.classifier.calls) <= 6
+
+
+def test_perfect_modality_uses_the_true_class_but_still_asks_the_classifier():
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], ["TC"], modality="perfect", oracle=lambda f: "HC")
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    e = ctx.recoveries[0]
+    assert (e["label"], e["source"], e["classifier_label"]) == ("HC", "oracle", "TC")
+
+
+def test_perfect_modality_needs_an_oracle():
+    with pytest.raises(Exception, match="oracle"):
+        RecoveryRuntime(watch=FlagWatch(), classifier=None, critic=None, modality="perfect")
+
+
+def test_flag_watch_trips_only_for_the_armed_node():
+    watch = FlagWatch(grace=0.5, clock=lambda: 0.0)
+    tripped = []
+    watch.on_trip(tripped.append)
+    assert not watch.post(AnomalyFlag(1.0, 3, -5.0, -1.0))          # nothing armed
+    watch.arm(2)
+    assert not watch.post(AnomalyFlag(1.0, 3, -5.0, -1.0))          # another node
+    assert watch.post(AnomalyFlag(1.1, 2, -5.0, -1.0)) and watch.tripped()
+    assert not watch.post(AnomalyFlag(1.2, 2, -6.0, -1.0))          # already tripped
+    assert len(tripped) == 1 and watch.flag().stamp == 1.1
+    assert watch.stats["ignored_unarmed"] == 1 and watch.stats["ignored_other_node"] == 1
+    watch.disarm()
+    watch.arm(3)                                                      # the next node starts ...
+    assert watch.post(AnomalyFlag(1.3, 2, -5.0, -1.0))               # ... a late flag of node 2 still trips
+
+
+def test_flag_rejects_a_non_finite_stamp():
+    with pytest.raises(ValueError, match="finite"):
+        AnomalyFlag(float("nan"), 1, 0.0, 0.0)
