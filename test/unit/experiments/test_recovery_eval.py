@@ -16,7 +16,8 @@ def test_a_flag_takes_the_label_of_the_latest_anomaly_in_its_window():
     assert true_label_of(10.3, anomalies) == "HC"
     assert true_label_of(10.5, anomalies) == "OS"          # inside both windows: the latest
     assert true_label_of(10.7, anomalies) == "OS"
-    assert true_label_of(9.7, anomalies) == "HC"           # 0.25 s early is still the anomaly
+    assert true_label_of(9.8, anomalies) == "HC"           # up to 0.25 s early is still the anomaly
+    assert true_label_of(9.7, anomalies) is None
     assert true_label_of(13.0, anomalies) is None          # > 2 s late: a false positive
 
 
