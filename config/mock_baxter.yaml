@@ -177,6 +177,7 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   hc_vertical: 0.3                # max vertical share of the push direction
   tc_delay: [0.0, 0.15]           # the co-worker places the neighbour early in the descent
   tc_overlap: [0.006, 0.012]      # m the neighbour reaches past the finger's centre line (capped by the target)
+  tc_transient: true              # accidental: once the robot backs off, the co-worker takes the neighbour away (back later)
   os_delay: [0.4, 0.8]            # late enough that the second before the slip is all holding
   os_grip_ratio: [0.7, 1.05]      # grip friction / what the object's weight needs (< 1 slips at once; > 1 on the move's inertia)
   no_delay: [0.2, 0.8]

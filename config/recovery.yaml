@@ -22,3 +22,11 @@ policies:
   - {behavior: 2, anomaly: OS, targets: {2: 20, 1: 5}}
   - {behavior: 3, anomaly: OS, targets: {2: 25}}
   - {behavior: 2, anomaly: "NO", targets: {2: 24, 1: 1}}
+
+# Pairs the paper's table lacks (its Exp. 3 never met them), so that an object lost while being
+# carried or placed is re-picked -- the choice the paper's users made for (3, OS) -- instead of
+# re-running a skill that needs the object. Pairs not listed anywhere re-enact their own behaviour.
+extra_policies:
+  - {behavior: 3, anomaly: "NO", targets: {2: 1}}
+  - {behavior: 4, anomaly: OS, targets: {2: 1}}
+  - {behavior: 4, anomaly: "NO", targets: {2: 1}}

@@ -15,7 +15,7 @@ from ..config import Section, check_choice, check_mapping, check_number, choice,
 from ..errors import ConfigError
 from ..labels import ANOMALY_LABELS
 from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, RecoveryCritic
-from .policy import ReenactmentPolicy
+from .policy import PAPER_COUNTS, ReenactmentPolicy
 
 __all__ = ["RecoverySettings", "PolicyEntry", "load_recovery_settings", "POLICY_MODES", "DEFAULT_FILE"]
 
@@ -75,22 +75,30 @@ class RecoverySettings(Section):
     persist_after: int = 2
     max_rounds: int = 3
     policies: Tuple[PolicyEntry, ...] = ()      # empty: the paper's table
+    extra_policies: Tuple[PolicyEntry, ...] = ()   # pairs the paper's table lacks (must not repeat its pairs)
     reenact_from_entry: Tuple[str, ...] = DEFAULT_REENACT_FROM_ENTRY
 
     _CHECKS = {"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
                "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
-               "policies": _entries, "reenact_from_entry": _labels}
+               "policies": _entries, "extra_policies": lambda v, k: _entries(v, k) if v else (),
+               "reenact_from_entry": _labels}
 
     def _check(self, path):
+        base = {(e.behavior, e.anomaly) for e in self.policies} or set(PAPER_COUNTS)
+        for i, e in enumerate(self.extra_policies):
+            if (e.behavior, e.anomaly) in base:
+                raise ConfigError(f"{path}.extra_policies[{i}]: the pair ({e.behavior}, {e.anomaly}) is already in "
+                                  f"policies; extra_policies only adds pairs the table lacks")
         if self.max_rounds <= self.persist_after:
             raise ConfigError(f"{path}.max_rounds: expected more than persist_after ({self.persist_after}) so a "
                               f"persistent anomaly can be taught before the critic halts, got {self.max_rounds}")
 
     def policy(self):
         """The :class:`~.policy.ReenactmentPolicy` of ``policies`` (the paper's table if empty)."""
-        if not self.policies:
-            return ReenactmentPolicy()
-        return ReenactmentPolicy({(e.behavior, e.anomaly): dict(e.targets) for e in self.policies})
+        counts = dict(PAPER_COUNTS) if not self.policies else {
+            (e.behavior, e.anomaly): dict(e.targets) for e in self.policies}
+        counts.update({(e.behavior, e.anomaly): dict(e.targets) for e in self.extra_policies})
+        return ReenactmentPolicy(counts)
 
     def critic(self, graph, seed=None, **kwargs):
         """A :class:`~.critic.RecoveryCritic` over ``graph`` with these settings; ``seed`` overrides

@@ -200,6 +200,7 @@ class AnomalyInjector:
         self.log: List[AnomalyRecord] = []
         self.missed: List[dict] = []
         self.disturbances: List[dict] = []
+        self.cleared: List[dict] = []          # neighbours the co-worker took away after an accidental TC
         self.visits: Dict[int, int] = {}
         self.tag = 0
         self._actions = []                 # [time, seq, fn]
@@ -461,8 +462,36 @@ class AnomalyInjector:
                                   "side": side, "overlap": overlap, "neighbour_xy": xy}
                         self.squish_armed = True
                         self._contact_onset("TC", node, params, tool_only=True)
+                        if self.cfg.tc_transient:
+                            self._clear_when_backed_off(name, top)
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
+
+    def _clear_when_backed_off(self, name, top, clearance=0.03):
+        """An accidental tool collision: once the fingertips are ``clearance`` above the
+        neighbour's top (the robot backed off), the co-worker takes the neighbour away and puts
+        it back into the bin later (``tc_transient``)."""
+        sim, g = self.sim, self.sim.cfg.gripper
+        tip = g.pad_length / 2 + g.tip_extension
+
+        touched = []
+
+        def check(t):
+            obj = sim.world.objects[name]
+            if obj.status not in (IN_BIN, ON_TABLE):
+                return True                          # already gone (picked, moved)
+            tip_z = sim.endpoint_pose()[2] - tip
+            if not touched:                          # first the collision ...
+                if tip_z <= top + 0.005:
+                    touched.append(t)
+                return False
+            if tip_z > top + clearance:              # ... then the robot backed off
+                sim.remove_object(name, requeue=True)
+                self.cleared.append({"time": round(t, 6), "object": name})
+                return True
+            return False
+
+        self._watch(check)
 
     def _contact_onset(self, kind, node, params, tool_only=False):
         sim = self.sim

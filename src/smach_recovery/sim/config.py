@@ -490,6 +490,7 @@ class AnomalyConfig(_Section):
     hc_vertical: float = 0.3
     tc_delay: Tuple[float, float] = (0.0, 0.15)
     tc_overlap: Tuple[float, float] = (0.006, 0.012)
+    tc_transient: bool = True
     os_delay: Tuple[float, float] = (0.4, 0.8)
     os_grip_ratio: Tuple[float, float] = (0.7, 1.05)
     no_delay: Tuple[float, float] = (0.2, 0.8)
@@ -521,6 +522,7 @@ class AnomalyConfig(_Section):
         "hc_vertical": lambda v, k: _number(v, k, 0.0, 1.0),
         "tc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "tc_overlap": lambda v, k: _interval(v, k, 0.0, 0.012),
+        "tc_transient": _boolean,
         "os_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "os_grip_ratio": lambda v, k: _interval(v, k, 0.0, 10.0),
         "no_delay": lambda v, k: _interval(v, k, 0.0, 1.0),

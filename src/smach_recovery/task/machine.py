@@ -61,6 +61,7 @@ class NodeRuntime:
     shutdown_requested: Callable[[], bool] = lambda: False
     recovery: object = None              # RecoveryRuntime or None (nominal machine: flags do nothing)
     rejoin_tolerance: float = 0.01       # m: a re-enacted node farther from its nominal path transits first
+    rejoin_far: float = 0.05             # m: ... and farther than this rejoins at or above the transit height
 
 
 class NominalNode(smach.State):
@@ -115,7 +116,6 @@ class NominalNode(smach.State):
         t0 = rt.clock()
         if rec is not None:
             rec.watch.arm(self.node_id)
-        rt.robot.set_active_tag(self.node_id)
         goal = None
         outcome, message = FAILED, f"node {self.node_id} '{self.name}' raised"
         try:
@@ -169,6 +169,7 @@ class NominalNode(smach.State):
         if ctx.released_by == self.name:
             # re-run after the object was already released (an anomaly during the withdrawal):
             # only the withdrawal is left to do
+            rt.robot.set_active_tag(self.node_id)
             return self._after_release(ctx, ctx.goals.get(self.node_id))
         resume = ctx.resume.get(self.name)
         if resume is None:
@@ -182,11 +183,17 @@ class NominalNode(smach.State):
         else:
             goal = np.asarray(resume, dtype=float)     # a false alarm: on toward the same goal
         ctx.goals[self.node_id] = goal
+        # the skill tag goes up when the motion starts: waiting for an object to appear, or
+        # re-opening the fingers for a re-enacted grasp, is not part of the skill
+        rt.robot.set_active_tag(self.node_id)
         start = rt.robot.current_pose()
         if resume is None and self.name not in ctx.reenacting:
+            ctx.node_starts[self.name] = (ctx.current_object, np.asarray(start, float).copy())
             times, poses = self.plan(start, goal)
         else:
-            times, poses = self._rejoin(start, goal)
+            started = ctx.node_starts.get(self.name)
+            origin = started[1] if started is not None and started[0] == ctx.current_object else None
+            times, poses = self._rejoin(start, goal, origin)
             if self._flagged():
                 return ANOMALY, "", goal
         result = self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
@@ -224,26 +231,39 @@ class NominalNode(smach.State):
         start[3:] = quat_multiply(goal[3:], quat_multiply(quat_conjugate(skill.goal[3:]), skill.start[3:]))
         return start
 
-    def _rejoin(self, start, goal):
-        """A re-enactment or a resume (the paper: the skill starts from the pose where the arm
-        stopped).  The skill's nominal rollout for ``goal`` is planned from its nominal start;
-        the arm rejoins it at the rollout point nearest to where it is -- through a short
-        straight transit (skill tag ``1000 + node id``, a recovery motion no nominal model scores)
-        when it is more than ``rejoin_tolerance`` away -- and follows the rest of the rollout, so
-        the node's own part keeps the skill's nominal speeds and directions, the ones its
-        introspection model knows.  Returns the (times, poses) left to run."""
+    def _rejoin(self, start, goal, origin=None):
+        """A re-enactment or a resume: the skill starts from the pose where the arm stopped
+        (paper, "Re-Enactment Target Nodes"), toward the goal the goal rules give now.
+
+        The skill's nominal rollout for ``goal`` is planned -- from ``origin``, where this node
+        started for the current object before it was interrupted, else from the skill's nominal
+        start (:meth:`nominal_start`) -- and the arm
+        rejoins it at the rollout point nearest to where it is, then follows the rest of the
+        rollout: the node's own part has the skill's nominal speeds and directions, the ones its
+        introspection model knows.  (Running the DMP from the stopping pose instead -- at rest,
+        over the share of the duration left -- made the re-run's own detector flag it in most
+        human-collision re-enactments of the batch benchmark: docs/recovery.md.)  When the
+        nearest point is more than ``rejoin_tolerance`` away the arm first moves there -- up to
+        the target's height if it is higher, then straight; skill tag ``1000 + node id``, a
+        recovery motion no nominal model scores.  When it is more than ``rejoin_far`` away (a
+        re-pick from above the box, a new object after an empty grasp) only rollout points at or
+        above the transit height are candidates, so the arm never crosses the bin low.
+        Returns the (times, poses) left to run."""
         rt = self.runtime
-        times, poses = self.plan(self.nominal_start(goal), goal)
-        k = int(np.argmin(np.linalg.norm(poses[:, :3] - np.asarray(start[:3], float), axis=1)))
+        times, poses = self.plan(self.nominal_start(goal) if origin is None else origin, goal)
+        dist = np.linalg.norm(poses[:, :3] - np.asarray(start[:3], float), axis=1)
+        k = int(np.argmin(dist))
+        if dist[k] > rt.rejoin_far:
+            safe_z = getattr(getattr(rt.goals, "cell", None), "transit_z", -np.inf)
+            high = np.flatnonzero(poses[:, 2] >= min(safe_z, float(poses[:, 2].max())) - 1e-6)
+            k = int(high[np.argmin(dist[high])])
         k = min(k, len(times) - 2) if len(times) > 1 else 0
-        gap = float(np.linalg.norm(poses[k, :3] - start[:3]))
-        if gap > rt.rejoin_tolerance:
+        if dist[k] > rt.rejoin_tolerance:
             rt.robot.set_active_tag(RECOVERY_TAG_BASE + self.node_id)
             t_tr, p_tr = _transit(start, poses[k], min(0.25, rt.max_linear_speed))
             self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
             rt.robot.set_active_tag(self.node_id)
-        rest_t = times[k:] - times[k]
-        rest_p = poses[k:]
+        rest_t, rest_p = _ramped(times[k:] - times[k]), poses[k:]
         if len(rest_t) < 2:
             rest_t, rest_p = np.array([0.0, 0.3]), np.vstack([poses[-1], poses[-1]])
         return rest_t, rest_p
@@ -264,9 +284,35 @@ class NominalNode(smach.State):
         return self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
 
 
+def _ramped(times, ramp=0.6, floor=0.05):
+    """Re-time the first ``ramp`` seconds of a trajectory so that it starts from rest: the time
+    steps are stretched by 1 / w with w rising smoothly from ``floor`` to 1 (the path and the
+    rest of the timing are unchanged).  A rejoin mid-way then does not jerk the arm (and the
+    held object) to the skill's cruising speed at once."""
+    times = np.asarray(times, float)
+    if len(times) < 2:
+        return times
+    mid = 0.5 * (times[1:] + times[:-1])
+    u = np.clip(mid / ramp, 0.0, 1.0)
+    w = np.maximum(floor, u * u * (3 - 2 * u))
+    return np.concatenate([[0.0], np.cumsum(np.diff(times) / w)])
+
+
 def _transit(start, end, speed):
-    """A minimum-jerk straight line from ``start`` to ``end`` (orientation slerped): (times, poses)."""
+    """Up to ``end``'s height if it is higher, then a straight line to ``end`` (orientation
+    slerped on the way), both minimum-jerk: (times, poses)."""
     start, end = np.asarray(start, float), np.asarray(end, float)
+    if end[2] > start[2] + 0.01:
+        up = start.copy()
+        up[2] = end[2]
+        t1, p1 = _line(start, up, speed)
+        t2, p2 = _line(up, end, speed)
+        return np.concatenate([t1, t1[-1] + t2[1:]]), np.vstack([p1, p2[1:]])
+    return _line(start, end, speed)
+
+
+def _line(start, end, speed):
+    """A minimum-jerk straight line from ``start`` to ``end`` (orientation slerped): (times, poses)."""
     dist = float(np.linalg.norm(end[:3] - start[:3]))
     duration = max(0.6, 1.875 * dist / speed, 0.5 * quat_angle(start[3:], end[3:]))
     n = int(np.ceil(duration / 0.01)) + 1

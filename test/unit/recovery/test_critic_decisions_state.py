@@ -152,8 +152,12 @@ def test_a_corrupt_state_file_raises_or_is_moved_aside(tmp_path, text, match):
 def test_the_config_file_holds_the_paper_table():
     s = load_recovery_settings()
     assert (s.policy_mode, s.persist_after, s.max_rounds) == ("sample", 2, 3)
+    assert {(e.behavior, e.anomaly): dict(e.targets) for e in s.policies} == PAPER_COUNTS
     pol = s.policy()
-    assert {p: pol.counts(*p) for p in pol.pairs()} == PAPER_COUNTS
+    extra = {(e.behavior, e.anomaly) for e in s.extra_policies}
+    assert extra and extra.isdisjoint(PAPER_COUNTS)        # extra pairs only add what the table lacks
+    assert {p: pol.counts(*p) for p in pol.pairs() if p not in extra} == PAPER_COUNTS
+    assert pol.choose(4, "OS") == 2                          # a slip while placing re-picks
     assert default_config_path("recovery.yaml").endswith("config/recovery.yaml")
 
 

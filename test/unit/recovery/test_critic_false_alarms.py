@@ -42,3 +42,9 @@ def test_reenact_from_entry_comes_from_the_settings_file_and_is_checked():
     assert s.critic(kitting_graph()).reenact_from_entry == {"OS", "NO"}
     with pytest.raises(ConfigError, match="reenact_from_entry"):
         RecoveryCritic(kitting_graph(), reenact_from_entry=("XX",))
+
+
+def test_extra_policies_may_not_repeat_a_pair_of_the_table():
+    from smach_recovery.recovery.settings import RecoverySettings
+    with pytest.raises(ConfigError, match="already in policies"):
+        RecoverySettings.from_dict({"extra_policies": [{"behavior": 3, "anomaly": "OS", "targets": {2: 1}}]}, "x")
