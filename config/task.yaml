@@ -48,3 +48,11 @@ cell:
     - {name: water_bottle, size: [0.065, 0.065, 0.210]}
     - {name: soap_box, size: [0.095, 0.065, 0.055]}
     - {name: spray_bottle, size: [0.068, 0.068, 0.230]}
+
+recovery:                  # the recovery loop (task.recovery_state; docs/recovery.md)
+  enabled: false           # kitting_task ~recovery / kitting_demo.launch recovery:= override it
+  modality: imperfect      # imperfect: the classifier's label; perfect: the mock's true class (a flag that has one)
+  max_rounds_per_object: 3 # recovery rounds for one object before the task halts (never a loop)
+  hold_timeout: 30.0       # s the robot holds while the classifier / critic service is away, then halts
+  retry_period: 1.0        # s between retries of an unavailable service
+  flag_grace: 0.5          # s a flag for the node that just ended still preempts the next one

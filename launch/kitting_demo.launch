@@ -1,19 +1,28 @@
 <launch>
-  <!-- The nominal kitting task on the mock Baxter: 6 objects from the collection bin into the box. -->
+  <!-- The kitting task on the mock Baxter: 6 objects from the collection bin into the box.
+       recovery:=true adds online introspection (redis, features, detectors, classification),
+       the recovery critic, and runs the task with the recovery loop (docs/recovery.md). -->
   <arg name="skills_dir"/>
   <arg name="summary_path" default=""/>
   <arg name="graph_path" default=""/>
   <arg name="seed" default="0"/>
   <arg name="objects_total" default="6"/>
   <arg name="world_config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
+  <arg name="world_overlay" default=""/>   <!-- a YAML merged over world_config, e.g. config/demo_anomalies.yaml -->
   <arg name="task_config" default="$(find smach_recovery)/config/task.yaml"/>
   <arg name="wrench_rate" default="1000"/>
   <arg name="tactile_rate" default="1000"/>
   <arg name="endpoint_rate" default="100"/>
   <arg name="required" default="true"/>   <!-- end the launch when the task ends (false in rostests) -->
+  <arg name="recovery" default="false"/>
+  <arg name="modality" default="imperfect"/>   <!-- imperfect | perfect (the mock's true classes) -->
+  <arg name="models_dir" default=""/>          <!-- the introspection bundle (recovery:=true needs one) -->
+  <arg name="redis_port" default="6379"/>
+  <arg name="critic_state_path" default=""/>
 
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="config" value="$(arg world_config)"/>
+    <arg name="overlay" value="$(arg world_overlay)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="wrench_rate" value="$(arg wrench_rate)"/>
     <arg name="tactile_rate" value="$(arg tactile_rate)"/>
@@ -22,11 +31,23 @@
 
   <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor" output="log"/>
 
+  <group if="$(arg recovery)">
+    <include file="$(find smach_recovery)/launch/introspection.launch">
+      <arg name="models_dir" value="$(arg models_dir)"/>
+      <arg name="redis_port" value="$(arg redis_port)"/>
+    </include>
+    <include file="$(find smach_recovery)/launch/recovery.launch">
+      <arg name="state_path" value="$(arg critic_state_path)"/>
+    </include>
+  </group>
+
   <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="$(arg required)">
     <param name="config" value="$(arg task_config)"/>
     <param name="skills_dir" value="$(arg skills_dir)"/>
     <param name="summary_path" value="$(arg summary_path)"/>
     <param name="graph_path" value="$(arg graph_path)"/>
     <param name="objects_total" value="$(arg objects_total)" type="int"/>
+    <param name="recovery" value="$(arg recovery)" type="bool"/>
+    <param name="modality" value="$(arg modality)"/>
   </node>
 </launch>

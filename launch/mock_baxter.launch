@@ -1,6 +1,7 @@
 <launch>
   <!-- The mock Baxter: simulation core + the real robot's topics, action, services and tf. -->
   <arg name="config" default="$(find smach_recovery)/config/mock_baxter.yaml"/>
+  <arg name="overlay" default=""/>    <!-- a YAML deep-merged over `config` (e.g. config/demo_anomalies.yaml) -->
   <arg name="seed" default="0"/>
   <arg name="wrench_rate" default="1000"/>
   <arg name="tactile_rate" default="1000"/>
@@ -10,6 +11,7 @@
 
   <node pkg="smach_recovery" type="mock_baxter" name="mock_baxter" output="$(arg output)" required="true">
     <param name="config" value="$(arg config)"/>
+    <param name="overlay" value="$(arg overlay)"/>
     <param name="seed" value="$(arg seed)" type="int"/>
     <param name="rates/wrench" value="$(arg wrench_rate)" type="int"/>
     <param name="rates/tactile_static" value="$(arg tactile_rate)" type="int"/>

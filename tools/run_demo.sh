@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
 # The main job: teach the 5 kitting skills on the mock Baxter (first run only:
-# recorded as a real rosbag, DMPs learned from it), then run the nominal kitting
-# task through roslaunch and write demo_output/summary.json.
-# Usage: tools/run_demo.sh [--reteach] [--seed N]
+# recorded as a real rosbag, DMPs learned from it into demo_output/skills), then run the
+# kitting task with the recovery loop through roslaunch -- the co-worker induces a few
+# accidental anomalies, the introspection flags and classifies them, the critic re-enacts --
+# print the timeline and write demo_output/summary.json.
+# The recovery run uses the shipped skill library test/data/skills together with the
+# introspection bundle trained on it (test/data/introspection_bundle): detectors only fit the
+# skills they were trained on.  --nominal runs the taught skills without recovery instead.
+# Usage: tools/run_demo.sh [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -13,11 +18,15 @@ SKILLS="$OUT/skills"
 BAG="$OUT/demonstrations/kitting_demonstration.bag"
 SEED=0
 RETEACH=0
+NOMINAL=0
+MODALITY=imperfect
 while [ $# -gt 0 ]; do
   case "$1" in
     --reteach) RETEACH=1 ;;
     --seed) SEED="$2"; shift ;;
-    *) echo "usage: $0 [--reteach] [--seed N]" >&2; exit 2 ;;
+    --nominal) NOMINAL=1 ;;
+    --modality) MODALITY="$2"; shift ;;
+    *) echo "usage: $0 [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -39,17 +48,41 @@ if [ "$RETEACH" = 1 ] || ! python3 -m smach_recovery skills check "$SKILLS" > /d
   python3 -m smach_recovery skills learn --bag "$BAG" --out "$SKILLS"
 fi
 
-echo "[demo] running the kitting task (seed $SEED)"
-rm -f "$OUT/summary.json"
-roslaunch --port "$PORT" smach_recovery kitting_demo.launch skills_dir:="$SKILLS" \
-  summary_path:="$OUT/summary.json" seed:="$SEED" > "$OUT/kitting.log" 2>&1 \
-  || { tail -30 "$OUT/kitting.log"; exit 1; }
+rm -f "$OUT/summary.json" "$OUT/critic_state.json"
+if [ "$NOMINAL" = 1 ]; then
+  echo "[demo] running the nominal kitting task with the taught skills (seed $SEED)"
+  roslaunch --port "$PORT" smach_recovery kitting_demo.launch skills_dir:="$SKILLS" \
+    summary_path:="$OUT/summary.json" seed:="$SEED" > "$OUT/kitting.log" 2>&1 \
+    || { tail -30 "$OUT/kitting.log"; exit 1; }
+else
+  REDIS_PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  echo "[demo] running the kitting task with anomalies and the recovery loop (seed $SEED, $MODALITY classification)"
+  roslaunch --port "$PORT" smach_recovery kitting_demo.launch skills_dir:="$ROOT/test/data/skills" \
+    models_dir:="$ROOT/test/data/introspection_bundle" recovery:=true modality:="$MODALITY" \
+    world_overlay:="$ROOT/config/demo_anomalies.yaml" redis_port:="$REDIS_PORT" \
+    critic_state_path:="$OUT/critic_state.json" summary_path:="$OUT/summary.json" seed:="$SEED" \
+    > "$OUT/kitting.log" 2>&1 || { tail -30 "$OUT/kitting.log"; exit 1; }
+fi
 [ -f "$OUT/summary.json" ] || { echo "[demo] the task wrote no summary; see $OUT/kitting.log" >&2; tail -40 "$OUT/kitting.log"; exit 1; }
 python3 - "$OUT/summary.json" "$(( $(date +%s) - start ))" <<'PYEOF'
 import json, sys
 s = json.load(open(sys.argv[1]))
 print(f"[demo] outcome: {s['outcome']} — packed {s['objects_packed']} of {s['objects_total']} objects "
       f"in {s['task_seconds']:.1f} s of task time ({sys.argv[2]} s wall incl. start-up)")
+anomalies = s.get("anomalies") or []
+if s.get("recovery", {}).get("enabled"):
+    print(f"[demo] timeline ({len(anomalies)} anomalies induced, {len(s.get('flags') or [])} flags, "
+          f"{len(s.get('recoveries') or [])} recovery rounds):")
+    for a in anomalies:
+        print(f"[demo]   t={a['stamp']:9.3f}  true anomaly {a['label']} during node {a['node_id']}")
+    for e in s.get("recoveries") or []:
+        f = e.get("flag") or {}
+        conf = e.get("confidence")
+        label = f"{e.get('label')} ({conf:.2f})" if conf is not None else "-"
+        target = f" -> {e['target']}" if e.get("target") else ""
+        print(f"[demo]   t={f.get('stamp', 0):9.3f}  node {e['node_id']} {e['node']:17s} true {e.get('true_label') or '-':4s}"
+              f" flag {f.get('score', 0):8.1f} < {f.get('threshold', 0):7.1f}  label {label:13s}"
+              f" {e.get('decision') or 'halt'}{target}  => {e.get('result') or 'unresolved'}")
 if s.get("world"):
     print(f"[demo] ground truth: {len(s['world'].get('objects_in_box', []))} objects in the box")
 for topic, r in sorted((s.get("topic_rates") or {}).items()):

@@ -54,9 +54,9 @@ class RecoveryCriticTest(unittest.TestCase):
         rospy.wait_for_service(name, 20)
         return rospy.ServiceProxy(name, srv)(*args)
 
-    def decide(self, node_id, label, confidence=0.9, stamp=None):
+    def decide(self, node_id, label, confidence=0.9, stamp=None, signal_returned=True):
         return self.call(names.RECOVERY_DECIDE, RecoveryDecision, node_id, label, confidence,
-                         rospy.get_time() if stamp is None else stamp)
+                         rospy.get_time() if stamp is None else stamp, signal_returned)
 
     def stats(self):
         return json.loads(self.call(names.RECOVERY_STATS, GetJson).json)

@@ -66,7 +66,7 @@ class ClassificationService:
     ``max_wait``, ``min_coverage``: default the settings file's ``classification`` section."""
 
     def __init__(self, bundle, buffer, pre, post, rate, max_wait=None, min_coverage=None,
-                 clock=None, sleep=None, is_shutdown=None):
+                 clock=None, sleep=None, is_shutdown=None, return_tail=0.25):
         if max_wait is None or min_coverage is None:
             c = load_settings().classification
             max_wait = c.max_wait if max_wait is None else max_wait
@@ -78,6 +78,7 @@ class ClassificationService:
         self.known_nodes = set(int(n) for n in bundle.detectors)
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
+        self.return_tail = float(return_tail)
         self.lock = threading.Lock()        # one Redis client: serialise requests
         self.latencies = []         # ms from the post-window being in the buffer to the answer
         self.end_to_end = []        # ms from the clock passing t + post to the answer (adds the feature lag)
@@ -112,6 +113,8 @@ class ClassificationService:
         # score the window while it arrives: every ~20 ms read the new rows and feed the
         # class filters, so once the post-window is in only its last rows remain
         session = self.bundle.classifier.session()
+        tail = _NodeTail(self.bundle.detectors.get(node), node, self.return_tail, self.rate)
+        session = _Both(session, tail)
         cursor = t - self.pre            # rows with stamp >= cursor are still to feed
         n_rows = 0
         while self.clock() < t_end + 0.02 and not self.is_shutdown():
@@ -141,13 +144,15 @@ class ClassificationService:
                              f"[{t - self.pre:.3f}, {t_end:.3f}] (it holds {held}); the time is outside "
                              f"the buffer or the feature stream stopped")
         res = session.result()
+        end_score, returned = tail.result()
         done = time.perf_counter()
         self.latencies.append(1000.0 * (done - t_in))
         self.end_to_end.append(1000.0 * (done - t0))
         del self.latencies[:-1000], self.end_to_end[:-1000]
         return AnomalyClassificationResponse(
             ok=True, message="", predicted_label=res.label, predicted_proba=res.confidence,
-            best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=n_rows)
+            best_label=res.best_label, labels=res.labels, log_likelihoods=res.logliks, window_rows=n_rows,
+            signal_returned=bool(returned), end_score=float(end_score))
 
     def _span(self):
         with self.lock:
@@ -174,7 +179,7 @@ class ClassificationService:
         keep = win.t >= cursor
         if not keep.any():
             return cursor, 0
-        session.feed(win.X[keep], win.t[keep])
+        session.feed(win.X[keep], win.t[keep], win.node[keep])
         return float(win.t[keep][-1]) + 0.5 / self.rate, int(keep.sum())
 
     def stats(self):
@@ -184,6 +189,52 @@ class ClassificationService:
                 "latency_ms_median": float(np.nanmedian(lat)), "latency_ms_p95": float(np.nanpercentile(lat, 95)),
                 "end_to_end_ms_median": float(np.nanmedian(e2e)),
                 "end_to_end_ms_p95": float(np.nanpercentile(e2e, 95))}
+
+
+class _NodeTail:
+    """The flagged node's detector run over the window as it arrives, from the node's first row
+    on (a fresh filter): whether its statistic is back above the threshold at the end of the
+    post-window (:func:`~smach_recovery.introspection.inprocess.end_statistic`, incrementally)."""
+
+    def __init__(self, det, node, tail_s, rate):
+        from ..introspection.detector import ForwardGradientDetector
+        self.det = None if det is None else ForwardGradientDetector(det.model, det.threshold, det.warmup, det.window)
+        self.node = int(node)
+        self.tail = max(1, int(round(tail_s * rate)))
+        self.grads = []
+
+    def feed(self, X, t=None, nodes=None):
+        if self.det is None:
+            return
+        X = np.asarray(X, float)
+        if not self.grads:
+            own = np.flatnonzero(np.asarray(nodes) == self.node) if nodes is not None else np.arange(len(X))
+            if not len(own):
+                return
+            X = X[own[0]:]
+        for x in X:
+            self.grads.append(self.det.step(x)[0])
+
+    def result(self):
+        blind = 0 if self.det is None else self.det.warmup + self.det.window
+        if self.det is None or len(self.grads) <= blind + self.tail:
+            return float("nan"), False
+        value = float(np.mean(self.grads[-self.tail:]))
+        return value, value >= self.det.threshold
+
+
+class _Both:
+    """Feeds the class models' session and the node tail together."""
+
+    def __init__(self, session, tail):
+        self.session, self.tail = session, tail
+
+    def feed(self, X, t=None, nodes=None):
+        self.session.feed(X, t)
+        self.tail.feed(X, t, nodes)
+
+    def result(self):
+        return self.session.result()
 
 
 def main():

@@ -66,7 +66,8 @@ class CriticService:
 
     def decide(self, req):
         def respond():
-            d = self.critic.decide(int(req.node_id), req.label, float(req.confidence), float(req.stamp))
+            d = self.critic.decide(int(req.node_id), req.label, float(req.confidence), float(req.stamp),
+                                   signal_returned=bool(req.signal_returned))
             self.decisions[d.action] += 1
             return RecoveryDecisionResponse(ok=True, message="", decision=d.action, target=d.target or "",
                                             target_node_id=d.target_node_id, key=d.key, failures=d.failures,

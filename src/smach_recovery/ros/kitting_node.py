@@ -8,9 +8,16 @@ Parameters
 ~graph_path : str          a stored task graph JSON (default: the nominal kitting graph)
 ~objects_total : int       objects to pack before the task is done (default from YAML)
 ~wait_for_object : float   seconds pre-pick waits for an object in the bin
+~recovery : bool           run the recovery loop (default: task YAML ``recovery.enabled``): flags on
+                           /anomaly_detection_signal preempt the running node, /anomaly_classification
+                           classifies them, /recovery_critic/decide decides (task.recovery_state)
+~modality : str            imperfect (the classifier's label) | perfect (the mock Baxter's ground truth,
+                           /mock_baxter/anomaly_log, for flags that have one)
 
 Uses: the trajectory action, the gripper service, /robot/limb/right/endpoint_state,
-tf2 object frames; publishes /smach_recovery/skill_tag.
+tf2 object frames; publishes /smach_recovery/skill_tag.  With recovery: the flag topic, the
+classification and critic services.  The run summary gains ``anomalies`` (the mock's ground
+truth), ``flags`` and ``recoveries``, and every recovery round is logged as one timeline line.
 """
 
 import json
@@ -27,17 +34,21 @@ from ..io import write_json
 from ..skills import SkillLibrary
 from ..task.graph import TASK_DONE, TaskGraph
 from ..task.kitting import kitting_graph
-from ..task.runner import run_graph, runtime_from_config
+from ..experiments.recovery_trials import true_label_of
+from ..task.anomaly import FlagWatch
+from ..task.recovery_state import RecoveryRuntime, timeline_line
+from ..task.runner import recovery_options, run_graph, runtime_from_config
 from . import names
 from .logbridge import bridge_logging
 from .params import load_node_config
+from .recovery_clients import ClassificationClient, CriticClient, FlagSubscriber
 from .robot_client import RosRobot
 from .tf_frames import TfFrameSource
 
 __all__ = ["main", "run_kitting"]
 
 
-def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
+def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=None, modality=None):
     r = ConfigReader(cfg, "task config")
     skills = SkillLibrary(skills_dir)
     graph = TaskGraph.load(graph_path) if graph_path else kitting_graph()
@@ -45,6 +56,11 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
     frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
     runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
                                                 sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
+    opts = recovery_options(cfg, enabled=recovery, modality=modality)
+    flags = None
+    if opts["enabled"]:
+        flags = _attach_recovery(runtime, robot, opts)
+        runtime.verify_grasp = False     # the paper's stack: an empty grasp is the introspection's (NO)
     wall0 = time.monotonic()
     outcome, ctx = run_graph(graph, runtime, objects_total or total)
     wall = time.monotonic() - wall0
@@ -53,7 +69,41 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None):
                     "history": [vars(h) for h in ctx.history]})
     summary["topic_rates"] = _get_json(names.RATE_MONITOR_RATES)   # None without a monitor
     summary["world"] = _get_json(names.WORLD_SUMMARY)             # None on a real robot
+    summary["recovery"] = {"enabled": opts["enabled"], "modality": opts["modality"]}
+    summary["anomalies"] = _get_json(names.ANOMALY_GROUND_TRUTH) if opts["enabled"] else None
+    summary["flags"] = flags.snapshot() if flags is not None else []
+    truth = [{"onset": a["stamp"], "label": a["label"]} for a in (summary["anomalies"] or [])]
+    for item in summary["flags"] + summary.get("recoveries", []):
+        stamp = item["stamp"] if "stamp" in item else (item.get("flag") or {}).get("stamp")
+        if stamp is not None and item.get("true_label") is None:
+            item["true_label"] = true_label_of(float(stamp), truth)
+    if flags is not None:
+        summary["flag_watch"] = dict(runtime.recovery.watch.stats, rejected_malformed=flags.rejected)
     return summary
+
+
+def _attach_recovery(runtime, robot, opts):
+    """The recovery loop over ROS: flags -> watch (-> robot.hold), the services' clients."""
+    watch = FlagWatch(grace=opts["flag_grace"])
+    watch.on_trip(lambda _flag: robot.hold())
+    flags = FlagSubscriber(watch)
+    oracle = None
+    if opts["modality"] == "perfect":
+        def oracle(flag):
+            truth = _get_json(names.ANOMALY_GROUND_TRUTH) or []
+            return true_label_of(float(flag.stamp), [{"onset": a["stamp"], "label": a["label"]} for a in truth])
+    runtime.recovery = RecoveryRuntime(
+        watch=watch, classifier=ClassificationClient(), critic=CriticClient(), modality=opts["modality"],
+        oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"], hold_timeout=opts["hold_timeout"],
+        retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event)
+    return flags
+
+
+def _log_event(event):
+    """One timeline line per recovery round (and one when it is resolved)."""
+    line = timeline_line(event)
+    rospy.loginfo("recovery: %s", line)
+    print(f"[timeline] {line}", flush=True)
 
 
 def _get_json(service, timeout=2.0):
@@ -73,7 +123,9 @@ def main():
         summary_path = rospy.get_param("~summary_path", "")
         graph_path = rospy.get_param("~graph_path", "") or None
         objects_total = rospy.get_param("~objects_total", None)
-        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total)
+        recovery = rospy.get_param("~recovery", None)
+        modality = rospy.get_param("~modality", "") or None
+        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total, recovery, modality)
     except KeyError as exc:
         rospy.logfatal("kitting_task: missing required parameter %s", exc)
         raise SystemExit(2)

@@ -83,6 +83,8 @@ class MockBaxterNode:
         self.sub_tag = rospy.Subscriber(names.SKILL_TAG, SkillTag, self._on_tag, queue_size=10)
         self.action = actionlib.SimpleActionServer(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction,
                                                    execute_cb=self._on_trajectory, auto_start=False)
+        self.action.register_preempt_callback(self._on_preempt)
+        self.holds = []                      # (wall time, sim time) of every hold on a cancel
         self._msg_wrench = WrenchStamped()
         self._msg_wrench.header.frame_id = "robotiq_ft_frame"
         self._msg_static = StaticData()
@@ -229,6 +231,14 @@ class MockBaxterNode:
         result.error_code, result.error_string = 0, ""
         self.action.set_succeeded(result)
 
+    def _on_preempt(self):
+        """A cancel of the running trajectory (e.g. an anomaly flag): hold at once, in this
+        callback -- not at the execute loop's next 20 ms tick."""
+        with self.lock:
+            self.sim.stop()
+            self.holds.append((time.time(), self.sim.time))
+            del self.holds[:-1000]
+
     def _on_gripper(self, req):
         try:
             with self.lock:
@@ -275,7 +285,10 @@ class MockBaxterNode:
     def _on_summary(self, _req):
         with self.lock:
             summary = self.sim.world_summary()
+            holds = list(self.holds)
         summary["wall_clock_lag_max_s"] = round(float(self.lag_max), 4)
+        t0 = self.t0 or 0.0
+        summary["holds"] = [round(t0 + sim_t, 6) for _wall, sim_t in holds]   # ROS stamps (robot clock)
         return GetJsonResponse(json.dumps(summary, default=_json_default))
 
 

@@ -4,7 +4,7 @@ import os
 
 import rospy
 
-from ..config import default_config_path, load_yaml
+from ..config import deep_update, default_config_path, load_yaml
 from ..errors import ConfigError
 
 __all__ = ["load_node_config", "private_params"]
@@ -16,7 +16,8 @@ def private_params(names):
 
 
 def load_node_config(default_file, overlay_keys=()):
-    """Load ``~config`` (default ``config/<default_file>``), overlay the private params in ``overlay_keys``.
+    """Load ``~config`` (default ``config/<default_file>``), deep-merge the YAML file ``~overlay`` (if
+    set) over it, then overlay the private params in ``overlay_keys``.
 
     Raises ConfigError naming the parameter if a value has the wrong type.
     """
@@ -24,6 +25,11 @@ def load_node_config(default_file, overlay_keys=()):
     if not isinstance(path, str) or not path:
         raise ConfigError(f"~config must be a file path string, got {path!r}")
     data = load_yaml(os.path.expanduser(path))
+    overlay = rospy.get_param("~overlay", "")
+    if overlay:
+        if not isinstance(overlay, str):
+            raise ConfigError(f"~overlay must be a file path string, got {overlay!r}")
+        data = deep_update(data, load_yaml(os.path.expanduser(overlay)))
     for key in overlay_keys:
         name = "~" + key
         if rospy.has_param(name):

@@ -30,6 +30,7 @@ class RosRobot:
 
     def __init__(self, connect_timeout=30.0):
         self._lock = threading.Lock()
+        self.hold_requested = None
         self._pose = None
         self._feedback_at = None
         self._robot_stamp = rospy.Time(0)     # newest endpoint_state stamp: the robot's clock
@@ -57,7 +58,14 @@ class RosRobot:
         with self._lock:
             return self._pose.copy()
 
-    def execute_trajectory(self, times, poses, timeout=None):
+    def hold(self):
+        """Stop the arm where it is now: cancel the running trajectory goal (called from the
+        flag subscriber's thread the moment a flag trips the watch)."""
+        with self._lock:
+            self.hold_requested = rospy.get_time()
+        self._action.cancel_all_goals()
+
+    def execute_trajectory(self, times, poses, timeout=None, preempt=None):
         """Send the trajectory and wait for its result.
 
         The wait is bounded by *progress*, not by a fixed wall-clock budget: on a loaded
@@ -80,8 +88,16 @@ class RosRobot:
         start = time.monotonic()
         self._action.send_goal(goal, feedback_cb=self._on_feedback)
         reason = None
+        preempted = False
         while True:
-            if self._action.wait_for_result(rospy.Duration(self.poll_period)):
+            if self._action.wait_for_result(rospy.Duration(0.01 if preempted else self.poll_period)):
+                break
+            if preempt is not None and preempt() and not preempted:
+                preempted = True                   # hold() cancelled it already; make sure, then wait
+                self._action.cancel_goal()
+                start_hold = time.monotonic()
+            if preempted and time.monotonic() - start_hold > self.stall_timeout:
+                reason = f"the preempted goal did not end within {self.stall_timeout:.1f} s"
                 break
             if rospy.is_shutdown():
                 reason = "interrupted: ROS is shutting down"
@@ -102,6 +118,9 @@ class RosRobot:
             return TrajectoryResult(ABORTED, self.current_pose(), reason)
         result = self._action.get_result()
         state = self._action.get_state()
+        if preempted or (preempt is not None and preempt()):
+            final = msg_to_pose(result.final_pose) if result is not None else self.current_pose()
+            return TrajectoryResult(PREEMPTED, final, "preempted by an anomaly flag")
         if result is None:
             return TrajectoryResult(ABORTED, self.current_pose(), f"action ended in state {state} without result")
         if result.error_code == 0:

@@ -34,12 +34,28 @@ from ..errors import SmachRecoveryError
 from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
 from .graph import TASK_DONE
 
-__all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "MODALITIES"]
+__all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "MODALITIES", "timeline_line"]
 
 HALT = "halt"
 #: classification modalities of the paper's Exp. 3: the classifier's label, or the true class
 MODALITIES = ("imperfect", "perfect")
 _log = logging.getLogger("smach_recovery.recovery")
+
+
+def timeline_line(event):
+    """A readable line for one recovery event: time, node, true anomaly, flag, label, decision, result."""
+    if event.get("kind") == "resolved":
+        return (f"t={event.get('resolved_at', 0):9.3f}  node {event['node_id']} {event['node']}: recovered "
+                f"(the node reached its milestone)")
+    flag = event.get("flag") or {}
+    conf = event.get("confidence")
+    label = f"{event.get('label')} ({conf:.2f}, {event.get('source')})" if conf is not None else "no label"
+    if event.get("source") == "oracle" and event.get("classifier_label"):
+        label += f" [classifier: {event['classifier_label']}]"
+    target = f" -> {event['target']}" if event.get("target") else ""
+    return (f"t={flag.get('stamp', 0):9.3f}  node {event['node_id']} {event['node']}: true {event.get('true_label') or '-'}"
+            f"  flag grad L {flag.get('score')} < {flag.get('threshold')}  label {label}"
+            f"  decision {event.get('decision') or 'halt'}{target}  {event.get('reason') or ''}").rstrip()
 
 
 class Unavailable(SmachRecoveryError):

@@ -14,7 +14,7 @@ from .geometry_config import CellGeometry
 from .goals import GoalProvider
 from .machine import NodeRuntime, build_state_machine
 
-__all__ = ["runtime_from_config", "run_graph", "quiet_smach"]
+__all__ = ["runtime_from_config", "run_graph", "quiet_smach", "recovery_options"]
 
 
 def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, sleep=time.sleep,
@@ -33,6 +33,23 @@ def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, s
         dt=r.float("trajectory.dt", 0.01, min=0.001),
         clock=clock, shutdown_requested=shutdown_requested)
     return runtime, cell, r.int("objects_total", 6, min=1)
+
+
+def recovery_options(task_cfg, enabled=None, modality=None, source="task config"):
+    """The recovery loop's settings (task YAML ``recovery``), ``enabled`` / ``modality`` overriding."""
+    from ..config import check_boolean, check_choice
+    from .recovery_state import MODALITIES
+
+    r = ConfigReader(task_cfg, source).sub("recovery")
+    opts = {"enabled": r.bool("enabled", False), "modality": r.str("modality", "imperfect", choices=MODALITIES),
+            "max_rounds_per_object": r.int("max_rounds_per_object", 3, min=1),
+            "hold_timeout": r.float("hold_timeout", 30.0, min=0.0), "retry_period": r.float("retry_period", 1.0, min=0.01),
+            "flag_grace": r.float("flag_grace", 0.5, min=0.0)}
+    if enabled is not None:
+        opts["enabled"] = check_boolean(enabled, "~recovery")
+    if modality is not None:
+        opts["modality"] = check_choice(modality, "~modality", set(MODALITIES))
+    return opts
 
 
 def run_graph(graph, runtime, objects_total):
