@@ -72,6 +72,9 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
     summary["recovery"] = {"enabled": opts["enabled"], "modality": opts["modality"]}
     summary["anomalies"] = _get_json(names.ANOMALY_GROUND_TRUTH) if opts["enabled"] else None
     summary["flags"] = flags.snapshot() if flags is not None else []
+    # false alarms (resumed): their ±window is nominal data for the next detector training; the
+    # rows are in the trial's recording (trial_recorder) at these stamps
+    summary["false_alarms"] = list(flags.false_alarms) if flags is not None else []
     truth = [{"onset": a["stamp"], "label": a["label"]} for a in (summary["anomalies"] or [])]
     for item in summary["flags"] + summary.get("recoveries", []):
         stamp = item["stamp"] if "stamp" in item else (item.get("flag") or {}).get("stamp")
@@ -84,7 +87,7 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
 
 def _attach_recovery(runtime, robot, opts):
     """The recovery loop over ROS: flags -> watch (-> robot.hold), the services' clients."""
-    watch = FlagWatch(grace=opts["flag_grace"])
+    watch = FlagWatch(grace=opts["flag_grace"], clock=rospy.get_time)
     watch.on_trip(lambda _flag: robot.hold())
     flags = FlagSubscriber(watch)
     oracle = None
@@ -95,7 +98,9 @@ def _attach_recovery(runtime, robot, opts):
     runtime.recovery = RecoveryRuntime(
         watch=watch, classifier=ClassificationClient(), critic=CriticClient(), modality=opts["modality"],
         oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"], hold_timeout=opts["hold_timeout"],
-        retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event)
+        retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event,
+        store_false_alarm=lambda flag, c: flags.false_alarms.append(
+            {"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id), "window_rows": int(c.window_rows)}))
     return flags
 
 

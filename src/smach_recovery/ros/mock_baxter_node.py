@@ -289,6 +289,7 @@ class MockBaxterNode:
         summary["wall_clock_lag_max_s"] = round(float(self.lag_max), 4)
         t0 = self.t0 or 0.0
         summary["holds"] = [round(t0 + sim_t, 6) for _wall, sim_t in holds]   # ROS stamps (robot clock)
+        summary["holds_wall"] = [round(wall, 6) for wall, _sim_t in holds]    # wall clock (= ROS time)
         return GetJsonResponse(json.dumps(summary, default=_json_default))
 
 

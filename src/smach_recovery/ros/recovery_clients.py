@@ -37,6 +37,7 @@ class FlagSubscriber:
         self.watch = watch
         self.keep = int(keep)
         self.flags = []
+        self.false_alarms = []           # resumed false alarms (filled by the task node)
         self.rejected = 0
         self._lock = threading.Lock()
         self._sub = rospy.Subscriber(topic, AnomalySignal, self._on_flag, queue_size=20)

@@ -75,6 +75,7 @@ class FlagWatch:
         self._armed = None
         self._previous = None              # (node id, disarmed at)
         self._flag = None
+        self.tripped_at = None               # clock time of the last trip
         self._tripped = threading.Event()
         self._callbacks: List[Callable[[AnomalyFlag], None]] = []
         self.stats = {"received": 0, "tripped": 0, "ignored_other_node": 0, "ignored_unarmed": 0,
@@ -129,6 +130,7 @@ class FlagWatch:
                 self.ignored = (self.ignored + [flag])[-100:]
                 return False
             self._flag = flag
+            self.tripped_at = self._clock()
             self._tripped.set()
             self.stats["tripped"] += 1
             callbacks = list(self._callbacks)

@@ -135,7 +135,7 @@ class NominalNode(smach.State):
         if outcome == ANOMALY:
             flag = rec.watch.flag()
             ctx.anomaly = {"flag": flag, "node": self.name, "node_id": self.node_id, "goal": goal,
-                           "time": rt.clock()}
+                           "time": rt.clock(), "tripped_at": rec.watch.tripped_at}
             message = (f"node {self.node_id} '{self.name}': anomaly flagged at {flag.stamp:.3f} "
                        f"(score {flag.score:.2f} < threshold {flag.threshold:.2f})")
             rt.logger.warning(message)
@@ -247,7 +247,9 @@ class NominalNode(smach.State):
         the target's height if it is higher, then straight; skill tag ``1000 + node id``, a
         recovery motion no nominal model scores.  When it is more than ``rejoin_far`` away (a
         re-pick from above the box, a new object after an empty grasp) only rollout points at or
-        above the transit height are candidates, so the arm never crosses the bin low.
+        above the transit height are candidates, so the arm never crosses the bin low.  A node
+        that ends on the gripper (a grasp or a placement: an approach) always rejoins at its
+        start -- it backs off to its approach pose and approaches again, all of it nominal.
         Returns the (times, poses) left to run."""
         rt = self.runtime
         times, poses = self.plan(self.nominal_start(goal) if origin is None else origin, goal)
@@ -257,13 +259,17 @@ class NominalNode(smach.State):
             safe_z = getattr(getattr(rt.goals, "cell", None), "transit_z", -np.inf)
             high = np.flatnonzero(poses[:, 2] >= min(safe_z, float(poses[:, 2].max())) - 1e-6)
             k = int(high[np.argmin(dist[high])])
+        if self.spec.on_exit_gripper in ("close", "open"):
+            k = 0              # an approach (a grasp, a placement) re-starts from its approach pose
         k = min(k, len(times) - 2) if len(times) > 1 else 0
         if dist[k] > rt.rejoin_tolerance:
             rt.robot.set_active_tag(RECOVERY_TAG_BASE + self.node_id)
             t_tr, p_tr = _transit(start, poses[k], min(0.25, rt.max_linear_speed))
             self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
             rt.robot.set_active_tag(self.node_id)
-        rest_t, rest_p = _ramped(times[k:] - times[k]), poses[k:]
+        rest_t, rest_p = times[k:] - times[k], poses[k:]
+        if k > 0:
+            rest_t = _ramped(rest_t)     # mid-way: start from rest, not at the rollout's speed there
         if len(rest_t) < 2:
             rest_t, rest_p = np.array([0.0, 0.3]), np.vstack([poses[-1], poses[-1]])
         return rest_t, rest_p
@@ -307,14 +313,18 @@ def _transit(start, end, speed):
         up[2] = end[2]
         t1, p1 = _line(start, up, speed)
         t2, p2 = _line(up, end, speed)
-        return np.concatenate([t1, t1[-1] + t2[1:]]), np.vstack([p1, p2[1:]])
-    return _line(start, end, speed)
+        t, p = np.concatenate([t1, t1[-1] + t2[1:]]), np.vstack([p1, p2[1:]])
+    else:
+        t, p = _line(start, end, speed)
+    # hold the end a moment: the compliant arm settles before the skill starts from rest
+    settle = np.arange(1, 41) * 0.01
+    return np.concatenate([t, t[-1] + settle]), np.vstack([p, np.repeat(p[-1:], len(settle), axis=0)])
 
 
 def _line(start, end, speed):
     """A minimum-jerk straight line from ``start`` to ``end`` (orientation slerped): (times, poses)."""
     dist = float(np.linalg.norm(end[:3] - start[:3]))
-    duration = max(0.6, 1.875 * dist / speed, 0.5 * quat_angle(start[3:], end[3:]))
+    duration = max(0.6, 1.875 * dist / speed, 1.5 * quat_angle(start[3:], end[3:]))
     n = int(np.ceil(duration / 0.01)) + 1
     t = np.linspace(0.0, duration, n)
     u = t / duration

@@ -140,7 +140,9 @@ class AnomalyHandling(smach.State):
                  "decision": None, "target": None, "reason": "", "result": None}
         ctx.recoveries.append(event)
         outcome = self._handle(ctx, anomaly, flag, event, rec)
-        event["dispatch_delay"] = round(float(rec.clock()) - float(flag.stamp), 4)
+        event["dispatch_delay"] = round(float(rec.clock()) - float(flag.stamp), 4)    # from the flag's row stamp
+        if anomaly.get("tripped_at") is not None:                                   # from the flag's arrival
+            event["flag_to_dispatch"] = round(float(rec.clock()) - float(anomaly["tripped_at"]), 4)
         if outcome == HALT:
             event["result"] = event["result"] or "halted"
             ctx.error = f"recovery halted at node {anomaly['node_id']} '{anomaly['node']}': {event['reason']}"
