@@ -9,8 +9,9 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    measured inside the recovery runs.  A classification that fails is retried while the robot
    holds (a restarted service), and after ``hold_timeout`` the task halts with the reason: a
    failed recovery, never a default label;
-2. halts when the current object already had ``max_rounds_per_object`` recovery rounds (a loop
-   of recoveries is not converging);
+2. halts when the current object already had ``max_rounds_per_object`` recovery rounds since
+   its last resolved one (a flagged node reaching its milestone is progress and resets the count;
+   rounds without it are a loop that is not converging);
 3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
    ``reenact`` / ``adapt`` go to the target node (which then starts from where the arm stopped,
    its goal from the goal rules now; a grasping node re-opens the gripper first), ``resume``
@@ -108,6 +109,7 @@ class RecoveryRuntime:
                 self._emit(dict(event, kind="resolved"))
         if label is None:
             return
+        ctx.rounds_this_object = 0        # progress: the cap counts rounds since the last milestone
         try:
             self.critic.outcome(node.node_id, label, True)
         except SmachRecoveryError as exc:
