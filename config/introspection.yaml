@@ -56,7 +56,8 @@ buffer:                       # the feature_buffer node and the Redis rolling bu
   redis_host: 127.0.0.1
   redis_port: 6379
   redis_key: "introspection:features"   # a Redis Stream
-  retention: 10.0             # s kept in Redis (trimmed continuously): must exceed pre + post + max_wait
+  retention: 30.0             # s kept in Redis (trimmed continuously): must exceed pre + post + max_wait; 30 s
+                              # keep a flag's window while the robot holds and a restarted classifier comes back
   max_latency: 1.0            # s: a sensor that sent nothing for this long is silent; it holds its last
                               # value once the other sensors' stamps are this far past it.  0.25 s was
                               # too short on a loaded 2-core machine: one starved subscriber thread (the

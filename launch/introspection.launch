@@ -28,8 +28,9 @@
     <param if="$(eval max_future != '')" name="max_future" value="$(arg max_future)" type="double"/>
     <param if="$(eval max_age != '')" name="max_age" value="$(arg max_age)" type="double"/>
   </node>
+  <!-- respawned if it dies: a task holding on a flag retries the classification until it is back -->
   <node if="$(eval models_dir != '')" pkg="smach_recovery" type="anomaly_classification"
-        name="anomaly_classification" output="log">
+        name="anomaly_classification" output="log" respawn="true" respawn_delay="1">
     <param name="settings" value="$(arg settings)"/>
     <param name="models_dir" value="$(arg models_dir)"/>
     <param name="redis_port" value="$(arg redis_port)" type="int"/>

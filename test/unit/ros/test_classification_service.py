@@ -145,3 +145,30 @@ def test_a_bad_row_is_named_by_its_stamp():
     buf = Buffer(clock, start=990.0, bad=[995.5])
     res = srv_handle(clock, buf, 995.0)
     assert not res.ok and "995.500000" in res.message
+
+
+def test_the_node_tail_fed_in_chunks_equals_the_batch_end_statistic():
+    """signal_returned: the flagged node's detector over the window from the node's first row,
+    fed chunk by chunk as the window arrives, gives the batch runner's end_statistic."""
+    import os
+
+    from smach_recovery.introspection.bundle import IntrospectionBundle
+    from smach_recovery.introspection.inprocess import end_statistic
+    from smach_recovery.ros.classification_node import _NodeTail
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    det = IntrospectionBundle.load(os.path.join(root, "test", "data", "introspection_bundle")).detectors[4]
+    rng = np.random.default_rng(3)
+    X = rng.normal(0.0, 0.05, size=(800, 17))
+    X[:, 12:16] = np.abs(X[:, 12:16])
+    nodes = np.r_[np.full(150, 3), np.full(450, 4), np.full(200, -1)]     # previous node, flagged node, handling
+    tail = _NodeTail(det, 4, 0.25, RATE)
+    for a in range(0, 800, 37):
+        tail.feed(X[a:a + 37], None, nodes[a:a + 37])
+    value, returned = tail.result()
+    expected, exp_returned = end_statistic(det, X[150:], 50)
+    assert value == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    assert returned == exp_returned == (expected >= det.threshold)
+    short = _NodeTail(det, 4, 0.25, RATE)
+    short.feed(X[:10], None, np.full(10, 4))
+    assert np.isnan(short.result()[0]) and short.result()[1] is False
