@@ -38,7 +38,7 @@ class TaskContext:
     unresolved: Dict[str, str] = field(default_factory=dict)   # node name -> label being recovered
     rounds_this_object: int = 0                  # recovery rounds since the current object was chosen
     released_by: Optional[str] = None            # the node that has released the object and not yet ended
-    node_starts: Dict[str, tuple] = field(default_factory=dict)   # node name -> (object, start pose) of its last run
+    node_starts: Dict[str, tuple] = field(default_factory=dict)   # node name -> (goal, start pose) of its last run
 
     def summary(self):
         return {

@@ -188,11 +188,11 @@ class NominalNode(smach.State):
         rt.robot.set_active_tag(self.node_id)
         start = rt.robot.current_pose()
         if resume is None and self.name not in ctx.reenacting:
-            ctx.node_starts[self.name] = (ctx.current_object, np.asarray(start, float).copy())
+            ctx.node_starts[self.name] = (np.asarray(goal, float).copy(), np.asarray(start, float).copy())
             times, poses = self.plan(start, goal)
         else:
             started = ctx.node_starts.get(self.name)
-            origin = started[1] if started is not None and started[0] == ctx.current_object else None
+            origin = started[1] if started is not None and _same_goal(started[0], goal) else None
             times, poses = self._rejoin(start, goal, origin)
             if self._flagged():
                 return ANOMALY, "", goal
@@ -236,8 +236,9 @@ class NominalNode(smach.State):
         (paper, "Re-Enactment Target Nodes"), toward the goal the goal rules give now.
 
         The skill's nominal rollout for ``goal`` is planned -- from ``origin``, where this node
-        started for the current object before it was interrupted, else from the skill's nominal
-        start (:meth:`nominal_start`) -- and the arm
+        started before it was interrupted when its goal then is the goal now (within 2 cm and
+        0.1 rad: an object that was knocked elsewhere is a new goal), else from the skill's
+        nominal start (:meth:`nominal_start`) -- and the arm
         rejoins it at the rollout point nearest to where it is, then follows the rest of the
         rollout: the node's own part has the skill's nominal speeds and directions, the ones its
         introspection model knows.  (Running the DMP from the stopping pose instead -- at rest,
@@ -288,6 +289,11 @@ class NominalNode(smach.State):
         rt = self.runtime
         times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
         return self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
+
+
+def _same_goal(a, b, tol=0.02, angle=0.1):
+    """Two goal poses within ``tol`` m and ``angle`` rad (the interrupted run's start still fits)."""
+    return bool(np.linalg.norm(np.asarray(a[:3]) - np.asarray(b[:3])) <= tol and quat_angle(a[3:], b[3:]) <= angle)
 
 
 def _ramped(times, ramp=0.6, floor=0.05):
