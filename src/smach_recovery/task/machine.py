@@ -179,7 +179,12 @@ class NominalNode(smach.State):
                 self._gripper("open")          # re-enacting a grasp: re-open the fingers first
             if self._flagged():
                 return ANOMALY, "", None
+            tracked = ctx.current_object
             goal = self.get_pose_goal(ctx)
+            if self.spec.goal_rule == "pick" and tracked is not None and ctx.current_object != tracked:
+                # the tracked object is gone and the goal rule chose another: approach the new one
+                # through its own hover pose (a rejoin), not diagonally from the old one's
+                ctx.reenacting.add(self.name)
         else:
             goal = np.asarray(resume, dtype=float)     # a false alarm: on toward the same goal
         ctx.goals[self.node_id] = goal
