@@ -1,15 +1,14 @@
 # The co-worker of `make demo` (merged over config/mock_baxter.yaml through the mock's ~overlay):
-# a few accidental anomalies of the paper's Exp. 3 at seeded node visits, which the recovery loop
-# re-enacts. Left out for now: WC (a flap left standing is persistent: it needs an adaptive node)
-# and the pick descent's anomalies (node 2: HC, TC, NO), whose re-enacted descents the fixture
-# detectors still flag again too often (docs/recovery.md, "Exp. 3 in the batch world").
+# three accidental anomalies of the paper's Exp. 3 at fixed node visits (visits count
+# re-enactments too), which the recovery loop re-enacts: a push on the arm while moving to the
+# second object, a push while carrying the third one to the box, a slip as the fifth is lifted.
+# Left out for now: WC (a flap left standing is persistent: it needs an adaptive node) and the
+# pick descent's anomalies (node 2: HC, TC, NO), whose re-enacted descents the fixture detectors
+# still flag again too often (docs/recovery.md, "Exp. 3 in the batch world").
 anomalies:
   enabled: true
-  scenario: random
-  max_per_trial: 3
-  probabilities:                  # per node visit, per class
-    1: {HC: 0.2}
-    2: {HC: 0.0, "NO": 0.0, TC: 0.0}
-    3: {HC: 0.1, OS: 0.15}
-    4: {HC: 0.2, OS: 0.0, WC: 0.0}
-    5: {HC: 0.15}
+  scenario: list
+  entries:
+    - {kind: HC, node: 1, visit: 1}
+    - {kind: HC, node: 4, visit: 2}
+    - {kind: OS, node: 3, visit: 4}

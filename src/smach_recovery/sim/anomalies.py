@@ -152,6 +152,8 @@ class AnomalyPlan:
     def from_config(cls, cfg, rng):
         if not cfg.enabled or cfg.scenario == "none":
             return cls()
+        if cfg.scenario == "list":
+            return cls([PlannedAnomaly(kind, node, visit) for kind, node, visit in cfg.entries])
         if cfg.scenario == "random":
             probs = {(n, k): p for n, k, p in cfg.probabilities if p > 0}
             return cls(probabilities=probs, max_per_trial=cfg.max_per_trial)

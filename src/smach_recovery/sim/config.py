@@ -441,6 +441,22 @@ class CoworkerConfig(_Section):
 ANOMALY_KINDS = ANOMALY_LABELS      # the labels an injected anomaly can have
 
 
+def _entries(value, key):
+    """``[{kind, node, visit}, ...]`` -> tuple of (kind, node, visit)."""
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{key}: expected a list of {{kind, node, visit}}, got {value!r}")
+    out = []
+    for i, e in enumerate(value):
+        e = _mapping(e, f"{key}[{i}]")
+        unknown = sorted(set(e) - {"kind", "node", "visit"})
+        if unknown or "kind" not in e or "node" not in e:
+            raise ConfigError(f"{key}[{i}]: expected keys kind, node (and visit), got {sorted(e)}")
+        kind = _choice(e["kind"], f"{key}[{i}].kind", set(ANOMALY_KINDS))
+        out.append((kind, _number(e["node"], f"{key}[{i}].node", 1, 99, integer=True),
+                    _number(e.get("visit", 0), f"{key}[{i}].visit", 0, 1000, integer=True)))
+    return tuple(out)
+
+
 def _probabilities(value, key):
     """``{node id: {kind: p}}`` -> sorted tuple of (node, kind, p)."""
     value = _mapping(value, key)
@@ -468,8 +484,9 @@ class AnomalyConfig(_Section):
     ``scenario``: ``none`` (only :meth:`Simulator.inject`), ``random`` (per node visit, each
     class with ``probabilities[node][kind]``, at most ``max_per_trial``), or a named set
     (``exp3``, ``exp3_wc``; one labelled anomaly per trial: entry ``scenario_index`` of the
-    set, or drawn from the seed if -1, at visit ``visit`` of its node, drawn if -1).
-    Delays are fractions of the node's trajectory duration.
+    set, or drawn from the seed if -1, at visit ``visit`` of its node, drawn if -1), or ``list``
+    (every ``entries`` item ``{kind, node, visit}``: that class at that visit of that node; visits
+    count re-enactments too).  Delays are fractions of the node's trajectory duration.
     """
     enabled: bool = False
     scenario: str = "none"
@@ -479,6 +496,7 @@ class AnomalyConfig(_Section):
     probabilities: Tuple = (
         (1, "HC", 0.1), (2, "HC", 0.05), (2, "NO", 0.1), (2, "TC", 0.1), (3, "HC", 0.05), (3, "OS", 0.1),
         (4, "HC", 0.05), (4, "OS", 0.1), (4, "WC", 0.05), (5, "HC", 0.1))
+    entries: Tuple = ()
     monitor_timeout: float = 15.0
     hc_delay: Tuple[float, float] = (0.1, 0.75)
     hc_force: Tuple[float, float] = (10.0, 45.0)
@@ -506,11 +524,12 @@ class AnomalyConfig(_Section):
 
     _CHECKS = {
         "enabled": _boolean,
-        "scenario": lambda v, k: _choice(v, k, {"none", "random", "exp3", "exp3_wc"}),
+        "scenario": lambda v, k: _choice(v, k, {"none", "random", "exp3", "exp3_wc", "list"}),
         "scenario_index": lambda v, k: _number(v, k, -1, 1000, integer=True),
         "visit": lambda v, k: _number(v, k, -1, 1000, integer=True),
         "max_per_trial": lambda v, k: _number(v, k, 0, 1000, integer=True),
         "probabilities": _probabilities,
+        "entries": _entries,
         "monitor_timeout": _pos(hi=600.0),
         "hc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "hc_force": lambda v, k: _interval(v, k, 0.0, 500.0),

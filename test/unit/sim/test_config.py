@@ -78,3 +78,19 @@ def test_object_specs_match_the_paper():
     assert min(volumes) >= 3.2e-4 - 1e-9 and max(volumes) <= 1e-3 + 1e-9
     assert {o.shape for o in cfg.objects} == {"box", "bottle"}
     assert len({o.tag_id for o in cfg.objects}) == 6
+
+
+def test_a_list_scenario_plans_every_entry_at_its_visit():
+    import numpy as np
+    import pytest
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.sim.anomalies import AnomalyPlan
+    from smach_recovery.sim.config import AnomalyConfig
+    cfg = AnomalyConfig.from_dict({"enabled": True, "scenario": "list", "entries": [
+        {"kind": "HC", "node": 1, "visit": 1}, {"kind": "OS", "node": 3}]}, "anomalies")
+    plan = AnomalyPlan.from_config(cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    assert plan.select(1, 0, rng) == [] and plan.select(1, 1, rng) == [("HC", {})]
+    assert plan.select(3, 0, rng) == [("OS", {})]
+    with pytest.raises(ConfigError, match="entries"):
+        AnomalyConfig.from_dict({"scenario": "list", "entries": [{"kind": "XX", "node": 1}]}, "anomalies")
