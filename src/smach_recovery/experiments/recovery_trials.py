@@ -18,22 +18,11 @@ import time
 
 import numpy as np
 
+from ..task.anomaly import EARLY, LATE, true_label_of
+
 __all__ = ["run_recovery_trial", "true_label_of", "RECOVERY_MODALITIES", "EARLY", "LATE"]
 
 RECOVERY_MODALITIES = ("perfect", "imperfect", "none")
-#: a flag belongs to a true anomaly whose onset is at most EARLY s after and LATE s before it
-EARLY, LATE = 0.25, 2.0
-
-
-def true_label_of(flag_stamp, anomalies, early=EARLY, late=LATE):
-    """The label of the latest true anomaly with ``onset - early <= stamp <= onset + late``
-    (``anomalies``: records with ``onset`` and ``label``), or None (a false positive)."""
-    best = None
-    for a in anomalies:
-        onset = float(a.onset if hasattr(a, "onset") else a["onset"])
-        if onset - early <= flag_stamp <= onset + late and (best is None or onset > best[0]):
-            best = (onset, a.label if hasattr(a, "label") else a["label"])
-    return None if best is None else best[1]
 
 
 def _executions(tag_log, t_end):

@@ -67,6 +67,7 @@ class InProcessIntrospection:
         self.max_wait = float(max_wait)
         self._t, self._X, self._n = [], [], []
         self.flags = []                    # every AnomalyFlag raised, in order
+        self._tags_len, self._tag_t, self._tag_v = -1, None, None
 
     # ------------------------------------------------------------------ the feature node's part
     def on_batch(self, batch, _tag=None):
@@ -74,8 +75,12 @@ class InProcessIntrospection:
         rows = self.stream.poll()
         if not len(rows.t):
             return
-        tag_t, tag_v = zip(*self.robot.tag_log)
-        nodes = node_ids_at(np.array(tag_t), np.array(tag_v), rows.t)
+        log = self.robot.tag_log
+        if len(log) != self._tags_len:            # the tag log only grows: rebuild on a change only
+            self._tags_len = len(log)
+            self._tag_t = np.array([c[0] for c in log], float)
+            self._tag_v = np.array([c[1] for c in log], np.int64)
+        nodes = node_ids_at(self._tag_t, self._tag_v, rows.t)
         self._t.append(rows.t)
         self._X.append(rows.X)
         self._n.append(nodes)

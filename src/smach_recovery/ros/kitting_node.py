@@ -34,8 +34,7 @@ from ..io import write_json
 from ..skills import SkillLibrary
 from ..task.graph import TASK_DONE, TaskGraph
 from ..task.kitting import kitting_graph
-from ..experiments.recovery_trials import true_label_of
-from ..task.anomaly import FlagWatch
+from ..task.anomaly import FlagWatch, true_label_of
 from ..task.recovery_state import RecoveryRuntime, timeline_line
 from ..task.runner import recovery_options, run_graph, runtime_from_config
 from . import names

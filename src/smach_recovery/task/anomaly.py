@@ -18,16 +18,30 @@ Pure Python and thread-safe: no ROS.
 
 import math
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Callable, List, Optional, Protocol
 
 from ..errors import SmachRecoveryError
 
-__all__ = ["AnomalyFlag", "FlagWatch", "ClassifiedAnomaly", "Classifier", "Critic", "ClassificationError",
+__all__ = ["true_label_of", "EARLY", "LATE", "AnomalyFlag", "FlagWatch", "ClassifiedAnomaly", "Classifier", "Critic", "ClassificationError",
            "ANOMALY_TAG"]
 
 #: the skill tag while the robot handles an anomaly (the original stack's -1)
 ANOMALY_TAG = -1
+#: a flag belongs to a true anomaly whose onset is at most EARLY s after and LATE s before it
+EARLY, LATE = 0.25, 2.0
+
+
+def true_label_of(flag_stamp, anomalies, early=EARLY, late=LATE):
+    """The label of the latest true anomaly with ``onset - early <= stamp <= onset + late``
+    (``anomalies``: records with ``onset`` and ``label``), or None (a false positive)."""
+    best = None
+    for a in anomalies:
+        onset = float(a.onset if hasattr(a, "onset") else a["onset"])
+        if onset - early <= flag_stamp <= onset + late and (best is None or onset > best[0]):
+            best = (onset, a.label if hasattr(a, "label") else a["label"])
+    return None if best is None else best[1]
 
 
 class ClassificationError(SmachRecoveryError):
@@ -68,7 +82,6 @@ class FlagWatch:
     """
 
     def __init__(self, grace=0.5, clock=None):
-        import time
         self.grace = float(grace)
         self._clock = clock or time.monotonic
         self._lock = threading.Lock()

@@ -253,5 +253,4 @@ class AnomalyHandling(smach.State):
         if d.action in ("teach", "ask"):
             ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: teaching adaptive nodes is not "
                                             f"available yet")
-            return HALT
         return HALT
