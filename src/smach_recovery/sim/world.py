@@ -238,6 +238,7 @@ class World:
             support = self._support(xy, half, self.box_origin[2], (IN_BOX,), name)
             status = IN_BOX
         else:
+            xy = self._clear_of_box(xy, self.footprint_half(spec, yaw - self.box_yaw))
             support = self._support(xy, half, self.table_z, (IN_BIN, ON_TABLE), name)
             status = IN_BIN if self.in_bin(xy) else ON_TABLE
         z_land = support + spec.size[2] / 2
@@ -249,6 +250,27 @@ class World:
         obj.fall_target = np.concatenate([[xy[0], xy[1], z_land], yaw_quat(yaw)])
         obj.fall_status = status
         self.set_status(name, FALLING)
+
+    #: m left between an object that falls beside the box and the box walls' collision slabs:
+    #: it bounces off the wall's top edge, and the open fingers (up to ~6 cm from the centre of
+    #: an object >= 6 cm wide) still fit beside it
+    BOX_LANDING_CLEARANCE = 0.04
+
+    def _clear_of_box(self, xy, half_box):
+        """``xy`` moved out of the box walls (as they collide: slabs ``wall_collision_thickness``
+        thick) for an object falling beside the box with half extents ``half_box`` in the box
+        frame: it slides off the wall it would straddle, to the outside, along the axis it is
+        farther out on -- no object rests inside a wall."""
+        box = self.cfg.box
+        t = max(box.wall_thickness, box.wall_collision_thickness)
+        local = self.box_R[:2, :2].T @ (np.asarray(xy, float) - self.box_origin[:2])
+        reach = self.box_inner / 2 + t + half_box
+        if not np.all(np.abs(local) < reach):
+            return xy
+        axis = int(np.argmax(np.abs(local) - self.box_inner / 2))
+        local = local.copy()
+        local[axis] = math.copysign(reach[axis] + self.BOX_LANDING_CLEARANCE, local[axis] or 1.0)
+        return self.box_origin[:2] + self.box_R[:2, :2] @ local
 
     def _support(self, xy, half, base_z, statuses, exclude):
         top = base_z

@@ -25,6 +25,7 @@ class TaskContext:
     objects_packed: int = 0
     current_object: Optional[str] = None
     grasp_pose: Optional[np.ndarray] = None      # pose at which the current object was grasped
+    hover_grasp: Optional[np.ndarray] = None     # the grasp pose pre_pick hovered over (the object then)
     held_object_size: Optional[np.ndarray] = None
     goals: Dict[int, np.ndarray] = field(default_factory=dict)  # last goal per node id
     history: List[NodeRecord] = field(default_factory=list)

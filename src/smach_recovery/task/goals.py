@@ -60,7 +60,9 @@ class PrePickGoal(GoalRule):
     def goal(self, provider, ctx):
         name = provider.next_object()
         ctx.current_object = name
-        return provider.hover_above(provider.grasp_pose(name))
+        grasp = provider.grasp_pose(name)
+        ctx.hover_grasp = grasp
+        return provider.hover_above(grasp)
 
 
 class PickGoal(GoalRule):

@@ -62,6 +62,7 @@ class NodeRuntime:
     recovery: object = None              # RecoveryRuntime or None (nominal machine: flags do nothing)
     rejoin_tolerance: float = 0.01       # m: a re-enacted node farther from its nominal path transits first
     rejoin_far: float = 0.05             # m: ... and farther than this rejoins at or above the transit height
+    rejoin_turn: float = 0.05            # rad: ... or turned more than this from it
 
 
 class NominalNode(smach.State):
@@ -181,9 +182,12 @@ class NominalNode(smach.State):
                 return ANOMALY, "", None
             tracked = ctx.current_object
             goal = self.get_pose_goal(ctx)
-            if self.spec.goal_rule == "pick" and tracked is not None and ctx.current_object != tracked:
-                # the tracked object is gone and the goal rule chose another: approach the new one
-                # through its own hover pose (a rejoin), not diagonally from the old one's
+            if self.spec.goal_rule == "pick" and tracked is not None and (
+                    ctx.current_object != tracked
+                    or (ctx.hover_grasp is not None and not _same_goal(ctx.hover_grasp, goal))):
+                # the tracked object is gone and the goal rule chose another, or it was moved (a
+                # knock) since pre_pick hovered over it: approach it through its own hover pose
+                # now (a rejoin), not diagonally from the hover over where it was
                 ctx.reenacting.add(self.name)
         else:
             goal = np.asarray(resume, dtype=float)     # a false alarm: on toward the same goal
@@ -268,14 +272,22 @@ class NominalNode(smach.State):
         if self.spec.on_exit_gripper in ("close", "open"):
             k = 0              # an approach (a grasp, a placement) re-starts from its approach pose
         k = min(k, len(times) - 2) if len(times) > 1 else 0
-        if dist[k] > rt.rejoin_tolerance:
+        turn = quat_angle(np.asarray(start[3:], float), poses[k, 3:])
+        if k == 0 and dist[0] <= rt.rejoin_tolerance and turn <= rt.rejoin_turn:
+            # at the skill's start already (within the tolerance): the skill runs from the pose
+            # the arm is in, like a nominal run -- a rollout starting a few mm away would make
+            # the impedance controller jerk the arm onto it, a transient its model never saw
+            return self.plan(start, goal)
+        if dist[k] > rt.rejoin_tolerance or turn > rt.rejoin_turn:
             rt.robot.set_active_tag(RECOVERY_TAG_BASE + self.node_id)
             t_tr, p_tr = _transit(start, poses[k], min(0.25, rt.max_linear_speed))
             self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
             rt.robot.set_active_tag(self.node_id)
-        rest_t, rest_p = times[k:] - times[k], poses[k:]
+            start = rt.robot.current_pose()
+        rest_t, rest_p = times[k:] - times[k], poses[k:].copy()
         if k > 0:
             rest_t = _ramped(rest_t)     # mid-way: start from rest, not at the rollout's speed there
+        rest_p = _blend_from(start, rest_t, rest_p)
         if len(rest_t) < 2:
             rest_t, rest_p = np.array([0.0, 0.3]), np.vstack([poses[-1], poses[-1]])
         return rest_t, rest_p
@@ -299,6 +311,20 @@ class NominalNode(smach.State):
 def _same_goal(a, b, tol=0.02, angle=0.1):
     """Two goal poses within ``tol`` m and ``angle`` rad (the interrupted run's start still fits)."""
     return bool(np.linalg.norm(np.asarray(a[:3]) - np.asarray(b[:3])) <= tol and quat_angle(a[3:], b[3:]) <= angle)
+
+
+def _blend_from(start, times, poses, blend=0.5):
+    """``poses`` shifted so they begin exactly at ``start``'s position, the offset fading out
+    (smoothstep) over the first ``blend`` s: a rollout rejoined within the tolerance, or after a
+    transit that stopped a few mm short, does not jerk the arm onto its first point."""
+    offset = np.asarray(start[:3], float) - poses[0, :3]
+    if not np.any(offset) or len(times) == 0:
+        return poses
+    s = np.clip(np.asarray(times, float) / blend, 0.0, 1.0)
+    fade = 1.0 - s * s * (3.0 - 2.0 * s)
+    out = poses.copy()
+    out[:, :3] += fade[:, None] * offset
+    return out
 
 
 def _ramped(times, ramp=0.6, floor=0.05):

@@ -141,3 +141,30 @@ def test_object_info_and_box_geometry():
     box = sim.box_pose()
     assert box[1] < -0.3 and box[2] == pytest.approx(sim.cfg.world.table_z + sim.cfg.world.box.floor_thickness)
     assert sim.object_poses() == {}
+
+
+def test_an_object_dropped_onto_the_box_wall_lands_beside_it_clear_of_the_wall():
+    # released straddling the box's +y wall (centre just outside it): it may not rest inside the
+    # wall's collision slab, and the open fingers must fit between it and the wall
+    sim, robot = sim_with_object("cracker_box")
+    pick(robot, "cracker_box")
+    box = sim.cfg.world.box
+    wall_out = box.position[1] + box.inner_size[1] / 2 + box.wall_thickness
+    over = sim.endpoint_pose()
+    over[:2] = [box.position[0] + 0.02, wall_out + 0.012]
+    robot.execute_trajectory([2.0], [over])
+    robot.set_gripper(0.1)
+    robot.wait(1.0)
+    assert sim.world_summary()["objects_dropped"] == ["cracker_box"]
+    landed = sim.object_poses()["cracker_box"]
+    half_y = sim.world.footprint_half(sim.object_info("cracker_box"), 0.0)[1]
+    slab = max(box.wall_thickness, box.wall_collision_thickness)
+    clear = landed[1] - half_y - (box.position[1] + box.inner_size[1] / 2 + slab)
+    assert clear >= sim.world.BOX_LANDING_CLEARANCE - 0.005
+    assert landed[0] == pytest.approx(over[0], abs=0.01)          # slid off across the wall only
+    # nothing of the box collides with the object where it rests
+    centres, rots, halves, names = sim.world.obstacles()
+    walls = [i for i, n in enumerate(names) if n.startswith("box")]
+    lo, hi = sim.world.obstacle_aabbs()
+    k = names.index("cracker_box")
+    assert not any(np.all(lo[i] < hi[k]) and np.all(lo[k] < hi[i]) for i in walls)
