@@ -556,12 +556,16 @@ class AnomalyInjector:
         if action == "knock":
             spec = w.objects[target].spec
             pose, _ = self._tool()
+            # it lands where the co-worker could have put it (the co-worker's placement margin
+            # from every neighbour): knocked against a neighbour, the re-pick would be a tool
+            # collision, a different anomaly
+            margin = float(sim.cfg.coworker.margin)
             for _ in range(200):
                 yaw = float(rng.uniform(-math.pi, math.pi))
                 half = w.footprint_half(spec, yaw)
                 lo, hi = w.bin_min + half, w.bin_max - half
                 xy = rng.uniform(lo, hi)
-                if np.linalg.norm(xy - pose[:2]) > 0.15 and self._free(target, xy, yaw, margin=0.01):
+                if np.linalg.norm(xy - pose[:2]) > 0.15 and self._free(target, xy, yaw, margin=margin):
                     sim.place_object(target, np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2],
                                                              yaw_quat(yaw)]))
                     params["to_xy"] = xy

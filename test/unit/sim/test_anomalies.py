@@ -12,6 +12,7 @@ from smach_recovery.sim.config import ANOMALY_KINDS, AnomalyConfig
 from smach_recovery.task.interfaces import ABORTED
 
 from sim_scenarios import above, grasp_pose, pick, quiet_config, sim_with_object
+from smach_recovery.sim.world import quat_yaw, yaw_quat
 
 
 def _tared_force(batch, tare):
@@ -287,3 +288,26 @@ def test_an_anomaly_fails_the_nominal_task_without_hanging(tmp_path):
     assert outcome == "task_failed" and "without gripping" in ctx.error
     (rec,) = sim.anomaly_log
     assert (rec.label, rec.node_id) == ("NO", 2) and sim.time < 30.0
+
+
+@pytest.mark.parametrize("seed", [3, 11, 12])
+def test_a_knocked_object_lands_where_the_co_worker_could_have_put_it(seed):
+    # a crowded bin: the knocked object keeps the co-worker's placement margin from every
+    # neighbour (against one, the re-pick would be a tool collision, not a re-pick after NO)
+    from smach_recovery.sim.coworker import footprints_overlap
+    sim, robot = sim_with_object("soap_box", seed=seed)
+    w = sim.world
+    for name, xy in (("juice_bottle", (0.60, 0.25)), ("tea_box", (0.78, 0.30)), ("spray_bottle", (0.58, -0.05))):
+        spec = sim.object_info(name)
+        sim.place_object(name, np.concatenate([[xy[0], xy[1], w.table_z + spec.size[2] / 2], yaw_quat(0.2)]))
+    g = _hover(robot, "soap_box")
+    sim.inject("NO", action="knock")
+    robot.execute_trajectory([1.2], [g])
+    robot.set_gripper(0.0)
+    (rec,) = sim.anomaly_log
+    assert rec.params["action"] == "knock"       # there is room in this bin
+    poses = sim.object_poses()
+    fp = lambda n: (poses[n][:2], quat_yaw(poses[n][3:]), np.array(sim.object_info(n).size[:2]) / 2)
+    margin = sim.cfg.coworker.margin
+    for other in ("juice_bottle", "tea_box", "spray_bottle"):
+        assert not footprints_overlap(fp("soap_box"), fp(other), margin - 1e-6), other
