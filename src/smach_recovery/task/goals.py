@@ -174,13 +174,19 @@ class GoalProvider:
             raise GoalError(f"frame '{name}' is not available: {exc}") from None
 
     def object_in_box(self, name):
-        """True if object ``name`` lies in the packaging box now (False if it is not in view)."""
+        """True if object ``name`` lies in the packaging box now (False if it is not in view):
+        over the box floor with its bottom below the wall top -- a tall bottle standing in the box
+        has its centroid above the walls."""
         try:
             pose = self.frames.lookup(self.cell.object_prefix + name)
             box = self.frames.lookup(self.cell.box_frame)
         except LookupError:
             return False
-        return self.cell.in_box(pose[:3], box)
+        bottom = np.asarray(pose[:3], dtype=float).copy()
+        size = self.cell.object_sizes.get(name)
+        if size is not None:
+            bottom[2] -= float(size[2]) / 2
+        return self.cell.in_box(bottom, box)
 
     def objects_in_bin(self):
         """Object names in the bin, in queue order: right to left (ascending y)."""

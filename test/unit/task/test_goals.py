@@ -99,3 +99,17 @@ def test_grasp_closes_across_the_narrow_side():
     assert abs(tool_y[0]) == pytest.approx(1.0, abs=1e-9)
     q = grasp_orientation([1, 0, 0, 0], np.array([0.10, 0.06, 0.1]))
     assert abs(quat_to_matrix(q)[:, 1][1]) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_a_tall_object_standing_in_the_box_is_in_the_box_one_held_above_it_is_not():
+    # a bottle taller than twice the wall: its centroid is above the wall top, its bottom on the floor
+    sizes = {"tall": np.array([0.07, 0.07, 0.26]), "a": np.array([0.06, 0.10, 0.12])}
+    box = pose(0.60, -0.55, -0.20, [1, 0, 0, 0])
+    frames = DictFrames({"packaging_box": box,
+                         "object_tall": pose(0.62, -0.53, -0.20 + 0.13, [1, 0, 0, 0]),
+                         "object_a": pose(0.58, -0.56, -0.20 + 0.10 + 0.06 + 0.05, [1, 0, 0, 0])})
+    goals = make(frames, object_sizes=sizes)
+    assert goals.object_in_box("tall")
+    assert not goals.object_in_box("a")              # carried 5 cm above the wall top
+    frames.poses["object_tall"][:2] = [0.80, 0.10]   # back in the bin
+    assert not goals.object_in_box("tall")
