@@ -51,10 +51,25 @@ def add_parser(sub):
     r.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
     r.add_argument("--bundle", default=None,
                    help="introspection bundle (default test/data/introspection_bundle, trained on seed 0)")
+    e = s.add_parser("real", help="classification on real Baxter recordings (a real-data folder; issue 12)")
+    e.add_argument("--data", required=True, help="folder in the real-data format (e.g. ../shared/realdata-dev)")
+    e.add_argument("--protocol", choices=["ac"], default="ac",
+                   help="ac: per-class models, max log-likelihood, stratified k-fold by recording")
+    e.add_argument("--alloc", choices=("shdp", "hmm"), default="shdp")
+    e.add_argument("--obs", choices=("ar1", "gauss"), default="ar1")
+    e.add_argument("--algo", choices=("memovb", "vb"), default="memovb")
+    e.add_argument("--K", type=int, default=10, help="initial/truncation number of states (default 10)")
+    e.add_argument("--restarts", type=int, default=3, help="restarts per class fit (default 3)")
+    e.add_argument("--no-robust", action="store_true", help="no dead-sensor handling (stuck channels)")
+    e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--out", default=None, help="write the result here (JSON)")
     return p
 
 
 def run(args):
+    if args.evaluate_command == "real":
+        return _run_real(args)
     if args.evaluate_command == "recovery":
         return _run_recovery(args)
     return _run_introspection(args)
@@ -125,4 +140,46 @@ def _run_introspection(args):
         print(f"error: {exc}", file=sys.stderr)
         return 2
     say(f"wrote {args.out}/metrics.json")
+    return 0
+
+
+def _run_real(args):
+    import json
+
+    from ..errors import SmachRecoveryError
+    from ..experiments.realdata import classify_cv, load_realdata
+    from ..hmm.train import fit_algorithm1
+    from ..io import write_json
+
+    if args.K < 1 or args.restarts < 1 or args.folds < 2:
+        print("error: --K and --restarts must be >= 1 and --folds >= 2", file=sys.stderr)
+        return 2
+    params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
+              "robust": not args.no_robust}
+
+    def fit(seqs, label, fold):
+        model, _ = fit_algorithm1(seqs, params, k_splits=1, n_restarts=args.restarts,
+                                  seed=args.seed * 1000 + fold)
+        return model
+
+    t0 = time.monotonic()
+    try:
+        data = load_realdata(args.data)
+        print(f"{args.data}: {json.dumps(data.describe())}", flush=True)
+        res = classify_cv(data.ac, fit, k=args.folds, seed=args.seed,
+                          say=lambda m: print(m, flush=True))
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    res.update(model=params, restarts=args.restarts, data=data.root, wall_seconds=round(time.monotonic() - t0, 1))
+    labels = res["labels"]
+    print(f"AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by recording; "
+          f"left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
+    print("recall: " + ", ".join(f"{l} {100 * res['recall'][l]:.0f} %" for l in labels))
+    print("confusion (rows true, columns predicted): " + " ".join(labels))
+    for t in labels:
+        print(f"  {t:>3} " + " ".join(f"{res['confusion'][t][p]:3d}" for p in labels))
+    if args.out:
+        write_json(args.out, res)
+        print(f"wrote {args.out}")
     return 0

@@ -1,0 +1,198 @@
+"""Real Baxter recordings in the development-split format (``../shared/realdata-dev``): loading,
+and the anomaly-classification protocol on them (issue 12).
+
+Folder format (read its README): ``ac_windows.npz`` + ``.json`` (±2 s windows at 20 Hz, six
+features, one label each), ``ad_trials.npz`` + ``.json`` (the unsuccessful skill executions) and
+``nominal_skill_<tag>.npz`` + ``nominal.json`` (successful executions by skill tag).  JSON files
+are lists with one object per array key.
+
+Classification protocol (:func:`classify_cv`): per-class models, the label of a window is the
+class whose model gives it the highest log-likelihood (the paper's rule); stratified k-fold
+cross-validation *by recording* (every window of one recording is in the same fold, so a model
+never sees its test window's neighbours); features scaled by the training fold's max-abs.
+"""
+
+import os
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from typing import Dict, List
+
+import numpy as np
+
+from ..errors import DataError
+from ..io import read_json, read_npz
+
+__all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
+           "MaxAbsScaler"]
+
+#: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
+LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
+               "object_slip": "OS", "no_object": "NO", "wall_collision": "WC", "false_positive": "FP"}
+
+
+@dataclass
+class RealWindow:
+    key: str
+    X: np.ndarray
+    label: str              # class code (LABEL_CODES) or the raw label when unknown
+    raw_label: str
+    experiment: str          # recording id
+    skill_tag: int
+
+
+@dataclass
+class RealData:
+    root: str
+    ac: List[RealWindow] = field(default_factory=list)
+    ad: List[RealWindow] = field(default_factory=list)
+    nominal: Dict[int, List[RealWindow]] = field(default_factory=dict)
+
+    def describe(self):
+        return {"ac_windows": dict(Counter(w.label for w in self.ac)), "ad_trials": len(self.ad),
+                "nominal": {int(k): len(v) for k, v in sorted(self.nominal.items())},
+                "recordings": len({w.experiment for w in self.ac + self.ad})}
+
+
+def _pairs(root, stem, what):
+    npz, js = os.path.join(root, stem + ".npz"), os.path.join(root, stem + ".json")
+    for p in (npz, js):
+        if not os.path.exists(p):
+            raise DataError(f"{root}: {what} needs {os.path.basename(p)} (is this a real-data folder? see its README)")
+    return read_npz(npz, what), read_json(js, what)
+
+
+def _windows(arrays, meta, source, dim=None):
+    if not isinstance(meta, list):
+        raise DataError(f"{source}: the JSON must be a list of objects, got {type(meta).__name__}")
+    out = []
+    for i, m in enumerate(meta):
+        if not isinstance(m, dict) or "key" not in m:
+            raise DataError(f"{source}: entry {i} has no 'key'")
+        k = str(m["key"])
+        if k not in arrays:
+            raise DataError(f"{source}: entry {k!r} has no array in the .npz")
+        X = np.asarray(arrays[k], dtype=float)
+        if X.ndim != 2 or len(X) < 2 or (dim is not None and X.shape[1] != dim):
+            raise DataError(f"{source}: array {k!r} must be (T >= 2, {dim or 'D'}), got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise DataError(f"{source}: array {k!r} has non-finite values")
+        raw = str(m.get("label", "nominal"))
+        try:
+            tag = int(m.get("skill_tag", -1))
+        except (TypeError, ValueError):
+            raise DataError(f"{source}: entry {k!r} has a non-integer skill_tag {m.get('skill_tag')!r}") from None
+        out.append(RealWindow(k, X, LABEL_CODES.get(raw, raw), raw, str(m.get("experiment", k)), tag))
+        dim = X.shape[1]
+    return out
+
+
+def load_realdata(root):
+    """Load a folder in the development-split format; raises DataError naming what is wrong."""
+    if not os.path.isdir(root):
+        raise DataError(f"real-data folder {root!r} is not a directory")
+    arrays, meta = _pairs(root, "ac_windows", "classification windows")
+    data = RealData(os.path.abspath(root), ac=_windows(arrays, meta, "ac_windows"))
+    dim = data.ac[0].X.shape[1] if data.ac else None
+    if os.path.exists(os.path.join(root, "ad_trials.npz")):
+        arrays, meta = _pairs(root, "ad_trials", "identification trials")
+        data.ad = _windows(arrays, meta, "ad_trials", dim)
+    nom_path = os.path.join(root, "nominal.json")
+    if os.path.exists(nom_path):
+        meta = read_json(nom_path, "nominal executions")
+        by_file = defaultdict(list)
+        for i, m in enumerate(meta if isinstance(meta, list) else []):
+            if not isinstance(m, dict) or "file" not in m:
+                raise DataError(f"nominal.json: entry {i} has no 'file'")
+            by_file[str(m["file"])].append(m)
+        for fname, entries in sorted(by_file.items()):
+            path = os.path.join(root, os.path.basename(fname))
+            if not os.path.exists(path):
+                raise DataError(f"nominal.json names {fname!r}, which is not in {root}")
+            for w in _windows(read_npz(path, "nominal executions"), entries, fname, dim):
+                data.nominal.setdefault(w.skill_tag, []).append(w)
+    return data
+
+
+class MaxAbsScaler:
+    """Per-feature scale by the training data's max |x| (a dead channel keeps scale 1)."""
+
+    def __init__(self, seqs):
+        m = np.max(np.abs(np.vstack(seqs)), axis=0)
+        self.scale = np.where(m > 0, m, 1.0)
+
+    def __call__(self, X):
+        return np.asarray(X, float) / self.scale
+
+
+def folds_by_recording(windows, k=3, seed=0):
+    """Fold index per window: recordings are dealt to ``k`` folds (seeded, largest first) so that
+    each fold's per-class counts stay close to 1/k of the class -- stratified by recording."""
+    if k < 2:
+        raise DataError(f"cross-validation needs k >= 2 folds, got {k}")
+    groups = defaultdict(list)
+    for i, w in enumerate(windows):
+        groups[w.experiment].append(i)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(12,)))
+    names = sorted(groups)
+    order = [names[i] for i in rng.permutation(len(names))]
+    order.sort(key=lambda g: -len(groups[g]))                    # stable: ties keep the seeded order
+    labels = sorted({w.label for w in windows})
+    total = Counter(w.label for w in windows)
+    counts = np.zeros((k, len(labels)))
+    fold = np.empty(len(windows), int)
+    for g in order:
+        c = np.zeros(len(labels))
+        for i in groups[g]:
+            c[labels.index(windows[i].label)] += 1
+        target = np.array([total[l] for l in labels]) / k
+        cost = [np.sum(np.maximum(counts[f] + c - target, 0.0)) + 1e-3 * counts[f].sum() for f in range(k)]
+        f = int(np.argmin(cost))
+        counts[f] += c
+        fold[groups[g]] = f
+    return fold
+
+
+def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
+    """``fit(seqs, label, fold) -> model with score(X)``.  Classes with fewer than ``min_per_class``
+    windows (default ``k``) are left out (listed in the result).  Returns a dict: accuracy,
+    per-class recall, confusion (true -> predicted counts), per-window predictions, fit seconds."""
+    min_per_class = k if min_per_class is None else int(min_per_class)
+    counts = Counter(w.label for w in windows)
+    left_out = {l: n for l, n in counts.items() if n < min_per_class}
+    use = [w for w in windows if w.label not in left_out]
+    labels = sorted({w.label for w in use})
+    if len(labels) < 2:
+        raise DataError(f"classification needs >= 2 classes with >= {min_per_class} windows, got {dict(counts)}")
+    fold = folds_by_recording(use, k, seed)
+    preds = [None] * len(use)
+    fit_s = 0.0
+    for f in range(k):
+        train = [w for w, a in zip(use, fold) if a != f]
+        missing = [l for l in labels if not any(w.label == l for w in train)]
+        if missing:
+            raise DataError(f"fold {f}: no training window of class(es) {missing} (too few recordings)")
+        scale = MaxAbsScaler([w.X for w in train])
+        models = {}
+        for l in labels:
+            t0 = time.perf_counter()
+            models[l] = fit([scale(w.X) for w in train if w.label == l], l, f)
+            fit_s += time.perf_counter() - t0
+        for i, (w, a) in enumerate(zip(use, fold)):
+            if a != f:
+                continue
+            ll = {l: float(models[l].score(scale(w.X))) for l in labels}
+            ll = {l: (v if np.isfinite(v) else -np.inf) for l, v in ll.items()}
+            preds[i] = max(labels, key=lambda l: ll[l])
+        if say:
+            say(f"  fold {f}: {sum(1 for a in fold if a == f)} test windows")
+    conf = {t: {p: 0 for p in labels} for t in labels}
+    for w, p in zip(use, preds):
+        conf[w.label][p] += 1
+    correct = sum(conf[l][l] for l in labels)
+    return {"n": len(use), "k": k, "seed": int(seed), "labels": labels, "left_out": left_out,
+            "accuracy": round(correct / len(use), 4),
+            "recall": {l: round(conf[l][l] / max(1, sum(conf[l].values())), 4) for l in labels},
+            "confusion": conf, "fit_seconds": round(fit_s, 2),
+            "predictions": [{"key": w.key, "experiment": w.experiment, "true": w.label, "pred": p, "fold": int(a)}
+                            for w, p, a in zip(use, preds, fold)]}

@@ -1,0 +1,116 @@
+"""The real-data folder loader and the classification protocol, on a synthetic folder in the
+development split's format (no test depends on the real recordings)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from smach_recovery.errors import DataError
+from smach_recovery.experiments.realdata import (MaxAbsScaler, RealWindow, classify_cv, folds_by_recording,
+                                                 load_realdata)
+
+LABELS = ["human_collision", "object_slip", "tool_collision", "false_positive"]
+
+
+def _folder(tmp_path, n_per=6, seed=0):
+    rng = np.random.default_rng(seed)
+    arrays, meta = {}, []
+    for c, lab in enumerate(LABELS):
+        for i in range(n_per if lab != "false_positive" else 2):
+            k = f"w{c}{i:02d}"
+            X = rng.normal(0, 0.1, (81, 6)) + c          # class c: mean c on every feature
+            X[:, 4] *= 1000.0                             # scales differ by orders of magnitude
+            arrays[k] = X
+            meta.append({"key": k, "label": lab, "skill_tag": 7, "experiment": f"rec{c}{i // 2}"})
+    np.savez(tmp_path / "ac_windows.npz", **arrays)
+    (tmp_path / "ac_windows.json").write_text(json.dumps(meta))
+    nom = {"s000": rng.normal(0, 0.1, (50, 6)), "s001": rng.normal(0, 0.1, (60, 6))}
+    np.savez(tmp_path / "nominal_skill_3.npz", **nom)
+    (tmp_path / "nominal.json").write_text(json.dumps(
+        [{"file": "nominal_skill_3.npz", "key": k, "skill_tag": 3, "experiment": "recN"} for k in nom]))
+    return tmp_path
+
+
+class MeanModel:
+    """A stand-in class model: Gaussian around the training mean (unit variance)."""
+
+    def __init__(self, seqs):
+        self.mu = np.vstack(seqs).mean(axis=0)
+
+    def score(self, X):
+        return float(-0.5 * np.sum((np.asarray(X) - self.mu) ** 2))
+
+
+def test_a_folder_loads_with_class_codes_and_nominal_runs_by_skill(tmp_path):
+    data = load_realdata(_folder(tmp_path))
+    d = data.describe()
+    assert d["ac_windows"] == {"HC": 6, "OS": 6, "TC": 6, "FP": 2}
+    assert d["nominal"] == {3: 2} and d["ad_trials"] == 0
+    assert {w.raw_label for w in data.ac} == set(LABELS)
+
+
+def test_folds_keep_a_recording_together_and_stratify(tmp_path):
+    data = load_realdata(_folder(tmp_path))
+    use = [w for w in data.ac if w.label != "FP"]
+    fold = folds_by_recording(use, k=3, seed=1)
+    by_rec = {}
+    for w, f in zip(use, fold):
+        by_rec.setdefault(w.experiment, set()).add(int(f))
+    assert all(len(s) == 1 for s in by_rec.values())          # a recording is never split
+    for lab in ("HC", "OS", "TC"):
+        per_fold = np.bincount([f for w, f in zip(use, fold) if w.label == lab], minlength=3)
+        assert per_fold.tolist() == [2, 2, 2]                  # 3 recordings of 2 windows: one per fold
+    assert np.array_equal(fold, folds_by_recording(use, k=3, seed=1))   # seeded
+
+
+def test_classification_cv_separates_separable_classes_and_leaves_out_rare_ones(tmp_path):
+    data = load_realdata(_folder(tmp_path))
+    res = classify_cv(data.ac, lambda seqs, label, fold: MeanModel(seqs), k=3, seed=0)
+    assert res["left_out"] == {"FP": 2} and res["labels"] == ["HC", "OS", "TC"]
+    assert res["accuracy"] == 1.0 and res["n"] == 18
+    assert res["confusion"]["HC"] == {"HC": 6, "OS": 0, "TC": 0}
+    # a model that ignores its data cannot do better than chance: the protocol can fail
+    const = classify_cv(data.ac, lambda seqs, label, fold: MeanModel([np.zeros((2, 6))]), k=3, seed=0)
+    assert const["accuracy"] < 0.5
+
+
+def test_the_scaler_uses_the_training_data_only_and_keeps_dead_channels():
+    s = MaxAbsScaler([np.array([[2.0, 0.0, -4.0]]), np.array([[1.0, 0.0, 1.0]])])
+    np.testing.assert_allclose(s(np.array([[2.0, 5.0, 2.0]])), [[1.0, 5.0, 0.5]])
+
+
+def test_bad_folders_name_the_cause(tmp_path):
+    with pytest.raises(DataError, match="not a directory"):
+        load_realdata(str(tmp_path / "missing"))
+    with pytest.raises(DataError, match="ac_windows.npz"):
+        load_realdata(str(tmp_path))
+    _folder(tmp_path)
+    meta = json.loads((tmp_path / "ac_windows.json").read_text())
+    meta[0]["key"] = "nope"
+    (tmp_path / "ac_windows.json").write_text(json.dumps(meta))
+    with pytest.raises(DataError, match="'nope' has no array"):
+        load_realdata(str(tmp_path))
+
+
+def test_a_non_finite_window_is_refused(tmp_path):
+    _folder(tmp_path)
+    arrays = dict(np.load(tmp_path / "ac_windows.npz"))
+    arrays["w000"][3, 2] = np.nan
+    np.savez(tmp_path / "ac_windows.npz", **arrays)
+    with pytest.raises(DataError, match="non-finite"):
+        load_realdata(str(tmp_path))
+
+
+def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_path, capsys):
+    from smach_recovery.cli import main
+    _folder(tmp_path)
+    out = tmp_path / "res.json"
+    rc = main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--no-robust", "--K", "2",
+               "--restarts", "1", "--out", str(out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res["labels"] == ["HC", "OS", "TC"] and res["accuracy"] >= 0.9     # well separated classes
+    assert "AC accuracy" in capsys.readouterr().out
+    assert main(["evaluate", "real", "--data", str(tmp_path / "nope")]) == 2
