@@ -53,8 +53,11 @@ def add_parser(sub):
                    help="introspection bundle (default test/data/introspection_bundle, trained on seed 0)")
     e = s.add_parser("real", help="classification on real Baxter recordings (a real-data folder; issue 12)")
     e.add_argument("--data", required=True, help="folder in the real-data format (e.g. ../shared/realdata-dev)")
-    e.add_argument("--protocol", choices=["ac"], default="ac",
-                   help="ac: per-class models, max log-likelihood, stratified k-fold by recording")
+    e.add_argument("--protocol", choices=["ac", "ad"], default="ac",
+                   help="ac: per-class models, max log-likelihood, stratified k-fold by recording; "
+                        "ad: a nominal model per skill from --train-runs executions, the paper's threshold")
+    e.add_argument("--train-runs", type=int, default=7, help="ad: nominal executions per skill model (default 7)")
+    e.add_argument("--warmup", type=int, default=5, help="ad: steps not flagged at an execution's start")
     e.add_argument("--alloc", choices=("shdp", "hmm"), default="shdp")
     e.add_argument("--obs", choices=("ar1", "gauss"), default="ar1")
     e.add_argument("--algo", choices=("memovb", "vb"), default="memovb")
@@ -147,7 +150,7 @@ def _run_real(args):
     import json
 
     from ..errors import SmachRecoveryError
-    from ..experiments.realdata import classify_cv, load_realdata
+    from ..experiments.realdata import classify_cv, identify, load_realdata
     from ..hmm.train import fit_algorithm1
     from ..io import write_json
 
@@ -166,12 +169,32 @@ def _run_real(args):
     try:
         data = load_realdata(args.data)
         print(f"{args.data}: {json.dumps(data.describe())}", flush=True)
-        res = classify_cv(data.ac, fit, k=args.folds, seed=args.seed,
-                          say=lambda m: print(m, flush=True))
+        if args.protocol == "ad":
+            if args.train_runs < 2 or args.warmup < 0:
+                print("error: --train-runs must be >= 2 and --warmup >= 0", file=sys.stderr)
+                return 2
+            res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
+                           warmup=args.warmup, seed=args.seed, say=lambda m: print(m, flush=True))
+        else:
+            res = classify_cv(data.ac, fit, k=args.folds, seed=args.seed,
+                              say=lambda m: print(m, flush=True))
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     res.update(model=params, restarts=args.restarts, data=data.root, wall_seconds=round(time.monotonic() - t0, 1))
+    if args.protocol == "ad":
+        t = res["total"]
+        print(f"AD accuracy / precision / recall {t['accuracy']} / {t['precision']} / {t['recall']} "
+              f"(TP {t['TP']} FP {t['FP']} FN {t['FN']} TN {t['TN']}; flagged before the alarm {t['early']}); "
+              f"skipped skills {res['skipped'] or 'none'}")
+        for tag, v in res["per_skill"].items():
+            print(f"  skill {tag}: trained on {v['trained_on']}{' (< 7)' if v['below_paper_runs'] else ''}, "
+                  f"acc {v['accuracy']} prec {v['precision']} rec {v['recall']} "
+                  f"(TP {v['TP']} FP {v['FP']} FN {v['FN']} TN {v['TN']}), fit {v['fit_seconds']} s")
+        if args.out:
+            write_json(args.out, res)
+            print(f"wrote {args.out}")
+        return 0
     labels = res["labels"]
     print(f"AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by recording; "
           f"left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")

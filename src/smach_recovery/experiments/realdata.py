@@ -10,13 +10,16 @@ Classification protocol (:func:`classify_cv`): per-class models, the label of a 
 class whose model gives it the highest log-likelihood (the paper's rule); stratified k-fold
 cross-validation *by recording* (every window of one recording is in the same fold, so a model
 never sees its test window's neighbours); features scaled by the training fold's max-abs.
+
+Identification protocol (:func:`identify`): a nominal model per skill from N of its successful
+executions, the paper's threshold, and the detector run over the other executions.
 """
 
 import os
 import time
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -24,7 +27,7 @@ from ..errors import DataError
 from ..io import read_json, read_npz
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
-           "MaxAbsScaler"]
+           "identify", "MaxAbsScaler"]
 
 #: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
 LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
@@ -39,6 +42,7 @@ class RealWindow:
     raw_label: str
     experiment: str          # recording id
     skill_tag: int
+    anomaly_row: Optional[int] = None    # the original system's alarm row (unsuccessful executions)
 
 
 @dataclass
@@ -82,7 +86,9 @@ def _windows(arrays, meta, source, dim=None):
             tag = int(m.get("skill_tag", -1))
         except (TypeError, ValueError):
             raise DataError(f"{source}: entry {k!r} has a non-integer skill_tag {m.get('skill_tag')!r}") from None
-        out.append(RealWindow(k, X, LABEL_CODES.get(raw, raw), raw, str(m.get("experiment", k)), tag))
+        row = m.get("anomaly_row")
+        row = int(row) if isinstance(row, (int, float)) and not isinstance(row, bool) else None
+        out.append(RealWindow(k, X, LABEL_CODES.get(raw, raw), raw, str(m.get("experiment", k)), tag, row))
         dim = X.shape[1]
     return out
 
@@ -196,3 +202,69 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
             "confusion": conf, "fit_seconds": round(fit_s, 2),
             "predictions": [{"key": w.key, "experiment": w.experiment, "true": w.label, "pred": p, "fold": int(a)}
                             for w, p, a in zip(use, preds, fold)]}
+
+
+def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None):
+    """Anomaly identification per skill (the paper's protocol): a nominal model per skill tag
+    from ``train_runs`` of its successful executions (seeded choice; fewer when the skill has
+    fewer, down to ``min_runs``, said in the result), the paper's threshold (min ∇L − range/2 over
+    the training executions), then every other nominal execution of the skill and every
+    unsuccessful one (``data.ad``) run through the detector.  Execution level: an unsuccessful
+    execution flagged anywhere is TP (``early`` counts those flagged before its alarm row), not
+    flagged FN; a held-out nominal one flagged is FP, else TN.  ``fit(seqs, tag) -> model``.
+    Executions of skills without enough nominal runs are counted in ``skipped``."""
+    from ..introspection.detector import ForwardGradientDetector, PaperRule
+
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(13,)))
+    tags = sorted(set(data.nominal) | {w.skill_tag for w in data.ad})
+    per, skipped = {}, {}
+    for tag in tags:
+        nominal = list(data.nominal.get(tag, []))
+        anomalous = [w for w in data.ad if w.skill_tag == tag]
+        n_train = min(int(train_runs), len(nominal) - 1)
+        if n_train < int(min_runs):
+            skipped[str(tag)] = {"nominal": len(nominal), "anomalous": len(anomalous)}
+            continue
+        pick = set(rng.choice(len(nominal), n_train, replace=False).tolist())
+        train = [w.X for i, w in enumerate(nominal) if i in pick]
+        held = [w for i, w in enumerate(nominal) if i not in pick]
+        scale = MaxAbsScaler(train)
+        t0 = time.perf_counter()
+        model = fit([scale(x) for x in train], tag)
+        fit_s = time.perf_counter() - t0
+        det = ForwardGradientDetector.fit(model, [scale(x) for x in train], PaperRule(), warmup,
+                                          min_runs=n_train, window=window)
+        c = Counter()
+        for w in anomalous:
+            _g, at = det.run(scale(w.X))
+            c["TP" if at is not None else "FN"] += 1
+            alarm = _alarm_row(w)
+            if at is not None and alarm is not None and at < alarm - 10:
+                c["early"] += 1
+        for w in held:
+            _g, at = det.run(scale(w.X))
+            c["FP" if at is not None else "TN"] += 1
+        per[str(tag)] = dict(_ad_ratios(c), trained_on=n_train, below_paper_runs=n_train < 7,
+                             threshold=round(float(det.threshold), 4), fit_seconds=round(fit_s, 2))
+        if say:
+            say(f"  skill {tag}: trained on {n_train}, {dict(c)}")
+    total = Counter()
+    for v in per.values():
+        for k in ("TP", "FP", "FN", "TN", "early"):
+            total[k] += v[k]
+    return {"per_skill": per, "total": _ad_ratios(total), "skipped": skipped, "train_runs": int(train_runs),
+            "seed": int(seed), "warmup": int(warmup), "window": int(window)}
+
+
+def _alarm_row(w):
+    return w.anomaly_row
+
+
+def _ad_ratios(c):
+    tp, fp, fn, tn = (c.get(k, 0) for k in ("TP", "FP", "FN", "TN"))
+    n = tp + fp + fn + tn
+
+    def div(a, b):
+        return None if b == 0 else round(a / b, 4)
+    return {"TP": tp, "FP": fp, "FN": fn, "TN": tn, "early": c.get("early", 0), "accuracy": div(tp + tn, n),
+            "precision": div(tp, tp + fp), "recall": div(tp, tp + fn)}

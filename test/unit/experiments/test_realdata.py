@@ -114,3 +114,43 @@ def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_pat
     assert res["labels"] == ["HC", "OS", "TC"] and res["accuracy"] >= 0.9     # well separated classes
     assert "AC accuracy" in capsys.readouterr().out
     assert main(["evaluate", "real", "--data", str(tmp_path / "nope")]) == 2
+
+
+def _with_ad(tmp_path, seed=0):
+    """Skill 3: 12 smooth nominal executions; 4 unsuccessful ones with a force step at row 40."""
+    rng = np.random.default_rng(seed)
+    _folder(tmp_path)
+    t = np.linspace(0, 1, 60)[:, None]
+    base = lambda: np.hstack([np.sin(3 * t) + rng.normal(0, 0.02, (60, 1)) for _ in range(6)])
+    nom = {f"s{i:03d}": base() for i in range(12)}
+    np.savez(tmp_path / "nominal_skill_3.npz", **nom)
+    (tmp_path / "nominal.json").write_text(json.dumps(
+        [{"file": "nominal_skill_3.npz", "key": k, "skill_tag": 3, "experiment": f"r{k}"} for k in nom]))
+    ad = {}
+    for i in range(4):
+        X = base()
+        X[40:, 0] += 3.0                                   # a collision: the force jumps and stays
+        ad[f"a{i:03d}"] = X
+    np.savez(tmp_path / "ad_trials.npz", **ad)
+    (tmp_path / "ad_trials.json").write_text(json.dumps(
+        [{"key": k, "label": "human_collision", "skill_tag": 3, "experiment": f"x{k}", "anomaly_row": 40}
+         for k in ad]))
+    return tmp_path
+
+
+def test_identification_flags_the_unsuccessful_executions_and_not_the_held_out_nominal_ones(tmp_path):
+    from smach_recovery.experiments.realdata import identify
+    from smach_recovery.hmm.train import fit_algorithm1
+    data = load_realdata(_with_ad(tmp_path))
+    assert data.ad[0].anomaly_row == 40
+
+    def fit(seqs, tag):
+        return fit_algorithm1(seqs, {"alloc": "hmm", "obs": "gauss", "n_states": 3, "robust": False},
+                              k_splits=1, n_restarts=1, seed=0)[0]
+
+    res = identify(data, fit, train_runs=7, seed=0)
+    s3 = res["per_skill"]["3"]
+    assert s3["trained_on"] == 7 and not s3["below_paper_runs"]
+    assert (s3["TP"], s3["FN"]) == (4, 0) and s3["TN"] + s3["FP"] == 5 and s3["FP"] <= 1
+    assert s3["early"] == 0                                 # nothing flagged before the step
+    assert res["total"]["recall"] == 1.0
