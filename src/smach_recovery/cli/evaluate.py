@@ -58,10 +58,13 @@ def add_parser(sub):
                         "ad: a nominal model per skill from --train-runs executions, the paper's threshold")
     e.add_argument("--train-runs", type=int, default=7, help="ad: nominal executions per skill model (default 7)")
     e.add_argument("--warmup", type=int, default=5, help="ad: steps not flagged at an execution's start")
+    e.add_argument("--peer", choices=["ours", "hmmlearn"], default="ours",
+                   help="ours: the project's HMM (the flags below); hmmlearn: GaussianHMM, full covariance, "
+                        "--K states (default 5 for it), --restarts seeded restarts")
     e.add_argument("--alloc", choices=("shdp", "hmm"), default="shdp")
     e.add_argument("--obs", choices=("ar1", "gauss"), default="ar1")
     e.add_argument("--algo", choices=("memovb", "vb"), default="memovb")
-    e.add_argument("--K", type=int, default=10, help="initial/truncation number of states (default 10)")
+    e.add_argument("--K", type=int, default=None, help="(initial/truncation) number of states (default 10; 5 for hmmlearn)")
     e.add_argument("--restarts", type=int, default=3, help="restarts per class fit (default 3)")
     e.add_argument("--no-robust", action="store_true", help="no dead-sensor handling (stuck channels)")
     e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
@@ -150,17 +153,24 @@ def _run_real(args):
     import json
 
     from ..errors import SmachRecoveryError
-    from ..experiments.realdata import classify_cv, identify, load_realdata
+    from ..experiments.realdata import HmmlearnPeer, classify_cv, identify, load_realdata
     from ..hmm.train import fit_algorithm1
     from ..io import write_json
 
+    if args.K is None:
+        args.K = 5 if args.peer == "hmmlearn" else 10
     if args.K < 1 or args.restarts < 1 or args.folds < 2:
         print("error: --K and --restarts must be >= 1 and --folds >= 2", file=sys.stderr)
         return 2
-    params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
-              "robust": not args.no_robust}
+    if args.peer == "hmmlearn":
+        params = {"peer": "hmmlearn GaussianHMM", "covariance_type": "full", "n_states": args.K}
+    else:
+        params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
+                  "robust": not args.no_robust}
 
     def fit(seqs, label, fold):
+        if args.peer == "hmmlearn":
+            return HmmlearnPeer(seqs, n_states=args.K, restarts=args.restarts, seed=args.seed * 1000 + fold)
         model, _ = fit_algorithm1(seqs, params, k_splits=1, n_restarts=args.restarts,
                                   seed=args.seed * 1000 + fold)
         return model

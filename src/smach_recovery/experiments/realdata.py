@@ -27,7 +27,7 @@ from ..errors import DataError
 from ..io import read_json, read_npz
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
-           "identify", "MaxAbsScaler"]
+           "identify", "MaxAbsScaler", "HmmlearnPeer"]
 
 #: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
 LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
@@ -268,3 +268,77 @@ def _ad_ratios(c):
         return None if b == 0 else round(a / b, 4)
     return {"TP": tp, "FP": fp, "FN": fn, "TN": tn, "early": c.get("early", 0), "accuracy": div(tp + tn, n),
             "precision": div(tp, tp + fp), "recall": div(tp, tp + fn)}
+
+
+class HmmlearnPeer:
+    """hmmlearn's ``GaussianHMM`` (the peer of the benchmark): ``n_states`` states, full
+    covariances, best of ``restarts`` seeded EM fits by training log-likelihood; ``score(X)`` is
+    its log-likelihood.  A small diagonal floor (``min_covar``) keeps a dead channel finite."""
+
+    def __init__(self, seqs, n_states=5, restarts=3, seed=0, n_iter=100, covariance_type="full"):
+        try:
+            from hmmlearn.hmm import GaussianHMM
+        except ImportError as exc:          # tools/setup.sh installs it (requirements.txt)
+            raise DataError(f"the hmmlearn peer needs the hmmlearn package ({exc}); run tools/setup.sh") from None
+        X = np.vstack(seqs)
+        lengths = [len(s) for s in seqs]
+        n = int(min(n_states, max(1, len(X) // 10)))
+        best, best_ll = None, -np.inf
+        for r in range(int(restarts)):
+            m = GaussianHMM(n_components=n, covariance_type=covariance_type, n_iter=int(n_iter),
+                            random_state=int(seed) * 100 + r, min_covar=1e-4)
+            try:
+                m.fit(X, lengths)
+                ll = float(m.score(X, lengths))
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            if np.isfinite(ll) and ll > best_ll:
+                best, best_ll = m, ll
+        if best is None:
+            raise DataError(f"hmmlearn GaussianHMM: no restart of {restarts} converged on {len(seqs)} sequences")
+        self.model = best
+
+    def score(self, X):
+        try:
+            return float(self.model.score(np.asarray(X, float)))
+        except (ValueError, np.linalg.LinAlgError):
+            return -np.inf
+
+
+class _FullGaussKernel:
+    """Per-state full-covariance Gaussian log densities for :class:`OnlineFilter` (no memory)."""
+
+    def __init__(self, means, covars):
+        self.means = np.asarray(means, float)
+        chol = np.linalg.cholesky(np.asarray(covars, float))
+        self.chol_inv = np.linalg.inv(chol)
+        D = self.means.shape[1]
+        self.const = -0.5 * D * np.log(2 * np.pi) - np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+
+    def reset(self):
+        pass
+
+    def step_log_b(self, x, out):
+        z = np.einsum("kij,kj->ki", self.chol_inv, np.asarray(x, float)[None, :] - self.means)
+        out[:] = self.const - 0.5 * np.einsum("ki,ki->k", z, z)
+        return out
+
+
+def _peer_online_filter(self):
+    from ..hmm.forward import OnlineFilter
+    m = self.model
+    with np.errstate(divide="ignore"):
+        return OnlineFilter(np.log(m.startprob_), m.transmat_, _FullGaussKernel(m.means_, m.covars_))
+
+
+def _peer_forward_gradient(self, X, lengths=None):
+    f = self.online_filter()
+    g = np.empty(len(X))
+    for i, x in enumerate(np.asarray(X, float)):
+        f.step(x)
+        g[i] = f.grad
+    return [g]
+
+
+HmmlearnPeer.online_filter = _peer_online_filter
+HmmlearnPeer.forward_gradient = _peer_forward_gradient

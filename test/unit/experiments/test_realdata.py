@@ -154,3 +154,19 @@ def test_identification_flags_the_unsuccessful_executions_and_not_the_held_out_n
     assert (s3["TP"], s3["FN"]) == (4, 0) and s3["TN"] + s3["FP"] == 5 and s3["FP"] <= 1
     assert s3["early"] == 0                                 # nothing flagged before the step
     assert res["total"]["recall"] == 1.0
+
+
+def test_the_hmmlearn_peer_filters_online_to_its_own_likelihood_and_classifies(tmp_path, capsys):
+    from smach_recovery.cli import main
+    from smach_recovery.experiments.realdata import HmmlearnPeer
+    rng = np.random.default_rng(0)
+    seqs = [np.cumsum(rng.normal(size=(60, 3)), axis=0) * 0.1 for _ in range(4)]
+    peer = HmmlearnPeer(seqs, n_states=3, restarts=2, seed=1)
+    X = seqs[0] + 0.05
+    np.testing.assert_allclose(peer.forward_gradient(X)[0].sum(), peer.score(X), rtol=1e-9)
+    _folder(tmp_path)
+    out = tmp_path / "peer.json"
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--peer", "hmmlearn", "--K", "2", "--restarts", "1",
+                 "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["model"]["peer"].startswith("hmmlearn") and res["accuracy"] >= 0.9
