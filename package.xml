@@ -36,6 +36,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-redis</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>   <!-- figures of the introspection evaluation -->
+  <exec_depend>python3-sklearn</exec_depend>      <!-- for hmmlearn (PyPI, requirements.txt): the real-data benchmark's peer -->
   <!-- the executive; here it comes from PyPI standalone-smach (requirements.txt), which
        installs the same `smach` module as the ROS package -->
   <exec_depend>smach</exec_depend>

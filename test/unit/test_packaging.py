@@ -37,9 +37,10 @@ DEPENDENCY_KEYS = {
     "std_msgs": "std_msgs",
     "std_srvs": "std_srvs",
     "movement_primitives": None,
+    "hmmlearn": None,               # PyPI; its scikit-learn is Debian's python3-sklearn
 }
 # requirements.txt names of the PyPI-only modules
-PYPI_NAMES = {"movement_primitives": "movement-primitives"}
+PYPI_NAMES = {"movement_primitives": "movement-primitives", "hmmlearn": "hmmlearn"}
 
 
 def _setup_py_packages():
