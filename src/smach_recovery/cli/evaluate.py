@@ -201,17 +201,14 @@ def _run_real(args):
             print(f"  skill {tag}: trained on {v['trained_on']}{' (< 7)' if v['below_paper_runs'] else ''}, "
                   f"acc {v['accuracy']} prec {v['precision']} rec {v['recall']} "
                   f"(TP {v['TP']} FP {v['FP']} FN {v['FN']} TN {v['TN']}), fit {v['fit_seconds']} s")
-        if args.out:
-            write_json(args.out, res)
-            print(f"wrote {args.out}")
-        return 0
-    labels = res["labels"]
-    print(f"AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by recording; "
-          f"left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
-    print("recall: " + ", ".join(f"{l} {100 * res['recall'][l]:.0f} %" for l in labels))
-    print("confusion (rows true, columns predicted): " + " ".join(labels))
-    for t in labels:
-        print(f"  {t:>3} " + " ".join(f"{res['confusion'][t][p]:3d}" for p in labels))
+    else:
+        labels = res["labels"]
+        print(f"AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by recording; "
+              f"left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
+        print("recall: " + ", ".join(f"{l} {100 * res['recall'][l]:.0f} %" for l in labels))
+        print("confusion (rows true, columns predicted): " + " ".join(labels))
+        for t in labels:
+            print(f"  {t:>3} " + " ".join(f"{res['confusion'][t][p]:3d}" for p in labels))
     if args.out:
         write_json(args.out, res)
         print(f"wrote {args.out}")

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..io import read_json, read_npz
+from .metrics import ratios
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
            "identify", "MaxAbsScaler", "HmmlearnPeer"]
@@ -145,13 +146,13 @@ def folds_by_recording(windows, k=3, seed=0):
     order.sort(key=lambda g: -len(groups[g]))                    # stable: ties keep the seeded order
     labels = sorted({w.label for w in windows})
     total = Counter(w.label for w in windows)
+    target = np.array([total[l] for l in labels]) / k
     counts = np.zeros((k, len(labels)))
     fold = np.empty(len(windows), int)
     for g in order:
         c = np.zeros(len(labels))
         for i in groups[g]:
             c[labels.index(windows[i].label)] += 1
-        target = np.array([total[l] for l in labels]) / k
         cost = [np.sum(np.maximum(counts[f] + c - target, 0.0)) + 1e-3 * counts[f].sum() for f in range(k)]
         f = int(np.argmin(cost))
         counts[f] += c
@@ -187,9 +188,9 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
         for i, (w, a) in enumerate(zip(use, fold)):
             if a != f:
                 continue
-            ll = {l: float(models[l].score(scale(w.X))) for l in labels}
-            ll = {l: (v if np.isfinite(v) else -np.inf) for l, v in ll.items()}
-            preds[i] = max(labels, key=lambda l: ll[l])
+            X = scale(w.X)
+            ll = [float(models[l].score(X)) for l in labels]
+            preds[i] = labels[int(np.argmax([v if np.isfinite(v) else -np.inf for v in ll]))]
         if say:
             say(f"  fold {f}: {sum(1 for a in fold if a == f)} test windows")
     conf = {t: {p: 0 for p in labels} for t in labels}
@@ -229,17 +230,16 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
         train = [w.X for i, w in enumerate(nominal) if i in pick]
         held = [w for i, w in enumerate(nominal) if i not in pick]
         scale = MaxAbsScaler(train)
+        train = [scale(x) for x in train]
         t0 = time.perf_counter()
-        model = fit([scale(x) for x in train], tag)
+        model = fit(train, tag)
         fit_s = time.perf_counter() - t0
-        det = ForwardGradientDetector.fit(model, [scale(x) for x in train], PaperRule(), warmup,
-                                          min_runs=n_train, window=window)
+        det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup, min_runs=n_train, window=window)
         c = Counter()
         for w in anomalous:
             _g, at = det.run(scale(w.X))
             c["TP" if at is not None else "FN"] += 1
-            alarm = _alarm_row(w)
-            if at is not None and alarm is not None and at < alarm - 10:
+            if at is not None and w.anomaly_row is not None and at < w.anomaly_row - 10:
                 c["early"] += 1
         for w in held:
             _g, at = det.run(scale(w.X))
@@ -256,18 +256,11 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
             "seed": int(seed), "warmup": int(warmup), "window": int(window)}
 
 
-def _alarm_row(w):
-    return w.anomaly_row
-
-
 def _ad_ratios(c):
-    tp, fp, fn, tn = (c.get(k, 0) for k in ("TP", "FP", "FN", "TN"))
-    n = tp + fp + fn + tn
-
-    def div(a, b):
-        return None if b == 0 else round(a / b, 4)
-    return {"TP": tp, "FP": fp, "FN": fn, "TN": tn, "early": c.get("early", 0), "accuracy": div(tp + tn, n),
-            "precision": div(tp, tp + fp), "recall": div(tp, tp + fn)}
+    """Counts plus :func:`~smach_recovery.experiments.metrics.ratios` (rounded for the report)."""
+    out = {k: int(c.get(k, 0)) for k in ("TP", "FP", "FN", "TN", "early")}
+    out.update({k: None if v is None else round(v, 4) for k, v in ratios(c).items()})
+    return out
 
 
 class HmmlearnPeer:
@@ -304,6 +297,23 @@ class HmmlearnPeer:
         except (ValueError, np.linalg.LinAlgError):
             return -np.inf
 
+    def online_filter(self):
+        """The project's :class:`~smach_recovery.hmm.forward.OnlineFilter` over the peer's
+        parameters (its ``L_t`` is hmmlearn's forward log-likelihood)."""
+        from ..hmm.forward import OnlineFilter
+        m = self.model
+        with np.errstate(divide="ignore"):
+            return OnlineFilter(np.log(m.startprob_), m.transmat_, _FullGaussKernel(m.means_, m.covars_))
+
+    def forward_gradient(self, X, lengths=None):
+        """``[L_t - L_{t-1}]`` of one sequence (the detector's statistic)."""
+        f = self.online_filter()
+        g = np.empty(len(X))
+        for i, x in enumerate(np.asarray(X, float)):
+            f.step(x)
+            g[i] = f.grad
+        return [g]
+
 
 class _FullGaussKernel:
     """Per-state full-covariance Gaussian log densities for :class:`OnlineFilter` (no memory)."""
@@ -322,23 +332,3 @@ class _FullGaussKernel:
         z = np.einsum("kij,kj->ki", self.chol_inv, np.asarray(x, float)[None, :] - self.means)
         out[:] = self.const - 0.5 * np.einsum("ki,ki->k", z, z)
         return out
-
-
-def _peer_online_filter(self):
-    from ..hmm.forward import OnlineFilter
-    m = self.model
-    with np.errstate(divide="ignore"):
-        return OnlineFilter(np.log(m.startprob_), m.transmat_, _FullGaussKernel(m.means_, m.covars_))
-
-
-def _peer_forward_gradient(self, X, lengths=None):
-    f = self.online_filter()
-    g = np.empty(len(X))
-    for i, x in enumerate(np.asarray(X, float)):
-        f.step(x)
-        g[i] = f.grad
-    return [g]
-
-
-HmmlearnPeer.online_filter = _peer_online_filter
-HmmlearnPeer.forward_gradient = _peer_forward_gradient

@@ -284,7 +284,7 @@ class NominalNode(smach.State):
             self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
             rt.robot.set_active_tag(self.node_id)
             start = rt.robot.current_pose()
-        rest_t, rest_p = times[k:] - times[k], poses[k:].copy()
+        rest_t, rest_p = times[k:] - times[k], poses[k:]
         if k > 0:
             rest_t = _ramped(rest_t)     # mid-way: start from rest, not at the rollout's speed there
         rest_p = _blend_from(start, rest_t, rest_p)
