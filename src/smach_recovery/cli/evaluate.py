@@ -47,6 +47,9 @@ def add_parser(sub):
                    help="of them, trials also run without recovery (default 2)")
     r.add_argument("--nominal", type=int, default=4,
                    help="nominal trials, each run with and without resuming false alarms (default 4)")
+    r.add_argument("--bait", type=float, default=None,
+                   help="false-alarm bait in the nominal trials: light brushes and FT noise bursts per s of a "
+                        "node, each (default 0.02, experiments.recovery_eval.NOMINAL_BAIT; 0: none)")
     r.add_argument("--jobs", type=int, default=2, help="parallel trial processes (default 2)")
     r.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
     r.add_argument("--bundle", default=None,
@@ -94,9 +97,15 @@ def _run_recovery(args):
     def say(msg):
         print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
 
-    if args.trials_per_cell < 1 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:
-        print("error: --trials-per-cell and --jobs must be >= 1, --baseline-per-cell and --nominal >= 0",
+    if args.trials_per_cell < 0 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:
+        print("error: --jobs must be >= 1, --trials-per-cell, --baseline-per-cell and --nominal >= 0",
               file=sys.stderr)
+        return 2
+    if args.trials_per_cell + args.nominal == 0:
+        print("error: nothing to run: --trials-per-cell and --nominal are both 0", file=sys.stderr)
+        return 2
+    if args.bait is not None and not (0.0 <= args.bait <= 100.0):
+        print(f"error: --bait must be in [0, 100] events per s, got {args.bait}", file=sys.stderr)
         return 2
     root = repo_root()
     skills = args.skills or os.path.join(root, "test", "data", "skills")
@@ -106,8 +115,9 @@ def _run_recovery(args):
             print(f"error: {what} {path!r} is not a directory", file=sys.stderr)
             return 2
     try:
+        kw = {} if args.bait is None else {"bait": args.bait}
         m = evaluate_recovery(args.out, args.seed, skills, bundle, args.trials_per_cell, args.baseline_per_cell,
-                              args.nominal, jobs=args.jobs, say=say)
+                              args.nominal, jobs=args.jobs, say=say, **kw)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -62,6 +62,10 @@ def trial_configs(spec, world_path=None, task_path=None):
     an = dict(world.get("anomalies") or {})
     if spec["kind"] == "anomaly":
         an.update(enabled=True, scenario="exp3_wc", scenario_index=int(spec["scenario_index"]), visit=0)
+    elif spec.get("bait"):
+        # nominal, with the co-worker's false-alarm bait (light brushes, FT noise bursts):
+        # nothing is injected, the disturbances are never labelled
+        an.update(enabled=True, scenario="none", brush_rate=float(spec["bait"]), glitch_rate=float(spec["bait"]))
     else:
         an.update(enabled=False, scenario="none")
     world["anomalies"] = an

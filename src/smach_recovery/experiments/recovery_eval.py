@@ -42,6 +42,10 @@ PAPER_EXP3 = {
                             (3, "HC"): 91.7, (3, "OS"): 95.0, (4, "HC"): 95.0}, "total": 92.8},
 }
 EVAL_SCHEMA_VERSION = 1
+#: false-alarm bait of the nominal trials (light brushes on the arm and FT noise bursts, each
+#: per s of a node; ``sim.anomalies``): the mock world's nominal executions raise no flag
+#: without it, while the real detector fired on about 1 % of real nominal executions
+NOMINAL_BAIT = 0.02
 
 
 def wilson(k, n, z=1.96):
@@ -55,7 +59,8 @@ def wilson(k, n, z=1.96):
     return [round(max(0.0, c - h), 4), round(min(1.0, c + h), 4)]
 
 
-def plan_recovery_trials(seed, trials_per_cell=8, baseline_per_cell=2, nominal=4, modalities=("perfect", "imperfect")):
+def plan_recovery_trials(seed, trials_per_cell=8, baseline_per_cell=2, nominal=4, modalities=("perfect", "imperfect"),
+                         bait=NOMINAL_BAIT):
     from ..sim.anomalies import SCENARIOS
 
     specs = []
@@ -71,6 +76,8 @@ def plan_recovery_trials(seed, trials_per_cell=8, baseline_per_cell=2, nominal=4
     for i in range(int(nominal)):
         base = {"kind": "nominal", "scenario_index": -1, "label": None, "node": None, "visit": 0, "objects": 2,
                 "coworker": i % len(COWORKERS), "seed": trial_seed(seed, 4, i), "index": i}
+        if bait:
+            base["bait"] = float(bait)
         for resume in (True, False):
             specs.append(dict(base, name=f"nominal_{i:03d}_{'resume' if resume else 'noresume'}",
                               modality="imperfect", resume=resume))
@@ -116,12 +123,12 @@ def _cached(out_dir, spec):
 
 
 def evaluate_recovery(out_dir, seed, skills_dir, bundle_dir, trials_per_cell=8, baseline_per_cell=2, nominal=4,
-                      jobs=2, say=print):
+                      jobs=2, say=print, bait=NOMINAL_BAIT):
     import multiprocessing as mp
 
     trials_dir = os.path.join(out_dir, "trials")
     os.makedirs(trials_dir, exist_ok=True)
-    specs = plan_recovery_trials(seed, trials_per_cell, baseline_per_cell, nominal)
+    specs = plan_recovery_trials(seed, trials_per_cell, baseline_per_cell, nominal, bait=bait)
     done = {s["name"]: _cached(trials_dir, s) for s in specs}
     todo = [s for s in specs if done[s["name"]] is None]
     say(f"recovery trials: {len(specs) - len(todo)} cached, running {len(todo)} in {jobs} process(es)")

@@ -39,8 +39,13 @@ def _executions(tag_log, t_end):
 
 def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=3,
-                       hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False):
-    """Run the kitting machine once with recovery (see the module docs); returns a dict."""
+                       hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False):
+    """Run the kitting machine once with recovery (see the module docs); returns a dict.
+
+    ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
+    node, true label (None: no true anomaly near it) and the ±window ``t`` / ``X`` arrays exactly
+    as the classifier saw them (arm holding after the flag): the training windows of
+    :mod:`.loop_dataset`."""
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
@@ -98,7 +103,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     for f in flags:        # flag -> arm holding, in sim time (the first hold at or after the flag)
         later = [h for h in holds if h >= f["stamp"] - 1e-9]
         f["hold_delay"] = round(later[0] - f["stamp"], 4) if later and modality != "none" else None
-    return {
+    out = {
         "name": str(name), "seed": int(sim_cfg.seed), "modality": modality, "outcome": outcome,
         "success": bool(outcome == TASK_DONE and in_box >= total), "objects_total": total,
         "objects_packed": ctx.objects_packed, "objects_in_box": in_box, "error": ctx.error,
@@ -108,4 +113,10 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
         "critic_counts": {f"{k[0]}|{k[1]}": vars(v) for k, v in (critic.counts().items() if critic else [])},
         "sim_seconds": round(sim.time, 3), "wall_seconds": round(time.perf_counter() - wall0, 3),
         "nodes": [h.node_id for h in ctx.history], "world": world,
+        "disturbances": list(sim.anomalies.disturbances),
     }
+    if keep_windows:
+        out["windows"] = [{"stamp": float(f.stamp), "node_id": int(f.node_id),
+                           "true_label": true_label_of(float(f.stamp), sim.anomaly_log),
+                           "t": c.window[0], "X": c.window[1]} for f, c in intro.classified if c.window is not None]
+    return out

@@ -17,6 +17,11 @@ Open set: a class *explains* a window when the window's per-step score reaches t
 class's ``floor`` (the lowest score of the class's own held-out windows minus a
 scale-free slack, :meth:`AnomalyClassifier.floor_from_scores`).  The label is the best
 class among those that explain the window; a window no class explains is ``unknown``.
+
+False alarms: a bundle may hold the class ``FP`` (:data:`FALSE_POSITIVE`, the real recordings'
+``false_positive``): windows of flags raised in nominal executions, where nothing happened.
+When it wins, the answer is ``unknown`` too (``best_label`` says ``FP``): the flag was a false
+alarm, not an anomaly of any class.
 """
 
 from dataclasses import dataclass, field
@@ -27,10 +32,12 @@ from scipy.special import logsumexp
 
 from ..errors import DataError
 
-__all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN",
+__all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN", "FALSE_POSITIVE",
            "cross_fit_scores", "fit_calibration", "CALIBRATION_PRIOR_SD"]
 
 UNKNOWN = "unknown"
+#: the class of windows of flags in nominal executions (a false alarm): its win answers UNKNOWN
+FALSE_POSITIVE = "FP"
 
 
 @dataclass
@@ -144,7 +151,7 @@ class AnomalyClassifier:
         best_i = int(np.argmax(z))
         if explained.any():
             i = int(np.flatnonzero(explained)[np.argmax(z[explained])])
-            label = self.labels[i]
+            label = self.labels[i] if self.labels[i] != FALSE_POSITIVE else UNKNOWN
         else:
             i, label = best_i, UNKNOWN
         return Classification(label, float(post[i]), list(self.labels), ll.tolist(), per_step.tolist(),

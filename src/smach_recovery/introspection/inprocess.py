@@ -67,6 +67,7 @@ class InProcessIntrospection:
         self.max_wait = float(max_wait)
         self._t, self._X, self._n = [], [], []
         self.flags = []                    # every AnomalyFlag raised, in order
+        self.classified = []               # (flag, ClassifiedAnomaly) of every classification, in order
         self._tags_len, self._tag_t, self._tag_v = -1, None, None
 
     # ------------------------------------------------------------------ the feature node's part
@@ -130,7 +131,9 @@ class InProcessIntrospection:
                 first = own[0]
                 rows = X[first:np.flatnonzero(sel)[-1] + 1]
                 value, returned = end_statistic(det, rows, max(1, int(round(self.return_tail * self.spec.rate))))
-        return ClassifiedAnomaly(label=c.label, confidence=float(c.confidence), best_label=c.best_label,
-                                 signal_returned=returned, end_score=None if not np.isfinite(value) else value,
-                                 window_rows=int(sel.sum()), window=(t[sel].copy(), X[sel].copy()),
-                                 latency=float(self.robot.sim.time - t0))
+        result = ClassifiedAnomaly(label=c.label, confidence=float(c.confidence), best_label=c.best_label,
+                                   signal_returned=returned, end_score=None if not np.isfinite(value) else value,
+                                   window_rows=int(sel.sum()), window=(t[sel].copy(), X[sel].copy()),
+                                   latency=float(self.robot.sim.time - t0))
+        self.classified.append((flag, result))
+        return result

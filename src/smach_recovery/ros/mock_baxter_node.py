@@ -24,7 +24,8 @@ Provides
 /robot/limb/right/follow_cartesian_trajectory (action smach_recovery/FollowCartesianTrajectory)
 /robot/end_effector/right_gripper/command (smach_recovery/GripperCommand)
 /mock_baxter/world_summary (smach_recovery/GetJson)
-/mock_baxter/inject_anomaly (smach_recovery/InjectAnomaly): the co-worker causes HC/TC/OS/NO/WC
+/mock_baxter/inject_anomaly (smach_recovery/InjectAnomaly): the co-worker causes HC/TC/OS/NO/WC, or a nominal
+    disturbance that is no anomaly (brush, ft_glitch: false-alarm bait, never in the ground truth)
 /mock_baxter/anomaly_log (smach_recovery/GetJson): ground truth of every anomaly so far
 
 Subscribes

@@ -60,7 +60,10 @@ from .coworker import footprints_overlap
 from .world import IN_BIN, IN_BOX, ON_TABLE, PENDING, quat_yaw, yaw_quat
 
 __all__ = ["AnomalyRecord", "PlannedAnomaly", "AnomalyPlan", "AnomalyInjector", "SCENARIOS",
-           "LABEL_NAMES", "anomaly_labels_text"]
+           "LABEL_NAMES", "anomaly_labels_text", "DISTURBANCE_KINDS"]
+
+#: nominal disturbances a test can cause (:meth:`AnomalyInjector.disturb`): not anomalies
+DISTURBANCE_KINDS = ("brush", "ft_glitch")
 
 #: the paper's Exp. 3 per-node lists in our node ids (paper node 2 = our 2 and 3,
 #: paper node 3 = our 4, paper node 4 = our 5); ``exp3_wc`` adds WC on move-to-box.
@@ -630,18 +633,52 @@ class AnomalyInjector:
 
     # ------------------------------------------------------------------ false-alarm bait
     def _nominal_disturbances(self, t, horizon=3.0):
-        c, rng, sim = self.cfg, self.rng, self.sim
+        c, rng = self.cfg, self.rng
         for _ in range(int(rng.poisson(c.brush_rate * horizon))):
             t0 = t + float(rng.uniform(0.0, horizon))
             a = rng.uniform(-math.pi, math.pi)
             f = float(rng.uniform(*c.brush_force)) * np.array([math.cos(a), math.sin(a), 0.0])
-            d = float(rng.uniform(*c.brush_duration))
-            sim.add_external_force(ExternalForce(start=t0, duration=d, force=f,
-                                                 point=[0.0, 0.0, -rng.uniform(*c.hc_lever)], link=ARM))
-            self.disturbances.append({"time": t0, "kind": "brush", "force": f.tolist(), "duration": d})
+            self._brush(t0, f, float(rng.uniform(*c.brush_duration)), float(rng.uniform(*c.hc_lever)))
         for _ in range(int(rng.poisson(c.glitch_rate * horizon))):
             t0 = t + float(rng.uniform(0.0, horizon))
-            d = float(rng.uniform(*c.glitch_duration))
-            s = float(rng.uniform(*c.glitch_std))
-            sim.ft.glitches.append((t0, t0 + d, s, s * 0.05))
-            self.disturbances.append({"time": t0, "kind": "ft_glitch", "std": s, "duration": d})
+            self._glitch(t0, float(rng.uniform(*c.glitch_duration)), float(rng.uniform(*c.glitch_std)))
+
+    def _brush(self, t0, force, duration, lever):
+        force = np.asarray(force, float)
+        self.sim.add_external_force(ExternalForce(start=t0, duration=duration, force=force,
+                                                  point=[0.0, 0.0, -lever], link=ARM))
+        self.disturbances.append({"time": t0, "kind": "brush", "force": force.tolist(), "duration": duration})
+
+    def _glitch(self, t0, duration, std):
+        self.sim.ft.glitches.append((t0, t0 + duration, std, std * 0.05))
+        self.disturbances.append({"time": t0, "kind": "ft_glitch", "std": std, "duration": duration})
+
+    def disturb(self, kind, delay=0.0, **params):
+        """A nominal disturbance ``delay`` s from now (API for tests; never an anomaly, never in
+        :attr:`log`): ``brush`` -- ``force`` (N, (3,) base frame, default 5 N along x),
+        ``duration`` (s, default 0.2), ``lever`` (m below the wrist, default 0.3); ``ft_glitch``
+        -- ``std`` (N of FT noise, default 3), ``duration`` (s, default 0.1)."""
+        t0 = self.sim.time + max(0.0, float(delay))
+        allowed = {"brush": {"force", "duration", "lever"}, "ft_glitch": {"std", "duration"}}
+        if kind not in allowed:
+            raise DataError(f"disturb: kind must be one of {sorted(allowed)}, got {kind!r}")
+        extra = sorted(set(params) - allowed[kind])
+        if extra:
+            raise DataError(f"disturb {kind}: unknown parameter(s) {extra}; expected some of {sorted(allowed[kind])}")
+        try:
+            if kind == "brush":
+                force = np.asarray(params.get("force", [5.0, 0.0, 0.0]), float).reshape(3)
+                duration, lever = float(params.get("duration", 0.2)), float(params.get("lever", 0.3))
+                ok = np.isfinite(force).all() and np.linalg.norm(force) <= 100.0 and 0.0 <= lever <= 2.0
+            else:
+                std, duration = float(params.get("std", 3.0)), float(params.get("duration", 0.1))
+                ok = np.isfinite(std) and 0.0 <= std <= 100.0
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"disturb {kind}: bad parameter ({exc})") from None
+        if not (ok and np.isfinite(duration) and 0.001 <= duration <= 10.0):
+            raise DataError(f"disturb {kind}: parameters out of range {params} (force <= 100 N, std <= 100 N, "
+                            f"lever in [0, 2] m, duration in [0.001, 10] s)")
+        if kind == "brush":
+            self._brush(t0, force, duration, lever)
+        else:
+            self._glitch(t0, duration, std)

@@ -18,7 +18,7 @@ from ..errors import ConfigError, DataError
 from ..geometry import as_pose, matrix_to_pose, pose_to_matrix
 from .arm import CartesianArm, Trajectory, quat_matrix, validate_trajectory
 from .config import SimConfig
-from .anomalies import AnomalyInjector
+from .anomalies import DISTURBANCE_KINDS, AnomalyInjector
 from .contact import _ZEROS as _CONTACT_ZEROS
 from .contact import ARM, HELD_OBJECT, TOOL, ContactModel, ExternalForce
 from .coworker import Coworker
@@ -159,8 +159,13 @@ class Simulator:
 
     def inject(self, kind, delay=0.0, **params):
         """Inject anomaly ``kind`` (HC|TC|OS|NO|WC) now or ``delay`` s from now (see
-        :meth:`AnomalyInjector.inject`); it appears in :attr:`anomaly_log` at its onset."""
-        self.anomalies.inject(kind, delay=delay, **params)
+        :meth:`AnomalyInjector.inject`); it appears in :attr:`anomaly_log` at its onset.  The
+        nominal disturbances ``brush`` and ``ft_glitch`` (:meth:`AnomalyInjector.disturb`) are not
+        anomalies: they are kept in ``anomalies.disturbances``, never in the log."""
+        if kind in DISTURBANCE_KINDS:
+            self.anomalies.disturb(kind, delay=delay, **params)
+        else:
+            self.anomalies.inject(kind, delay=delay, **params)
 
     @property
     def anomaly_log(self):

@@ -280,3 +280,15 @@ def test_class_models_are_fitted_on_all_their_windows_by_default(tmp_path):
     assert scores[1] != pytest.approx(scores[3], rel=1e-6)      # the default is not the k-split fit
     with pytest.raises(DataError, match="class_fit_splits must be an integer >= 1"):
         train_bundle(str(ds), str(tmp_path / "bad"), hmm_params=fast, class_fit_splits=0)
+
+
+def test_the_false_positive_class_answers_unknown_and_names_itself_as_best():
+    from smach_recovery.introspection.classifier import FALSE_POSITIVE
+
+    models = {"HC": _Const(lambda X: X[0, 0]), FALSE_POSITIVE: _Const(lambda X: X[0, 1])}
+    clf = AnomalyClassifier(models, {"HC": -100.0, FALSE_POSITIVE: -100.0})
+    res = clf.classify(np.array([[1.0, 2.0], [0.0, 0.0]]))
+    assert res.label == UNKNOWN and res.best_label == FALSE_POSITIVE
+    assert res.confidence > 0.5                     # the FP class's own posterior
+    res = clf.classify(np.array([[3.0, 2.0], [0.0, 0.0]]))
+    assert res.label == "HC" and res.best_label == "HC"

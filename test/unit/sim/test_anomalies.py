@@ -311,3 +311,28 @@ def test_a_knocked_object_lands_where_the_co_worker_could_have_put_it(seed):
     margin = sim.cfg.coworker.margin
     for other in ("juice_bottle", "tea_box", "spray_bottle"):
         assert not footprints_overlap(fp("soap_box"), fp(other), margin - 1e-6), other
+
+
+def test_a_nominal_disturbance_moves_the_sensors_but_is_no_anomaly():
+    sim = Simulator(quiet_config(seed=3))
+    robot = SimRobot(sim, keep_batches=True)
+    robot.set_active_tag(1)
+    robot.wait(1.0)
+    calm = SensorBatch.concatenate(robot.batches[-25:])
+    robot.batches.clear()
+    sim.inject("ft_glitch", std=4.0, duration=0.2)
+    sim.inject("brush", delay=0.5, force=[6.0, 0.0, 0.0], duration=0.2)
+    robot.wait(1.2)
+    hit = robot.recorded()
+    tare = calm.wrench[:, :3].mean(axis=0)
+    assert _tared_force(hit, tare).max() > 3.0 * max(0.2, _tared_force(calm, tare).max())
+    assert sim.anomaly_log == []
+    assert [d["kind"] for d in sim.anomalies.disturbances] == ["ft_glitch", "brush"]
+    for kind, params, match in (("brush", {"force": [500.0, 0, 0]}, "out of range"),
+                                ("ft_glitch", {"std": float("nan")}, "out of range"),
+                                ("ft_glitch", {"lever": 0.1}, "unknown parameter"),
+                                ("brush", {"force": "x"}, "bad parameter")):
+        with pytest.raises(DataError, match=match):
+            sim.inject(kind, **params)
+    with pytest.raises(DataError, match="kind must be one of"):
+        sim.anomalies.disturb("HC")
