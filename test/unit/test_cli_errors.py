@@ -93,3 +93,13 @@ def test_graph_show_invalid_graph_exits_2_with_the_errors(tmp_path):
     assert_error(run_cli("graph", "show", "--graph", path), "is invalid",
                  "names unknown successor 'nowhere'", "start node 'missing_start' does not exist")
     assert run_cli("graph", "show").returncode == 0                    # the nominal graph is valid
+
+
+def test_evaluate_recovery_bad_bait_or_nothing_to_run(tmp_path):
+    out = tmp_path / "rec"
+    for bait in ("-1", "nan"):
+        assert_error(run_cli("evaluate", "recovery", "--exp", 3, "--seed", 0, "--out", out, "--bait", bait),
+                     "--bait must be in [0, 100]")
+    assert_error(run_cli("evaluate", "recovery", "--exp", 3, "--seed", 0, "--out", out, "--trials-per-cell", 0,
+                         "--nominal", 0), "nothing to run")
+    assert not out.exists()

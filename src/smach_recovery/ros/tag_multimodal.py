@@ -22,7 +22,8 @@ from .bag_reading import open_bag, topic_types
 from .trial_extract import features_from_streams
 
 __all__ = ["TAG_MULTIMODAL_TOPIC", "TAG_MULTIMODAL_TYPE", "IMPORT_SCHEMA_VERSION", "tag_multimodal_spec",
-           "read_tag_multimodal", "tag_segments", "import_tag_multimodal"]
+           "read_tag_multimodal", "tag_segments", "import_tag_multimodal", "spread_repeated_stamps",
+           "REPEATED_STAMPS_RULE"]
 
 TAG_MULTIMODAL_TOPIC = "/tag_multimodal"
 TAG_MULTIMODAL_TYPE = "birl_baxter_tasks/Tag_MultiModal"
@@ -38,30 +39,32 @@ def tag_multimodal_spec(rate=100.0):
 
 
 def _read_messages(bag, topic):
-    """Messages of ``topic`` as objects of classes that rosbag generates (genpy.dynamic) from
-    the definitions stored in the bag's connection headers: the original packages
-    (birl_baxter_tasks, baxter_core_msgs) need not be installed.  (``raw=True`` would not
-    help if that failed: this rosbag builds the class for raw reads too.)"""
+    """``(message, receive time)`` of ``topic``, the messages as objects of classes that rosbag
+    generates (genpy.dynamic) from the definitions stored in the bag's connection headers: the
+    original packages (birl_baxter_tasks, baxter_core_msgs) need not be installed.  (``raw=True``
+    would not help if that failed: this rosbag builds the class for raw reads too.)"""
     try:
-        for _topic, msg, _t in bag.read_messages(topics=[topic]):
-            yield msg
+        for _topic, msg, t in bag.read_messages(topics=[topic]):
+            yield msg, t.to_sec()
     except (rosbag.ROSBagException, ImportError, SyntaxError) as exc:
         raise DataError(f"cannot decode {topic} messages from the definition stored in the bag: "
                         f"{type(exc).__name__}: {exc}") from None
 
 
-def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC):
+def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC, receive_times=False):
     """``(t, twist (n,6), wrench (n,6), tag (n,))`` of a ``/tag_multimodal`` recording, in
     recording order; ``t`` is the message header stamp (falls back to the wrench_stamped,
-    then the endpoint_state stamp when the outer header is zero)."""
+    then the endpoint_state stamp when the outer header is zero).  ``receive_times``: a fifth
+    array, the bag's receive time of each message."""
     topics = topic_types(bag)
     if topic not in topics:
         raise DataError(f"bag has no topic {topic}; it has {sorted(topics)}")
     if topics[topic] != TAG_MULTIMODAL_TYPE:
         raise DataError(f"{topic} has type {topics[topic]}, expected {TAG_MULTIMODAL_TYPE}")
-    t, tw, wr, tag = [], [], [], []
+    t, tw, wr, tag, rx = [], [], [], [], []
     try:
-        for msg in _read_messages(bag, topic):
+        for msg, received in _read_messages(bag, topic):
+            rx.append(received)
             s = msg.header.stamp
             if s.secs == 0 and s.nsecs == 0:
                 s = msg.wrench_stamped.header.stamp
@@ -75,8 +78,43 @@ def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC):
             tag.append(int(msg.tag))
     except AttributeError as exc:
         raise DataError(f"{topic} messages do not have the Tag_MultiModal layout: {exc}") from None
-    return (np.asarray(t, dtype=np.float64), np.asarray(tw, dtype=np.float64).reshape(-1, 6),
-            np.asarray(wr, dtype=np.float64).reshape(-1, 6), np.asarray(tag, dtype=np.int64))
+    out = (np.asarray(t, dtype=np.float64), np.asarray(tw, dtype=np.float64).reshape(-1, 6),
+           np.asarray(wr, dtype=np.float64).reshape(-1, 6), np.asarray(tag, dtype=np.int64))
+    return out + (np.asarray(rx, dtype=np.float64),) if receive_times else out
+
+
+#: what the import does with messages that share a header stamp (kept in the manifest)
+REPEATED_STAMPS_RULE = ("messages sharing a header stamp are real samples (the original stack stamped at "
+                        "0.02 s, two or three messages per stamp): kept in the bag's receive order and "
+                        "spread evenly over the interval to the next distinct stamp")
+
+
+def spread_repeated_stamps(t):
+    """Stamps with every run of equal consecutive stamps ``s`` (``n`` messages, next distinct stamp
+    ``s'``) spread to ``s + k (s' - s) / n``, k = 0..n-1 (the last run uses the median step between
+    distinct stamps); the order of the messages is kept.  Returns ``(stamps, n_restamped)``.
+    Non-finite or backward stamps are left as they are (the import drops them, and says so)."""
+    t = np.asarray(t, dtype=np.float64).copy()
+    n = len(t)
+    if n < 2:
+        return t, 0
+    starts = np.flatnonzero(np.concatenate([[True], t[1:] != t[:-1]]))
+    ends = np.concatenate([starts[1:], [n]])
+    distinct = t[starts]
+    steps = np.diff(distinct)
+    steps = steps[np.isfinite(steps) & (steps > 0)]
+    default = float(np.median(steps)) if len(steps) else 0.0
+    restamped = 0
+    for j, (a, b) in enumerate(zip(starts, ends)):
+        if b - a < 2 or not np.isfinite(t[a]):
+            continue
+        nxt = t[b] if b < n else t[a] + default
+        gap = nxt - t[a] if np.isfinite(nxt) and nxt > t[a] else default
+        if gap <= 0:
+            continue
+        t[a:b] = t[a] + gap * np.arange(b - a) / (b - a)
+        restamped += int(b - a - 1)
+    return t, restamped
 
 
 def tag_segments(tags):
@@ -134,7 +172,12 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
                 if note:
                     log(f"{head}: note: {note}")
                     rec["note"] = note
-                t, twist, wrench, tag = read_tag_multimodal(bag, topic)
+                t, twist, wrench, tag, received = read_tag_multimodal(bag, topic, receive_times=True)
+            # equal stamps: keep the bag's receive order (a stable sort on the receive time
+            # within each run of one stamp), then spread the run over its stamp interval
+            order = np.lexsort((received, np.cumsum(np.concatenate([[0], t[1:] != t[:-1]]))))
+            t, twist, wrench, tag = t[order], twist[order], wrench[order], tag[order]
+            t, rec["restamped_messages"] = spread_repeated_stamps(t)
             seen.add(stem)
             rec.update(_import_one(spec, rate, stem, t, twist, wrench, tag, min_rows, seqs))
         except SmachRecoveryError as exc:
@@ -149,6 +192,8 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
         log(f"{head}: {rec['messages']} messages, {rec['rows']} rows; segments per tag {used or '{}'}; "
             f"skipped (tag <= 0) {_fmt_skipped(rec['skipped_tags'])}"
             + (f"; dropped {rec['dropped_messages']} messages" if rec["dropped_messages"] else "")
+            + (f"; {rec['restamped_messages']} messages shared a stamp (kept, spread)"
+               if rec["restamped_messages"] else "")
             + (f"; {len(rec['short_segments'])} short segments left out" if rec["short_segments"] else ""))
     with atomic_directory(out_dir, marker="manifest.json") as tmp:   # replaced as one unit
         files = {}
@@ -169,6 +214,7 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
             "source_topic": topic, "source_type": TAG_MULTIMODAL_TYPE,
             "feature_names": spec.feature_names, "dim": spec.dim,
             "alignment": "per_message" if rate is None else "zero_order_hold",
+            "repeated_stamps": REPEATED_STAMPS_RULE,
             "rate": 100.0 if rate is None else float(rate),
             "features": spec.to_dict(),
             "tags": {"0": "idle", "-1": "anomaly handling", "-2": "rollback", "-3": "human demonstration",
@@ -176,6 +222,7 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
             "files": files, "bags": bag_recs,
             "summary": {"bags": len(bags), "bags_used": sum(r.get("status") == "used" for r in bag_recs),
                         "bags_failed": sum(r.get("status") == "failed" for r in bag_recs),
+                        "restamped_messages": sum(r.get("restamped_messages", 0) for r in bag_recs),
                         "sequences_per_tag": {str(k): len(v) for k, v in sorted(seqs.items())},
                         "skipped_tags": {str(k): v for k, v in sorted(skipped.items())}},
         }

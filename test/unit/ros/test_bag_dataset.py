@@ -354,14 +354,17 @@ def _tm_values(i):
     return wrench, twist
 
 
-def write_tag_multimodal_bag(path, runs=TAG_RUNS, t0=1500000000.0):
+def write_tag_multimodal_bag(path, runs=TAG_RUNS, t0=1500000000.0, quantum=None):
+    """100 Hz messages; ``quantum``: header stamps floored to multiples of it (the original
+    stack's 0.02 s), the bag's receive time the true one."""
     cls = tag_multimodal_class()
     i = 0
     with rosbag.Bag(path, "w") as bag:
         for tag, n in runs:
             for _ in range(n):
                 m = cls()
-                st = rospy.Time.from_sec(t0 + i / 100.0)
+                rx = rospy.Time.from_sec(t0 + i / 100.0)
+                st = rx if quantum is None else rospy.Time.from_sec(quantum * np.floor((i / 100.0) / quantum + 1e-9) + t0)
                 m.header.stamp = m.endpoint_state.header.stamp = m.wrench_stamped.header.stamp = st
                 w, tw = _tm_values(i)
                 m.wrench_stamped.wrench.force = Vector3(*w[:3])
@@ -371,7 +374,7 @@ def write_tag_multimodal_bag(path, runs=TAG_RUNS, t0=1500000000.0):
                 m.joint_state.name = ["right_s0", "right_s1"]
                 m.joint_state.position = [0.1, 0.2]
                 m.tag = tag
-                bag.write("/tag_multimodal", m, st)
+                bag.write("/tag_multimodal", m, rx)
                 i += 1
 
 
@@ -423,3 +426,26 @@ def test_import_tag_multimodal_resampled_and_failures(tmp_path, capsys):
     assert man["bags"][1]["status"] == "failed" and "has no topic /tag_multimodal" in man["bags"][1]["reason"]
     assert main(["dataset", "import-tag-multimodal", str(other), "--out", str(tmp_path / "x")]) == 2
     assert "no bag could be imported" in capsys.readouterr().err
+
+
+def test_import_tag_multimodal_keeps_messages_that_share_a_quantized_stamp(tmp_path):
+    from smach_recovery.ros.tag_multimodal import spread_repeated_stamps
+
+    bag = tmp_path / "quantized.bag"
+    write_tag_multimodal_bag(str(bag), quantum=0.02)          # two messages per stamp
+    man = import_tag_multimodal([str(bag)], str(tmp_path / "tm"), log=None)
+    rec = man["bags"][0]
+    assert rec["messages"] == 320 and rec["rows"] == 320 and rec["dropped_messages"] == 0
+    assert rec["restamped_messages"] == 160 and man["summary"]["restamped_messages"] == 160
+    assert "receive order" in man["repeated_stamps"]
+    t1 = read_npz(tmp_path / "tm" / "tag_1.npz")
+    assert [len(t1["quantized_000"]), len(t1["quantized_001"])] == [100, 60]
+    w, tw = _tm_values(51)                                    # row 1 is message 51: order kept
+    np.testing.assert_allclose(t1["quantized_000"][1][:6], w, rtol=1e-12)
+    resampled = import_tag_multimodal([str(bag)], str(tmp_path / "tm50"), rate=50.0, log=None)
+    assert resampled["bags"][0]["dropped_messages"] == 0
+    t, n = spread_repeated_stamps([0.0, 0.0, 0.02, 0.02, 0.02, 0.04, 0.04])
+    np.testing.assert_allclose(t, [0.0, 0.01, 0.02, 0.02 + 0.02 / 3, 0.02 + 0.04 / 3, 0.04, 0.05])
+    assert n == 4
+    t, n = spread_repeated_stamps([0.0, float("nan"), float("nan"), 0.1])
+    assert n == 0 and np.isnan(t[1:3]).all()
