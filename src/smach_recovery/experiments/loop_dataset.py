@@ -12,9 +12,10 @@ recorded the way the paper's was, from the running stack:
   A flag with no true anomaly near it in an anomaly trial is left out: it comes from a
   recovery phase (a re-enactment from an unusual pose), not from a nominal execution, and the
   robot should not learn to ignore it.
-* **nominal trials with false-alarm bait** -- anomalies off, the co-worker's light brushes on
-  the arm and FT noise bursts on (``brush_rate`` / ``glitch_rate`` in ``config/mock_baxter.yaml``,
-  :mod:`smach_recovery.sim.anomalies`): every flag there is a false alarm, class ``FP``
+* **nominal trials with false-alarm bait** -- anomalies off, FT noise bursts on (``glitch_rate``
+  in ``config/mock_baxter.yaml``, :mod:`smach_recovery.sim.anomalies`; a sensor artefact like
+  the torque transients of the real recordings' false positives -- not the co-worker's light
+  brushes, which are contacts): every flag there is a false alarm, class ``FP``
   (:data:`~smach_recovery.introspection.classifier.FALSE_POSITIVE`, the real recordings'
   ``false_positive``), whose win the classifier answers ``unknown`` -- and the critic resumes.
 
@@ -64,7 +65,7 @@ def plan_loop_trials(seed, per_cell=12, nominal=24, bait=DEFAULT_BAIT):
         specs.append({"kind": "nominal", "scenario_index": -1, "label": None, "node": None, "visit": 0,
                       "objects": 2, "coworker": i % len(COWORKERS), "seed": trial_seed(seed, LOOP_KINDS[1], i),
                       "index": i, "name": f"loop_nominal_{i:03d}", "modality": "perfect", "resume": True,
-                      "bait": float(bait)})
+                      "bait": float(bait), "bait_kinds": ["ft_glitch"]})
     return specs
 
 

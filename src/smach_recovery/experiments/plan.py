@@ -63,9 +63,12 @@ def trial_configs(spec, world_path=None, task_path=None):
     if spec["kind"] == "anomaly":
         an.update(enabled=True, scenario="exp3_wc", scenario_index=int(spec["scenario_index"]), visit=0)
     elif spec.get("bait"):
-        # nominal, with the co-worker's false-alarm bait (light brushes, FT noise bursts):
-        # nothing is injected, the disturbances are never labelled
-        an.update(enabled=True, scenario="none", brush_rate=float(spec["bait"]), glitch_rate=float(spec["bait"]))
+        # nominal, with false-alarm bait: FT noise bursts (a sensor artefact, like the torque
+        # transients of the real recordings' false positives) at ``bait`` per s of a node; nothing
+        # is injected, the bursts are never labelled.  (Not the co-worker's light brushes: a brush
+        # is a physical contact, a light HC, and teaching the false-alarm class contacts makes it
+        # swallow real collisions.)
+        an.update(enabled=True, scenario="none", brush_rate=0.0, glitch_rate=float(spec["bait"]))
     else:
         an.update(enabled=False, scenario="none")
     world["anomalies"] = an

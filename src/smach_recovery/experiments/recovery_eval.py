@@ -42,9 +42,10 @@ PAPER_EXP3 = {
                             (3, "HC"): 91.7, (3, "OS"): 95.0, (4, "HC"): 95.0}, "total": 92.8},
 }
 EVAL_SCHEMA_VERSION = 1
-#: false-alarm bait of the nominal trials (light brushes on the arm and FT noise bursts, each
-#: per s of a node; ``sim.anomalies``): the mock world's nominal executions raise no flag
-#: without it, while the real detector fired on about 1 % of real nominal executions
+#: false-alarm bait of the nominal trials: FT noise bursts per s of a node (``sim.anomalies``;
+#: ``experiments.plan.trial_configs``).  Without it the mock world's nominal executions raise no
+#: flag, while the real detector fired on 2 of the ~127 non-anomalous executions of the real
+#: development split (its two ``false_positive`` windows)
 NOMINAL_BAIT = 0.02
 
 
@@ -77,7 +78,7 @@ def plan_recovery_trials(seed, trials_per_cell=8, baseline_per_cell=2, nominal=4
         base = {"kind": "nominal", "scenario_index": -1, "label": None, "node": None, "visit": 0, "objects": 2,
                 "coworker": i % len(COWORKERS), "seed": trial_seed(seed, 4, i), "index": i}
         if bait:
-            base["bait"] = float(bait)
+            base.update(bait=float(bait), bait_kinds=["ft_glitch"])
         for resume in (True, False):
             specs.append(dict(base, name=f"nominal_{i:03d}_{'resume' if resume else 'noresume'}",
                               modality="imperfect", resume=resume))

@@ -231,6 +231,7 @@ class AnomalyHandling(smach.State):
     def _dispatch(self, ctx, anomaly, flag, c, d, label, rec):
         node = anomaly["node"]
         if d.action == "resume":
+            ctx.recoveries[-1]["result"] = "resumed"
             if anomaly.get("goal") is not None:
                 ctx.resume[d.target] = anomaly["goal"]
             if rec.store_false_alarm is not None and c is not None:

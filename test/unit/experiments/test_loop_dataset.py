@@ -34,7 +34,7 @@ def test_bait_turns_the_nominal_disturbances_on_and_injects_nothing():
     spec = plan_loop_trials(0, per_cell=0, nominal=1, bait=0.4)[0]
     sim_cfg, _ = trial_configs(spec)
     a = sim_cfg.anomalies
-    assert a.enabled and a.scenario == "none" and a.brush_rate == 0.4 and a.glitch_rate == 0.4
+    assert a.enabled and a.scenario == "none" and a.brush_rate == 0.0 and a.glitch_rate == 0.4
     sim_cfg, _ = trial_configs(dict(spec, bait=0.0))
     assert not sim_cfg.anomalies.enabled and sim_cfg.anomalies.brush_rate == 0.0
 

@@ -166,18 +166,16 @@ def test_committed_fixture_models_still_load(path):
     assert m.n_features_in_ >= 1
 
 
-def test_fixture_models_cover_both_header_formats():
-    # the class models were written before the header digest (legacy path, range-checked), the
-    # retrained detectors after it (digest verified): both must keep loading
-    def has_digest(p):
+def test_fixture_models_carry_the_header_digest():
+    # every committed model is written with the header digest (verified on load); the legacy
+    # path of a header without one is covered by test_header_without_digest_loads
+    for p in FIXTURE_MODELS:
         with open(p) as handle:
-            return "json_sha256" in json.load(handle)
-    with_digest = [p for p in FIXTURE_MODELS if has_digest(p)]
-    assert 0 < len(with_digest) < len(FIXTURE_MODELS)
+            assert "json_sha256" in json.load(handle), p
 
 
 def test_fixture_models_exist():
-    assert len(FIXTURE_MODELS) == 10
+    assert len(FIXTURE_MODELS) == 11          # 5 node detectors, 6 classes (HC TC OS NO WC and FP)
 
 
 @pytest.mark.parametrize("kw,expected", [

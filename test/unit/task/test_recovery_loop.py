@@ -121,6 +121,7 @@ def test_a_false_alarm_resumes_toward_the_same_goal_and_is_stored():
     assert [h.node_id for h in ctx.history] == [1, 2, 3, 3, 4, 5]
     assert ctx.history[2].goal == ctx.history[3].goal
     assert ctx.recoveries[0]["decision"] == "resume" and len(stored) == 1
+    assert ctx.recoveries[0]["result"] == "resumed"
 
 
 def test_an_unknown_window_whose_signal_did_not_return_is_reenacted_not_resumed():
