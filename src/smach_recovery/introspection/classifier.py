@@ -20,8 +20,11 @@ class among those that explain the window; a window no class explains is ``unkno
 
 False alarms: a bundle may hold the class ``FP`` (:data:`FALSE_POSITIVE`, the real recordings'
 ``false_positive``): windows of flags raised in nominal executions, where nothing happened.
-When it wins, the answer is ``unknown`` too (``best_label`` says ``FP``): the flag was a false
-alarm, not an anomaly of any class.
+When it wins with at least :data:`FALSE_ALARM_MIN_CONFIDENCE` of the posterior, the answer is
+``unknown`` too (``best_label`` says ``FP``): the flag was a false alarm, not an anomaly of any
+class, and the robot resumes.  Below that, the label is the best anomaly class that explains
+the window: the costs are not symmetric -- re-enacting after a false alarm costs a few seconds,
+resuming after a real collision ignores it.
 """
 
 from dataclasses import dataclass, field
@@ -38,6 +41,10 @@ __all__ = ["Classification", "Calibration", "AnomalyClassifier", "Classification
 UNKNOWN = "unknown"
 #: the class of windows of flags in nominal executions (a false alarm): its win answers UNKNOWN
 FALSE_POSITIVE = "FP"
+#: the FP class's posterior below which its win is not trusted (the best anomaly class answers):
+#: on the fixture's recorded windows (training seeds 0-1) the HC windows that FP won had 0.42-0.78
+#: (13 of 14 below 0.7), the false alarms it won a median of 0.75 (docs/recovery.md)
+FALSE_ALARM_MIN_CONFIDENCE = 0.7
 
 
 @dataclass
@@ -88,7 +95,7 @@ class AnomalyClassifier:
     floor; ``calibration``: a :class:`Calibration` (or its dict) or None."""
 
     def __init__(self, models: Dict[str, object], floors: Dict[str, float] = None,
-                 calibration: Optional[Calibration] = None):
+                 calibration: Optional[Calibration] = None, false_alarm_min_confidence=FALSE_ALARM_MIN_CONFIDENCE):
         if not models:
             raise DataError("AnomalyClassifier needs at least one class model")
         self.labels = sorted(models)
@@ -99,6 +106,10 @@ class AnomalyClassifier:
         if calibration is not None and sorted(calibration.offsets) != self.labels:
             raise DataError(f"calibration offsets are for {sorted(calibration.offsets)}, the models for {self.labels}")
         self.calibration = calibration
+        tau = float(false_alarm_min_confidence)
+        if not 0.0 <= tau <= 1.0:
+            raise DataError(f"false_alarm_min_confidence must be in [0, 1], got {false_alarm_min_confidence!r}")
+        self.false_alarm_min_confidence = tau
 
     @staticmethod
     def floor_from_scores(per_step, dim, quantile=0.0, margin=3.0, nats_per_feature=0.5):
@@ -151,7 +162,14 @@ class AnomalyClassifier:
         best_i = int(np.argmax(z))
         if explained.any():
             i = int(np.flatnonzero(explained)[np.argmax(z[explained])])
-            label = self.labels[i] if self.labels[i] != FALSE_POSITIVE else UNKNOWN
+            label = self.labels[i]
+            if label == FALSE_POSITIVE:
+                others = explained & (np.array(self.labels) != FALSE_POSITIVE)
+                if post[i] >= self.false_alarm_min_confidence or not others.any():
+                    label = UNKNOWN            # a false alarm (or, unsure and no anomaly class fits: unknown)
+                else:                          # not sure enough to ignore it: the best anomaly class
+                    i = int(np.flatnonzero(others)[np.argmax(z[others])])
+                    label = self.labels[i]
         else:
             i, label = best_i, UNKNOWN
         return Classification(label, float(post[i]), list(self.labels), ll.tolist(), per_step.tolist(),

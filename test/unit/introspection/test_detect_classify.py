@@ -292,3 +292,22 @@ def test_the_false_positive_class_answers_unknown_and_names_itself_as_best():
     assert res.confidence > 0.5                     # the FP class's own posterior
     res = clf.classify(np.array([[3.0, 2.0], [0.0, 0.0]]))
     assert res.label == "HC" and res.best_label == "HC"
+
+
+def test_an_unsure_false_alarm_win_answers_the_best_anomaly_class():
+    from smach_recovery.introspection.classifier import FALSE_ALARM_MIN_CONFIDENCE, FALSE_POSITIVE
+
+    models = {"HC": _Const(lambda X: X[0, 0]), "OS": _Const(lambda X: X[0, 0] - 5.0),
+              FALSE_POSITIVE: _Const(lambda X: X[0, 1])}
+    clf = AnomalyClassifier(models, {"HC": -100.0, "OS": -100.0, FALSE_POSITIVE: -100.0})
+    assert clf.false_alarm_min_confidence == FALSE_ALARM_MIN_CONFIDENCE == 0.7
+    sure = clf.classify(np.array([[0.0, 3.0], [0.0, 0.0]]))        # FP posterior ~0.95
+    assert sure.label == UNKNOWN and sure.best_label == FALSE_POSITIVE
+    unsure = clf.classify(np.array([[0.0, 0.3], [0.0, 0.0]]))      # FP wins, posterior ~0.57
+    assert unsure.best_label == FALSE_POSITIVE and unsure.label == "HC"
+    assert unsure.confidence < 0.5                                 # HC's own posterior
+    # only FP explains the window, unsure: no anomaly class fits either -> unknown
+    alone = AnomalyClassifier(models, {"HC": 50.0, "OS": 50.0, FALSE_POSITIVE: -100.0})
+    assert alone.classify(np.array([[0.0, 0.3], [0.0, 0.0]])).label == UNKNOWN
+    with pytest.raises(DataError, match="false_alarm_min_confidence"):
+        AnomalyClassifier(models, false_alarm_min_confidence=1.5)
