@@ -89,9 +89,13 @@ class RecoveryFalseAlarmTest(unittest.TestCase):
                           r["target"]), (2, "unknown", "FP", True, "resume", "pre_pick_to_pick"), r)
         self.assertEqual(r["result"], "resumed", r)
         self.assertEqual([a["node_id"] for a in s["false_alarms"]], [2], s["false_alarms"])
-        # resumed: after the handling tag the same node runs on (no re-entry transit), then the next
+        # resumed: after the handling tag the same node runs on (with its own re-entry transit,
+        # tag 1002, when the arm stopped off the rollout), then the task's next node
         after = [t for _, t in self.tags[[t for _, t in self.tags].index(-1) + 1:] if t > 0]
-        self.assertEqual(after[:2], [2, 3], self.tags)
+        nominal = [t for t in after if t < 1000]
+        nominal = [t for i, t in enumerate(nominal) if i == 0 or t != nominal[i - 1]]
+        self.assertEqual(nominal[:2], [2, 3], self.tags)
+        self.assertTrue(set(after[:after.index(3)]) <= {2, 1002}, self.tags)
         stats = json.loads(rospy.ServiceProxy(CRITIC + "/stats", GetJson)().json)
         self.assertEqual(stats["counts"], [], "a false alarm is no unresolved anomaly")
 
