@@ -27,7 +27,6 @@ dataset directory (``anomaly_<label>.npz`` + ``manifest.json``) that ``train_bun
 """
 
 import os
-import time
 from collections import Counter
 
 import numpy as np
@@ -121,23 +120,13 @@ def _cached(trials_dir, spec):
 
 def record_loop_trials(specs, trials_dir, skills_dir, bundle_dir, jobs=2, say=print):
     """Run the specs not cached in ``trials_dir`` (``jobs`` processes); returns the names."""
-    import multiprocessing as mp
+    from .recovery_eval import run_jobs
 
     os.makedirs(trials_dir, exist_ok=True)
     todo = [s for s in specs if not _cached(trials_dir, s)]
     say(f"loop trials: {len(specs) - len(todo)} cached, running {len(todo)} in {jobs} process(es)")
-    t0 = time.perf_counter()
-    args = [(s, trials_dir, os.path.abspath(skills_dir), os.path.abspath(bundle_dir)) for s in todo]
-    if todo and jobs > 1:
-        with mp.get_context("spawn").Pool(int(jobs)) as pool:
-            for n, _ in enumerate(pool.imap_unordered(_star, args), 1):
-                if n % 20 == 0 or n == len(todo):
-                    say(f"  {n}/{len(todo)} trials ({time.perf_counter() - t0:.0f} s)")
-    else:
-        for n, a in enumerate(args, 1):
-            _job(*a)
-            if n % 20 == 0 or n == len(todo):
-                say(f"  {n}/{len(todo)} trials ({time.perf_counter() - t0:.0f} s)")
+    run_jobs(_star, [(s, trials_dir, os.path.abspath(skills_dir), os.path.abspath(bundle_dir)) for s in todo],
+             jobs, say, every=20)
     return [s["name"] for s in specs]
 
 

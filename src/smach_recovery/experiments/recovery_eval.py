@@ -125,8 +125,6 @@ def _cached(out_dir, spec):
 
 def evaluate_recovery(out_dir, seed, skills_dir, bundle_dir, trials_per_cell=8, baseline_per_cell=2, nominal=4,
                       jobs=2, say=print, bait=NOMINAL_BAIT):
-    import multiprocessing as mp
-
     trials_dir = os.path.join(out_dir, "trials")
     os.makedirs(trials_dir, exist_ok=True)
     specs = plan_recovery_trials(seed, trials_per_cell, baseline_per_cell, nominal, bait=bait)
@@ -134,18 +132,7 @@ def evaluate_recovery(out_dir, seed, skills_dir, bundle_dir, trials_per_cell=8, 
     todo = [s for s in specs if done[s["name"]] is None]
     say(f"recovery trials: {len(specs) - len(todo)} cached, running {len(todo)} in {jobs} process(es)")
     t0 = time.perf_counter()
-    args = [(s, trials_dir, skills_dir, bundle_dir, int(seed)) for s in todo]
-    if todo:
-        if jobs > 1:
-            with mp.get_context("spawn").Pool(int(jobs)) as pool:
-                for n, (name, wall) in enumerate(pool.imap_unordered(_star_job, args), 1):
-                    if n % 10 == 0 or n == len(todo):
-                        say(f"  {n}/{len(todo)} trials ({time.perf_counter() - t0:.0f} s)")
-        else:
-            for n, a in enumerate(args, 1):
-                _job(*a)
-                if n % 10 == 0 or n == len(todo):
-                    say(f"  {n}/{len(todo)} trials ({time.perf_counter() - t0:.0f} s)")
+    run_jobs(_star_job, [(s, trials_dir, skills_dir, bundle_dir, int(seed)) for s in todo], jobs, say)
     records = [read_json(os.path.join(trials_dir, f"{s['name']}.json"), "recovery trial") for s in specs]
     metrics = recovery_metrics(records)
     metrics.update(schema_version=EVAL_SCHEMA_VERSION, seed=int(seed), bundle=os.path.abspath(bundle_dir),
@@ -157,6 +144,29 @@ def evaluate_recovery(out_dir, seed, skills_dir, bundle_dir, trials_per_cell=8, 
 
 def _star_job(a):
     return _job(*a)
+
+
+def run_jobs(star, args, jobs, say, every=10):
+    """``star(a)`` for every ``a`` of ``args``: in ``jobs`` spawned processes (in this one for
+    ``jobs == 1``), saying every ``every`` trials how many are done."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+
+    def progress(n):
+        if n % every == 0 or n == len(args):
+            say(f"  {n}/{len(args)} trials ({time.perf_counter() - t0:.0f} s)")
+
+    if not args:
+        return
+    if int(jobs) > 1:
+        with mp.get_context("spawn").Pool(int(jobs)) as pool:
+            for n, _ in enumerate(pool.imap_unordered(star, args), 1):
+                progress(n)
+    else:
+        for n, a in enumerate(args, 1):
+            star(a)
+            progress(n)
 
 
 def _rate(k, n):
