@@ -48,8 +48,8 @@ def add_parser(sub):
     r.add_argument("--nominal", type=int, default=4,
                    help="nominal trials, each run with and without resuming false alarms (default 4)")
     r.add_argument("--bait", type=float, default=None,
-                   help="false-alarm bait in the nominal trials: light brushes and FT noise bursts per s of a "
-                        "node, each (default 0.02, experiments.recovery_eval.NOMINAL_BAIT; 0: none)")
+                   help="false-alarm bait in the nominal trials: FT noise bursts per s of a node "
+                        "(default 0.02, experiments.recovery_eval.NOMINAL_BAIT; 0: none)")
     r.add_argument("--jobs", type=int, default=2, help="parallel trial processes (default 2)")
     r.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
     r.add_argument("--bundle", default=None,

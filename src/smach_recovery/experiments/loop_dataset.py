@@ -38,7 +38,7 @@ from .plan import COWORKERS, trial_seed
 
 __all__ = ["plan_loop_trials", "record_loop_trials", "write_loop_dataset", "DEFAULT_BAIT", "LOOP_KINDS"]
 
-#: false-alarm bait of the nominal recording trials (events per s of a node, each kind)
+#: false-alarm bait of the nominal recording trials (FT noise bursts per s of a node)
 DEFAULT_BAIT = 0.3
 #: the SeedSequence kinds of the recording's world seeds (anomaly, nominal)
 LOOP_KINDS = (5, 6)
@@ -73,23 +73,9 @@ def _paths(trials_dir, name):
 
 
 def _job(spec, trials_dir, skills_dir, bundle_dir):
-    import logging
+    from .recovery_eval import run_spec
 
-    from ..introspection.bundle import IntrospectionBundle
-    from ..recovery import load_recovery_settings
-    from ..task.runner import quiet_smach
-    from .plan import trial_configs
-    from .recovery_eval import _with_visit
-    from .recovery_trials import run_recovery_trial
-
-    logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
-    quiet_smach()
-    sim_cfg, task_cfg = trial_configs(spec)
-    if spec["kind"] == "anomaly":
-        sim_cfg = _with_visit(sim_cfg, spec["visit"])
-    rec = run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
-                             load_recovery_settings(), spec["name"], objects_total=spec["objects"],
-                             critic_seed=spec["index"], sim_limit=120.0 + 60.0 * spec["objects"], keep_windows=True)
+    rec = run_spec(spec, skills_dir, bundle_dir, spec["index"], keep_windows=True)
     windows = rec.pop("windows")
     arrays = {}
     rec["windows"] = []

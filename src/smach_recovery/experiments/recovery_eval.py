@@ -85,7 +85,9 @@ def plan_recovery_trials(seed, trials_per_cell=8, baseline_per_cell=2, nominal=4
     return specs
 
 
-def _job(spec, out_dir, skills_dir, bundle_dir, critic_seed):
+def run_spec(spec, skills_dir, bundle_dir, critic_seed, **kw):
+    """One recovery trial of a planned ``spec`` (this module's or ``loop_dataset``'s) in this
+    process, quietly; ``kw`` goes to :func:`~.recovery_trials.run_recovery_trial`.  Returns its dict."""
     import logging
 
     from ..introspection.bundle import IntrospectionBundle
@@ -95,13 +97,16 @@ def _job(spec, out_dir, skills_dir, bundle_dir, critic_seed):
 
     logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
     quiet_smach()
-    sim_cfg, task_cfg = trial_configs(dict(spec, kind=spec["kind"]))
+    sim_cfg, task_cfg = trial_configs(spec)
     if spec["kind"] == "anomaly":
         sim_cfg = _with_visit(sim_cfg, spec["visit"])
-    bundle = IntrospectionBundle.load(bundle_dir)
-    rec = run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, spec["modality"], load_recovery_settings(),
-                             spec["name"], objects_total=spec["objects"], critic_seed=critic_seed + spec["index"],
-                             resume_false_alarms=spec["resume"], sim_limit=120.0 + 60.0 * spec["objects"])
+    return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
+                              load_recovery_settings(), spec["name"], objects_total=spec["objects"],
+                              critic_seed=critic_seed, sim_limit=120.0 + 60.0 * spec["objects"], **kw)
+
+
+def _job(spec, out_dir, skills_dir, bundle_dir, critic_seed):
+    rec = run_spec(spec, skills_dir, bundle_dir, critic_seed + spec["index"], resume_false_alarms=spec["resume"])
     rec["spec"] = spec
     write_json(os.path.join(out_dir, f"{spec['name']}.json"), rec)
     return spec["name"], rec["wall_seconds"]

@@ -39,32 +39,30 @@ def tag_multimodal_spec(rate=100.0):
 
 
 def _read_messages(bag, topic):
-    """``(message, receive time)`` of ``topic``, the messages as objects of classes that rosbag
+    """Messages of ``topic`` (in the bag's receive order) as objects of classes that rosbag
     generates (genpy.dynamic) from the definitions stored in the bag's connection headers: the
     original packages (birl_baxter_tasks, baxter_core_msgs) need not be installed.  (``raw=True``
     would not help if that failed: this rosbag builds the class for raw reads too.)"""
     try:
-        for _topic, msg, t in bag.read_messages(topics=[topic]):
-            yield msg, t.to_sec()
+        for _topic, msg, _t in bag.read_messages(topics=[topic]):
+            yield msg
     except (rosbag.ROSBagException, ImportError, SyntaxError) as exc:
         raise DataError(f"cannot decode {topic} messages from the definition stored in the bag: "
                         f"{type(exc).__name__}: {exc}") from None
 
 
-def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC, receive_times=False):
+def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC):
     """``(t, twist (n,6), wrench (n,6), tag (n,))`` of a ``/tag_multimodal`` recording, in
     recording order; ``t`` is the message header stamp (falls back to the wrench_stamped,
-    then the endpoint_state stamp when the outer header is zero).  ``receive_times``: a fifth
-    array, the bag's receive time of each message."""
+    then the endpoint_state stamp when the outer header is zero)."""
     topics = topic_types(bag)
     if topic not in topics:
         raise DataError(f"bag has no topic {topic}; it has {sorted(topics)}")
     if topics[topic] != TAG_MULTIMODAL_TYPE:
         raise DataError(f"{topic} has type {topics[topic]}, expected {TAG_MULTIMODAL_TYPE}")
-    t, tw, wr, tag, rx = [], [], [], [], []
+    t, tw, wr, tag = [], [], [], []
     try:
-        for msg, received in _read_messages(bag, topic):
-            rx.append(received)
+        for msg in _read_messages(bag, topic):
             s = msg.header.stamp
             if s.secs == 0 and s.nsecs == 0:
                 s = msg.wrench_stamped.header.stamp
@@ -78,9 +76,8 @@ def read_tag_multimodal(bag, topic=TAG_MULTIMODAL_TOPIC, receive_times=False):
             tag.append(int(msg.tag))
     except AttributeError as exc:
         raise DataError(f"{topic} messages do not have the Tag_MultiModal layout: {exc}") from None
-    out = (np.asarray(t, dtype=np.float64), np.asarray(tw, dtype=np.float64).reshape(-1, 6),
-           np.asarray(wr, dtype=np.float64).reshape(-1, 6), np.asarray(tag, dtype=np.int64))
-    return out + (np.asarray(rx, dtype=np.float64),) if receive_times else out
+    return (np.asarray(t, dtype=np.float64), np.asarray(tw, dtype=np.float64).reshape(-1, 6),
+            np.asarray(wr, dtype=np.float64).reshape(-1, 6), np.asarray(tag, dtype=np.int64))
 
 
 #: what the import does with messages that share a header stamp (kept in the manifest)
@@ -172,11 +169,8 @@ def import_tag_multimodal(bags, out_dir, rate=None, topic=TAG_MULTIMODAL_TOPIC, 
                 if note:
                     log(f"{head}: note: {note}")
                     rec["note"] = note
-                t, twist, wrench, tag, received = read_tag_multimodal(bag, topic, receive_times=True)
-            # equal stamps: keep the bag's receive order (a stable sort on the receive time
-            # within each run of one stamp), then spread the run over its stamp interval
-            order = np.lexsort((received, np.cumsum(np.concatenate([[0], t[1:] != t[:-1]]))))
-            t, twist, wrench, tag = t[order], twist[order], wrench[order], tag[order]
+                t, twist, wrench, tag = read_tag_multimodal(bag, topic)
+            # rosbag reads in receive order: messages sharing a stamp keep it, spread over the stamp's interval
             t, rec["restamped_messages"] = spread_repeated_stamps(t)
             seen.add(stem)
             rec.update(_import_one(spec, rate, stem, t, twist, wrench, tag, min_rows, seqs))
