@@ -26,6 +26,9 @@ class AR1Obs(LinearGaussObs):
 
     name = "ar1"
     first_step_modelled = False
+    #: E[Sigma_k] a priori = the covariance of one step's change, not of the levels (bnpy's
+    #: ``covfirstdiff``): a state's Sigma is a VAR innovation; see docs/realdata.md
+    default_prior_cov = "firstdiff"
 
     def __init__(self, center=True, **kw):
         super().__init__(**kw)

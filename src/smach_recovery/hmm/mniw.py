@@ -123,14 +123,19 @@ class LinearGaussObs:
     name = None
     first_step_modelled = True
 
-    def __init__(self, sF=1.0, nu=None, cov_floor=1e-3, abs_floor=1e-6):
+    #: the prior scatter's default (``prior_cov``): "covdata" or "firstdiff"
+    default_prior_cov = "covdata"
+
+    def __init__(self, sF=1.0, nu=None, cov_floor=1e-3, abs_floor=1e-6, prior_cov=None):
         self.sF = sF
         self.nu = nu
         self.cov_floor = cov_floor
         self.abs_floor = abs_floor
+        self.prior_cov = self.default_prior_cov if prior_cov is None else prior_cov
 
     def get_params(self):
-        return {"sF": self.sF, "nu": self.nu, "cov_floor": self.cov_floor, "abs_floor": self.abs_floor}
+        return {"sF": self.sF, "nu": self.nu, "cov_floor": self.cov_floor, "abs_floor": self.abs_floor,
+                "prior_cov": self.prior_cov}
 
     # --- hooks defined by the subclasses --------------------------------------
     def standardizer(self, X, live=None):
@@ -149,24 +154,35 @@ class LinearGaussObs:
         raise NotImplementedError
 
     # --- prior ------------------------------------------------------------------
+    def _floored(self, C):
+        C = 0.5 * (C + C.T)
+        eps = self.cov_floor * float(np.mean(np.diag(C))) + self.abs_floor
+        return C + eps * np.eye(C.shape[0])
+
     def pooled_cov(self, X):
         """Floored pooled covariance of the (already standardised) training data, (D, D)."""
         if X.shape[0] == 0:
             X = np.zeros((1, X.shape[1]))
         Xc = X - X.mean(axis=0)
-        C = (Xc.T @ Xc) / max(X.shape[0], 1)
-        C = 0.5 * (C + C.T)
-        eps = self.cov_floor * float(np.mean(np.diag(C))) + self.abs_floor
-        return C + eps * np.eye(C.shape[0])
+        return self._floored((Xc.T @ Xc) / max(X.shape[0], 1))
 
-    def make_prior(self, X):
-        """Prior MNIW (K = 1) from the concatenated standardised data X (T, D)."""
+    def firstdiff_cov(self, dX):
+        """Floored second moment of first differences ``x_t - x_{t-1}`` (rows of dX), (D, D):
+        the scale of one step's change, the innovation scale a VAR(1) state explains."""
+        return self._floored((dX.T @ dX) / max(dX.shape[0], 1))
+
+    def make_prior(self, X, dX=None):
+        """Prior MNIW (K = 1) from the concatenated standardised data X (T, D) and, for
+        ``prior_cov = "firstdiff"``, the first differences dX (rows within sequences)."""
         D = X.shape[1]
         nu0 = float(D + 2 if self.nu is None else self.nu)
         if nu0 <= D + 1:
             raise ValueError(f"prior degrees of freedom nu must exceed D + 1 = {D + 1}, got {nu0}")
         C = self.pooled_cov(X)
-        B0 = self.sF * C * (nu0 - D - 1.0)
+        if self.prior_cov == "firstdiff" and dX is not None and dX.shape[0] >= 2:
+            B0 = self.sF * self.firstdiff_cov(dX) * (nu0 - D - 1.0)
+        else:
+            B0 = self.sF * C * (nu0 - D - 1.0)
         M0, V0 = self.prior_M_V(D)
         return MNIW([nu0], B0[None], M0[None], V0[None]), C
 

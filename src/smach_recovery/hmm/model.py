@@ -34,7 +34,7 @@ from .memovb import MemoVB
 from .mniw import MNIW
 from .params import check_params
 from .state import check_state_arrays, jsonable, parse_state_header
-from .stuck import robust_standardizer, stuck_mask, stuck_min_run
+from .stuck import dead_sensor_rule, robust_standardizer
 from .vb import Composite, Globals, SeqBatch, run_vb, total
 
 __all__ = ["IntrospectionHMM", "check_sequences", "ALLOCATIONS", "OBSERVATIONS", "ALGORITHMS"]
@@ -103,6 +103,10 @@ class IntrospectionHMM:
     sF : float, default 1.0
     nu : float or None (-> D + 2)
     cov_floor : float, default 1e-3
+    prior_cov : {"covdata", "firstdiff"} or None
+        The prior's scatter, ``E[Sigma] = sF C``: C of the levels ("covdata", bnpy's) or of one
+        step's change ("firstdiff", the innovation scale of a VAR state); None -> the
+        observation model's default (VAR(1): "firstdiff", Gaussian: "covdata"; docs/realdata.md).
     n_batches : int, default 2
         Batches of memoized VB.
     max_iter : int, default 100
@@ -112,9 +116,10 @@ class IntrospectionHMM:
     moves : tuple of str, default ("birth", "merge", "delete")
     standardize : bool, default True
     robust : bool, default True
-        Dead-sensor handling (docs/hmm.md, "Dead sensors"): stuck values (exact repeats)
-        are missing data in training and scoring, the standardisation uses live values
-        only, features without a live training value are scored by a Cauchy, each step's
+        Dead-sensor handling (docs/hmm.md, "Dead sensors"): a feature without a live training
+        value is dead (missing in training, scored by a Cauchy); a live feature's values are all
+        training data, and at scoring a value is missing once it has been flat for longer than
+        the feature ever was in training; the standardisation uses live values only; each step's
         emission is contaminated by an outlier density, and covariances are floored.
         ``False``: the plain Gaussian model on all values.
     outlier_rate : float, default 1e-4
@@ -140,7 +145,7 @@ class IntrospectionHMM:
 
     def __init__(self, alloc="shdp", obs="ar1", algo="memovb", n_states=10, max_states=None,
                  alpha=None, gamma=None, kappa=None, start_alpha=None, sF=1.0, nu=None,
-                 cov_floor=1e-3, n_batches=2, max_iter=100, tol=1e-5,
+                 cov_floor=1e-3, prior_cov=None, n_batches=2, max_iter=100, tol=1e-5,
                  moves=("birth", "merge", "delete"), standardize=True, robust=True,
                  outlier_rate=1e-4, var_floor=1e-6, random_state=None, verbose=False):
         self.alloc = alloc
@@ -155,6 +160,7 @@ class IntrospectionHMM:
         self.sF = sF
         self.nu = nu
         self.cov_floor = cov_floor
+        self.prior_cov = prior_cov
         self.n_batches = n_batches
         self.max_iter = max_iter
         self.tol = tol
@@ -169,7 +175,7 @@ class IntrospectionHMM:
     def get_params(self):
         return {k: getattr(self, k) for k in (
             "alloc", "obs", "algo", "n_states", "max_states", "alpha", "gamma", "kappa",
-            "start_alpha", "sF", "nu", "cov_floor", "n_batches", "max_iter", "tol", "moves",
+            "start_alpha", "sF", "nu", "cov_floor", "prior_cov", "n_batches", "max_iter", "tol", "moves",
             "standardize", "robust", "outlier_rate", "var_floor", "random_state", "verbose")}
 
     # ------------------------------------------------------------ building
@@ -189,7 +195,7 @@ class IntrospectionHMM:
             return self.obs
         if self.obs not in OBSERVATIONS:
             raise ConfigError(f"obs must be one of {sorted(OBSERVATIONS)}, got {self.obs!r}")
-        return OBSERVATIONS[self.obs](sF=self.sF, nu=self.nu, cov_floor=self.cov_floor)
+        return OBSERVATIONS[self.obs](sF=self.sF, nu=self.nu, cov_floor=self.cov_floor, prior_cov=self.prior_cov)
 
     def _check_hyper(self):
         check_params(self.get_params())
@@ -238,8 +244,7 @@ class IntrospectionHMM:
         Robust fits treat stuck values (exact repeats, incl. the first value of a run)
         as missing data (docs/hmm.md, "Dead sensors"); otherwise nothing is missing."""
         if self.robust:
-            run = stuck_min_run(seqs)
-            return run, [stuck_mask(s, causal=False, min_run=run) for s in seqs]
+            return dead_sensor_rule(seqs)
         D = seqs[0].shape[1]
         return np.full(D, 2, dtype=np.int64), [np.zeros(s.shape, dtype=bool) for s in seqs]
 
@@ -266,10 +271,12 @@ class IntrospectionHMM:
 
     @staticmethod
     def _init_prior(observation, std, live):
-        """The data-dependent observation prior and first-step covariance, from the live rows."""
+        """The data-dependent observation prior and first-step covariance, from the live rows
+        (and the first differences between consecutive live rows of a sequence)."""
         rows = np.concatenate(live)
         Z = np.concatenate(std, axis=0)
-        return observation.make_prior(Z[rows] if rows.sum() >= 2 else Z)
+        dX = np.concatenate([(z[1:] - z[:-1])[l[1:] & l[:-1]] for z, l in zip(std, live)], axis=0)
+        return observation.make_prior(Z[rows] if rows.sum() >= 2 else Z, dX)
 
     def _init_batches(self, observation, std, live, logjac, init_cov):
         """Deal the sequences, longest first, round-robin into ``n_batches`` similar

@@ -106,9 +106,10 @@ RANGES = {
     "abs_floor": _FLOOR,
     "kappa0": _POS,
     "center": _BOOL,
+    "prior_cov": Choice("covdata", "firstdiff"),
 }
 # IntrospectionHMM passes None for "use the allocation model's default"
-_NONE_MEANS_DEFAULT = ("alpha", "gamma", "kappa", "start_alpha")
+_NONE_MEANS_DEFAULT = ("alpha", "gamma", "kappa", "start_alpha", "prior_cov")
 
 
 def check_params(params, source="IntrospectionHMM", allow_default=True):

@@ -7,7 +7,7 @@ the causal :func:`stuck_mask` decides which values are marginalised out.
 
 import numpy as np
 
-__all__ = ["run_lengths", "stuck_min_run", "stuck_mask", "robust_standardizer", "live_mean", "safe_scale"]
+__all__ = ["run_lengths", "stuck_min_run", "longest_runs", "dead_sensor_rule", "stuck_mask", "robust_standardizer", "live_mean", "safe_scale"]
 
 
 def run_lengths(X):
@@ -40,6 +40,31 @@ def stuck_min_run(seqs, factor=3, floor=3):
                 runs[d].append(r)
     med = np.array([np.median(np.concatenate(r)) if r else 1.0 for r in runs])
     return np.maximum(floor, np.ceil(factor * med)).astype(np.int64)
+
+
+def longest_runs(seqs):
+    """Per feature, the longest run of bitwise-equal consecutive values over ``seqs`` (D,) ints."""
+    return np.max([[int(r.max()) for r in run_lengths(np.asarray(s))] for s in seqs], axis=0).astype(np.int64)
+
+
+def dead_sensor_rule(seqs, factor=3, floor=3):
+    """``(stuck_run (D,), [training missing mask (T_n, D)])`` of a robust fit (docs/hmm.md, "Dead sensors").
+
+    * A feature without a single live value in the training data (every value in a run of at
+      least :func:`stuck_min_run`: constant in every sequence) is *dead*: all its training values
+      are missing, the model does not know it, and its stuck run is :func:`stuck_min_run`.
+    * Every other feature is live: its training values are all data -- a flat stretch of a live
+      channel (a tactile pad that reads an exact 0 through a whole recording, a quantized or slow
+      stream) is something the sensor does while the robot works, and the states learn it.  Such a
+      feature counts as stuck at scoring time only once it has been flat for longer than it ever
+      was in training: ``max(stuck_min_run, longest training run + 1)``.
+    """
+    seqs = [np.asarray(s) for s in seqs]
+    base = stuck_min_run(seqs, factor, floor)
+    masks = [stuck_mask(s, causal=False, min_run=base) for s in seqs]
+    dead = np.all(np.concatenate(masks, axis=0), axis=0)
+    run = np.where(dead, base, np.maximum(base, longest_runs(seqs) + 1)).astype(np.int64)
+    return run, [m & dead[None, :] for m in masks]
 
 
 def stuck_mask(X, causal=True, min_run=2):

@@ -6,7 +6,9 @@ script (``python3 test/unit/hmm/test_fit_reference.py --record``) on the code *b
 counts and the learned parameters are unchanged.  Three small seeded cases cover
 memoized VB with moves (sHDP, VAR(1)), plain VB on a finite Gaussian HMM without
 standardisation or robust scoring, and robust scoring with a dead and a sometimes-stuck
-sensor.
+sensor.  Re-recorded on purpose when the model changed (issue 12: the VAR(1) prior's
+first-difference scatter -- the memoVB case keeps the earlier "covdata" prior and its numbers --
+and the dead-sensor rule that keeps a live channel's flat stretches as data).
 """
 
 import json
@@ -40,7 +42,9 @@ def _data(dead=False):
 
 CASES = {
     "shdp_ar1_memovb": (dict(alloc="shdp", obs="ar1", algo="memovb", n_states=4, max_states=6,
-                             n_batches=3, max_iter=15, random_state=0), False),
+                             n_batches=3, max_iter=15, random_state=0, prior_cov="covdata"), False),
+    "shdp_ar1_memovb_firstdiff": (dict(alloc="shdp", obs="ar1", algo="memovb", n_states=4, max_states=6,
+                                       n_batches=3, max_iter=15, random_state=0), False),
     "hmm_gauss_vb_raw": (dict(alloc="hmm", obs="gauss", algo="vb", n_states=3, max_iter=20,
                               standardize=False, robust=False, random_state=1), False),
     "shdp_ar1_vb_dead": (dict(alloc="shdp", obs="ar1", algo="vb", n_states=3, max_iter=12,
