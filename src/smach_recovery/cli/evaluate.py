@@ -5,6 +5,7 @@ identification and classification (see docs/evaluation.md).
 ``python -m smach_recovery evaluate recovery --exp 3 …``: the recovery loop's re-enactment success
 on batch trials (smach_recovery.experiments.recovery_eval, docs/recovery.md)."""
 
+import os
 import sys
 import time
 
@@ -73,12 +74,25 @@ def add_parser(sub):
     e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", default=None, help="write the result here (JSON)")
+    c = s.add_parser("mock-vs-real", help="the mock world's nominal variability and anomaly signatures beside a "
+                                          "real-data folder's, and the classification protocol on both (issue 12)")
+    c.add_argument("--data", required=True, help="folder in the real-data format (e.g. ../shared/realdata-dev)")
+    c.add_argument("--out", default="mock_vs_real", help="output folder (trials cache, comparison.md, .json)")
+    c.add_argument("--nominal", type=int, default=5, help="nominal mock trials, 6 objects each (default 5)")
+    c.add_argument("--anomaly", type=int, default=40, help="anomaly mock trials over the exp3_wc cells (default 40)")
+    c.add_argument("--no-classify", action="store_true", help="statistics only (no class models)")
+    c.add_argument("--restarts", type=int, default=3, help="restarts per class fit (default 3)")
+    c.add_argument("--jobs", type=int, default=2)
+    c.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
+    c.add_argument("--seed", type=int, default=0)
     return p
 
 
 def run(args):
     if args.evaluate_command == "real":
         return _run_real(args)
+    if args.evaluate_command == "mock-vs-real":
+        return _run_mock_vs_real(args)
     if args.evaluate_command == "recovery":
         return _run_recovery(args)
     return _run_introspection(args)
@@ -222,4 +236,35 @@ def _run_real(args):
     if args.out:
         write_json(args.out, res)
         print(f"wrote {args.out}")
+    return 0
+
+
+def _run_mock_vs_real(args):
+    from ..errors import SmachRecoveryError
+    from ..experiments.mock_vs_real import compare, markdown
+    from ..experiments.realdata import load_realdata
+    from ..hmm.train import fit_algorithm1
+    from ..io import atomic_write_text, write_json
+
+    if args.nominal < 1 or args.anomaly < 1 or args.restarts < 1 or args.jobs < 1:
+        print("error: --nominal, --anomaly, --restarts and --jobs must be >= 1", file=sys.stderr)
+        return 2
+
+    def fit(seqs, label, fold):          # the CLI's default model (as evaluate real)
+        return fit_algorithm1(seqs, {"n_states": 10}, k_splits=1, n_restarts=args.restarts,
+                              seed=args.seed * 1000 + fold)[0]
+
+    try:
+        real = load_realdata(args.data)
+        res = compare(real, args.out, seed=args.seed, n_nominal=args.nominal, n_anomaly=args.anomaly,
+                      jobs=args.jobs, skills_dir=args.skills, fit=None if args.no_classify else fit,
+                      say=lambda m: print(m, flush=True))
+    except SmachRecoveryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    table = markdown(res)
+    write_json(os.path.join(args.out, "comparison.json"), res)
+    atomic_write_text(os.path.join(args.out, "comparison.md"), table)
+    print(table)
+    print(f"wrote {os.path.join(args.out, 'comparison.md')} and comparison.json")
     return 0

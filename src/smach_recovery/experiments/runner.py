@@ -27,7 +27,7 @@ def _trial_job(spec, trials_dir, skills_dir, world_path, task_path):
     t0 = time.perf_counter()
     sim_cfg, task_cfg = trial_configs(spec, world_path, task_path)
     rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], spec["objects"], stop_after=spec["stop_after"],
-                    feature_rate=spec.get("feature_rate", LEGACY_TRIAL_RATE))
+                    feature_rate=spec.get("feature_rate", LEGACY_TRIAL_RATE), features=spec.get("features"))
     rec.summary["spec"] = spec
     rec.save(trials_dir)
     return spec["name"], time.perf_counter() - t0

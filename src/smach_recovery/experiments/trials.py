@@ -55,7 +55,8 @@ class TrialRecord:
                    meta["summary"], meta["feature_names"])
 
 
-def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=None, stop_after=None):
+def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_rate=None, stop_after=None,
+              features=None):
     """Run the kitting machine once on the batch simulator and record it.
 
     ``sim_cfg`` carries the world seed and the anomaly plan (``anomalies`` section).
@@ -63,7 +64,9 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     started after ``onset + stop_after`` (the running node finishes), and the
     recording is extended to at least ``last onset + stop_after`` — enough for the
     ±2 s windows of evaluation, at a fraction of the cost of the whole task.
-    ``feature_rate`` (Hz): default the settings file's ``features.rate``.
+    ``feature_rate`` (Hz): default the settings file's ``features.rate``.  ``features``: a
+    :meth:`~smach_recovery.introspection.features.FeatureSpec.to_dict` mapping to record other
+    features than the paper's 17 (e.g. the real recordings' six, :mod:`.mock_vs_real`).
     """
     from ..introspection import FeatureStream, default_spec
     from ..introspection.dataset import align_tags
@@ -72,7 +75,9 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     from ..task.kitting import kitting_graph
     from ..task.runner import run_graph, runtime_from_config
 
-    spec = default_spec(feature_rate)
+    from ..introspection.features import FeatureSpec
+
+    spec = default_spec(feature_rate) if features is None else FeatureSpec.from_dict(features, "trial features")
     stream = FeatureStream(spec)
     rows_t, rows_X = [], []
 
