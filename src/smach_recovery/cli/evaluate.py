@@ -71,6 +71,8 @@ def add_parser(sub):
     e.add_argument("--K", type=int, default=None, help="(initial/truncation) number of states (default 10; 5 for hmmlearn)")
     e.add_argument("--restarts", type=int, default=3, help="restarts per class fit (default 3)")
     e.add_argument("--no-robust", action="store_true", help="no dead-sensor handling (stuck channels)")
+    e.add_argument("--prior-cov", choices=("covdata", "firstdiff"), default=None,
+                   help="the prior's scatter (default: ar1 firstdiff, gauss covdata; docs/realdata.md)")
     e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", default=None, help="write the result here (JSON)")
@@ -190,7 +192,7 @@ def _run_real(args):
         params = {"peer": "hmmlearn GaussianHMM", "covariance_type": "full", "n_states": args.K}
     else:
         params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
-                  "robust": not args.no_robust}
+                  "robust": not args.no_robust, "prior_cov": args.prior_cov}
 
     def fit(seqs, label, fold):
         if args.peer == "hmmlearn":

@@ -1,8 +1,10 @@
 """How far the mock world is from the real recordings (issue 12, item 6).
 
 The mock world's trials are recorded with the real exports' six features (:data:`REAL_FEATURES`:
-‖F‖ and ‖τ‖ of the wrist FT without bias compensation, ‖v‖ and ‖ω‖ of the endpoint twist, the
-taxel std of each pad; 20 Hz, causal 5-row average -- the recipe of the real folder's README), and
+‖F‖ and ‖τ‖ of the wrist FT, ‖v‖ and ‖ω‖ of the endpoint twist, the taxel std of each pad; 20 Hz,
+causal 5-row average -- the recipe of the real folder's README; the FT zeroed on the first 0.5 s
+with the hand empty, as the project's features are: the real nominal ‖F‖ of about 3.5 N says the
+real sensor was zeroed with the gripper on, no gravity compensation afterwards), and
 put beside a real-data folder (:mod:`.realdata`) statistic by statistic:
 
 * **nominal variability**, per skill (real tags 3, 4, 5, 7, 8 = mock nodes 1-5) and feature:
@@ -36,7 +38,7 @@ __all__ = ["REAL_FEATURES", "FEATURES", "TAG_TO_NODE", "plan_mock_trials", "mock
 #: the six features of the real exports, as the mock world computes them
 REAL_FEATURES = FeatureSpec(blocks=(Norm("force"), Norm("torque"), Norm("linear_velocity"),
                                     Norm("angular_velocity"), TactileStd("none")),
-                            rate=20.0, output_average=5, tare_seconds=0.0)
+                            rate=20.0, output_average=5, tare_seconds=0.5)
 #: short names and units of the columns (the real folder's order)
 FEATURES = ("‖F‖ (N)", "‖τ‖ (N·m)", "‖v‖ (m/s)", "‖ω‖ (rad/s)", "tactile L", "tactile R")
 #: real skill tag -> mock node id (the real folder's README)

@@ -67,7 +67,7 @@ def test_anomaly_signature_is_the_post_onset_move():
 def test_plan_records_the_real_features_and_markdown_has_both_sides():
     specs = plan_mock_trials(0, 1, 10)
     assert len(specs) == 11 and all(FeatureSpec.from_dict(s["features"]) == REAL_FEATURES for s in specs)
-    assert REAL_FEATURES.dim == 6 and REAL_FEATURES.tare_seconds == 0 and REAL_FEATURES.output_average == 5
+    assert REAL_FEATURES.dim == 6 and REAL_FEATURES.tare_seconds == 0.5 and REAL_FEATURES.output_average == 5
     rng = np.random.default_rng(1)
     st = nominal_stats({1: [rng.normal(size=(50, 6)) for _ in range(3)]})
     sig = anomaly_signatures([RealWindow("w", rng.normal(size=(81, 6)), "HC", "HC", "r", 1)])
@@ -89,7 +89,7 @@ def test_a_trial_records_the_six_real_features():
         rec = TrialRecord.load(d, name)
     assert rec.X.shape[1] == 6 and rec.feature_names == REAL_FEATURES.feature_names
     assert np.all(np.diff(rec.t) == pytest.approx(0.05))
-    assert rec.X[:, 0].min() > 1.0        # ‖F‖ is not tared: the gripper's weight stays in it
+    assert np.median(rec.X[:10, 0]) < 0.5        # ‖F‖ zeroed on the first 0.5 s, hand empty
     assert trial_configs(spec)[0].seed == spec["seed"]
 
 

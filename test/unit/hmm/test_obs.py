@@ -86,3 +86,31 @@ def test_suffstats_arithmetic_and_merge():
     g = a.append_states(2)
     assert g.K == 5 and np.allclose(g["trans"][:3, :3], a["trans"]) and g["trans"][3:].sum() == 0
     assert np.isclose(g["H"], a["H"])
+
+
+def test_prior_scatter_of_levels_or_of_one_step():
+    """VAR(1) default: E[Sigma] a priori = the floored second moment of first differences (the
+    innovation scale); Gaussian default and ``prior_cov="covdata"``: the pooled covariance."""
+    import pytest
+
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.hmm import IntrospectionHMM
+
+    rng = np.random.default_rng(3)
+    X = np.cumsum(rng.normal(0, 0.05, (400, 2)), axis=0)           # slow, smooth: levels >> steps
+    dX = np.diff(X, axis=0)
+    assert AR1Obs().prior_cov == "firstdiff" and GaussObs().prior_cov == "covdata"
+    for obs, want in ((AR1Obs(), (dX.T @ dX) / len(dX)), (AR1Obs(prior_cov="covdata"), np.cov(X.T, bias=True)),
+                      (GaussObs(), np.cov(X.T, bias=True))):
+        prior, C = obs.make_prior(X, dX)
+        D = X.shape[1]
+        E_sigma = prior.B[0] / (prior.nu[0] - D - 1)
+        floor = 1.1e-3 * np.mean(np.diag(want)) + 1e-6                  # cov_floor, abs_floor
+        np.testing.assert_allclose(E_sigma, want, rtol=1e-9, atol=floor)
+        levels = np.cov(X.T, bias=True)
+        np.testing.assert_allclose(C, levels, rtol=1e-9, atol=1.1e-3 * np.mean(np.diag(levels)) + 1e-6)
+    assert np.trace((dX.T @ dX) / len(dX)) < 0.01 * np.trace(np.cov(X.T))
+    m = IntrospectionHMM(n_states=2, max_iter=3, random_state=0).fit([X[:200], X[200:]])
+    assert m.observation_.prior_cov == "firstdiff"
+    with pytest.raises(ConfigError, match="prior_cov"):
+        IntrospectionHMM(prior_cov="levels").fit([X])
