@@ -108,6 +108,8 @@ tactile:                          # StaticData: 2 x 28 taxels, raw units
   false_contact_duration: [0.004, 0.04]
   false_contact_amplitude: [120.0, 900.0]
   false_contact_taxels: [1, 4]
+  dead_pad_probability: 0.18      # the left pad dead (every taxel 0) for a whole run: real left pad flat at 0
+                                  # through 8 of 44 development recordings (docs/realdata.md)
 
 dynamic:                          # Dynamic: capacitive mV per finger
   offset_mv: [12.0, -8.0]

@@ -178,10 +178,14 @@ def markdown(res):
             cells.append(f"{100 * nm['all']['flat'][d]:.0f} % / {100 * nr['all']['flat'][d]:.0f} %")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("Spread across executions per skill (mock / real): " + "; ".join(
-        f"node {s}: " + ", ".join(f"{n.split(' (')[0]} {_g(nm[s]['across'][d])}/{_g(nr[s]['across'][d])}"
-                                  for d, n in enumerate(res["features"]))
-        for s in sorted(set(nm) & set(nr) - {"all"})) + "\n")
+    lines.append("Spread across executions per skill (standard deviation of the execution means; mock / real).\n")
+    lines.append("| node (real tag) | executions | " + " | ".join(res["features"]) + " |")
+    lines.append("|---|---|" + "---|" * len(res["features"]))
+    tags = {str(n): t for t, n in TAG_TO_NODE.items()}
+    for s_ in sorted(set(nm) & set(nr) - {"all"}):
+        lines.append(f"| {s_} ({tags.get(s_, '-')}) | {nm[s_]['n']} / {nr[s_]['n']} | " + " | ".join(
+            f"{_g(nm[s_]['across'][d])} / {_g(nr[s_]['across'][d])}" for d in range(len(res["features"]))) + " |")
+    lines.append("")
     am, ar = res["anomaly"]["mock"], res["anomaly"]["real"]
     lines.append("Anomaly signatures: the largest move in the 2 s after the onset, median over windows "
                  "(mock / real).\n")

@@ -1,8 +1,9 @@
 """Dead sensors: stuck values (exact repeats) and the standardisation of the live values.
 
-See docs/hmm.md, "Dead sensors": in training, stuck values are missing data and the
-standardisation uses live values only; in scoring (:class:`~smach_recovery.hmm.kernel.PointKernel`)
-the causal :func:`stuck_mask` decides which values are marginalised out.
+See docs/hmm.md, "Dead sensors": in training (:func:`dead_sensor_rule`) a feature flat in every
+sequence is dead (missing data, unknown to the model) and every other feature's values are data;
+the standardisation uses live values only; in scoring (:class:`~smach_recovery.hmm.kernel.PointKernel`)
+the causal :func:`stuck_mask` with the learnt run length decides which values are marginalised out.
 """
 
 import numpy as np

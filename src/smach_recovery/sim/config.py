@@ -279,9 +279,11 @@ class TactileConfig(_Section):
     false_contact_duration: Tuple[float, float] = (0.004, 0.04)
     false_contact_amplitude: Tuple[float, float] = (120.0, 900.0)
     false_contact_taxels: Tuple[float, float] = (1, 4)
+    dead_pad_probability: float = 0.18    # real left pad flat at 0 through 8 of 44 recordings
 
     _CHECKS = {
         "baseline_mean": _nonneg(), "offset_std": _nonneg(), "noise_std": _nonneg(),
+        "dead_pad_probability": lambda v, k: _number(v, k, 0.0, 1.0),
         "saturation": _pos(), "pressure_gain": _nonneg(), "area_exponent": lambda v, k: _number(v, k, 0.0, 1.0),
         "texture_std": _nonneg(1.0), "deflection_gradient": lambda v, k: _number(v, k, 0.0, 1.0), "line_width": _pos(hi=0.05),
         "false_contact_rate": _nonneg(1000.0), "false_contact_accel_gain": _nonneg(),

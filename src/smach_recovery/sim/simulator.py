@@ -30,7 +30,8 @@ from .wrench import EndpointWrenchModel, FTSensor
 
 __all__ = ["Simulator", "RNG_STREAMS"]
 
-RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "gripper", "anomalies")
+RNG_STREAMS = ("coworker", "arm", "wrench", "endpoint", "tactile", "dynamic", "gripper", "anomalies",
+               "sensor_faults")
 
 # record table columns
 POS, QUAT, VEL, ANG, ACC = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13), slice(13, 16)
@@ -72,6 +73,9 @@ class Simulator:
         self.ft = FTSensor(config.wrench_noise, config.gripper, self.rngs["wrench"])
         self.endpoint_model = EndpointWrenchModel(config.endpoint_noise, self.rngs["endpoint"])
         self.tactile = TactileModel(config.tactile, config.gripper, self.rngs["tactile"])
+        # a left pad dead for the whole run, as in some of the real recordings (its own stream:
+        # drawing it changes no other random number of the world)
+        self.tactile.dead[0] = bool(self.rngs["sensor_faults"].uniform() < config.tactile.dead_pad_probability)
         self.dynamic = DynamicModel(config.dynamic, self.dt, self.rngs["dynamic"])
         r = config.rates
         self.clocks = {"endpoint": StreamClock(r.endpoint_state), "wrench": StreamClock(r.wrench),
@@ -230,7 +234,9 @@ class Simulator:
         return self.world.box_slots()
 
     def world_summary(self):
-        return self.world.summary(len(self.coworker.placed))
+        out = self.world.summary(len(self.coworker.placed))
+        out["sensor_faults"] = {"dead_tactile_pads": [f for f in range(2) if self.tactile.dead[f]]}
+        return out
 
     def _object(self, name):
         if name not in self.world.objects:

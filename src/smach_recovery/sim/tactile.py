@@ -78,6 +78,7 @@ class TactileModel:
         self.deflection = 1.0 - cfg.deflection_gradient * row_z               # higher towards the palm
         self._textures = {}
         self._bursts = []                 # [start, end, finger, taxel indices, amplitude]
+        self.dead = np.zeros(2, dtype=bool)   # a dead pad reads 0 on every taxel (set by the simulator)
 
     def texture(self, grasp_id):
         """Per-grasp multiplicative surface texture (2, 28), drawn once per grasp."""
@@ -124,7 +125,9 @@ class TactileModel:
             if end > ts[-1]:
                 keep.append(burst)
         self._bursts = keep
-        return np.clip(np.round(out), 0.0, c.saturation)
+        out = np.clip(np.round(out), 0.0, c.saturation)
+        out[:, self.dead, :] = 0.0
+        return out
 
     def _new_bursts(self, ts, span, accel_norm):
         c, rng = self.cfg, self.rng

@@ -4,7 +4,7 @@ import numpy as np
 
 from smach_recovery.geometry import DOWN_QUAT, quat_multiply
 from smach_recovery.sim import SimConfig, Simulator, SimRobot
-from smach_recovery.sim.config import CoworkerConfig, InterfaceConfig
+from smach_recovery.sim.config import CoworkerConfig, InterfaceConfig, TactileConfig
 from smach_recovery.sim.world import quat_yaw, yaw_quat
 
 __all__ = ["quiet_config", "sim_with_object", "grasp_pose", "above", "wait_for_object", "pick",
@@ -12,9 +12,11 @@ __all__ = ["quiet_config", "sim_with_object", "grasp_pose", "above", "wait_for_o
 
 
 def quiet_config(seed=0, **overrides):
-    """Default config without the co-worker (tests place objects themselves) and without the
-    batch interface's command latency (these tests time their commands themselves)."""
+    """Default config without the co-worker (tests place objects themselves), without the
+    batch interface's command latency (these tests time their commands themselves) and without
+    a dead tactile pad (these tests read both pads)."""
     overrides.setdefault("interface", InterfaceConfig(command_latency=(0.0, 0.0)))
+    overrides.setdefault("tactile", TactileConfig(dead_pad_probability=0.0))
     return SimConfig(seed=seed, coworker=CoworkerConfig(enabled=False), **overrides)
 
 

@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from smach_recovery.errors import DataError
+from smach_recovery.errors import ConfigError, DataError
 from smach_recovery.sim import SensorBatch, SimConfig, Simulator
 
 
@@ -118,3 +118,21 @@ def test_concatenate_checks_tiling():
     c = sim.advance(0.1)
     with pytest.raises(DataError, match="tile"):
         SensorBatch.concatenate([a, c])
+
+
+def test_dead_left_pad_is_its_own_stream():
+    """``tactile.dead_pad_probability``: the left pad reads 0 on every taxel for the whole run
+    (real recordings do this); drawing it changes no other stream of the world."""
+    live_cfg = SimConfig(seed=11)
+    dead_cfg = dataclasses.replace(live_cfg, tactile=dataclasses.replace(live_cfg.tactile, dead_pad_probability=1.0))
+    sim_l, a = _scripted(live_cfg, CHUNKS)
+    sim_d, b = _scripted(dead_cfg, CHUNKS)
+    assert np.all(b.tactile[:, 0] == 0.0) and b.tactile[:, 1].std() > 0
+    np.testing.assert_array_equal(b.tactile[:, 1], a.tactile[:, 1])
+    for name, arr in a.arrays().items():
+        if name != "tactile":
+            np.testing.assert_array_equal(arr, b.arrays()[name], err_msg=name)
+    assert sim_d.world_summary()["sensor_faults"] == {"dead_tactile_pads": [0]}
+    assert sim_l.world_summary()["sensor_faults"] == {"dead_tactile_pads": []}
+    with pytest.raises(ConfigError, match="dead_pad_probability"):
+        SimConfig.from_dict({"tactile": {"dead_pad_probability": 1.5}})
