@@ -35,6 +35,9 @@ CANDIDATES = {
     "shdp20": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 20},
     "shdp30": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 30},
     "hmm5": {"alloc": "hmm", "obs": "gauss", "algo": "vb", "n_states": 5},
+    "ar1_10": {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10},     # first-difference prior
+    "ar1_20": {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 20},
+    "ar1_10_covdata": {"alloc": "shdp", "obs": "ar1", "algo": "memovb", "n_states": 10, "prior_cov": "covdata"},
 }
 
 

@@ -49,6 +49,7 @@ N_CLASSES = 5
 CONFIGS = {
     "default": [],                                   # sHDP-VAR(1), memoVB, K=10, 3 folds
     "default-norobust": ["--no-robust"],
+    "default-covdata": ["--prior-cov", "covdata"],
     "shdp-gauss": ["--obs", "gauss"],
     "hmm-gauss-3": ["--alloc", "hmm", "--obs", "gauss", "--K", "3"],
     "hmm-gauss-4": ["--alloc", "hmm", "--obs", "gauss", "--K", "4"],
