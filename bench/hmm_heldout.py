@@ -47,7 +47,8 @@ import numpy as np
 FAMILIES = ("svar", "osc", "phases", "latent")
 N_CLASSES = 5
 CONFIGS = {
-    "default": [],                                   # sHDP-VAR(1), memoVB, K=10, 3 folds
+    "default": [],                                   # sHDP-VAR(1), memoVB, K=10, all data (--folds 1)
+    "alg1-3fold": ["--folds", "3"],                  # the paper's Algorithm 1
     "default-norobust": ["--no-robust"],
     "default-covdata": ["--prior-cov", "covdata"],
     "shdp-gauss": ["--obs", "gauss"],

@@ -1,8 +1,9 @@
 """``python -m smach_recovery hmm …``: fit and score introspection HMMs (numpy/scipy only).
 
 * ``hmm fit --data TRAIN.npz --out MODEL_DIR [--alloc shdp|hmm] [--obs ar1|gauss]
-  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 3] [--seed S] [--no-robust]`` — Algorithm 1
-  (k-fold × restarts, best held-out log-likelihood); writes the model
+  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 1] [--seed S] [--no-robust]`` — fit on all
+  sequences, best restart by ELBO (``--folds k``: the paper's Algorithm 1, k-fold × restarts, the
+  fold model with the best held-out log-likelihood -- trained on (k-1)/k of the data); writes the model
   (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
   iterations, active states, per-fold report).
 * ``hmm score --model MODEL_DIR --data TEST.npz [--per-step]`` — one JSON object
@@ -32,7 +33,10 @@ def add_parser(sub):
     f.add_argument("--algo", choices=("memovb", "vb"), default="memovb")
     f.add_argument("--K", type=int, default=10, help="initial/truncation number of states (default 10)")
     f.add_argument("--restarts", type=int, default=1, help="restarts per fold (default 1)")
-    f.add_argument("--folds", type=int, default=3, help="k of the k-fold split (default 3; 1 = no split)")
+    f.add_argument("--folds", type=int, default=1,
+                   help="1 (default): fit on all sequences; k > 1: the paper's Algorithm 1 with a k-fold split "
+                        "(the returned model saw (k-1)/k of the data: measured 0.10-0.19 nats/step lower held-out "
+                        "log-likelihood at k = 3, docs/hmm.md)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--max-iter", type=int, default=100, help="laps / iterations per fit (default 100)")
     f.add_argument("--no-robust", action="store_true",

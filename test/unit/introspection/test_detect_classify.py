@@ -257,7 +257,7 @@ def test_cross_fit_scores_never_scores_a_window_with_a_model_that_saw_it():
 
 def test_class_models_are_fitted_on_all_their_windows_by_default(tmp_path):
     from smach_recovery.hmm import fit_algorithm1
-    from smach_recovery.introspection.bundle import CLASS_OVERRIDES, DEFAULT_HMM_PARAMS
+    from smach_recovery.introspection.bundle import DEFAULT_HMM_PARAMS
 
     rng = np.random.default_rng(4)
     ds = tmp_path / "dataset"
@@ -265,8 +265,7 @@ def test_class_models_are_fitted_on_all_their_windows_by_default(tmp_path):
     for label, seqs in wins.items():
         write_npz(ds / f"anomaly_{label}.npz", {f"w{i:02d}": s for i, s in enumerate(seqs)})
     fast = dict(FAST, n_states=3)
-    params = dict(DEFAULT_HMM_PARAMS, **fast)
-    params.update(CLASS_OVERRIDES, n_states=3)
+    params = dict(DEFAULT_HMM_PARAMS, **fast)          # class_hmm_params replace the class overrides
     probe = wins["TC"][0]
     scores = {}
     for splits in (1, 3):
