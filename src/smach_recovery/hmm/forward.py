@@ -202,6 +202,39 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
     touches only the ``n_t`` sequences still running (a prefix): a handful
     of numpy calls per time step for the whole batch.
     """
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return _forward_backward(log_startprob, log_transmat, log_b, lengths)
+
+
+def _logsumexp(a, axis):
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(a - m), axis=axis))
+
+
+def _log_space_posteriors(lpi, lP, lb):
+    """Forward-backward of one sequence in log space (``lb`` (T, K)): ``(resp (T, K), expected
+    transition counts (K, K), log Z)``.  The slow, overflow-free path for a sequence on which the
+    scaled recursion over- or underflows (a step whose best-explaining state the transitions
+    make ~impossible, several steps in a row: the scaled betas pass 1e308)."""
+    T, K = lb.shape
+    la = np.empty((T, K))
+    la[0] = lpi + lb[0]
+    for t in range(1, T):
+        la[t] = _logsumexp(la[t - 1][:, None] + lP, axis=0) + lb[t]
+    lbeta = np.zeros((T, K))
+    for t in range(T - 2, -1, -1):
+        lbeta[t] = _logsumexp(lP + (lb[t + 1] + lbeta[t + 1])[None, :], axis=1)
+    logZ = float(_logsumexp(la[-1], axis=0))
+    resp = np.exp(la + lbeta - logZ)
+    resp /= resp.sum(axis=1, keepdims=True)
+    trans = np.zeros((K, K))
+    for t in range(T - 1):
+        trans += np.exp(la[t][:, None] + lP + (lb[t + 1] + lbeta[t + 1])[None, :] - logZ)
+    return resp, trans, logZ
+
+
+def _forward_backward(log_startprob, log_transmat, log_b, lengths):
     lengths = np.asarray(lengths, dtype=int)
     N, Tmax, K = log_b.shape
     order = np.argsort(-lengths, kind="stable")
@@ -244,13 +277,23 @@ def forward_backward(log_startprob, log_transmat, log_b, lengths):
         bct *= cinv[t, :n, None]
     resp = alpha * beta
     resp[~valid] = 0.0
+    logZs = np.where(valid, np.log(c) + m, 0.0).sum(axis=0)
+    # a sequence on which the scaled recursion overflowed takes the log-space path
+    bad = ~(np.isfinite(resp).all(axis=(0, 2)) & np.isfinite(np.where(valid[:, :, None], bc, 0.0)).all(axis=(0, 2))
+            & np.isfinite(logZs))
+    trans_bad = np.zeros((K, K))
+    for n in np.flatnonzero(bad):
+        T_n = int(Ls[n])
+        r, tr, lz = _log_space_posteriors(lpi, lP, lb[:T_n, n])
+        resp[:T_n, n], resp[T_n:, n] = r, 0.0
+        trans_bad += tr
+        logZs[n] = lz
     resp[resp < TINY] = 0.0                   # no denormals downstream (they are ~100x slower)
-    tv = valid[1:]
+    tv = valid[1:] & ~bad[None, :]
     A = alpha[:-1][tv]                                               # (M, K)
     B = bc[1:][tv]
-    trans = P * (A.T @ B)
+    trans = P * (A.T @ B) + trans_bad
     trans[trans < TINY] = 0.0
-    logZs = np.where(valid, np.log(c) + m, 0.0).sum(axis=0)
     expected = np.sum(resp * lb) + np.sum(trans * lP) + np.sum(resp[0] @ lpi)
     entropy = float(np.sum(logZs) - expected)
     inv = np.empty_like(order)

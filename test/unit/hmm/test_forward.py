@@ -54,6 +54,46 @@ def test_forward_backward_marginals_counts_entropy():
     assert np.isclose(H, -np.sum(w * np.log(w)), atol=1e-10)
 
 
+def _overflow_case(seed):
+    """Sparse transitions (floored at exp(-640)) and emissions 1e3 nats apart: the scaled
+    backward pass of the fast path overflows on these (found by search, seeds 270, 369, 379)."""
+    rng = np.random.default_rng(seed)
+    K, T = int(rng.integers(2, 5)), int(rng.integers(3, 9))
+    lP = np.where(rng.uniform(size=(K, K)) < 0.5, -1000.0, 0.0)
+    np.fill_diagonal(lP, 0.0)
+    lP = lP - np.log(np.exp(lP).sum(1, keepdims=True))
+    lb = -rng.uniform(0, 1, size=(T, K)) * float(rng.choice([700, 1500, 3000]))
+    return np.log(np.ones(K) / K), lP, lb
+
+
+def test_forward_backward_survives_steps_the_transitions_make_impossible():
+    """Such a sequence takes the log-space path: marginals, counts, log Z and the entropy still
+    equal enumeration (under the floored transitions), and a normal sequence in the same batch
+    keeps the fast path."""
+    for seed in (270, 369, 379):
+        lpi, lP, lb = _overflow_case(seed)
+        T, K = lb.shape
+        normal = np.random.default_rng(seed).normal(size=(T, K))
+        resp, trans, logZ, H = forward_backward(lpi, lP, np.stack([lb, normal]), np.array([T, T]))
+        assert np.all(np.isfinite(resp)) and np.all(np.isfinite(trans)) and np.isfinite(H)
+        lPf = np.maximum(lP, -640.0)
+        ref_trans, H_ref = np.zeros((K, K)), 0.0
+        for n, x in enumerate((lb, normal)):
+            paths, scores = _enumerate(lpi, lPf, x)
+            w = np.exp(scores - logsumexp(scores))
+            for t in range(T):
+                for k in range(K):
+                    assert np.isclose(resp[n, t, k], w[paths[:, t] == k].sum(), atol=1e-9)
+            for z, wi in zip(paths, w):
+                for t in range(1, T):
+                    ref_trans[z[t - 1], z[t]] += wi
+            assert np.isclose(logZ[n], logsumexp(scores), rtol=1e-12, atol=1e-9)
+            nz = w[w > 1e-300]
+            H_ref += -np.sum(nz * np.log(nz))
+        assert np.allclose(trans, ref_trans, atol=1e-9)
+        assert np.isclose(H, H_ref, atol=1e-6)
+
+
 def test_forward_backward_padded_batch_equals_single():
     rng = np.random.default_rng(2)
     lpi, lP, _ = _tiny(rng)
