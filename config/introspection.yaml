@@ -31,16 +31,27 @@ model:                        # the sHDP-HMMs (hmm/params.py lists every key and
   # dead-sensor handling but no contamination; class models keep the default contamination,
   # which protects a window's score from one bad reading.
   detector_overrides: {outlier_rate: 0.0}
-  # Class models are sticky HDP-HMMs with the paper's VAR(1) emissions, K = 10 (since issue 12).
-  # With the VAR(1) prior's scatter taken from one step's change (hmm prior_cov "firstdiff")
-  # instead of the levels' covariance, VAR(1) class models are the better ones both on the real
-  # recordings (docs/realdata.md: 83.6 % vs 56.0 % for Gaussian emissions, 5 seeds of 3-fold CV)
-  # and on the mock world's loop-recorded class windows (bench/class_model_crossfit.py on the
-  # seeds 0-1 loop dataset, fold seed 11: calibrated held-out accuracy 93.6 % for VAR(1) K = 10,
-  # 93.2 % for K = 20, 84.9 % for the Gaussian K = 20 of before; docs/introspection.md). With the
-  # levels' covariance as prior, VAR(1) class models had scored 63 % here (the class with the
-  # most windows out-scored the others).
-  class_overrides: {obs: ar1, n_states: 10}
+  # Class models are sticky HDP-HMMs with Gaussian (not VAR(1)) emissions.  Measured on the
+  # evaluation's windows (docs/introspection.md, "Class models"): VAR(1) class models fitted on
+  # 7-33 windows of 200 Hz zero-order-held data learn mostly the resampling's innovation pattern,
+  # and the class with the most windows (HC) out-scores the others on nearly every window (63 %
+  # accuracy, seed 0); Gaussian emissions score the levels that tell the classes apart (93 %).
+  # Issue 12: with the first-difference prior VAR(1) class models win offline (93.6 % vs 84.9 %
+  # calibrated on the loop-recorded windows, bench/class_model_crossfit.py; 94.5 % vs 83.1 % as
+  # the fixture's classes) and on the real recordings (83.6 % vs 56.0 %), but inside the recovery
+  # loop they read an empty hand during place (an object slipped out unflagged during
+  # move-to-box) as a false alarm -- a VAR(1) state cannot see a level that is wrong throughout --
+  # and the critic resumed it until the round cap halted the task (Exp. 3 seed 2: 70/72; the
+  # Gaussian classes had 72/72 there, before the dead pad; docs/recovery.md).  Kept Gaussian
+  # here; `obs: ar1, n_states: 10` is the measured alternative.
+  # A class window holds the skill's nominal motion before and after the anomaly, and a class
+  # like HC spans every skill: with the K = 10 truncation every class but NO used all 10 states.
+  # K = 20: on cross-fitted *training* windows of the 200-trial evaluation
+  # (bench/class_model_crossfit.py, seeds 0 and 1 x 2 fold seeds) the calibrated held-out
+  # accuracy is 96.3 % with K = 20, 95.2 % with K = 10 and 94.1 % with a finite K = 5 HMM (plain
+  # arg-max 94.3 / 94.5 / 87.1 %): within the noise of 135 windows, but the same direction on
+  # both seeds.  Twice the training time of K = 10.
+  class_overrides: {obs: gauss, n_states: 20}
   folds: 3                    # Algorithm 1's k (node models) and the class calibration's cross-fitting folds
   restarts: 1                 # fits per split
   class_fit_splits: 1         # 1: each class on all its windows (the calibration's fold fits do the same, and
