@@ -75,6 +75,9 @@ def add_parser(sub):
                    help="the prior's scatter (default: ar1 firstdiff, gauss covdata; docs/realdata.md)")
     e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="several seeds in one run (folds and fits per seed): per-seed results, their mean and, "
+                        "for ac, the pooled confusion")
     e.add_argument("--out", default=None, help="write the result here (JSON)")
     c = s.add_parser("mock-vs-real", help="the mock world's nominal variability and anomaly signatures beside a "
                                           "real-data folder's, and the classification protocol on both (issue 12)")
@@ -179,7 +182,7 @@ def _run_real(args):
     import json
 
     from ..errors import SmachRecoveryError
-    from ..experiments.realdata import HmmlearnPeer, classify_cv, identify, load_realdata
+    from ..experiments.realdata import HmmlearnPeer, classify_cv, identify, load_realdata, pool_runs
     from ..hmm.train import fit_algorithm1
     from ..io import write_json
 
@@ -188,39 +191,66 @@ def _run_real(args):
     if args.K < 1 or args.restarts < 1 or args.folds < 2:
         print("error: --K and --restarts must be >= 1 and --folds >= 2", file=sys.stderr)
         return 2
+    if args.protocol == "ad" and (args.train_runs < 2 or args.warmup < 0):
+        print("error: --train-runs must be >= 2 and --warmup >= 0", file=sys.stderr)
+        return 2
+    seeds = list(args.seeds) if args.seeds else [args.seed]
+    if len(set(seeds)) != len(seeds):
+        print(f"error: --seeds must be distinct, got {seeds}", file=sys.stderr)
+        return 2
     if args.peer == "hmmlearn":
         params = {"peer": "hmmlearn GaussianHMM", "covariance_type": "full", "n_states": args.K}
     else:
         params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
                   "robust": not args.no_robust, "prior_cov": args.prior_cov}
 
-    def fit(seqs, label, fold):
-        if args.peer == "hmmlearn":
-            return HmmlearnPeer(seqs, n_states=args.K, restarts=args.restarts, seed=args.seed * 1000 + fold)
-        model, _ = fit_algorithm1(seqs, params, k_splits=1, n_restarts=args.restarts,
-                                  seed=args.seed * 1000 + fold)
-        return model
+    def fitter(seed):
+        def fit(seqs, label, fold):
+            if args.peer == "hmmlearn":
+                return HmmlearnPeer(seqs, n_states=args.K, restarts=args.restarts, seed=seed * 1000 + fold)
+            model, _ = fit_algorithm1(seqs, params, k_splits=1, n_restarts=args.restarts, seed=seed * 1000 + fold)
+            return model
+        return fit
 
     t0 = time.monotonic()
+    runs = []
     try:
         data = load_realdata(args.data)
         print(f"{args.data}: {json.dumps(data.describe())}", flush=True)
-        if args.protocol == "ad":
-            if args.train_runs < 2 or args.warmup < 0:
-                print("error: --train-runs must be >= 2 and --warmup >= 0", file=sys.stderr)
-                return 2
-            res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
-                           warmup=args.warmup, seed=args.seed, say=lambda m: print(m, flush=True))
-        else:
-            res = classify_cv(data.ac, fit, k=args.folds, seed=args.seed,
-                              say=lambda m: print(m, flush=True))
+        for seed in seeds:
+            fit = fitter(seed)
+            if args.protocol == "ad":
+                res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
+                               warmup=args.warmup, seed=seed, say=lambda m: print(m, flush=True))
+            else:
+                res = classify_cv(data.ac, fit, k=args.folds, seed=seed, say=lambda m: print(m, flush=True))
+            _print_real(args, res, seed)
+            runs.append(res)
     except SmachRecoveryError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    res.update(model=params, restarts=args.restarts, data=data.root, wall_seconds=round(time.monotonic() - t0, 1))
+    out = runs[0] if len(runs) == 1 else {"seeds": seeds, "runs": runs, "pooled": pool_runs(args.protocol, runs)}
+    out.update(model=params, restarts=args.restarts, data=data.root, wall_seconds=round(time.monotonic() - t0, 1))
+    if len(runs) > 1:
+        p = out["pooled"]
+        if args.protocol == "ad":
+            print(f"seeds {seeds}: AD accuracy / precision / recall mean {p['mean']['accuracy']} / "
+                  f"{p['mean']['precision']} / {p['mean']['recall']}")
+        else:
+            print(f"seeds {seeds}: AC accuracy " + " / ".join(f"{100 * a:.1f}" for a in p["accuracy"])
+                  + f" %, mean {100 * p['mean_accuracy']:.1f} %; pooled confusion (rows true): " + " ".join(p["labels"]))
+            for t in p["labels"]:
+                print(f"  {t:>3} " + " ".join(f"{p['confusion'][t][q]:3d}" for q in p["labels"]))
+    if args.out:
+        write_json(args.out, out)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _print_real(args, res, seed):
     if args.protocol == "ad":
         t = res["total"]
-        print(f"AD accuracy / precision / recall {t['accuracy']} / {t['precision']} / {t['recall']} "
+        print(f"seed {seed}: AD accuracy / precision / recall {t['accuracy']} / {t['precision']} / {t['recall']} "
               f"(TP {t['TP']} FP {t['FP']} FN {t['FN']} TN {t['TN']}; flagged before the alarm {t['early']}); "
               f"skipped skills {res['skipped'] or 'none'}")
         for tag, v in res["per_skill"].items():
@@ -229,16 +259,12 @@ def _run_real(args):
                   f"(TP {v['TP']} FP {v['FP']} FN {v['FN']} TN {v['TN']}), fit {v['fit_seconds']} s")
     else:
         labels = res["labels"]
-        print(f"AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by recording; "
-              f"left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
+        print(f"seed {seed}: AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by "
+              f"recording; left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
         print("recall: " + ", ".join(f"{l} {100 * res['recall'][l]:.0f} %" for l in labels))
         print("confusion (rows true, columns predicted): " + " ".join(labels))
         for t in labels:
             print(f"  {t:>3} " + " ".join(f"{res['confusion'][t][p]:3d}" for p in labels))
-    if args.out:
-        write_json(args.out, res)
-        print(f"wrote {args.out}")
-    return 0
 
 
 def _run_mock_vs_real(args):

@@ -28,7 +28,7 @@ from ..io import read_json, read_npz
 from .metrics import ratios
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
-           "identify", "MaxAbsScaler", "HmmlearnPeer"]
+           "identify", "pool_runs", "MaxAbsScaler", "HmmlearnPeer"]
 
 #: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
 LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
@@ -254,6 +254,23 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
             total[k] += v[k]
     return {"per_skill": per, "total": _ad_ratios(total), "skipped": skipped, "train_runs": int(train_runs),
             "seed": int(seed), "warmup": int(warmup), "window": int(window)}
+
+
+def pool_runs(protocol, runs):
+    """Several seeds' results of one protocol: ``ac`` -> per-seed accuracies, their mean and the
+    summed confusion; ``ad`` -> per-seed totals and the mean of accuracy / precision / recall."""
+    if protocol == "ad":
+        keys = ("accuracy", "precision", "recall")
+        vals = {k: [r["total"][k] for r in runs] for k in keys}
+        return {"totals": [r["total"] for r in runs],
+                "mean": {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
+                         for k, v in vals.items()}}
+    labels = runs[0]["labels"]
+    if any(r["labels"] != labels for r in runs):
+        raise DataError("the seeds' runs have different class sets; pool only runs on the same data")
+    conf = {t: {p: sum(r["confusion"][t][p] for r in runs) for p in labels} for t in labels}
+    acc = [r["accuracy"] for r in runs]
+    return {"labels": labels, "accuracy": acc, "mean_accuracy": round(float(np.mean(acc)), 4), "confusion": conf}
 
 
 def _ad_ratios(c):

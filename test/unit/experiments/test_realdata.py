@@ -170,3 +170,27 @@ def test_the_hmmlearn_peer_filters_online_to_its_own_likelihood_and_classifies(t
                  "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res["model"]["peer"].startswith("hmmlearn") and res["accuracy"] >= 0.9
+
+
+def test_several_seeds_in_one_run_are_pooled(tmp_path, capsys):
+    from smach_recovery.cli import main
+    _with_ad(tmp_path)
+    out = tmp_path / "seeds.json"
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--no-robust", "--K", "2",
+                 "--restarts", "1", "--seeds", "0", "1", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["seeds"] == [0, 1] and [r["seed"] for r in res["runs"]] == [0, 1]
+    p = res["pooled"]
+    assert p["accuracy"] == [r["accuracy"] for r in res["runs"]]
+    assert p["mean_accuracy"] == pytest.approx(np.mean(p["accuracy"]), abs=1e-4)
+    n = sum(sum(row.values()) for row in p["confusion"].values())
+    assert n == sum(r["n"] for r in res["runs"])
+    assert "mean" in capsys.readouterr().out
+    out2 = tmp_path / "seeds_ad.json"
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--protocol", "ad", "--obs", "gauss", "--no-robust",
+                 "--K", "2", "--restarts", "1", "--seeds", "0", "1", "--out", str(out2)]) == 0
+    ad = json.loads(out2.read_text())["pooled"]
+    assert len(ad["totals"]) == 2
+    assert ad["mean"]["recall"] == pytest.approx(np.mean([t["recall"] for t in ad["totals"]]), abs=1e-4)
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--seeds", "1", "1"]) == 2
+    assert "distinct" in capsys.readouterr().err
