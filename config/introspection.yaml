@@ -42,7 +42,7 @@ model:                        # the sHDP-HMMs (hmm/params.py lists every key and
   # loop they read an empty hand during place (an object slipped out unflagged during
   # move-to-box) as a false alarm -- a VAR(1) state cannot see a level that is wrong throughout --
   # and the critic resumed it until the round cap halted the task (Exp. 3 seed 2: 70/72; the
-  # Gaussian classes had 72/72 there, before the dead pad; docs/recovery.md).  Kept Gaussian
+  # Gaussian classes 72/72 in the same world; docs/recovery.md).  Kept Gaussian
   # here; `obs: ar1, n_states: 10` is the measured alternative.
   # A class window holds the skill's nominal motion before and after the anomaly, and a class
   # like HC spans every skill: with the K = 10 truncation every class but NO used all 10 states.
