@@ -182,8 +182,7 @@ def _run_real(args):
     import json
 
     from ..errors import SmachRecoveryError
-    from ..experiments.realdata import HmmlearnPeer, classify_cv, identify, load_realdata, pool_runs
-    from ..hmm.train import fit_algorithm1
+    from ..experiments.realdata import classify_cv, identify, load_realdata, pool_runs
     from ..io import write_json
 
     if args.K is None:
@@ -204,21 +203,13 @@ def _run_real(args):
         params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
                   "robust": not args.no_robust, "prior_cov": args.prior_cov}
 
-    def fitter(seed):
-        def fit(seqs, label, fold):
-            if args.peer == "hmmlearn":
-                return HmmlearnPeer(seqs, n_states=args.K, restarts=args.restarts, seed=seed * 1000 + fold)
-            model, _ = fit_algorithm1(seqs, params, k_splits=1, n_restarts=args.restarts, seed=seed * 1000 + fold)
-            return model
-        return fit
-
     t0 = time.monotonic()
     runs = []
     try:
         data = load_realdata(args.data)
         print(f"{args.data}: {json.dumps(data.describe())}", flush=True)
         for seed in seeds:
-            fit = fitter(seed)
+            fit = _class_fitter(params, args.restarts, seed, peer_states=args.K if args.peer == "hmmlearn" else None)
             if args.protocol == "ad":
                 res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
                                warmup=args.warmup, seed=seed, say=lambda m: print(m, flush=True))
@@ -247,6 +238,20 @@ def _run_real(args):
     return 0
 
 
+def _class_fitter(params, restarts, seed, peer_states=None):
+    """``fit(seqs, label, fold) -> model`` of the real-data protocols: the project's HMM with
+    ``params`` (best of ``restarts`` by ELBO, all sequences) or, with ``peer_states``, hmmlearn's
+    GaussianHMM; seeded by ``seed`` and the fold."""
+    from ..experiments.realdata import HmmlearnPeer
+    from ..hmm.train import fit_algorithm1
+
+    def fit(seqs, label, fold):
+        if peer_states is not None:
+            return HmmlearnPeer(seqs, n_states=peer_states, restarts=restarts, seed=seed * 1000 + fold)
+        return fit_algorithm1(seqs, params, k_splits=1, n_restarts=restarts, seed=seed * 1000 + fold)[0]
+    return fit
+
+
 def _print_real(args, res, seed):
     if args.protocol == "ad":
         t = res["total"]
@@ -271,17 +276,12 @@ def _run_mock_vs_real(args):
     from ..errors import SmachRecoveryError
     from ..experiments.mock_vs_real import compare, markdown
     from ..experiments.realdata import load_realdata
-    from ..hmm.train import fit_algorithm1
     from ..io import atomic_write_text, write_json
 
     if args.nominal < 1 or args.anomaly < 1 or args.restarts < 1 or args.jobs < 1:
         print("error: --nominal, --anomaly, --restarts and --jobs must be >= 1", file=sys.stderr)
         return 2
-
-    def fit(seqs, label, fold):          # the CLI's default model (as evaluate real)
-        return fit_algorithm1(seqs, {"n_states": 10}, k_splits=1, n_restarts=args.restarts,
-                              seed=args.seed * 1000 + fold)[0]
-
+    fit = _class_fitter({"n_states": 10}, args.restarts, args.seed)     # the default model, as evaluate real
     try:
         real = load_realdata(args.data)
         res = compare(real, args.out, seed=args.seed, n_nominal=args.nominal, n_anomaly=args.anomaly,

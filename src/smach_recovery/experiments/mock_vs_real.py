@@ -26,6 +26,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from ..hmm.stuck import run_lengths
 from ..introspection.features import FeatureSpec, Norm, TactileStd
 from .plan import plan_trials
 from .realdata import LABEL_CODES, RealWindow, classify_cv
@@ -87,8 +88,7 @@ def mock_windows(records):
 
 
 def _flat_share(x, run=3):
-    change = np.flatnonzero(np.diff(x) != 0) + 1
-    lengths = np.diff(np.r_[0, change, len(x)])
+    lengths = run_lengths(np.asarray(x)[:, None])[0]
     return float(lengths[lengths >= run].sum()) / max(1, len(x))
 
 

@@ -68,14 +68,12 @@ def run_trial(sim_cfg, task_cfg, skills_dir, name, objects_total=None, feature_r
     :meth:`~smach_recovery.introspection.features.FeatureSpec.to_dict` mapping to record other
     features than the paper's 17 (e.g. the real recordings' six, :mod:`.mock_vs_real`).
     """
-    from ..introspection import FeatureStream, default_spec
+    from ..introspection import FeatureSpec, FeatureStream, default_spec
     from ..introspection.dataset import align_tags
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
     from ..task.kitting import kitting_graph
     from ..task.runner import run_graph, runtime_from_config
-
-    from ..introspection.features import FeatureSpec
 
     spec = default_spec(feature_rate) if features is None else FeatureSpec.from_dict(features, "trial features")
     stream = FeatureStream(spec)

@@ -278,9 +278,9 @@ def _forward_backward(log_startprob, log_transmat, log_b, lengths):
     resp = alpha * beta
     resp[~valid] = 0.0
     logZs = np.where(valid, np.log(c) + m, 0.0).sum(axis=0)
-    # a sequence on which the scaled recursion overflowed takes the log-space path
-    bad = ~(np.isfinite(resp).all(axis=(0, 2)) & np.isfinite(np.where(valid[:, :, None], bc, 0.0)).all(axis=(0, 2))
-            & np.isfinite(logZs))
+    # a sequence on which the scaled recursion overflowed takes the log-space path (a non-finite
+    # bc[t], t >= 1, reaches beta[t-1] through the positive transitions, so resp shows it)
+    bad = ~(np.isfinite(resp).all(axis=(0, 2)) & np.isfinite(logZs))
     trans_bad = np.zeros((K, K))
     for n in np.flatnonzero(bad):
         T_n = int(Ls[n])

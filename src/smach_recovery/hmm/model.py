@@ -275,7 +275,9 @@ class IntrospectionHMM:
         (and the first differences between consecutive live rows of a sequence)."""
         rows = np.concatenate(live)
         Z = np.concatenate(std, axis=0)
-        dX = np.concatenate([(z[1:] - z[:-1])[l[1:] & l[:-1]] for z, l in zip(std, live)], axis=0)
+        dX = None
+        if observation.prior_cov == "firstdiff":
+            dX = np.concatenate([(z[1:] - z[:-1])[l[1:] & l[:-1]] for z, l in zip(std, live)], axis=0)
         return observation.make_prior(Z[rows] if rows.sum() >= 2 else Z, dX)
 
     def _init_batches(self, observation, std, live, logjac, init_cov):
