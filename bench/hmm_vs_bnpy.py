@@ -230,6 +230,8 @@ def main(argv=None):
     ap.add_argument("--no-center", action="store_true",
                     help="ours with AR1Obs(center=False): the paper's no-intercept VAR(1) in max-abs units")
     ap.add_argument("--skip-bnpy", action="store_true")
+    ap.add_argument("--alg1-folds", type=int, default=0,
+                    help="also fit ours by Algorithm 1 with this many folds (k > 1) and report its held-out loglik")
     ap.add_argument("--bnpy-worker", nargs=2, metavar=("DATA", "OUT"), help=argparse.SUPPRESS)
     ap.add_argument("--robot-sim", action="store_true",
                     help="only the robot-like classification check (no bnpy)")
@@ -289,6 +291,18 @@ def main(argv=None):
                        "heldout_loglik_per_step": ll, "per_class": ours}
     print(f"ours: fit {t_ours:.2f} s, held-out loglik/step {ll:.4f}, accuracy {acc:.3f} "
           f"({len(wins)} windows of {args.window}), {acc_seq:.3f} (whole sequences)")
+
+    if args.alg1_folds > 1:
+        # the paper's Algorithm 1 (the CLI's former default): the fold winner saw (k-1)/k of the data
+        from smach_recovery.hmm import fit_algorithm1
+        alg1 = [fit_algorithm1(cl["train"], {"obs": AR1Obs(center=not args.no_center), "n_states": 10,
+                                             "max_iter": args.laps, "n_batches": args.batches},
+                               k_splits=args.alg1_folds, seed=args.seed + c)[0] for c, cl in enumerate(classes)]
+        acc1, acc1_seq, ll1 = evaluate(lambda mi, x: alg1[mi].score(x))
+        summary["ours_algorithm1"] = {"folds": args.alg1_folds, "accuracy_windows": acc1,
+                                      "accuracy_sequences": acc1_seq, "heldout_loglik_per_step": ll1}
+        print(f"ours, Algorithm 1 with {args.alg1_folds} folds: held-out loglik/step {ll1:.4f} "
+              f"({ll1 - ll:+.4f} against the all-data fit), accuracy {acc1:.3f}")
 
     if not args.skip_bnpy:
         py = os.path.join(BNPY_ROOT, "venv", "bin", "python")
