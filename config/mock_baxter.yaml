@@ -2,7 +2,7 @@
 # Loaded by SimConfig.from_yaml / the mock_baxter node (rosparam).  Units: m, s, kg, N, rad, Hz.
 # Frames: base (x forward, y left, z up).  Poses [x y z qw qx qy qz].  See docs/mock_baxter.md.
 seed: 0
-engine: legacy                    # physics: legacy (hand-written, being replaced) | mujoco (docs/mock_baxter.md)
+engine: mujoco                    # physics: mujoco (MuJoCo 4.1, the default) | legacy (hand-written, being removed)
 physics_dt: 0.001                 # physics step (s); every stream rate must be <= 1/physics_dt
 rates:                            # published stream rates (Hz)
   endpoint_state: 100.0           # /robot/limb/right/endpoint_state
@@ -37,8 +37,8 @@ arm:                              # Baxter right arm as a compliant Cartesian tr
   effective_inertia: 0.2          # kg m^2 -> 16.5 N m/rad
   max_force: 60.0                 # N: most the arm pushes against an obstacle (joint torque limits)
   max_torque: 10.0                # N m
-  vibration_accel_std: 0.3        # AR(1) acceleration disturbance -> ~0.1 mm position jitter
-  vibration_angular_accel_std: 0.4
+  vibration_accel_std: 0.1        # AR(1) acceleration disturbance (MuJoCo: as joint forces), calibrated on
+  vibration_angular_accel_std: 0.15  # the real recordings' nominal spread (docs/mock_baxter.md)
   vibration_time_constant: 0.02
   settle_position_tolerance: 0.003     # trajectory done when within these of the last point
   settle_orientation_tolerance: 0.02
@@ -78,10 +78,10 @@ contact:                          # penalty springs: fingers, palm, held object 
 wrench_noise:                     # Robotiq FT (raw, not tared)
   bias_force_std: 3.0             # constant offset per sensor (N)
   bias_torque_std: 0.15
-  drift_force: 0.02               # random walk, N/sqrt(s)
-  drift_torque: 0.0008
-  force_std: 0.2                  # white noise
-  torque_std: 0.008
+  drift_force: 0.1                # random walk, N/sqrt(s): real spread across executions 0.39-0.63 N
+  drift_torque: 0.006
+  force_std: 0.32                 # white noise: real step noise 0.135 N at 20 Hz
+  torque_std: 0.011
   spike_rate: 0.3                 # single-sample spikes per second
   spike_force: 2.0
   spike_torque: 0.06
@@ -98,10 +98,10 @@ endpoint_noise:                   # Baxter endpoint_state
 
 tactile:                          # StaticData: 2 x 28 taxels, raw units
   baseline_mean: 1500.0
-  offset_std: 17.0                # std over a pad at rest (real: ~16-18)
-  noise_std: 3.0
+  offset_std: 13.0                # std over a pad at rest (real: ~16-18 with the noise)
+  noise_std: 11.0                 # per-reading noise, calibrated on the real nominal step noise
   saturation: 4095.0
-  pressure_gain: 70.0             # calibrated: std over a pad while holding ~170-240
+  pressure_gain: 82.0             # calibrated: std over a pad while holding ~170-240
   area_exponent: 0.5
   texture_std: 0.25               # per-grasp surface unevenness
   deflection_gradient: 0.6        # pressure grows towards the palm (finger bending)

@@ -39,6 +39,8 @@ cell:
   hover_height: 0.15       # pre-pick: m above the grasp point ...
   transit_z: 0.17          # ... but never below this z (m, base): a held object clears the tallest one in the bin
   grasp_offset_z: 0.0      # grasp point relative to the object centroid
+  grasp_max_depth: 0.065   # ... but the pads' centre at most this far below the object's top (the palm
+                           # clears a tall object's top by 1.25 cm)
   box_hover_clearance: 0.10  # move-to-box: m the held object's bottom clears the wall top
   place_clearance: 0.015   # place: m between the object's bottom and the floor at release
   objects:                 # the object catalogue (extents in m): grasp across the narrow side

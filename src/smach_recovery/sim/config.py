@@ -34,6 +34,8 @@ __all__ = [
     "ObjectSpec",
     "CoworkerConfig",
     "AnomalyConfig",
+    "CameraConfig",
+    "TAG_FACES",
     "ANOMALY_KINDS",
     "DEFAULT_OBJECTS",
 ]
@@ -116,8 +118,8 @@ class ArmConfig(_Section):
     effective_inertia: float = 0.2
     max_force: float = 60.0
     max_torque: float = 10.0
-    vibration_accel_std: float = 0.3
-    vibration_angular_accel_std: float = 0.4
+    vibration_accel_std: float = 0.1
+    vibration_angular_accel_std: float = 0.15
     vibration_time_constant: float = 0.02
     settle_position_tolerance: float = 0.003
     settle_orientation_tolerance: float = 0.02
@@ -233,10 +235,10 @@ class WrenchNoiseConfig(_Section):
     """Robotiq FT sensor: raw (not tared) output noise model."""
     bias_force_std: float = 3.0
     bias_torque_std: float = 0.15
-    drift_force: float = 0.02
-    drift_torque: float = 0.0008
-    force_std: float = 0.2
-    torque_std: float = 0.008
+    drift_force: float = 0.1
+    drift_torque: float = 0.006
+    force_std: float = 0.32
+    torque_std: float = 0.011
     spike_rate: float = 0.3
     spike_force: float = 2.0
     spike_torque: float = 0.06
@@ -268,10 +270,10 @@ class EndpointNoiseConfig(_Section):
 class TactileConfig(_Section):
     """4x7 taxel pads (StaticData): offsets, pressure response and false contacts."""
     baseline_mean: float = 1500.0
-    offset_std: float = 17.0
-    noise_std: float = 3.0
+    offset_std: float = 13.0
+    noise_std: float = 11.0
     saturation: float = 4095.0
-    pressure_gain: float = 70.0
+    pressure_gain: float = 82.0
     area_exponent: float = 0.5
     texture_std: float = 0.25
     deflection_gradient: float = 0.6
@@ -575,6 +577,128 @@ class AnomalyConfig(_Section):
         return out
 
 
+#: the faces of an object that carry a tag, in this order in ``CameraConfig.tag_ids`` entries:
+#: the top (+z of the object frame) and the four sides (their outward normals along +-x, +-y)
+TAG_FACES = ("top", "+x", "-x", "+y", "-y")
+#: the default side-tag ids: object with catalogue ``tag_id`` t has t on its top face and
+#: ``SIDE_TAG_STRIDE * t + f`` on side face f (1..4 in :data:`TAG_FACES` order)
+SIDE_TAG_STRIDE = 10
+_TAG_ID_MAX = 586                   # tag36h11 has 587 codes
+
+
+def _tag_ids(value, key):
+    """``{object name: [top, +x, -x, +y, -y]}`` (ids 0..586, -1: no tag) -> sorted tuple of
+    (name, ids); names are checked against the objects by :class:`SimConfig`."""
+    value = _mapping({} if value is None else value, key)
+    out = []
+    for name, ids in value.items():
+        name = _identifier(name, f"{key} (object name)")
+        if not isinstance(ids, (list, tuple)) or len(ids) != len(TAG_FACES):
+            raise ConfigError(f"{key}.{name}: expected a list of {len(TAG_FACES)} tag ids "
+                              f"{list(TAG_FACES)} (-1: no tag on that face), got {ids!r}")
+        out.append((name, tuple(_number(v, f"{key}.{name}[{i}]", -1, _TAG_ID_MAX, integer=True)
+                                for i, v in enumerate(ids))))
+    return tuple(sorted(out))
+
+
+@dataclass(frozen=True)
+class CameraConfig(_Section):
+    """Baxter's left hand camera as MuJoCo renders it (``sim/mj_camera.py``), and the AprilTag
+    36h11 tags printed on the objects' top and side faces.
+
+    ``pose`` [x y z qw qx qy qz] (base frame) is the camera's **optical** frame as ROS has it
+    (z along the line of sight, x to the right of the image, y down it): Baxter's left arm is
+    not simulated, so the camera stands where the left hand would hold it, by default 0.95 m
+    above the table looking straight down at the collection bin and the packaging box.
+    ``vertical_fov`` (rad) gives the pinhole intrinsics (fy = fx = height / 2 / tan(fov / 2),
+    principal point at the image centre); ``distortion`` (k1, k2, p1, p2, k3) is the plumb-bob
+    model the image is warped with (``camera_info`` reports it, so a consumer undistorts as on
+    the robot).  Per frame: lighting gain ~ N(1, ``gain_std``) and offset ~ N(0, ``offset_std``)
+    (grey levels), Gaussian sensor noise ``noise_std`` (grey levels), motion blur over
+    ``exposure`` s along the image motion of moving objects and of the camera.  ``rate`` (Hz,
+    sim time) is the frame rate of the camera thread.
+
+    Tags: the edge of the black square (the AprilTag convention) is ``world.tag_size`` where
+    the face has room for the printed tag -- the black square and its one-cell white border,
+    10/8 of the edge -- plus ``tag_margin`` on each side; on a narrower face the tag shrinks to
+    fit (``sim/mj_scene.py``: ``tag_layout``).  ``tag_ids`` maps an object name to its five
+    ids ``[top, +x, -x, +y, -y]`` (-1: no tag there); an object not listed has its catalogue
+    ``tag_id`` on top and ``10 * tag_id + f`` on side f = 1..4.  Every id must be unique.
+
+    ``enabled: false`` (the default) renders nothing; the physics model never carries the
+    tags or the camera (the camera renders from its own copy of the scene), so the physics is
+    the same either way."""
+    enabled: bool = False
+    pose: Tuple[float, ...] = (0.66, -0.15, 0.75, 0.0, 0.7071067811865476, -0.7071067811865476, 0.0)
+    width: int = 1280
+    height: int = 800
+    vertical_fov: float = 0.7853981633974483
+    distortion: Tuple[float, ...] = (-0.06, 0.03, 0.0004, -0.0003, 0.0)
+    rate: float = 5.0
+    exposure: float = 0.015
+    gain_std: float = 0.04
+    offset_std: float = 3.0
+    noise_std: float = 2.0
+    tag_margin: float = 0.002
+    tag_ids: Tuple = ()
+
+    _CHECKS = {
+        "enabled": _boolean,
+        "pose": lambda v, k: _vector(v, k, 7),
+        "width": lambda v, k: _number(v, k, 16, 4096, integer=True),
+        "height": lambda v, k: _number(v, k, 16, 4096, integer=True),
+        "vertical_fov": lambda v, k: _number(v, k, 0.0, 2.8, lo_open=True),
+        "distortion": lambda v, k: _vector(v, k, 5, -10.0, 10.0),
+        "rate": _pos(hi=100.0),
+        "exposure": _nonneg(1.0),
+        "gain_std": _nonneg(0.5),
+        "offset_std": _nonneg(100.0),
+        "noise_std": _nonneg(100.0),
+        "tag_margin": _nonneg(0.05),
+        "tag_ids": _tag_ids,
+    }
+
+    def _check(self, path):
+        q = self.pose[3:7]
+        if abs(math.sqrt(sum(x * x for x in q)) - 1.0) > 1e-3:
+            raise ConfigError(f"{path}.pose: the quaternion [qw qx qy qz] must have unit norm, got {list(q)}")
+
+    def face_ids(self, spec):
+        """The five tag ids (:data:`TAG_FACES` order, -1: none) of object ``spec`` (ObjectSpec)."""
+        for name, ids in self.tag_ids:
+            if name == spec.name:
+                return ids
+        t = spec.tag_id
+        return (t,) + tuple(SIDE_TAG_STRIDE * t + f for f in range(1, len(TAG_FACES)))
+
+    def check_tags(self, objects, path):
+        """Every ``tag_ids`` name is an object, every id is a tag36h11 id, no id is used twice."""
+        names = {o.name for o in objects}
+        unknown = sorted(n for n, _ in self.tag_ids if n not in names)
+        if unknown:
+            raise ConfigError(f"{path}.tag_ids: unknown object(s) {unknown}; the objects are {sorted(names)}")
+        seen = {}
+        for o in objects:
+            listed = any(n == o.name for n, _ in self.tag_ids)
+            for face, tid in zip(TAG_FACES, self.face_ids(o)):
+                rule = "its tag_id" if face == "top" else f"{SIDE_TAG_STRIDE} x tag_id + face"
+                where = (f"{path}.tag_ids.{o.name}[{TAG_FACES.index(face)}]" if listed
+                         else f"{path}.tag_ids (the default for {o.name} {face}: {rule})")
+                if tid < 0:
+                    continue
+                if tid > _TAG_ID_MAX:
+                    raise ConfigError(f"{where}: tag id {tid} is not a tag36h11 id (0..{_TAG_ID_MAX}); "
+                                      "list the object's ids in camera.tag_ids")
+                if tid in seen:
+                    raise ConfigError(f"{where}: tag id {tid} is already on {seen[tid]}")
+                seen[tid] = f"{o.name} {face}"
+
+    def to_dict(self):
+        out = super().to_dict()
+        out["tag_ids"] = {name: list(ids) for name, ids in self.tag_ids}
+        return out
+
+
 def _objects(value, key):
     if not isinstance(value, (list, tuple)) or not value:
         raise ConfigError(f"{key}: expected a non-empty list of objects, got {value!r}")
@@ -591,7 +715,7 @@ def _objects(value, key):
 class SimConfig(_Section):
     """Root configuration of the mock Baxter."""
     seed: int = 0
-    engine: str = "legacy"
+    engine: str = "mujoco"
     physics_dt: float = 0.001
     rates: RatesConfig = field(default_factory=RatesConfig)
     interface: InterfaceConfig = field(default_factory=InterfaceConfig)
@@ -606,6 +730,7 @@ class SimConfig(_Section):
     objects: Tuple[ObjectSpec, ...] = DEFAULT_OBJECTS
     coworker: CoworkerConfig = field(default_factory=CoworkerConfig)
     anomalies: AnomalyConfig = field(default_factory=AnomalyConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
 
     _CHECKS = {
         "seed": lambda v, k: _number(v, k, 0, 2 ** 63 - 1, integer=True),
@@ -624,6 +749,7 @@ class SimConfig(_Section):
         "objects": _objects,
         "coworker": lambda v, k: CoworkerConfig.from_dict(v, k),
         "anomalies": lambda v, k: AnomalyConfig.from_dict(v, k),
+        "camera": lambda v, k: CameraConfig.from_dict(v, k),
     }
 
     @classmethod
@@ -651,3 +777,4 @@ class SimConfig(_Section):
                 raise ConfigError(f"{path}.rates.{name}={rate} Hz is faster than "
                                   + (f"1/physics_dt ({1.0 / self.physics_dt:g} Hz)" if self.engine == "legacy"
                                      else f"the {fastest:g} Hz the engine interpolates"))
+        self.camera.check_tags(self.objects, f"{path}.camera")

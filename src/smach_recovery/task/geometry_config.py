@@ -43,7 +43,7 @@ class CellGeometry:
     hover_height: float = 0.15       # pre-pick height above the grasp point
     transit_z: float = -float("inf")  # pre-pick/post-pick never lower than this (clears tall objects in the bin)
     grasp_offset_z: float = 0.0      # grasp point relative to the object frame origin
-    grasp_max_depth: Optional[float] = None   # pads' centre at most this far below the object's top (palm)
+    grasp_max_depth: Optional[float] = 0.065  # pads' centre at most this far below the object's top (palm)
     box_hover_clearance: float = 0.12  # move-to-box height above the wall top
     place_clearance: float = 0.02    # released object's bottom above the slot floor
 

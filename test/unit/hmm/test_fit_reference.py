@@ -23,9 +23,11 @@ from smach_recovery.hmm.synth import random_var_params, sample_switching_var
 
 REFERENCE = os.path.join(os.path.dirname(__file__), "data", "fit_reference.json")
 SEED = 2026
-# agreement with the recorded numbers; the same machine reproduces them exactly, another
-# BLAS may differ in the last bits
-RTOL, ATOL = 1e-9, 1e-11
+# agreement with the recorded numbers: the same machine reproduces them exactly, another CPU
+# (OpenBLAS picks its kernels per CPU: recorded on Intel, 2.4e-9 apart on AMD EPYC) differs in
+# the last bits, which the fit's iterations amplify a little; an algorithm change moves them by
+# far more than 1e-6
+RTOL, ATOL = 1e-6, 1e-9
 
 
 def _data(dead=False):

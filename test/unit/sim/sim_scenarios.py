@@ -14,7 +14,7 @@ __all__ = ["quiet_config", "sim_with_object", "grasp_pose", "above", "wait_for_o
 
 
 #: the physics the sim tests run on (SMACH_SIM_ENGINE=mujoco runs them on the MuJoCo world)
-ENGINE = os.environ.get("SMACH_SIM_ENGINE", "legacy")
+ENGINE = os.environ.get("SMACH_SIM_ENGINE", "mujoco")
 
 
 def quiet_config(seed=0, **overrides):

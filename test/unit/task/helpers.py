@@ -29,6 +29,7 @@ def cell(**kw):
                             [-0.08, 0.06, 0.0], [0.0, 0.06, 0.0], [0.08, 0.06, 0.0]]),
         object_prefix="object_",
         object_sizes={"a": np.array([0.06, 0.10, 0.12]), "b": np.array([0.07, 0.07, 0.20])},
+        grasp_max_depth=None,           # grasp at the centroid (tests of grasp_max_depth pass it)
     )
     args.update(kw)
     return CellGeometry(**args)
