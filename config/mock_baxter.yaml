@@ -2,7 +2,7 @@
 # Loaded by SimConfig.from_yaml / the mock_baxter node (rosparam).  Units: m, s, kg, N, rad, Hz.
 # Frames: base (x forward, y left, z up).  Poses [x y z qw qx qy qz].  See docs/mock_baxter.md.
 seed: 0
-engine: mujoco                    # physics: mujoco (MuJoCo 4.1, the default) | legacy (hand-written, being removed)
+engine: mujoco                    # physics engine: MuJoCo 4.1 (the only one; docs/mock_baxter.md)
 physics_dt: 0.001                 # physics step (s); every stream rate must be <= 1/physics_dt
 rates:                            # published stream rates (Hz)
   endpoint_state: 100.0           # /robot/limb/right/endpoint_state
@@ -55,25 +55,15 @@ gripper:                          # Baxter electric parallel gripper with tactil
   max_width: 0.10
   speed: 0.10                     # m/s (fully closes in 1 s)
   grip_force: 30.0                # N squeeze once in contact
-  force_time_constant: 0.03
-  pad_stiffness: 15000.0          # N/m pad compression
   pad_width: 0.020                # 4 taxel columns (tool x)
   pad_length: 0.035               # 7 taxel rows (tool z); tool origin = pad centre
   finger_thickness: 0.012
   tip_extension: 0.008            # fingertip beyond the pad
   palm_half_size: [0.035, 0.07]   # gripper body (tool x, y) half sizes
   palm_offset: 0.06               # palm plane distance behind the pads' top edge
-  min_pad_overlap: 0.005          # object/pad overlap needed to grip
   tool_mass: 0.9                  # gripper + fingers distal to the FT sensor
   tool_com: [0.0, 0.0, -0.08]     # tool frame
   sensor_offset: 0.14             # FT sensor origin at tool z = -sensor_offset
-  release_clearance: 0.002        # opening beyond the grip width that lets go
-
-contact:                          # penalty springs: fingers, palm, held object vs table/box/objects
-  stiffness: 10000.0              # N/m (rubber fingertip on cardboard)
-  damping: 40.0                   # N s/m
-  friction: 0.3
-  tangential_damping: 200.0
 
 wrench_noise:                     # Robotiq FT (raw, not tared)
   bias_force_std: 3.0             # constant offset per sensor (N)

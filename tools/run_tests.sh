@@ -18,9 +18,6 @@ start=$(date +%s)
 if [ "$what" = all ] || [ "$what" = unit ]; then
   echo "=== pytest test/unit ==="
   python3 -m pytest test/unit -q -p no:cacheprovider || failed+=("pytest")
-  # the simulator's tests once more on the MuJoCo world (until it replaces the legacy one)
-  echo "=== pytest test/unit/sim on the MuJoCo world ==="
-  SMACH_SIM_ENGINE=legacy python3 -m pytest test/unit/sim -q -p no:cacheprovider || failed+=("pytest sim (legacy)")
 fi
 
 if [ "$what" = all ] || [ "$what" = ros ]; then

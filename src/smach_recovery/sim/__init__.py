@@ -14,7 +14,7 @@ from .anomalies import SCENARIOS, AnomalyPlan, AnomalyRecord, PlannedAnomaly, an
 from .arm import WorkspaceError
 from .batch import SimFrames, SimRobot
 from .config import ObjectSpec, SimConfig
-from .contact import ExternalForce
+from .forces import ExternalForce
 from .gripper import GripperState
 from .simulator import Simulator
 from .streams import SensorBatch

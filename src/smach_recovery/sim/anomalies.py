@@ -55,7 +55,7 @@ from ..errors import DataError
 from .arm import quat_matrix
 from ..labels import LABEL_NAMES
 from .config import ANOMALY_KINDS
-from .contact import ARM, HELD_OBJECT, TOOL, ExternalForce
+from .forces import ARM, HELD_OBJECT, TOOL, ExternalForce
 from .coworker import footprints_overlap
 from .world import IN_BIN, IN_BOX, ON_TABLE, PENDING, quat_yaw, yaw_quat
 

@@ -1,10 +1,11 @@
-"""What both mock-Baxter worlds share: the public command/query API and the sensor read-out.
+"""The mock Baxter's public command/query API and the sensor read-out.
 
-:class:`SimulatorAPI` is mixed into the legacy :class:`~.simulator.Simulator` and the MuJoCo
-:class:`~.mj_simulator.MjSimulator`.  It expects ``cfg``, ``dt``, ``_steps``, ``arm`` (a
+:class:`SimulatorAPI` is mixed into the MuJoCo world :class:`~.mj_simulator.MjSimulator`
+(kept apart from the physics so that another engine or the real robot's interface can
+implement the same API).  It expects ``cfg``, ``dt``, ``_steps``, ``arm`` (a
 :class:`~.arm.CartesianArm`), ``gripper``, ``world``, ``coworker``, ``anomalies``,
 ``external_forces``, ``active_tag``, ``clocks``, ``rngs``, ``tactile``, ``dynamic``,
-``squish_log`` and ``_squish_time``; the physics and the wrench read-outs are each world's own.
+``squish_log`` and ``_squish_time``; the physics and the wrench read-outs are the world's own.
 
 Record tables (one row per physics step) share the columns of :data:`POS` .. :data:`GRASP`;
 columns 16-27 are the world's own loads.
@@ -18,7 +19,7 @@ from ..errors import DataError
 from ..geometry import as_pose
 from .anomalies import DISTURBANCE_KINDS
 from .arm import Trajectory, validate_trajectory
-from .contact import ExternalForce
+from .forces import ExternalForce
 from .streams import StreamClock, interp_index, interp_rows
 from .tactile import DynamicModel, TactileModel
 from .wrench import EndpointWrenchModel, FTSensor

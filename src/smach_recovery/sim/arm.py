@@ -15,18 +15,12 @@ joint impedance):
        \qquad \|\dot x_c\| \le v_{max}, \qquad \omega = 1/\tau,
 
    and the same on SO(3) with the rotation-vector error and the angular limits.
-2. **Compliance.**  The end effector is the set-point plus a deflection
-   :math:`x_d` obeying a critically damped impedance of mass ``effective_mass``
-   and stiffness :math:`k = m / \tau_c^2` (``compliance_time_constant``):
-   :math:`m \ddot x_d = -\operatorname{sat}_{F_{max}}(k x_d) - 2 m \dot x_d / \tau_c + F_{ext} + m\,d(t)`
-   (rotation: ``effective_inertia``, ``rotational_compliance_time_constant``, the
-   external torque and ``max_torque``).  The
-   saturation stands for the joint torque limits: pushing on an obstacle the arm
-   exerts at most ``max_force``.  Contacts and pushes deflect the arm; an
-   obstacle keeps it from its goal.  :math:`d(t)`
-   is a coloured (AR(1)) acceleration disturbance: sub-millimetre vibration.
+2. **Compliance.**  The end effector is not computed here: the physics engine
+   (``sim/mj_scene.py``) holds the hand on the set-point through Baxter's endpoint
+   impedance (stiffness, damping and force limits from this config) and reports the
+   measured state back (:meth:`CartesianArm.sync`).
 
-The payload weight is gravity-compensated (it does not deflect the arm).
+The payload weight is gravity-compensated by the engine (it does not deflect the arm).
 """
 
 import bisect
@@ -169,16 +163,17 @@ class Trajectory:
 
 
 class CartesianArm:
-    """End-effector state and its servo towards a :class:`Trajectory` (or a held pose).
+    """Trajectory handling and the set-point filter towards a :class:`Trajectory` (or a held
+    pose); the measured end-effector state comes from the physics (:meth:`sync`).
 
-    The state is kept in Python floats (the step is called 1000 times per sim
-    second); :attr:`p`, :attr:`q`, :attr:`v`, :attr:`w`, :attr:`a` return arrays.
+    The state is kept in Python floats (stepped every control period);
+    :attr:`p`, :attr:`q`, :attr:`v`, :attr:`w`, :attr:`a` return arrays.
 
     Parameters
     ----------
     cfg : ArmConfig
     dt : float
-        Physics step (s).
+        Control period (s).
     """
 
     def __init__(self, cfg, dt):
@@ -189,10 +184,6 @@ class CartesianArm:
         self._qc = (home[3:] / np.linalg.norm(home[3:])).tolist()
         self._vc = [0.0, 0.0, 0.0]
         self._wc = [0.0, 0.0, 0.0]
-        self._xd = [0.0, 0.0, 0.0]                   # compliant deflection (position, rotation vector)
-        self._vd = [0.0, 0.0, 0.0]
-        self._th = [0.0, 0.0, 0.0]
-        self._thd = [0.0, 0.0, 0.0]
         self._p, self._q = list(self._pc), list(self._qc)   # end effector
         self._v = [0.0, 0.0, 0.0]
         self._w = [0.0, 0.0, 0.0]
@@ -202,12 +193,6 @@ class CartesianArm:
         self.paused_until = -math.inf
         self._pause_hold = self._hold
         self.omega = 1.0 / cfg.time_constant
-        self.omega_c = 1.0 / cfg.compliance_time_constant
-        self.omega_r = 1.0 / cfg.rotational_compliance_time_constant
-        self._disturbance = np.zeros(6)
-        self._phi = math.exp(-dt / cfg.vibration_time_constant)
-        self._dist_scale = math.sqrt(1 - self._phi ** 2) * np.array(
-            [cfg.vibration_accel_std] * 3 + [cfg.vibration_angular_accel_std] * 3)
 
     p = property(lambda self: np.array(self._p), doc="(3,) position (m)")
     q = property(lambda self: np.array(self._q), doc="(4,) orientation [qw qx qy qz]")
@@ -237,7 +222,6 @@ class CartesianArm:
         if trajectory is None:
             self._pc, self._qc = list(self._p), list(self._q)
             self._vc, self._wc = list(self._v), list(self._w)
-            self._xd, self._vd, self._th, self._thd = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
             self._hold = (list(self._p), list(self._q), [0.0] * 3, [0.0] * 3)
 
     def pause(self, t, duration):
@@ -284,63 +268,8 @@ class CartesianArm:
             return True
         return False
 
-    def noise(self, rng, n):
-        """Pre-draw the disturbance innovations for ``n`` steps (one (n, 6) array)."""
-        return rng.standard_normal((n, 6)) * self._dist_scale
-
-    def step(self, t, force, torque, innovation, wrist_force=None):
-        """Advance one physics step from time ``t`` under external ``force``/``torque``
-        (base frame, sequences of 3 floats; the torque about the end effector) with
-        disturbance ``innovation`` (6,).  ``wrist_force`` (default: all of ``force``) is the
-        part applied distal to the wrist (gripper, held object, their contacts): the
-        rotational compliance turns about the wrist, ``wrist_pivot_offset`` behind the end
-        effector (tool -z), so that part also acts with the lever from the wrist, and a
-        rotation of the hand moves the end effector with it.  Forces on the arm links
-        keep their torque about the end effector (they turn the forearm, not the wrist)."""
-        c, dt, om = self.cfg, self.dt, self.omega
-        L = c.wrist_pivot_offset
-        if L > 0.0:
-            w, x, y, z = self._qc                         # wrist -> end effector: L x tool z, base frame
-            r = [L * (2 * (x * z + w * y)), L * (2 * (y * z - w * x)), L * (1 - 2 * (x * x + y * y))]
-            fw = force if wrist_force is None else wrist_force
-            torque = [torque[0] + r[1] * fw[2] - r[2] * fw[1],
-                      torque[1] + r[2] * fw[0] - r[0] * fw[2],
-                      torque[2] + r[0] * fw[1] - r[1] * fw[0]]
-        d = self._disturbance = self._phi * self._disturbance + innovation
-        d = d.tolist()
-        # 1. set-point filter (saturated)
-        pc, vc, qc, wc = self.step_setpoint(t, dt)
-        # 2. compliant deflection (semi-implicit Euler)
-        oc = self.omega_c
-        kc, dc = oc * oc, 2 * oc
-        m, inertia = c.effective_mass, c.effective_inertia
-        xd, vd, th, thd = self._xd, self._vd, self._th, self._thd
-        spring = _clip_norm([kc * xd[i] for i in range(3)], c.max_force / m)         # joint torque limits
-        vd = self._vd = [vd[i] + (force[i] / m - spring[i] - dc * vd[i] + d[i]) * dt for i in range(3)]
-        xd = self._xd = [xd[i] + vd[i] * dt for i in range(3)]
-        orr = self.omega_r
-        kr, dr = orr * orr, 2 * orr
-        spring = _clip_norm([kr * th[i] for i in range(3)], c.max_torque / inertia)
-        thd = self._thd = [thd[i] + (torque[i] / inertia - spring[i] - dr * thd[i] + d[3 + i]) * dt
-                           for i in range(3)]
-        th = self._th = [th[i] + thd[i] * dt for i in range(3)]
-        # 3. end effector = set-point + deflection (+ the hand's turn about the wrist)
-        v_old = self._v
-        v = [vc[i] + vd[i] for i in range(3)]
-        p = [pc[i] + xd[i] for i in range(3)]
-        if L > 0.0:
-            for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):    # + thd x r, + th x r
-                v[i] += thd[j] * r[k] - thd[k] * r[j]
-                p[i] += th[j] * r[k] - th[k] * r[j]
-        self._v = v
-        self._a = [(v[i] - v_old[i]) / dt for i in range(3)]
-        self._p = p
-        self._w = [wc[i] + thd[i] for i in range(3)]
-        self._q = _exp_step(qc, th, 1.0)
-
-
     def step_setpoint(self, t, dt):
-        """Layer 1 only: advance the saturated set-point filter by ``dt`` towards the reference
+        """Advance the saturated set-point filter by ``dt`` towards the reference
         at ``t``; returns the set-point (position, velocity, quaternion, angular velocity), lists."""
         c, om = self.cfg, self.omega
         p_r, q_r, v_r, w_r = self.reference(t)

@@ -78,21 +78,18 @@ def _pick_and_place(sim, chunk, duration):
 SCENARIOS = {"idle": _idle, "free_motion": _free_motion, "pick_and_place": _pick_and_place}
 
 
-def measure(scenario, chunk, duration=5.0, seed=0, engine="legacy"):
+def measure(scenario, chunk, duration=5.0, seed=0):
     """CPU seconds per simulated second of ``scenario`` with ``advance(chunk)`` calls."""
-    sim = Simulator(SimConfig(seed=seed, engine=engine, coworker=CoworkerConfig(enabled=False)))
+    sim = Simulator(SimConfig(seed=seed, coworker=CoworkerConfig(enabled=False)))
     t0 = time.process_time()
     SCENARIOS[scenario](sim, chunk, duration)
     return (time.process_time() - t0) / sim.time
 
 
-def measure_kitting(seed, engine="mujoco", skills=None, chunk=0.05, anomalies=True, world_config=None,
+def measure_kitting(seed, skills=None, chunk=0.05, anomalies=True, world_config=None,
                     task_config=None, physics_dt=None, control_period=None):
     """One 6-object kitting trial (random anomaly plan): dict of sim seconds, CPU seconds in
-    ``advance`` and in the whole trial, outcome and the anomalies that happened.
-
-    On the MuJoCo world a task YAML without ``grasp_max_depth`` gets the gripper's: the pads'
-    centre 1.25 cm less deep than the palm (``pad_length / 2 + palm_offset``) below the top."""
+    ``advance`` and in the whole trial, outcome and the anomalies that happened."""
     from ..config import default_config_path, load_yaml
     from ..skills import SkillLibrary
     from ..task.kitting import kitting_graph
@@ -100,7 +97,7 @@ def measure_kitting(seed, engine="mujoco", skills=None, chunk=0.05, anomalies=Tr
 
     quiet_smach()
     world = load_yaml(world_config or default_config_path("mock_baxter.yaml"))
-    world.update(seed=int(seed), engine=engine)
+    world["seed"] = int(seed)
     if physics_dt is not None:
         world["physics_dt"] = float(physics_dt)
     if control_period is not None:
@@ -109,9 +106,6 @@ def measure_kitting(seed, engine="mujoco", skills=None, chunk=0.05, anomalies=Tr
         world.setdefault("anomalies", {}).update(enabled=True, scenario="random", max_per_trial=2)
     task = load_yaml(task_config or default_config_path("task.yaml"))
     cfg = SimConfig.from_dict(world)
-    geo = task.setdefault("cell", {})
-    if engine == "mujoco" and geo.get("grasp_max_depth") is None:
-        geo["grasp_max_depth"] = round(cfg.gripper.pad_length / 2 + cfg.gripper.palm_offset - 0.0125, 4)
     sim = Simulator(cfg)
     robot = SimRobot(sim, chunk=chunk)
     spent = [0.0]
@@ -130,7 +124,7 @@ def measure_kitting(seed, engine="mujoco", skills=None, chunk=0.05, anomalies=Tr
     robot.start_up()
     outcome, ctx = run_graph(kitting_graph(), runtime, total)
     cpu = time.process_time() - t0
-    return {"seed": int(seed), "engine": engine, "outcome": outcome, "packed": ctx.objects_packed,
+    return {"seed": int(seed), "outcome": outcome, "packed": ctx.objects_packed,
             "sim_s": round(sim.time, 3), "world_cpu_s": round(spent[0], 3), "trial_cpu_s": round(cpu, 3),
             "anomalies": [r.label for r in sim.anomaly_log]}
 
@@ -138,7 +132,6 @@ def measure_kitting(seed, engine="mujoco", skills=None, chunk=0.05, anomalies=Tr
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=5.0, help="sim seconds per measurement")
-    parser.add_argument("--engine", choices=("legacy", "mujoco"), default="legacy", help="the world's physics")
     parser.add_argument("--kitting", type=int, default=0, metavar="N",
                         help="run N kitting trials with anomalies (seeds 0..N-1) instead")
     parser.add_argument("--skills", default=None, help="skill library for --kitting (default test/data/skills)")
@@ -151,7 +144,7 @@ def main(argv=None):
     if args.kitting:
         import os
         skills = args.skills or os.path.join(os.path.dirname(__file__), "..", "..", "..", "test", "data", "skills")
-        runs = [measure_kitting(s, args.engine, skills, world_config=args.world_config,
+        runs = [measure_kitting(s, skills, world_config=args.world_config,
                                 task_config=args.task_config, physics_dt=args.physics_dt,
                                 control_period=args.control_period) for s in range(args.kitting)]
         sim_s = sum(r["sim_s"] for r in runs)
@@ -163,9 +156,9 @@ def main(argv=None):
             for r in runs:
                 print(f"seed {r['seed']}: {r['outcome']}, {r['packed']} packed, {r['sim_s']:.1f} sim s, world "
                       f"{r['world_cpu_s']:.1f} CPU s, trial {r['trial_cpu_s']:.1f} CPU s, anomalies {r['anomalies']}")
-            print(f"{args.engine} world: {world:.1f}x real time (sim s / CPU s in advance); whole trial {trial:.1f}x")
+            print(f"world: {world:.1f}x real time (sim s / CPU s in advance); whole trial {trial:.1f}x")
         return 0
-    rows = [(s, c, measure(s, c, args.duration, engine=args.engine)) for s in SCENARIOS for c in (1.0, 0.01)]
+    rows = [(s, c, measure(s, c, args.duration)) for s in SCENARIOS for c in (1.0, 0.01)]
     if args.json:
         print(json.dumps([{"scenario": s, "chunk_s": c, "cpu_s_per_sim_s": round(v, 4)} for s, c, v in rows]))
     else:

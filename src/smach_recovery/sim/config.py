@@ -24,7 +24,6 @@ __all__ = [
     "RatesConfig",
     "ArmConfig",
     "GripperConfig",
-    "ContactConfig",
     "WrenchNoiseConfig",
     "EndpointNoiseConfig",
     "TactileConfig",
@@ -180,53 +179,29 @@ class GripperConfig(_Section):
     max_width: float = 0.10
     speed: float = 0.10
     grip_force: float = 30.0
-    force_time_constant: float = 0.03
-    pad_stiffness: float = 15000.0
     pad_width: float = 0.020
     pad_length: float = 0.035
     finger_thickness: float = 0.012
     tip_extension: float = 0.008
     palm_half_size: Tuple[float, ...] = (0.035, 0.07)
     palm_offset: float = 0.06
-    min_pad_overlap: float = 0.005
     tool_mass: float = 0.9
     tool_com: Tuple[float, ...] = (0.0, 0.0, -0.08)
     sensor_offset: float = 0.14
-    release_clearance: float = 0.002
 
     _CHECKS = {
         "max_width": _pos(hi=0.3),
         "speed": _pos(hi=2.0),
         "grip_force": _pos(hi=200.0),
-        "force_time_constant": _pos(hi=1.0),
-        "pad_stiffness": _pos(),
         "pad_width": _pos(hi=0.1),
         "pad_length": _pos(hi=0.2),
         "finger_thickness": _pos(hi=0.05),
         "tip_extension": _nonneg(0.1),
         "palm_half_size": lambda v, k: _vector(v, k, 2, 0.0, 0.5),
         "palm_offset": _nonneg(0.5),
-        "min_pad_overlap": _nonneg(0.05),
         "tool_mass": _nonneg(10.0),
         "tool_com": lambda v, k: _vector(v, k, 3, -1.0, 1.0),
         "sensor_offset": _nonneg(1.0),
-        "release_clearance": _nonneg(0.05),
-    }
-
-
-@dataclass(frozen=True)
-class ContactConfig(_Section):
-    """Penalty-spring contact between the tool/held object and the world."""
-    stiffness: float = 10000.0
-    damping: float = 40.0
-    friction: float = 0.3
-    tangential_damping: float = 200.0
-
-    _CHECKS = {
-        "stiffness": _pos(hi=1e6),
-        "damping": _nonneg(1e5),
-        "friction": _nonneg(5.0),
-        "tangential_damping": _nonneg(1e6),
     }
 
 
@@ -711,6 +686,13 @@ def _objects(value, key):
     return specs
 
 
+def _engine(value, key):
+    if value == "legacy":
+        raise ConfigError(f"{key}: the hand-written 'legacy' world was removed (issue 13); the mock Baxter "
+                          f"runs on MuJoCo: use 'mujoco' or drop the key")
+    return _choice(value, key, ("mujoco",))
+
+
 @dataclass(frozen=True)
 class SimConfig(_Section):
     """Root configuration of the mock Baxter."""
@@ -721,7 +703,6 @@ class SimConfig(_Section):
     interface: InterfaceConfig = field(default_factory=InterfaceConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
-    contact: ContactConfig = field(default_factory=ContactConfig)
     wrench_noise: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
     endpoint_noise: EndpointNoiseConfig = field(default_factory=EndpointNoiseConfig)
     tactile: TactileConfig = field(default_factory=TactileConfig)
@@ -734,13 +715,12 @@ class SimConfig(_Section):
 
     _CHECKS = {
         "seed": lambda v, k: _number(v, k, 0, 2 ** 63 - 1, integer=True),
-        "engine": lambda v, k: _choice(v, k, ("legacy", "mujoco")),
+        "engine": _engine,
         "physics_dt": lambda v, k: _number(v, k, 1e-5, 0.01),
         "rates": lambda v, k: RatesConfig.from_dict(v, k),
         "interface": lambda v, k: InterfaceConfig.from_dict(v, k),
         "arm": lambda v, k: ArmConfig.from_dict(v, k),
         "gripper": lambda v, k: GripperConfig.from_dict(v, k),
-        "contact": lambda v, k: ContactConfig.from_dict(v, k),
         "wrench_noise": lambda v, k: WrenchNoiseConfig.from_dict(v, k),
         "endpoint_noise": lambda v, k: EndpointNoiseConfig.from_dict(v, k),
         "tactile": lambda v, k: TactileConfig.from_dict(v, k),
@@ -769,12 +749,11 @@ class SimConfig(_Section):
         if too_wide:
             raise ConfigError(f"{path}.objects: {too_wide} do not fit the gripper "
                               f"(max_width {self.gripper.max_width} m)")
-        # the MuJoCo world interpolates its streams between physics steps (up to 1 kHz, the real
-        # sensors' rate, whatever the step); the legacy world samples one step per sample
-        fastest = 1.0 / self.physics_dt if self.engine == "legacy" else max(1.0 / self.physics_dt, 1000.0)
+        # the world interpolates its streams between physics steps (up to 1 kHz, the real
+        # sensors' rate, whatever the step)
+        fastest = max(1.0 / self.physics_dt, 1000.0)
         for name, rate in vars(self.rates).items():
             if rate > fastest * (1.0 + 1e-9):
-                raise ConfigError(f"{path}.rates.{name}={rate} Hz is faster than "
-                                  + (f"1/physics_dt ({1.0 / self.physics_dt:g} Hz)" if self.engine == "legacy"
-                                     else f"the {fastest:g} Hz the engine interpolates"))
+                raise ConfigError(f"{path}.rates.{name}={rate} Hz is faster than the {fastest:g} Hz "
+                                  f"the engine interpolates")
         self.camera.check_tags(self.objects, f"{path}.camera")

@@ -28,7 +28,7 @@ from .api import (ACC, ANG, CX, GFORCE, GRASP, GRIPPING, MOVING, N_COLS, POS, QU
                   SimulatorAPI, held_patch)
 from .arm import CartesianArm, quat_matrix
 from .config import SimConfig
-from .contact import ARM, HELD_OBJECT, TOOL
+from .forces import ARM, HELD_OBJECT, TOOL
 from .coworker import Coworker
 from .gripper import KINETIC_RATIO, GripperState, HeldObject, tool_extents
 from .mj_engine import MjEngine
@@ -71,11 +71,6 @@ class MjWorld(World):
         super().set_box_flap(side, height)
         self.engine.set_flap(side, height)
 
-    def release(self, name, pose, t):              # MuJoCo lets it fall
-        self.set_status(name, FALLING, pose, teleport=False)
-
-    def update_falling(self, t):
-        return False
 
 
 class MjGripper:
@@ -191,7 +186,7 @@ class MjGripper:
                 held.slip_v = v if float(v @ v) > 0.01 ** 2 else None
                 # static vs kinetic friction (MuJoCo has one coefficient): a sliding object
                 # meets 0.8 of the grip's static friction, so a slip runs on instead of stopping
-                # as soon as the motion's inertia is gone -- as the legacy gripper modelled it
+                # as soon as the motion's inertia is gone
                 sliding = held.slip_v is not None
                 if sliding != self._sliding:
                     self._sliding = sliding
@@ -213,16 +208,8 @@ class MjGripper:
         return event
 
 
-class ImpedanceArm(CartesianArm):
-    """Trajectory handling and the set-point filter of :class:`CartesianArm`; the end effector
-    itself is measured in MuJoCo (:meth:`sync`)."""
-
-    def step(self, *args, **kwargs):                 # the physics engine moves the arm
-        raise NotImplementedError("ImpedanceArm has no compliance layer: MuJoCo moves the arm")
-
-
 class MjSimulator(SimulatorAPI):
-    """The mock Baxter on MuJoCo (same API as :class:`~smach_recovery.sim.simulator.Simulator`).
+    """The mock Baxter on MuJoCo (``Simulator(cfg)`` builds one; the API is :class:`SimulatorAPI`).
 
     Parameters
     ----------
@@ -238,7 +225,7 @@ class MjSimulator(SimulatorAPI):
         self.period = self.K * self.dt
         self.world = MjWorld(config.world, config.objects, self.engine)
         self.specs = {s.name: s for s in config.objects}
-        self.arm = ImpedanceArm(config.arm, self.period)
+        self.arm = CartesianArm(config.arm, self.period)
         self.gripper = MjGripper(config.gripper, self.engine)
         self.coworker = Coworker(config.coworker, self.world, self.rngs["coworker"])
         self._init_readouts(config)

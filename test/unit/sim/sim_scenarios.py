@@ -1,6 +1,5 @@
 """Shared helpers of the sim tests: a scripted pick-and-place on the mock Baxter."""
 
-import os
 
 import numpy as np
 
@@ -13,17 +12,12 @@ __all__ = ["quiet_config", "sim_with_object", "grasp_pose", "above", "wait_for_o
            "move_over_box_and_release"]
 
 
-#: the physics the sim tests run on (SMACH_SIM_ENGINE=mujoco runs them on the MuJoCo world)
-ENGINE = os.environ.get("SMACH_SIM_ENGINE", "mujoco")
-
-
 def quiet_config(seed=0, **overrides):
     """Default config without the co-worker (tests place objects themselves), without the
     batch interface's command latency (these tests time their commands themselves) and without
     a dead tactile pad (these tests read both pads)."""
     overrides.setdefault("interface", InterfaceConfig(command_latency=(0.0, 0.0)))
     overrides.setdefault("tactile", TactileConfig(dead_pad_probability=0.0))
-    overrides.setdefault("engine", ENGINE)
     return SimConfig(seed=seed, coworker=CoworkerConfig(enabled=False), **overrides)
 
 

@@ -47,10 +47,7 @@ def test_rejects_duplicates_and_objects_too_wide():
 
 
 def test_rates_cannot_exceed_physics_rate():
-    # the legacy world samples one physics step per sample
-    with pytest.raises(ConfigError, match="rates.wrench"):
-        SimConfig.from_dict({"engine": "legacy", "physics_dt": 0.002, "rates": {"wrench": 1000}})
-    # the MuJoCo world interpolates between steps, up to the real sensors' 1 kHz
+    # the world interpolates between steps, up to the real sensors' 1 kHz
     assert SimConfig.from_dict({"engine": "mujoco", "physics_dt": 0.002, "rates": {"wrench": 1000}}).rates.wrench == 1000
     with pytest.raises(ConfigError, match="rates.wrench"):
         SimConfig.from_dict({"engine": "mujoco", "physics_dt": 0.002, "rates": {"wrench": 2000}})

@@ -5,7 +5,7 @@ from smach_recovery.errors import DataError
 from smach_recovery.geometry import pose_relative, quat_to_matrix
 from smach_recovery.sim import Simulator
 
-from sim_scenarios import (ENGINE, above, grasp_pose, move_over_box_and_release, pick, quiet_config,
+from sim_scenarios import (above, grasp_pose, move_over_box_and_release, pick, quiet_config,
                            sim_with_object)
 
 G = 9.81
@@ -158,24 +158,10 @@ def test_an_object_dropped_onto_the_box_wall_lands_beside_it_clear_of_the_wall()
     assert sim.world_summary()["objects_dropped"] == ["cracker_box"]
     landed = sim.object_poses()["cracker_box"]
     assert landed[1] > wall_out and landed[2] < sim.cfg.world.table_z + 0.1       # outside, down on the table
-    if ENGINE == "mujoco":
-        # physics: it tipped off the wall's top edge; resting, it presses on nothing of the box
-        robot.wait(0.5)
-        assert np.linalg.norm(sim.engine.object_velocity("cracker_box")[:3]) < 0.01
-        g1, g2, f = sim.engine.contacts()
-        box_geoms = sim.engine.box_geoms
-        mine = set(sim.engine.obj_geoms["cracker_box"])
-        assert not any((a in box_geoms and b in mine) or (b in box_geoms and a in mine) for a, b in zip(g1, g2))
-        return
-    # the legacy world's landing rule
-    half_y = sim.world.footprint_half(sim.object_info("cracker_box"), 0.0)[1]
-    slab = max(box.wall_thickness, box.wall_collision_thickness)
-    clear = landed[1] - half_y - (box.position[1] + box.inner_size[1] / 2 + slab)
-    assert clear >= sim.world.BOX_LANDING_CLEARANCE - 0.005
-    assert landed[0] == pytest.approx(over[0], abs=0.01)          # slid off across the wall only
-    # nothing of the box collides with the object where it rests
-    centres, rots, halves, names = sim.world.obstacles()
-    walls = [i for i, n in enumerate(names) if n.startswith("box")]
-    lo, hi = sim.world.obstacle_aabbs()
-    k = names.index("cracker_box")
-    assert not any(np.all(lo[i] < hi[k]) and np.all(lo[k] < hi[i]) for i in walls)
+    # physics: it tipped off the wall's top edge; resting, it presses on nothing of the box
+    robot.wait(0.5)
+    assert np.linalg.norm(sim.engine.object_velocity("cracker_box")[:3]) < 0.01
+    g1, g2, f = sim.engine.contacts()
+    box_geoms = sim.engine.box_geoms
+    mine = set(sim.engine.obj_geoms["cracker_box"])
+    assert not any((a in box_geoms and b in mine) or (b in box_geoms and a in mine) for a, b in zip(g1, g2))

@@ -1,7 +1,7 @@
 """The MuJoCo world itself (sim/mj_scene.py, mj_engine.py, mj_simulator.py): the scene, the
 physics-to-sensor conventions, determinism, sleeping and the moving parts (flaps, teleports).
-The behaviour shared with the legacy world is tested by the rest of this folder, which
-tools/run_tests.sh runs on both worlds."""
+The simulator's behaviour (gripper, arm, sensors, anomalies, co-worker) is tested by the
+rest of this folder."""
 
 import numpy as np
 import pytest
@@ -21,10 +21,16 @@ def _mj(seed=0, **overrides):
 
 
 def test_the_engine_key_selects_the_world_and_is_validated():
+    assert isinstance(Simulator(SimConfig()), MjSimulator)
     assert isinstance(Simulator(SimConfig(engine="mujoco")), MjSimulator)
-    assert not isinstance(Simulator(SimConfig(engine="legacy")), MjSimulator)
     with pytest.raises(ConfigError, match="engine"):
         SimConfig.from_dict({"engine": "bullet"})
+    with pytest.raises(ConfigError, match="legacy.*removed"):          # the hand-written world is gone
+        SimConfig.from_dict({"engine": "legacy"})
+    with pytest.raises(ConfigError, match="contact"):                   # and its penalty-spring section
+        SimConfig.from_dict({"contact": {"stiffness": 1e4}})
+    with pytest.raises(ConfigError, match="Simulator needs a SimConfig"):
+        Simulator({"engine": "mujoco"})
 
 
 def test_the_scene_has_every_object_sensor_and_a_parked_flap():

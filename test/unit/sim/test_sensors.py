@@ -123,8 +123,7 @@ def test_pressing_on_the_table_produces_a_reaction_force():
     up = (R @ pressed.wrench[:, :3].mean(axis=0))[2] - (R @ free.wrench[:, :3].mean(axis=0))[2]
     arm = sim.cfg.arm
     stiffness = arm.effective_mass / arm.compliance_time_constant ** 2
-    # the arm's impedance (stiffness m/tc^2) against the contact spring in series
-    k_c = 2 * sim.cfg.contact.stiffness                                # two fingertips
-    expected = stiffness * k_c / (stiffness + k_c) * 0.02
+    # the arm's impedance (stiffness m/tc^2) times how far the table holds the hand off its set-point
+    expected = stiffness * (ee[2] - press[2])
     assert up == pytest.approx(expected, rel=0.3)                     # the table pushes back up
     assert pressed.endpoint_wrench[:, 2].mean() - free.endpoint_wrench[:, 2].mean() > 5.0
