@@ -1,4 +1,4 @@
-"""The mock Baxter's simulation core (pure Python + numpy, no ROS).
+"""The mock Baxter's simulation core (MuJoCo physics, numpy sensor read-outs, no ROS).
 
 Flat API::
 

@@ -6,7 +6,7 @@ One MJCF document holds the kitting world and Baxter's right hand:
   ``bin_min..bin_max``) and the **packaging box**: floor, four walls of ``wall_thickness``
   and four **flaps**, one per wall, that stand above the wall top only when an anomaly
   raises them (:meth:`MjEngine.set_flap`; folded they are parked below the table);
-* the six **objects** as free bodies (boxes; bottles as cylinders), with their sizes, masses
+* the six **objects** as free bodies (boxes; bottles as a capsule with flat cylindrical ends), with their sizes, masses
   and frictions; an object not in the world (not yet placed by the co-worker, or taken away)
   rests on the table plane 3 m away (parked);
 * the **arm** as Baxter's endpoint impedance controller behaves: a carriage on three
@@ -40,7 +40,8 @@ __all__ = ["build_mjcf", "SENSOR_LAYOUT", "ARM_JOINTS", "FINGER_JOINTS", "PARK_X
 ARM_JOINTS = ("arm_x", "arm_y", "arm_z", "arm_rz", "arm_ry", "arm_rx")
 FINGER_JOINTS = ("finger0", "finger1")
 FLAP_SIDES = ("+x", "-x", "+y", "-y")
-FLAP_HEIGHT_MAX = 0.15          # m: the tallest flap (its geom is this tall; raising moves it up)
+FLAP_HEIGHT_MAX = 0.30          # m: the tallest flap (its geom is this tall; raising moves it up): WC asks
+                                # for 0.16-0.25 m where a held tall object crosses the wall high
 PARK_X = 3.0                    # m: the parking shelf starts here (objects not in the world)
 ROBOT_GROUP, WORLD_GROUP = 2, 1  # contype bits: robot geoms never collide with each other
 
