@@ -195,3 +195,23 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   glitch_rate: 0.0                # nominal FT noise bursts per s of a node
   glitch_std: [1.0, 4.0]
   glitch_duration: [0.03, 0.3]
+
+camera:                           # Baxter's left hand camera, rendered by MuJoCo (sim/mj_camera.py; docs/mock_baxter.md)
+  enabled: false                  # off: nothing rendered (the physics is the same either way: the camera renders its own copy of the scene)
+  pose: [0.66, -0.155, 0.80, 0.0, 0.7071067811865476, -0.7071067811865476, 0.0]
+                                  # optical frame (z along the view, x right, y down the image) in the base frame:
+                                  # 1 m above the table, looking straight down at the bin (image left) and the box (right)
+  width: 1280                     # px (Baxter's hand cameras: 1280 x 800)
+  height: 800
+  vertical_fov: 0.767944870877505   # rad (44 deg) -> fx = fy = 990.0 px, principal point at the image centre;
+                                  # the table seen 1.29 m across: the bin and the box with 9 cm to spare
+  distortion: [-0.06, 0.03, 0.0004, -0.0003, 0.0]   # plumb bob k1 k2 p1 p2 k3 (the rendered image is warped with it)
+  rate: 5.0                       # Hz of sim time: the camera thread's frame grid
+  exposure: 0.015                 # s: motion blur = the image motion over this
+  gain_std: 0.04                  # per-frame lighting gain ~ N(1, gain_std)
+  offset_std: 3.0                 # per-frame lighting offset ~ N(0, offset_std) grey levels
+  noise_std: 2.0                  # Gaussian sensor noise (grey levels, per pixel and channel)
+  tag_margin: 0.002               # m of face left free around a printed tag; tags (AprilTag 36h11, black-square
+                                  # edge world.tag_size) shrink to fit narrower faces (sim/mj_scene.py tag_layout)
+  tag_ids: {}                     # {object: [top, +x, -x, +y, -y]} (-1: no tag); unlisted objects: their tag_id on top,
+                                  # 10 * tag_id + 1..4 on the sides (tea_box: 1, 11, 12, 13, 14); every id unique

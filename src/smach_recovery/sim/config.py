@@ -608,7 +608,7 @@ class CameraConfig(_Section):
 
     ``pose`` [x y z qw qx qy qz] (base frame) is the camera's **optical** frame as ROS has it
     (z along the line of sight, x to the right of the image, y down it): Baxter's left arm is
-    not simulated, so the camera stands where the left hand would hold it, by default 0.95 m
+    not simulated, so the camera stands where the left hand would hold it, by default 1 m
     above the table looking straight down at the collection bin and the packaging box.
     ``vertical_fov`` (rad) gives the pinhole intrinsics (fy = fx = height / 2 / tan(fov / 2),
     principal point at the image centre); ``distortion`` (k1, k2, p1, p2, k3) is the plumb-bob
@@ -625,14 +625,15 @@ class CameraConfig(_Section):
     ids ``[top, +x, -x, +y, -y]`` (-1: no tag there); an object not listed has its catalogue
     ``tag_id`` on top and ``10 * tag_id + f`` on side f = 1..4.  Every id must be unique.
 
-    ``enabled: false`` (the default) renders nothing; the physics model never carries the
-    tags or the camera (the camera renders from its own copy of the scene), so the physics is
-    the same either way."""
+    ``enabled`` says whether a camera is made at all (by the ROS node, later; a
+    :class:`~.mj_camera.HandCamera` made by hand renders regardless); false, the default,
+    renders nothing.  The physics model never carries the tags or the camera (the camera
+    renders from its own copy of the scene), so the physics is the same either way."""
     enabled: bool = False
-    pose: Tuple[float, ...] = (0.66, -0.15, 0.75, 0.0, 0.7071067811865476, -0.7071067811865476, 0.0)
+    pose: Tuple[float, ...] = (0.66, -0.155, 0.80, 0.0, 0.7071067811865476, -0.7071067811865476, 0.0)
     width: int = 1280
     height: int = 800
-    vertical_fov: float = 0.7853981633974483
+    vertical_fov: float = 0.767944870877505
     distortion: Tuple[float, ...] = (-0.06, 0.03, 0.0004, -0.0003, 0.0)
     rate: float = 5.0
     exposure: float = 0.015

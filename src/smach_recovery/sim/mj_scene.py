@@ -25,17 +25,32 @@ One MJCF document holds the kitting world and Baxter's right hand:
   subtree exerts on the hand, in the sensor frame), finger positions, pad normal forces and the
   arm actuators' forces.  :data:`SENSOR_LAYOUT` names the columns of ``data.sensordata``.
 
+With ``visual=True`` (the hand camera's copy of the scene, :mod:`.mj_camera`) the document also
+has the **AprilTag 36h11 tags** on the objects (:func:`tag_layout`: thin textured boxes that take
+part in no contact and weigh nothing), the **hand camera** and a light.  The physics model
+(:class:`~.mj_engine.MjEngine`) is built without them, byte for byte the document it was before
+the camera existed: the tags touch nothing, but MuJoCo's sleep thresholds scale with a body's
+extent, which they enlarge, so in the physics model an object would fall asleep a step earlier
+or later (test/unit/sim/test_camera.py: with sleeping off both models step bit for bit alike).
+They change neither ``qpos`` nor the mocap layout, so the camera's model mirrors the physics
+state by copying those.
+
 Frames as in the rest of the simulator (docs/mock_baxter.md): base x forward, y left, z up;
 tool origin between the pads, tool x along the pad width, y the closing axis (finger 0 on +y),
 z the approach direction.
 """
 
 import math
+from typing import NamedTuple, Tuple
 
 import numpy as np
 
+from .config import TAG_FACES
+
 __all__ = ["build_mjcf", "SENSOR_LAYOUT", "ARM_JOINTS", "FINGER_JOINTS", "PARK_X", "FLAP_SIDES",
-           "FLAP_HEIGHT_MAX", "object_geom_name", "object_body_name", "ROBOT_GROUP", "WORLD_GROUP"]
+           "FLAP_HEIGHT_MAX", "object_geom_name", "object_body_name", "ROBOT_GROUP", "WORLD_GROUP",
+           "tag_layout", "TagPlacement", "tag_geom_name", "tag_texture_name", "TAG_THICKNESS", "TAG_TEXELS",
+           "CAMERA_NAME"]
 
 ARM_JOINTS = ("arm_x", "arm_y", "arm_z", "arm_rz", "arm_ry", "arm_rx")
 FINGER_JOINTS = ("finger0", "finger1")
@@ -76,8 +91,155 @@ def wrist_from_tool(pose, offset):
     return np.asarray(pose[:3], dtype=float) - offset * zaxis
 
 
-def build_mjcf(cfg):
-    """The MJCF document (str) of config ``cfg``."""
+# ----------------------------------------------------------------------------- AprilTags
+CAMERA_NAME = "hand_camera"
+TAG_THICKNESS = 0.0005          # m: the printed card (its front face is the tag plane)
+TAG_TEXELS = 16                 # texels per tag cell (a 10 x 10 tag -> 160 x 160 texture: crisp edges)
+#: the printed square (black square + its one-cell white border) over the black square's edge
+_PRINT_RATIO = 10 / 8
+#: m: a face with room for less than this black-square edge carries no tag
+MIN_TAG_EDGE = 0.01
+
+
+class TagPlacement(NamedTuple):
+    """One tag on an object: ``edge`` is the black square's edge (m); ``pos`` / ``quat`` the tag
+    frame in the object frame -- origin at the centre of the printed face, z out of the face, x
+    to the right and y up of the upright tag (the ``apriltag_ros`` convention)."""
+    object: str
+    face: str
+    tag_id: int
+    edge: float
+    pos: Tuple[float, float, float]
+    quat: Tuple[float, float, float, float]
+
+
+def tag_geom_name(obj, face):
+    return f"tag_{obj}_{face.replace('+', 'p').replace('-', 'm')}"
+
+
+def tag_texture_name(tag_id):
+    return f"tag36h11_{int(tag_id)}"
+
+
+def _face_frames():
+    """face -> (outward normal, tag x axis, tag y axis) in the object frame: the top tag's y is
+    the object's +y, a side tag stands upright (its y along the object's +z)."""
+    up = np.array([0.0, 0.0, 1.0])
+    out = {"top": (up, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))}
+    for face, n in (("+x", (1, 0, 0)), ("-x", (-1, 0, 0)), ("+y", (0, 1, 0)), ("-y", (0, -1, 0))):
+        n = np.array(n, dtype=float)
+        out[face] = (n, np.cross(up, n), up)
+    return out
+
+
+def _matrix_quat(R):
+    """(w, x, y, z) of rotation matrix ``R`` (3, 3) (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = [0.0] * 4
+        q[0] = (R[k, j] - R[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (R[j, i] + R[i, j]) / s
+        q[1 + k] = (R[k, i] + R[i, k]) / s
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return tuple(float(x) for x in (q if q[0] >= 0 else -q))
+
+
+def tag_layout(cfg):
+    """The tags on the objects of ``cfg`` (:class:`TagPlacement` list, object then face order).
+
+    Sizing rule: on each face the tag's black square has edge ``world.tag_size`` if the printed
+    square (the black square and its one-cell white border: 10/8 of the edge) plus
+    ``camera.tag_margin`` on each side fits the face's narrower extent; otherwise it shrinks to
+    ``(extent - 2 margin) * 8 / 10``; below :data:`MIN_TAG_EDGE` the face has no tag.  A face's
+    extents: a box face its rectangle; a bottle's top the square inscribed in its flat top disk
+    (radius 0.9 r); a bottle side a flat card tangent to the body at mid-height, at most r wide
+    (its edges then stand 0.12 r off the curved surface) and as tall as the straight part."""
+    cam = cfg.camera
+    frames = _face_frames()
+    size, margin = float(cfg.world.tag_size), float(cam.tag_margin)
+    out = []
+    for spec in cfg.objects:
+        sx, sy, sz = (float(x) for x in spec.size)
+        if spec.shape == "bottle":
+            r = sx / 2
+            a = 0.9 * r * math.sqrt(2.0)
+            extents = {"top": (a, a), "+x": (r, sz - 2 * r), "-x": (r, sz - 2 * r),
+                       "+y": (r, sz - 2 * r), "-y": (r, sz - 2 * r)}
+            offset = {"top": sz / 2, "+x": r, "-x": r, "+y": r, "-y": r}
+        else:
+            extents = {"top": (sx, sy), "+x": (sy, sz), "-x": (sy, sz), "+y": (sx, sz), "-y": (sx, sz)}
+            offset = {"top": sz / 2, "+x": sx / 2, "-x": sx / 2, "+y": sy / 2, "-y": sy / 2}
+        for face, tid in zip(TAG_FACES, cam.face_ids(spec)):
+            if tid < 0:
+                continue
+            edge = min(size, (min(extents[face]) - 2 * margin) / _PRINT_RATIO)
+            if edge < MIN_TAG_EDGE:
+                continue
+            n, x, y = frames[face]
+            pos = n * (offset[face] + TAG_THICKNESS)
+            quat = _matrix_quat(np.column_stack([x, y, n]))
+            out.append(TagPlacement(spec.name, face, int(tid), float(edge), tuple(float(v) for v in pos), quat))
+    return out
+
+
+def _tag_assets(layout):
+    lines = []
+    p = 10 * TAG_TEXELS
+    for t in layout:
+        name = tag_texture_name(t.tag_id)
+        # filled with the real bitmap once compiled (mj_camera.fill_tag_textures: model.tex_data)
+        lines.append(f'    <texture name="{name}" type="2d" builtin="flat" width="{p}" height="{p}" rgb1="1 1 1"/>')
+        lines.append(f'    <material name="{name}" texture="{name}" specular="0" shininess="0" reflectance="0"/>')
+    return lines
+
+
+def _tag_geoms(spec, layout):
+    """The tag cards of object ``spec``: no contacts (contype = conaffinity = 0), no mass."""
+    lines = []
+    for t in layout:
+        if t.object != spec.name:
+            continue
+        half = t.edge * _PRINT_RATIO / 2
+        n = np.array(t.pos) / np.linalg.norm(t.pos)
+        centre = np.array(t.pos) - n * TAG_THICKNESS / 2      # the card's centre, behind the printed face
+        lines.append(f'      <geom name="{tag_geom_name(t.object, t.face)}" type="box"'
+                     f' size="{_f(half, half, TAG_THICKNESS / 2)}" pos="{_f(*centre)}" quat="{_f(*t.quat)}"'
+                     f' material="{tag_texture_name(t.tag_id)}" contype="0" conaffinity="0" mass="0"/>')
+    return lines
+
+
+def _camera_lines(cfg, canvas):
+    """The hand camera (its MuJoCo frame: x right, y up, looking along -z) and a ceiling light."""
+    cam = cfg.camera
+    p = np.asarray(cam.pose[:3], dtype=float)
+    q = np.asarray(cam.pose[3:7], dtype=float)
+    w, x, y, z = q / np.linalg.norm(q)
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    fovy = math.degrees(canvas[2])
+    tz = float(cfg.world.table_z)
+    return [f'    <camera name="{CAMERA_NAME}" pos="{_f(*p)}" xyaxes="{_f(*R[:, 0], *(-R[:, 1]))}" fovy="{fovy:.9g}"/>',
+            f'    <light name="ceiling" directional="true" pos="{_f(0.7, 0.2, tz + 2.5)}" dir="{_f(-0.25, -0.1, -1)}"'
+            f' diffuse="0.55 0.55 0.55" ambient="0.25 0.25 0.25" specular="0.1 0.1 0.1" castshadow="false"/>']
+
+
+def build_mjcf(cfg, visual=False, canvas=None):
+    """The MJCF document (str) of config ``cfg``.  ``visual``: with the tags, the hand camera and
+    its light (the camera's copy of the scene); ``canvas`` (width, height, vertical fov rad) of
+    the camera's render target (default: ``camera.width``, ``height``, ``vertical_fov``)."""
+    if visual:
+        c = cfg.camera
+        canvas = canvas or (c.width, c.height, c.vertical_fov)
+        layout = tag_layout(cfg)
     a, g, w, box = cfg.arm, cfg.gripper, cfg.world, cfg.world.box
     dt = float(cfg.physics_dt)
     L = float(a.wrist_pivot_offset)
@@ -110,6 +272,12 @@ def build_mjcf(cfg):
     add(f'  <option timestep="{dt:.6g}" integrator="implicitfast" cone="elliptic" impratio="4" noslip_iterations="2"'
         f' sleep_tolerance="1e-4"><flag sleep="enable" multiccd="enable"/></option>')
     add('  <size memory="8M"/>')
+    if visual:
+        add(f'  <visual><global offwidth="{int(canvas[0])}" offheight="{int(canvas[1])}"/><quality offsamples="4"/>'
+            '<headlight ambient="0.15 0.15 0.15" diffuse="0.25 0.25 0.25" specular="0 0 0"/></visual>')
+        add('  <asset>')
+        out.extend(_tag_assets(layout))
+        add('  </asset>')
     add('  <default>')
     add('    <geom solref="0.004 1" solimp="0.95 0.99 0.001" condim="4"/>')
     add('  </default>')
@@ -169,6 +337,8 @@ def build_mjcf(cfg):
             add(f'      <inertial pos="0 0 0" mass="{spec.mass:.6g}" diaginertia="{_f(*_box_inertia(spec.mass, half))}"/>')
             add(f'      <geom name="{object_geom_name(spec.name)}" type="box" size="{_f(*half)}"'
                 f' friction="{_f(mu, 0.01, 0.0001)}" priority="1" {static}/>')
+        if visual:
+            out.extend(_tag_geoms(spec, layout))
         add('    </body>')
     # the arm: carriage (wrist position) -> hand (wrist rotation, tool axes) -> gripper (FT sensor)
     add(f'    <body name="carriage" pos="{_f(*wrist_home)}" gravcomp="1">')
@@ -216,6 +386,8 @@ def build_mjcf(cfg):
     add('        </body>')
     add('      </body>')
     add('    </body>')
+    if visual:
+        out.extend(_camera_lines(cfg, canvas))
     add('  </worldbody>')
     # actuators: the impedance controller and the fingers
     add('  <actuator>')
