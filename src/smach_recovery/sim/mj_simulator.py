@@ -233,7 +233,6 @@ class MjSimulator(SimulatorAPI):
         self.anomalies = AnomalyInjector(self, config.anomalies, self.rngs["anomalies"])
         self._c_from = self.engine.ctrl.copy()
         self._c_to = self.engine.ctrl.copy()
-        self._tool_mass_g = np.array([0.0, 0.0, -9.81 * config.gripper.tool_mass])
         a = config.arm
         self._vib_phi = math.exp(-self.dt / a.vibration_time_constant)
         std = np.array([a.vibration_accel_std] * 3 + [a.vibration_angular_accel_std] * 3)
@@ -466,10 +465,11 @@ class MjSimulator(SimulatorAPI):
 
     def _endpoint_true(self, sd):
         """Baxter's joint-torque view of the load (n, 6), base frame, torque about the tool: minus
-        the impedance actuators' effort (gravity is compensated; the gripper's weight is known)."""
+        the impedance actuators' effort.  Gravity compensation carries the gripper (Baxter knows
+        its mass), so an empty, still hand reads ~0 and a held object its weight."""
         eng = self.engine
         frc = sd[:, eng.sensor["arm_force"]]
-        f = -frc[:, :3] - self._tool_mass_g[None]
+        f = -frc[:, :3]
         f[:, 2] -= eng.payload                       # the payload feed-forward is effort too
         # torques: the hinge efforts are generalised forces of the z-y-x chain; use the FT torque
         # seen in the base frame about the tool as the hand's share (what the wrist carries)

@@ -145,3 +145,23 @@ def test_a_removed_object_is_parked_out_of_the_world():
     robot.wait(0.2)
     assert "tea_box" not in sim.object_poses()
     assert sim.engine.object_pose("tea_box")[0] > 2.5                # on the parking spot
+
+
+def test_the_endpoint_wrench_is_the_external_load_not_the_gripper():
+    # Baxter's estimate knows its gripper: an empty, still hand reads ~0 N; holding an object adds
+    # its weight (bias and noise off to read the model itself)
+    from smach_recovery.sim.config import EndpointNoiseConfig
+
+    quiet = EndpointNoiseConfig(bias_force_std=0.0, bias_torque_std=0.0, force_std=0.0, torque_std=0.0)
+    sim, robot = sim_with_object("juice_bottle", seed=1, endpoint_noise=quiet)
+    robot.wait(0.5)
+    empty = np.median(robot.recorded().endpoint_wrench[:, :3], axis=0)
+    assert np.linalg.norm(empty) < 0.5, empty
+    robot.batches.clear()
+    pick(robot, "juice_bottle")
+    robot.batches.clear()
+    robot.wait(0.5)
+    held = np.median(robot.recorded().endpoint_wrench[:, :3], axis=0)
+    weight = 9.81 * sim.object_info("juice_bottle").mass
+    assert held[2] == pytest.approx(-weight, rel=0.15), held
+    assert np.linalg.norm(held[:2]) < 1.0, held
