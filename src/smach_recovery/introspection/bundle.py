@@ -92,7 +92,7 @@ class IntrospectionBundle:
 def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say):
     """Cross-fitted calibration and held-out floors (updates ``classes_manifest`` floors)."""
     from ..hmm import fit_algorithm1
-    from .classifier import cross_fit_scores, fit_calibration
+    from .classifier import FALSE_POSITIVE, cross_fit_scores, fit_calibration, fit_false_alarm_confidence
 
     k = min(int(folds), min(len(v) for v in class_windows.values()))
     if k < 2:
@@ -105,6 +105,12 @@ def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say):
 
     S, y, labels, _ = cross_fit_scores(class_windows, fit, folds=k, seed=seed)
     cal = fit_calibration(S, y, labels)
+    if FALSE_POSITIVE in labels and len(labels) > 1:         # how sure FP must be before the robot resumes
+        tau, fa_info = fit_false_alarm_confidence(S, y, labels, cal)
+        cal.info.update(fa_info)
+        rule = fa_info["false_alarm_rule"]
+        say(f"classes: resume on FP at posterior >= {tau:.2f} ({100 * rule['false_resume_rate']:.1f} % of held-out "
+            f"anomalies would resume, {100 * rule['false_alarms_resumed']:.1f} % of false alarms do)")
     dim = next(iter(class_windows.values()))[0].shape[1]
     for yi, label in enumerate(labels):
         own = S[y == yi, yi]

@@ -36,15 +36,20 @@ from scipy.special import logsumexp
 from ..errors import DataError
 
 __all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN", "FALSE_POSITIVE",
-           "cross_fit_scores", "fit_calibration", "CALIBRATION_PRIOR_SD"]
+           "cross_fit_scores", "fit_calibration", "fit_false_alarm_confidence", "CALIBRATION_PRIOR_SD",
+           "MAX_FALSE_RESUME_RATE"]
 
 UNKNOWN = "unknown"
 #: the class of windows of flags in nominal executions (a false alarm): its win answers UNKNOWN
 FALSE_POSITIVE = "FP"
-#: the FP class's posterior below which its win is not trusted (the best anomaly class answers):
-#: on the fixture's recorded windows (training seeds 0-1) the HC windows that FP won had 0.42-0.78
-#: (13 of 14 below 0.7), the false alarms it won a median of 0.75 (docs/recovery.md)
+#: the FP class's posterior below which its win is not trusted (the best anomaly class answers),
+#: for a bundle whose calibration did not learn its own (:func:`fit_false_alarm_confidence`): on
+#: the hand-written world's fixture windows the HC windows FP won had 0.42-0.78 (13 of 14 below
+#: 0.7), the false alarms it won a median of 0.75 (docs/recovery.md)
 FALSE_ALARM_MIN_CONFIDENCE = 0.7
+#: the share of held-out real anomaly windows a bundle's learned FP confidence may resume (a
+#: resumed collision is ignored; a re-enacted false alarm costs a re-run of the node)
+MAX_FALSE_RESUME_RATE = 0.02
 
 
 @dataclass
@@ -95,7 +100,7 @@ class AnomalyClassifier:
     floor; ``calibration``: a :class:`Calibration` (or its dict) or None."""
 
     def __init__(self, models: Dict[str, object], floors: Dict[str, float] = None,
-                 calibration: Optional[Calibration] = None, false_alarm_min_confidence=FALSE_ALARM_MIN_CONFIDENCE):
+                 calibration: Optional[Calibration] = None, false_alarm_min_confidence=None):
         if not models:
             raise DataError("AnomalyClassifier needs at least one class model")
         self.labels = sorted(models)
@@ -106,6 +111,9 @@ class AnomalyClassifier:
         if calibration is not None and sorted(calibration.offsets) != self.labels:
             raise DataError(f"calibration offsets are for {sorted(calibration.offsets)}, the models for {self.labels}")
         self.calibration = calibration
+        if false_alarm_min_confidence is None:     # the bundle's learned one, else the constant
+            false_alarm_min_confidence = (calibration.info.get("false_alarm_min_confidence", FALSE_ALARM_MIN_CONFIDENCE)
+                                          if calibration is not None else FALSE_ALARM_MIN_CONFIDENCE)
         tau = float(false_alarm_min_confidence)
         if not 0.0 <= tau <= 1.0:
             raise DataError(f"false_alarm_min_confidence must be in [0, 1], got {false_alarm_min_confidence!r}")
@@ -290,3 +298,37 @@ def fit_calibration(S, y, labels, prior_sd=CALIBRATION_PRIOR_SD):
             "heldout_accuracy": float(np.mean(Z.argmax(1) == y)),
             "heldout_nll": float(res.fun / n), "converged": bool(res.success)}
     return Calibration(beta, {k: float(v) for k, v in zip(labels, b)}, info)
+
+
+def fit_false_alarm_confidence(S, y, labels, calibration, max_false_resume=MAX_FALSE_RESUME_RATE):
+    """The FP posterior a bundle needs before it resumes: the smallest ``tau`` (0.50-0.99 in 0.01
+    steps) at which at most ``max_false_resume`` of the held-out anomaly windows (true label not
+    FP) have FP winning with a calibrated posterior >= ``tau``.  ``S`` (n, C): cross-fitted
+    per-step scores, ``y``: true label indices.  Returns ``(tau, info)``; ``info`` gives the
+    false-resume rate and the share of held-out false alarms resumed at ``tau``."""
+    if FALSE_POSITIVE not in labels:
+        raise DataError(f"no {FALSE_POSITIVE} class among {list(labels)}")
+    if not 0.0 <= float(max_false_resume) < 1.0:
+        raise DataError(f"max_false_resume must be in [0, 1), got {max_false_resume!r}")
+    S = np.array(S, float)
+    y = np.asarray(y, int)
+    S = np.where(np.isfinite(S), S, np.nanmin(np.where(np.isfinite(S), S, np.nan)) - 1000.0)
+    b = np.array([calibration.offsets[k] for k in labels])
+    Z = calibration.scale * S + b
+    P = np.exp(Z - logsumexp(Z, axis=1, keepdims=True))
+    fp = list(labels).index(FALSE_POSITIVE)
+    wins = Z.argmax(axis=1) == fp
+    anomaly, alarm = y != fp, y == fp
+    if not anomaly.any() or not alarm.any():
+        raise DataError("the false-alarm confidence needs held-out windows of FP and of an anomaly class")
+    grid = np.round(np.arange(0.50, 0.995, 0.01), 2)
+    rate = np.array([np.mean(wins[anomaly] & (P[anomaly, fp] >= t)) for t in grid])
+    ok = np.flatnonzero(rate <= max_false_resume)
+    i = int(ok[0]) if len(ok) else len(grid) - 1
+    tau = float(grid[i])
+    info = {"false_alarm_min_confidence": tau, "false_alarm_rule": {
+        "max_false_resume": float(max_false_resume), "false_resume_rate": float(rate[i]),
+        "false_alarms_resumed": float(np.mean(wins[alarm] & (P[alarm, fp] >= tau))),
+        "anomaly_windows": int(anomaly.sum()), "false_alarm_windows": int(alarm.sum())}}
+    return tau, info
+

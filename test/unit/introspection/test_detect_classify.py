@@ -310,3 +310,37 @@ def test_an_unsure_false_alarm_win_answers_the_best_anomaly_class():
     assert alone.classify(np.array([[0.0, 0.3], [0.0, 0.0]])).label == UNKNOWN
     with pytest.raises(DataError, match="false_alarm_min_confidence"):
         AnomalyClassifier(models, false_alarm_min_confidence=1.5)
+
+
+def test_a_bundle_learns_how_sure_a_false_alarm_must_be_to_resume():
+    from smach_recovery.introspection.classifier import (FALSE_POSITIVE, MAX_FALSE_RESUME_RATE, Calibration,
+                                                         fit_false_alarm_confidence)
+
+    labels = [FALSE_POSITIVE, "HC"]
+    cal = Calibration(1.0, {FALSE_POSITIVE: 0.0, "HC": 0.0})
+    rng = np.random.default_rng(3)
+    # 100 false alarms (FP ahead by 1-4 nats) and 100 collisions, 10 of which FP wins by 0.2-2.5 nats
+    fa = np.column_stack([rng.uniform(1, 4, 100), np.zeros(100)])
+    hc = np.column_stack([np.zeros(100), rng.uniform(0.5, 3, 100)])
+    hc[:10] = np.column_stack([np.linspace(0.2, 2.5, 10), np.zeros(10)])
+    S, y = np.vstack([fa, hc]), np.r_[np.zeros(100, int), np.ones(100, int)]
+    tau, info = fit_false_alarm_confidence(S, y, labels, cal)
+    post = 1 / (1 + np.exp(-np.linspace(0.2, 2.5, 10)))             # FP's posterior on those ten
+    rule = info["false_alarm_rule"]
+    assert rule["false_resume_rate"] <= MAX_FALSE_RESUME_RATE
+    assert np.sum(post >= tau) <= 2 and np.sum(post >= tau - 0.01) > 2   # the smallest such tau
+    assert 0.5 < rule["false_alarms_resumed"] < 1.0
+    # nothing to fear: no collision ever won by FP -> the grid's lowest
+    clean = S.copy()
+    clean[100:110] = [0.0, 1.0]
+    assert fit_false_alarm_confidence(clean, y, labels, cal)[0] == 0.5
+    # the classifier takes the bundle's learned value from its calibration; an explicit one wins
+    models = {"HC": _Const(lambda X: X[0, 0]), FALSE_POSITIVE: _Const(lambda X: X[0, 1])}
+    learned = Calibration(1.0, {FALSE_POSITIVE: 0.0, "HC": 0.0}, dict(info))
+    assert AnomalyClassifier(models, calibration=learned).false_alarm_min_confidence == tau
+    assert AnomalyClassifier(models, calibration=learned, false_alarm_min_confidence=0.9).false_alarm_min_confidence == 0.9
+    assert AnomalyClassifier(models, calibration=cal).false_alarm_min_confidence == 0.7      # older bundles
+    with pytest.raises(DataError, match="no FP class"):
+        fit_false_alarm_confidence(S, y, ["HC", "OS"], Calibration(1.0, {"HC": 0.0, "OS": 0.0}))
+    with pytest.raises(DataError, match="held-out windows of FP and of an anomaly"):
+        fit_false_alarm_confidence(S[:100], y[:100], labels, cal)
