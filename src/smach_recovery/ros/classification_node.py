@@ -48,6 +48,7 @@ OPTION_CHECKS = {
     "redis_host": lambda v, k: check_string(v, k, nonempty=True),
     "redis_port": lambda v, k: check_number(v, k, 1, 65535, integer=True),
     "redis_key": lambda v, k: check_string(v, k, nonempty=True),
+    "false_alarm_min_confidence": lambda v, k: check_number(v, k, 0.0, 1.0),
 }
 
 
@@ -57,16 +58,20 @@ def service_options(settings, window, overrides=None):
     b, c = settings.buffer, settings.classification
     opts = {"pre": float(window[0]), "post": float(window[1]), "rate": settings.features.rate,
             "max_wait": c.max_wait, "min_coverage": c.min_coverage,
-            "redis_host": b.redis_host, "redis_port": b.redis_port, "redis_key": b.redis_key}
+            "redis_host": b.redis_host, "redis_port": b.redis_port, "redis_key": b.redis_key,
+            "false_alarm_min_confidence": None}       # None: the bundle's learned value
     return checked_overrides(opts, overrides, OPTION_CHECKS)
 
 
 class ClassificationService:
     """``clock``, ``sleep``, ``is_shutdown``: the node's time (rospy's by default; a test injects its own).
-    ``max_wait``, ``min_coverage``: default the settings file's ``classification`` section."""
+    ``max_wait``, ``min_coverage``: default the settings file's ``classification`` section.
+    ``false_alarm_min_confidence``: the FP posterior at which a flag counts as a false alarm (the
+    robot resumes); default the bundle's learned one -- an operator lowers it for a robot that
+    should re-run less, raises it for one that must never ignore a collision."""
 
     def __init__(self, bundle, buffer, pre, post, rate, max_wait=None, min_coverage=None,
-                 clock=None, sleep=None, is_shutdown=None, return_tail=0.25):
+                 clock=None, sleep=None, is_shutdown=None, return_tail=0.25, false_alarm_min_confidence=None):
         if max_wait is None or min_coverage is None:
             c = load_settings().classification
             max_wait = c.max_wait if max_wait is None else max_wait
@@ -75,6 +80,11 @@ class ClassificationService:
         self.sleep = sleep or rospy.sleep
         self.is_shutdown = is_shutdown or rospy.is_shutdown
         self.bundle, self.buffer = bundle, buffer
+        if false_alarm_min_confidence is not None and bundle.classifier is not None:
+            tau = float(false_alarm_min_confidence)
+            if not 0.0 <= tau <= 1.0:
+                raise ValueError(f"false_alarm_min_confidence must be in [0, 1], got {false_alarm_min_confidence!r}")
+            bundle.classifier.false_alarm_min_confidence = tau
         self.known_nodes = set(int(n) for n in bundle.detectors)
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
@@ -248,7 +258,8 @@ def main():
         buffer = RedisFeatureBuffer(int(bundle.manifest["dim"]), key=o["redis_key"], host=o["redis_host"],
                                     port=o["redis_port"])
         service = ClassificationService(bundle, buffer, pre, post, rate=o["rate"], max_wait=o["max_wait"],
-                                        min_coverage=o["min_coverage"])
+                                        min_coverage=o["min_coverage"],
+                                        false_alarm_min_confidence=o["false_alarm_min_confidence"])
     except KeyError as exc:
         rospy.logfatal("anomaly_classification: missing required parameter %s", exc)
         raise SystemExit(2)

@@ -120,6 +120,10 @@ def test_the_nodes_read_the_same_file(changed_default):
     o = service_options(s, (1.5, 1.5))
     assert o["rate"] == 100.0 and o["max_wait"] == 2.5 and (o["pre"], o["post"]) == (1.5, 1.5)
     assert service_options(s, (1.5, 1.5), {"pre": 1.0, "redis_port": 6391})["pre"] == 1.0
+    assert o["false_alarm_min_confidence"] is None                                     # the bundle's
+    assert service_options(s, (1.5, 1.5), {"false_alarm_min_confidence": 0.5})["false_alarm_min_confidence"] == 0.5
+    with pytest.raises(ConfigError, match="~false_alarm_min_confidence"):
+        service_options(s, (1.5, 1.5), {"false_alarm_min_confidence": 1.5})
 
 
 def test_launch_file_passes_the_settings_file_and_leaves_values_to_it():

@@ -172,3 +172,15 @@ def test_the_node_tail_fed_in_chunks_equals_the_batch_end_statistic():
     short = _NodeTail(det, 4, 0.25, RATE)
     short.feed(X[:10], None, np.full(10, 4))
     assert np.isnan(short.result()[0]) and short.result()[1] is False
+
+
+def test_an_operator_can_set_how_sure_a_false_alarm_must_be():
+    bundle = SimpleNamespace(detectors={1: None},
+                             classifier=AnomalyClassifier({"HC": Model(0.0), "TC": Model(1.0)}))
+    assert bundle.classifier.false_alarm_min_confidence == 0.7                  # no learned value: the constant
+    ClassificationService(bundle, None, pre=2.0, post=2.0, rate=RATE, max_wait=1.0, min_coverage=0.5,
+                          false_alarm_min_confidence=0.55)
+    assert bundle.classifier.false_alarm_min_confidence == 0.55
+    with pytest.raises(ValueError, match="false_alarm_min_confidence"):
+        ClassificationService(bundle, None, pre=2.0, post=2.0, rate=RATE, max_wait=1.0, min_coverage=0.5,
+                              false_alarm_min_confidence=2.0)
