@@ -39,6 +39,7 @@ DEPENDENCY_KEYS = {
     "movement_primitives": None,
     "hmmlearn": None,               # PyPI; its scikit-learn is Debian's python3-sklearn
     "mujoco": None,                 # PyPI; the mock Baxter's physics
+    "cv2": "python3-opencv",
 }
 # requirements.txt names of the PyPI-only modules
 PYPI_NAMES = {"movement_primitives": "movement-primitives", "hmmlearn": "hmmlearn", "mujoco": "mujoco"}
