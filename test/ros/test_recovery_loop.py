@@ -53,6 +53,8 @@ class RecoveryLoopTest(unittest.TestCase):
             rospy.wait_for_service(srv, 120)
         cls.inject = rospy.ServiceProxy(names.INJECT_ANOMALY, InjectAnomaly)
         cls.truth = rospy.ServiceProxy(names.ANOMALY_GROUND_TRUTH, GetJson)
+        rospy.wait_for_service(names.WORLD_SUMMARY, 120)
+        cls.world = rospy.ServiceProxy(names.WORLD_SUMMARY, GetJson)
 
     @classmethod
     def _on_flag(cls, m):
@@ -100,8 +102,13 @@ class RecoveryLoopTest(unittest.TestCase):
         rospy.wait_for_service(CRITIC + "/stats", 30)
         stats = self.critic_stats()
         self.assertEqual(stats["restored_pairs"], 1, stats)
-        # 2. a slip while holding, in the second cycle's move-to-box ------------------------
-        self.wait_for(lambda: self.visits(4) >= 3 and self.tags[-1][1] == 4, 150, "the second cycle's move-to-box")
+        # 2. a slip while holding, in the second object's move-to-box ----------------------
+        # (found by the world, not by counting visits: a false alarm during the re-enactment
+        # re-enacts move-to-box once more for the first object)
+        self.wait_for(lambda: len(json.loads(self.world().json)["objects_in_box"]) >= 1, 150, "the first object packed")
+        visits_packed = self.visits(4)
+        self.wait_for(lambda: self.visits(4) > visits_packed and self.tags[-1][1] == 4, 150,
+                      "the second object's move-to-box")
         picks_before = self.visits(2)
         time.sleep(0.2)
         res = self.inject("OS", 0.0, json.dumps({"ratio": 0.4}))
@@ -120,7 +127,9 @@ class RecoveryLoopTest(unittest.TestCase):
         self.assertGreaterEqual(len(rounds), 2)
         first = rounds[0]
         self.assertEqual((first["node_id"], first["decision"], first["target"]), (4, "reenact", "move_to_box"))
-        self.assertEqual(first["result"], "resolved")
+        # the push's re-enactment resolved it (or, after a false alarm during it, the next one did)
+        self.assertTrue(any(r["target"] == "move_to_box" and r["result"] == "resolved" and r["object"] == first["object"]
+                            for r in rounds), rounds)
         self.assertTrue(all(r["label"] for r in rounds), rounds)
         self.assertTrue(any(r["target"] == "pre_pick_to_pick" for r in rounds), rounds)
         # the arm held within a control period of the mock's loop after each flag it acted on
