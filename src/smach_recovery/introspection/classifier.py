@@ -114,10 +114,19 @@ class AnomalyClassifier:
         if false_alarm_min_confidence is None:     # the bundle's learned one, else the constant
             false_alarm_min_confidence = (calibration.info.get("false_alarm_min_confidence", FALSE_ALARM_MIN_CONFIDENCE)
                                           if calibration is not None else FALSE_ALARM_MIN_CONFIDENCE)
-        tau = float(false_alarm_min_confidence)
+        self.false_alarm_min_confidence = false_alarm_min_confidence
+
+    @property
+    def false_alarm_min_confidence(self):
+        """The FP posterior at which a flag is answered as a false alarm (``unknown``)."""
+        return self._false_alarm_min_confidence
+
+    @false_alarm_min_confidence.setter
+    def false_alarm_min_confidence(self, value):
+        tau = float(value)
         if not 0.0 <= tau <= 1.0:
-            raise DataError(f"false_alarm_min_confidence must be in [0, 1], got {false_alarm_min_confidence!r}")
-        self.false_alarm_min_confidence = tau
+            raise DataError(f"false_alarm_min_confidence must be in [0, 1], got {value!r}")
+        self._false_alarm_min_confidence = tau
 
     @staticmethod
     def floor_from_scores(per_step, dim, quantile=0.0, margin=3.0, nats_per_feature=0.5):
@@ -256,6 +265,21 @@ def cross_fit_scores(windows, fit, folds=3, seed=0):
     return S, np.array(y, int), labels, np.array(fold_of, int)
 
 
+def _finite_scores(S):
+    """A copy of the scores (n, C) with non-finite ones 1000 nats per step below the window's
+    worst finite one (a window with none: all 0)."""
+    S = np.array(S, float)
+    if S.ndim != 2:
+        raise DataError(f"scores must be (n windows, C classes), got shape {S.shape}")
+    for i in range(len(S)):
+        bad = ~np.isfinite(S[i])
+        if bad.all():
+            S[i] = 0.0
+        elif bad.any():
+            S[i, bad] = S[i, ~bad].min() - 1000.0
+    return S
+
+
 def fit_calibration(S, y, labels, prior_sd=CALIBRATION_PRIOR_SD):
     """Scale and offsets maximising the held-out conditional log-likelihood
     ``sum_i log softmax(beta * S_i + b)[y_i]`` with a Gaussian prior N(0, prior_sd²) on
@@ -263,17 +287,11 @@ def fit_calibration(S, y, labels, prior_sd=CALIBRATION_PRIOR_SD):
     per step below the window's worst finite one."""
     from scipy.optimize import minimize
 
-    S = np.array(S, float)
+    S = _finite_scores(S)
     y = np.asarray(y, int)
     n, C = S.shape
     if n == 0 or C != len(labels) or len(y) != n:
         raise DataError(f"calibration needs scores (n, {len(labels)}) and n labels, got {S.shape}, {len(y)}")
-    for i in range(n):
-        bad = ~np.isfinite(S[i])
-        if bad.all():
-            S[i] = 0.0
-        elif bad.any():
-            S[i, bad] = S[i, ~bad].min() - 1000.0
     lam = 1.0 / (2.0 * float(prior_sd) ** 2)
     idx = np.arange(n)
 
@@ -310,9 +328,8 @@ def fit_false_alarm_confidence(S, y, labels, calibration, max_false_resume=MAX_F
         raise DataError(f"no {FALSE_POSITIVE} class among {list(labels)}")
     if not 0.0 <= float(max_false_resume) < 1.0:
         raise DataError(f"max_false_resume must be in [0, 1), got {max_false_resume!r}")
-    S = np.array(S, float)
+    S = _finite_scores(S)
     y = np.asarray(y, int)
-    S = np.where(np.isfinite(S), S, np.nanmin(np.where(np.isfinite(S), S, np.nan)) - 1000.0)
     b = np.array([calibration.offsets[k] for k in labels])
     Z = calibration.scale * S + b
     P = np.exp(Z - logsumexp(Z, axis=1, keepdims=True))

@@ -81,10 +81,7 @@ class ClassificationService:
         self.is_shutdown = is_shutdown or rospy.is_shutdown
         self.bundle, self.buffer = bundle, buffer
         if false_alarm_min_confidence is not None and bundle.classifier is not None:
-            tau = float(false_alarm_min_confidence)
-            if not 0.0 <= tau <= 1.0:
-                raise ValueError(f"false_alarm_min_confidence must be in [0, 1], got {false_alarm_min_confidence!r}")
-            bundle.classifier.false_alarm_min_confidence = tau
+            bundle.classifier.false_alarm_min_confidence = false_alarm_min_confidence   # validated there
         self.known_nodes = set(int(n) for n in bundle.detectors)
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)

@@ -53,6 +53,7 @@ from typing import Dict, Tuple
 import numpy as np
 
 from ..errors import ConfigError
+from ..geometry import quat_from_axis_angle, quat_to_matrix
 from .apriltag_bitmaps import tag_bitmap
 from .config import SimConfig
 from .mj_scene import (CAMERA_NAME, TAG_TEXELS, build_mjcf, object_body_name, tag_geom_name, tag_layout,
@@ -112,13 +113,6 @@ def fill_tag_textures(model, layout):
             rgb[:, :, 3] = 255
         adr = int(model.tex_adr[tex.id])
         model.tex_data[adr:adr + rgb.size] = rgb.ravel()
-
-
-def _quat_matrix(q):
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 # ----------------------------------------------------------------------------- records
@@ -356,7 +350,7 @@ class HandCamera:
         d.mocap_pos[:] = snap.mocap_pos
         d.mocap_quat[:] = snap.mocap_quat
         # the camera's MuJoCo frame: x right, y up, looking along -z (the optical frame's y, z flipped)
-        R_opt = _quat_matrix(snap.camera_pose[3:])
+        R_opt = quat_to_matrix(snap.camera_pose[3:])
         R_mj = R_opt * np.array([1.0, -1.0, -1.0])
         mj.mj_kinematics(m, d)
         mj.mj_camlight(m, d)
@@ -453,7 +447,7 @@ class HandCamera:
             depth = (self.cfg.world.table_z - p_cam[2]) / axis[2] if abs(axis[2]) > 1e-3 else 1.0
             X = p_cam + max(depth, 0.1) * axis
             ang = np.linalg.norm(w) * T
-            R_end = (_axis_angle(w / np.linalg.norm(w), ang) @ R_opt) if ang > 0 else R_opt
+            R_end = (quat_to_matrix(quat_from_axis_angle(w, ang)) @ R_opt) if ang > 0 else R_opt
             a = self._project((Rt @ (X - p_cam))[None])[0]
             b = self._project((R_end.T @ (X - p_cam - v * T))[None])[0]
             dx, dy = b - a
@@ -545,12 +539,6 @@ class HandCamera:
             visible = in_image and not occluded and angle <= MAX_VIEW_ANGLE and pixels >= MIN_TAG_PIXELS
             out[tid] = TagTruth(tid, t.object, t.face, t.edge, T, img_pts, pixels, angle, in_image, occluded, visible)
         return out
-
-
-def _axis_angle(axis, angle):
-    x, y, z = axis
-    K = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
 # ----------------------------------------------------------------------------- the worker

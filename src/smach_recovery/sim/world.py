@@ -84,7 +84,6 @@ class World:
         self.box_inner = np.array(box.inner_size, dtype=float)
         self.box_wall_height = float(box.wall_height)
         self.objects: Dict[str, ObjectState] = {s.name: ObjectState(spec=s) for s in objects}
-        self.version = 0              # bumped whenever an object's status or a flap changes
         self.flaps = {}               # side -> height above the wall top (anomaly injection)
 
     # ------------------------------------------------------------------ box
@@ -107,7 +106,6 @@ class World:
             self.flaps[side] = float(height)
         else:
             self.flaps.pop(side, None)
-        self.version += 1
 
     def in_box_footprint(self, xy, outer=True):
         """True if base-frame point ``xy`` is inside the box (outer walls or inner floor)."""
@@ -129,7 +127,6 @@ class World:
         obj.status = status
         if pose is not None:
             obj.pose = np.asarray(pose, dtype=float).copy()
-        self.version += 1
 
     def footprint_half(self, spec, yaw):
         """Half extents (x, y) of the axis-aligned box around an upright object at ``yaw``."""
