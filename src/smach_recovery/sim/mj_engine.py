@@ -26,7 +26,7 @@ from .mj_scene import (ARM_JOINTS, FINGER_JOINTS, FLAP_HEIGHT_MAX, FLAP_SIDES, S
 __all__ = ["MjEngine"]
 
 
-_NO_CONTACTS = (np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros((0, 3)))
+_NO_CONTACTS = ([], [], [])
 
 
 class MjEngine:
@@ -87,6 +87,14 @@ class MjEngine:
         self.flap_mocap = {s: int(m.body_mocapid[m.body(f"box_flap_{t}").id]) for s, t in tags.items()}
         self.wall_geom = {s: m.geom(f"box_wall_{t}").id for s, t in tags.items()}
         self.box_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body("packaging_box").id}
+        d = self.data
+        a0 = int(self.arm_dadr[0])
+        if not np.array_equal(self.arm_dadr, np.arange(a0, a0 + len(self.arm_dadr))):
+            raise RuntimeError(f"scene: the arm's dofs {self.arm_dadr.tolist()} are not contiguous")
+        # views into MjData kept for the stepping loop (the same memory for the data's life)
+        self._ctrl_view, self._sensordata, self._xfrc_view = d.ctrl, d.sensordata, d.xfrc_applied
+        self._qfrc_arm = d.qfrc_applied[a0:a0 + len(self.arm_dadr)]
+        self._elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         self.ctrl = np.zeros(m.nu)
         self.ctrl[self.finger_act] = cfg.gripper.max_width / 2
         self.data.qpos[self.finger_qadr] = cfg.gripper.max_width / 2
@@ -177,28 +185,38 @@ class MjEngine:
         m, d = self.model, self.data
         rows = np.empty((n, self.n_sensor)) if out is None else out
         C = c_from + np.outer(np.arange(k0 + 1, k0 + n + 1) / K, c_to - c_from)
-        ctrl = d.ctrl
-        qfrc = d.qfrc_applied
-        adr = self.arm_dadr
+        # the arrays are views into MjData made once per call (each attribute access builds one)
+        ctrl, qfrc, sens, xf = self._ctrl_view, self._qfrc_arm, self._sensordata, self._xfrc_view
+        step = mujoco.mj_step
         if arm_force is not None:
             arm_force = arm_force.copy()
             arm_force[:, 2] += self.payload
-        for k in range(n):
-            ctrl[:] = C[k]
-            if arm_force is not None:
-                qfrc[adr] = arm_force[k]
-            if xfrc:
-                for b, wr in xfrc:
-                    d.xfrc_applied[b] = wr[k]
-            mujoco.mj_step(m, d)
-            rows[k] = d.sensordata
         if xfrc:
+            for k in range(n):
+                ctrl[:] = C[k]
+                if arm_force is not None:
+                    qfrc[:] = arm_force[k]
+                for b, wr in xfrc:
+                    xf[b] = wr[k]
+                step(m, d)
+                rows[k] = sens
             for b, _ in xfrc:
-                d.xfrc_applied[b] = 0.0
+                xf[b] = 0.0
+        elif arm_force is not None:
+            for k in range(n):
+                ctrl[:] = C[k]
+                qfrc[:] = arm_force[k]
+                step(m, d)
+                rows[k] = sens
+        else:
+            for k in range(n):
+                ctrl[:] = C[k]
+                step(m, d)
+                rows[k] = sens
         if arm_force is not None:
-            qfrc[adr] = 0.0
-            qfrc[adr[2]] = self.payload
-        self.ctrl[:] = d.ctrl
+            qfrc[:] = 0.0
+            qfrc[2] = self.payload
+        self.ctrl[:] = ctrl
         return rows
 
     # ------------------------------------------------------------------ objects
@@ -245,33 +263,41 @@ class MjEngine:
 
     # ------------------------------------------------------------------ contacts
     def contacts(self):
-        """Active contacts: ``(geom1 (k,), geom2 (k,), force on geom2 (k, 3) base frame)``
-        (from the solver's contact forces; vectorised)."""
+        """Active contacts: ``(geom1 [k], geom2 [k], force on geom2 [k][3] base frame)`` as lists
+        (from the solver's contact forces; a handful per period, so plain Python is fastest)."""
         d = self.data
         n = d.ncon
         if n == 0:
             return _NO_CONTACTS
         con = d.contact
-        adr = np.asarray(con.efc_address[:n])
-        ok = (adr >= 0) & (np.asarray(con.exclude[:n]) == 0)
-        if not ok.all():
-            adr = adr[ok]
-        geom = np.asarray(con.geom[:n])[ok]
-        dim = np.asarray(con.dim[:n])[ok]
-        frame = np.asarray(con.frame[:n])[ok].reshape(-1, 3, 3)
+        adr = con.efc_address[:n].tolist()
+        exclude = con.exclude[:n].tolist()
+        dim = con.dim[:n].tolist()
+        geom = con.geom[:n].tolist()
+        frame = con.frame[:n].tolist()
         f = d.efc_force
-        local = np.zeros((len(adr), 3))
-        local[:, 0] = f[adr]
-        if self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
-            t = dim > 1
-            local[t, 1] = f[adr[t] + 1]
-            local[t, 2] = f[adr[t] + 2]
-        else:                                    # pyramidal: normal force = sum of the edges
-            local = np.zeros((len(adr), 3))
-            for i, (a, k) in enumerate(zip(adr, dim)):
-                local[i, 0] = f[a:a + 2 * (k - 1)].sum() if k > 1 else f[a]
-        world = np.einsum("kij,ki->kj", frame, local)      # frame rows: normal, tangent 1, tangent 2
-        return geom[:, 0], geom[:, 1], world
+        elliptic = self._elliptic
+        g1, g2, out = [], [], []
+        for i in range(n):
+            a = adr[i]
+            if a < 0 or exclude[i] != 0:
+                continue
+            k = dim[i]
+            if elliptic:
+                fn = float(f[a])
+                if k > 1:
+                    t1, t2 = float(f[a + 1]), float(f[a + 2])
+                else:
+                    t1 = t2 = 0.0
+            else:                                    # pyramidal: normal force = sum of the edges
+                fn = float(f[a:a + 2 * (k - 1)].sum()) if k > 1 else float(f[a])
+                t1 = t2 = 0.0
+            r = frame[i]                             # rows: normal, tangent 1, tangent 2
+            out.append([r[0] * fn + r[3] * t1 + r[6] * t2, r[1] * fn + r[4] * t1 + r[7] * t2,
+                        r[2] * fn + r[5] * t1 + r[8] * t2])
+            g1.append(geom[i][0])
+            g2.append(geom[i][1])
+        return g1, g2, out
 
     def tool_pose(self):
         """(7,) the tool site's pose now."""

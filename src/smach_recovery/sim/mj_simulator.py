@@ -150,12 +150,11 @@ class MjGripper:
         both = pad_objects[0] & pad_objects[1]
         self.blocked = bool(pad_objects[0] and pad_objects[1])
         held = self.held
-        Rt = quat_matrix(tool_pose[3:7]).T          # tool -> base, inverted
-        pt = tool_pose[:3]
 
         def relative(name):
+            Rt = quat_matrix(tool_pose[3:7]).T      # tool -> base, inverted
             pose = poses[name]
-            return Rt @ (pose[:3] - pt), Rt @ quat_matrix(pose[3:7])
+            return Rt @ (pose[:3] - tool_pose[:3]), Rt @ quat_matrix(pose[3:7])
 
         if held is None and both and self.target < self.width:
             name = min(both)
@@ -197,7 +196,7 @@ class MjGripper:
                     held.p_rel, held.R_rel = p_rel, R_rel
                     held.extents = tool_extents(held.spec, held.R_rel)
                     held.moves += 1
-        self.force = float(np.mean(pad_force)) if (self.held is not None or self.blocked) else 0.0
+        self.force = (pad_force[0] + pad_force[1]) / 2 if (self.held is not None or self.blocked) else 0.0
         if abs(self.target - self.width) < 1e-3 and finger_speed < 0.005:
             self.moving = False
         elif self.target < self.width and self.blocked and self.force >= 0.9 * c.grip_force:
@@ -239,6 +238,7 @@ class MjSimulator(SimulatorAPI):
         self._vib_scale = (math.sqrt(1 - self._vib_phi ** 2) * std) if std.any() else None
         self._vib_gain = np.array([a.effective_mass] * 3 + [a.effective_inertia] * 3)
         self._vib_state = np.zeros((1, 6))
+        self._vib_buf, self._vib_at = None, 0
         self._sync_arm(self.engine.data.sensordata, None)
         g, gate = self._grip_columns()
         self._last_row = self._rows(self.engine.data.sensordata[None].copy(), g[None], np.array([gate]))[0]
@@ -284,11 +284,16 @@ class MjSimulator(SimulatorAPI):
         contacts = eng.contacts()
         pad_objects, f_tool, f_sup = self._classify_contacts(contacts)
         sd = eng.data.sensordata
-        pad_force = sd[eng.sensor["pad_touch"]]
-        finger_speed = float(np.abs(eng.data.qvel[eng.finger_dadr]).max())
-        poses = {n: world.objects[n].pose for n in world.placed()}
-        width = float(sd[eng.sensor["finger_pos"]].sum())
-        event = grip.update(t, self.period, width, eng.tool_pose(), pad_objects, pad_force, finger_speed, poses,
+        pad_force = sd[eng.sensor["pad_touch"]].tolist()
+        finger_speed = max(abs(v) for v in eng.data.qvel[eng.finger_dadr].tolist())
+        w0, w1 = sd[eng.sensor["finger_pos"]].tolist()
+        # the tool and object poses matter only to a grasp being made or held
+        if grip.held is not None or (pad_objects[0] and pad_objects[1]):
+            tool_pose = eng.tool_pose()
+            poses = {n: world.objects[n].pose for n in world.placed()}
+        else:
+            tool_pose = poses = None
+        event = grip.update(t, self.period, w0 + w1, tool_pose, pad_objects, pad_force, finger_speed, poses,
                             self.specs)
         if event == "grasp":
             world.set_status(grip.held.name, HELD, teleport=False)
@@ -320,7 +325,7 @@ class MjSimulator(SimulatorAPI):
         f_sup = np.zeros(3)
         robot = eng.robot_geoms
         owner = eng.geom_object
-        for g1, g2, f in zip(*(x.tolist() for x in contacts)):
+        for g1, g2, f in zip(*contacts):
             r1, r2 = g1 in robot, g2 in robot
             if r1 and r2:
                 continue
@@ -344,9 +349,10 @@ class MjSimulator(SimulatorAPI):
 
     def _sync_arm(self, sd, acc):
         s = self.engine.sensor
-        q = sd[s["tool_quat"]]
-        self.arm.sync(sd[s["tool_pos"]], q / np.linalg.norm(q), sd[s["tool_linvel"]], sd[s["tool_angvel"]],
-                      _ZERO3 if acc is None else acc)
+        qw, qx, qy, qz = sd[s["tool_quat"]].tolist()
+        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        self.arm.sync(sd[s["tool_pos"]].tolist(), [qw / n, qx / n, qy / n, qz / n], sd[s["tool_linvel"]].tolist(),
+                      sd[s["tool_angvel"]].tolist(), [0.0, 0.0, 0.0] if acc is None else acc.tolist())
 
     def _sync_objects(self):
         """World poses from the physics; moving objects reclassified (falling, or resting in the
@@ -379,17 +385,28 @@ class MjSimulator(SimulatorAPI):
                 w.set_status(name, status, teleport=False)
 
     # ------------------------------------------------------------------ nominal vibration
+    #: physics steps of vibration drawn and filtered at once (the same numbers as step by step)
+    VIBRATION_BLOCK = 1000
+
     def _vibration(self, m):
         """(m, 6) generalised forces of the arm's vibration for the next ``m`` steps: a coloured
         (AR(1), ``vibration_time_constant``) acceleration of ``vibration_accel_std`` /
         ``vibration_angular_accel_std`` on the arm's mass and the wrist's inertia (sub-millimetre
-        jitter), or None when both are 0."""
-        a = self.cfg.arm
+        jitter), or None when both are 0.  Drawn ``VIBRATION_BLOCK`` steps ahead from the arm's
+        own random stream (the stream and the filter run in step order, so the forces do not
+        depend on the block size or on how ``advance`` is called)."""
         if self._vib_scale is None:
             return None
-        e = self.rngs["arm"].standard_normal((m, 6)) * self._vib_scale
-        d, self._vib_state = lfilter([1.0], [1.0, -self._vib_phi], e, axis=0, zi=self._vib_state)
-        return d * self._vib_gain
+        buf, at = self._vib_buf, self._vib_at
+        if buf is None or at + m > len(buf):
+            rest = buf[at:] if buf is not None else np.zeros((0, 6))
+            k = max(self.VIBRATION_BLOCK, m - len(rest))
+            e = self.rngs["arm"].standard_normal((k, 6)) * self._vib_scale
+            d, self._vib_state = lfilter([1.0], [1.0, -self._vib_phi], e, axis=0, zi=self._vib_state)
+            buf, at = np.vstack([rest, d * self._vib_gain]), 0
+            self._vib_buf = buf
+        self._vib_at = at + m
+        return buf[at:at + m]
 
     # ------------------------------------------------------------------ external forces
     def _xfrc(self, m):

@@ -101,12 +101,15 @@ class TactileModel:
         # the patch changes far more slowly than the samples come (once per control period at
         # most): its pressure shape once per distinct patch, kept while it stays the same
         patch = np.stack([cx[on], cz[on], hx[on], hz[on]], axis=1)
-        if (patch == patch[0]).all():
+        # runs of equal patches (a patch that comes back is a cache hit in _shape)
+        change = np.any(patch[1:] != patch[:-1], axis=1)
+        if not change.any():
             uniq, inverse = patch[:1], np.zeros(len(patch), dtype=int)
         else:
-            uniq, inverse = np.unique(patch, axis=0, return_inverse=True)
-            inverse = inverse.reshape(-1)
-        shapes = np.stack([self._shape(tuple(u), grasp_id) for u in uniq])    # (u, 2, 28)
+            starts = np.concatenate([[0], np.flatnonzero(change) + 1])
+            uniq = patch[starts]
+            inverse = np.concatenate([[0], np.cumsum(change)])
+        shapes = np.stack([self._shape(tuple(u), grasp_id) for u in uniq.tolist()])    # (u, 2, 28)
         out[on] = (c.pressure_gain * force[on])[:, None, None] * shapes[inverse]
         return out
 
@@ -143,10 +146,11 @@ class TactileModel:
         keep = []
         for burst in self._bursts:
             start, end, finger, taxels, amp = burst
-            mask = (ts >= start) & (ts < end)
-            if mask.any():
-                flicker = amp * rng.uniform(0.3, 1.0, (int(mask.sum()), len(taxels)))
-                out[np.ix_(np.nonzero(mask)[0], [finger], taxels)] += flicker[:, None, :]
+            i0, i1 = np.searchsorted(ts, (start, end)).tolist()    # stamps in [start, end): ts is sorted
+            if i1 > i0:
+                flicker = amp * rng.uniform(0.3, 1.0, (i1 - i0, len(taxels)))
+                rows = out[i0:i1, finger]                          # a view: the write goes to out
+                rows[:, taxels] += flicker
             if end > ts[-1]:
                 keep.append(burst)
         self._bursts = keep
