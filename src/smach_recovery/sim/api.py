@@ -250,7 +250,15 @@ class SimulatorAPI:
     def _stream_sampler(self, t0, t1, table):
         """``at(stream) -> (stamps, table rows interpolated at them)`` for the samples of
         ``[t0, t1)`` (each stream's clock advances; one interpolation per distinct rate)."""
-        takes = {k: c.take(t1) for k, c in self.clocks.items()}
+        takes, by_rate = {}, {}
+        for k, c in self.clocks.items():         # clocks of one rate share their stamps
+            hit = by_rate.get((c.rate, c.next))
+            if hit is None:
+                hit = by_rate[(c.rate, c.next)] = (c.take(t1), c.next)
+                takes[k] = hit[0]
+            else:
+                c.next = hit[1]
+                takes[k] = hit[0].copy()              # each batch field its own array
         cache = {}
         dt = self.dt
 

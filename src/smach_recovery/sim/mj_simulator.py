@@ -528,7 +528,7 @@ class MjSimulator(SimulatorAPI):
         wrench = self.ft.corrupt(ts, r[:, FT])
         te, r = at("endpoint")
         pose, twist = self._endpoint_readout(te, r)
-        ep_wrench = self.endpoint_model.sample(te, r[:, EPW], np.zeros((len(te), 6)))
+        ep_wrench = self.endpoint_model.sample(te, r[:, EPW])
         pads = self._pad_and_gripper_readouts(at, t1 - t0, N_COLS)
         return SensorBatch(t_start=t0, t_end=t1, endpoint_t=te, endpoint_pose=pose, endpoint_twist=twist,
                            endpoint_wrench=ep_wrench, wrench_t=ts, wrench=wrench, **pads)

@@ -54,21 +54,25 @@ def interp_rows(rows, i, f):
     return a + (b - a) * f.reshape(shape)
 
 
+# R(q) is quadratic in q: its 9 entries are a fixed linear map of the 10 products q_i q_j
+# (ww xx yy zz wx wy wz xy xz yz), divided by |q|^2 (the homogeneous form, so q need not be unit)
+_QI = np.array([0, 1, 2, 3, 0, 0, 0, 1, 1, 2])
+_QJ = np.array([0, 1, 2, 3, 1, 2, 3, 2, 3, 3])
+_QMAP = np.zeros((10, 9))
+for _entry, _terms in enumerate([
+        ((0, 1), (1, 1), (2, -1), (3, -1)), ((7, 2), (6, -2)), ((8, 2), (5, 2)),
+        ((7, 2), (6, 2)), ((0, 1), (1, -1), (2, 1), (3, -1)), ((9, 2), (4, -2)),
+        ((8, 2), (5, -2)), ((9, 2), (4, 2)), ((0, 1), (1, -1), (2, -1), (3, 1))]):
+    for _k, _c in _terms:
+        _QMAP[_k, _entry] = _c
+del _entry, _terms, _k, _c
+
+
 def quats_to_matrices(q):
-    """(m, 3, 3) rotation matrices of (m, 4) quaternions [qw qx qy qz] (normalised here)."""
-    q = q / np.sqrt((q * q).sum(axis=1))[:, None]
-    w, x, y, z = q.T
-    out = np.empty((len(q), 3, 3))
-    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    out[:, 0, 1] = 2 * (x * y - w * z)
-    out[:, 0, 2] = 2 * (x * z + w * y)
-    out[:, 1, 0] = 2 * (x * y + w * z)
-    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    out[:, 1, 2] = 2 * (y * z - w * x)
-    out[:, 2, 0] = 2 * (x * z - w * y)
-    out[:, 2, 1] = 2 * (y * z + w * x)
-    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
+    """(m, 3, 3) rotation matrices of (m, 4) quaternions [qw qx qy qz] (any norm > 0)."""
+    q = np.asarray(q, dtype=float)
+    prod = q[:, _QI] * q[:, _QJ]
+    return ((prod @ _QMAP) / prod[:, :4].sum(axis=1)[:, None]).reshape(-1, 3, 3)
 
 
 @dataclass

@@ -154,8 +154,10 @@ class TactileModel:
             if end > ts[-1]:
                 keep.append(burst)
         self._bursts = keep
-        out = np.clip(np.round(out), 0.0, c.saturation)
-        out[:, self.dead, :] = 0.0
+        np.round(out, out=out)
+        np.clip(out, 0.0, c.saturation, out=out)
+        if self.dead.any():
+            out[:, self.dead, :] = 0.0
         return out
 
     def _new_bursts(self, ts, span, accel_norm):

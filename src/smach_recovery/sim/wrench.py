@@ -21,9 +21,8 @@ Endpoint wrench (``/robot/limb/right/endpoint_state``)
     biased and much noisier.
 """
 
-import math
-
 import numpy as np
+from scipy.signal import lfilter
 
 __all__ = ["FTSensor", "EndpointWrenchModel", "GRAVITY_VEC"]
 
@@ -128,23 +127,32 @@ class EndpointWrenchModel:
         self.state = None
         self._last_t = 0.0
 
-    def sample(self, ts, wrench_distal, wrench_proximal):
-        """Estimated wrench (n, 6) at stamps ``ts`` from base-frame true wrenches (n, 6)."""
+    def sample(self, ts, wrench_distal, wrench_proximal=None):
+        """Estimated wrench (n, 6) at stamps ``ts`` from base-frame true wrenches (n, 6)
+        (``wrench_proximal``: forces on the arm's links, or None for none)."""
         n = len(ts)
         if n == 0:
             return np.zeros((0, 6))
         nz = self.noise
-        x = wrench_distal + nz.proximal_gain * wrench_proximal
+        x = wrench_distal if wrench_proximal is None else wrench_distal + nz.proximal_gain * wrench_proximal
         x = x + self.rng.standard_normal((n, 6)) * np.array([nz.force_std] * 3 + [nz.torque_std] * 3)
-        out = np.empty_like(x)
-        y = x[0].copy() if self.state is None else self.state
+        y0 = x[0].copy() if self.state is None else self.state
         tau = nz.filter_time_constant
-        last = self._last_t
-        for i in range(n):                       # first-order low-pass (n is small: 100 Hz)
-            alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-(ts[i] - last) / tau)
-            y = y + alpha * (x[i] - y)
-            out[i] = y
-            last = ts[i]
-        self.state = y.copy()
+        ts = np.asarray(ts, dtype=float)
+        if tau <= 0:
+            out = x.copy()
+        else:
+            # first-order low-pass y_i = y_(i-1) + alpha_i (x_i - y_(i-1)), alpha_i = 1 - exp(-gap_i / tau)
+            alpha = 1.0 - np.exp(-np.diff(ts, prepend=self._last_t) / tau)
+            if float(alpha.max() - alpha.min()) < 1e-12:            # evenly spaced stamps: one C filter
+                a = float(alpha[0])
+                out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=((1.0 - a) * y0)[None])
+            else:
+                out = np.empty_like(x)
+                y = y0
+                for i in range(n):
+                    y = y + alpha[i] * (x[i] - y)
+                    out[i] = y
+        self.state = out[-1].copy()
         self._last_t = float(ts[-1])
         return out + self.bias
