@@ -39,13 +39,20 @@ def _executions(tag_log, t_end):
 
 def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=3,
-                       hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False):
+                       hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
+                       store_dir=None, teach=False, operator_seed=None):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.
 
     ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
     node, true label (None: no true anomaly near it) and the ±window ``t`` / ``X`` arrays exactly
     as the classifier saw them (arm holding after the flag): the training windows of
-    :mod:`.loop_dataset`."""
+    :mod:`.loop_dataset`.
+
+    ``teach``: a persistent anomaly is taught by the mock world's scripted operator
+    (:class:`~smach_recovery.sim.operator.ScriptedOperator`) and the learned adaptive node runs;
+    ``store_dir``: the learned graph's :class:`~smach_recovery.task.store.GraphStore` (read at
+    start: a robot keeps what it learned; written by teaching).  The dict gains ``teachings``
+    and ``graph_revisions``."""
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
@@ -62,9 +69,16 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     watch = FlagWatch(grace=0.5, clock=lambda: sim.time)
     intro = InProcessIntrospection(bundle, robot, watch)
     robot.on_batch = intro.on_batch
-    graph = kitting_graph()
     frames = SimFrames(sim, robot)
     skills = SkillLibrary(skills_dir)
+    gstore = None
+    if store_dir is not None:
+        from ..task.store import GraphStore, LayeredSkills
+        gstore = GraphStore(store_dir)
+        graph = gstore.load(default=kitting_graph)
+        skills = LayeredSkills(SkillLibrary(gstore.skills_path), skills)
+    else:
+        graph = kitting_graph()
     t_start = sim.time
     wall0 = time.perf_counter()
 
@@ -92,6 +106,12 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
             oracle=lambda flag: true_label_of(float(flag.stamp), sim.anomaly_log),
             max_rounds_per_object=max_rounds_per_object, hold_timeout=hold_timeout,
             clock=lambda: sim.time, sleep=robot.wait, store_false_alarm=store)
+        if teach:
+            from ..sim.operator import ScriptedOperator
+            from ..task.adaptation import Teaching
+            seed = int(sim_cfg.seed) if operator_seed is None else int(operator_seed)
+            runtime.recovery.teaching = Teaching(graph, ScriptedOperator(sim, robot, rng=seed), store=gstore,
+                                                 policy=getattr(critic, "policy", None))
     robot.start_up()
     outcome, ctx = run_graph(graph, runtime, total)
     robot.wait(0.5)
@@ -114,6 +134,10 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
         "sim_seconds": round(sim.time, 3), "wall_seconds": round(time.perf_counter() - wall0, 3),
         "nodes": [h.node_id for h in ctx.history], "world": world,
         "disturbances": list(sim.anomalies.disturbances),
+        "graph_revisions": ctx.graph_revisions,
+        "teachings": (list(runtime.recovery.teaching.log) if runtime.recovery is not None
+                      and runtime.recovery.teaching is not None else []),
+        "adaptive_nodes": sorted(s.name for s in graph.nodes.values() if s.kind == "adaptive"),
     }
     if keep_windows:
         out["windows"] = [{"stamp": float(f.stamp), "node_id": int(f.node_id),

@@ -44,6 +44,7 @@ from ..errors import ConfigError, DataError, ModelFileError
 from ..introspection.classifier import UNKNOWN
 from ..labels import ANOMALY_LABELS
 from ..task.errors import GraphError
+from ..task.graph import adaptive_key
 from .policy import ReenactmentPolicy
 from .state import PairCounts, load_state, move_aside, save_state
 
@@ -59,15 +60,6 @@ FALSE_ALARM = UNKNOWN
 CRITIC_LABELS = tuple(ANOMALY_LABELS) + (FALSE_ALARM,)
 #: labels after which re-enacting the node's own behaviour starts at the behaviour's entry node
 DEFAULT_REENACT_FROM_ENTRY = ("OS", "NO")
-
-
-def adaptive_key(node_id, label):
-    """The compound key (and graph name) of the adaptive node for anomaly ``label`` at node ``node_id``."""
-    if isinstance(node_id, bool) or not isinstance(node_id, int) or node_id <= 0:
-        raise ConfigError(f"adaptive_key: node id must be a positive integer, got {node_id!r}")
-    if not isinstance(label, str) or not label.isidentifier():
-        raise ConfigError(f"adaptive_key: anomaly label must be an identifier such as 'TC', got {label!r}")
-    return f"nominal_node_{node_id}_anomaly_type_{label}"
 
 
 def check_label(label):

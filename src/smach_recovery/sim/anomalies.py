@@ -213,6 +213,7 @@ class AnomalyInjector:
         self._seq = 0
         self.next_time = math.inf
         self._flap_node = None
+        self._flap_params = None           # the standing flap's WC parameters (re-recorded on re-runs)
         self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
         # what each anomaly class (ANOMALY_KINDS) does to the world
         self._injectors = {"HC": self._inject_hc, "TC": self._inject_tc, "OS": self._inject_os,
@@ -230,6 +231,13 @@ class AnomalyInjector:
             for side in list(self.sim.world.flaps):       # the co-worker folds the flap back
                 self.sim.world.set_box_flap(side, 0.0)
             self._flap_node = None
+            self._flap_params = None
+        if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None:
+            # the flap left standing is still in the way: the node met it, and every re-run of it
+            # that meets it again is another wall collision (a persistent one, paper Exp. 4)
+            params = dict(self._flap_params, cause_time=t, persisting=True)
+            self.squish_armed = True
+            self._contact_onset("WC", tag, params, on_timeout=None)
         visit = self.visits.get(tag, 0)
         self.visits[tag] = visit + 1
         for kind, params in self.plan.select(tag, visit, self.rng):
@@ -498,7 +506,7 @@ class AnomalyInjector:
 
         self._watch(check)
 
-    def _contact_onset(self, kind, node, params, tool_only=False):
+    def _contact_onset(self, kind, node, params, tool_only=False, on_timeout="miss"):
         sim = self.sim
 
         def check(t):
@@ -512,7 +520,9 @@ class AnomalyInjector:
                 return True
             return False
 
-        self._watch(check, on_timeout=lambda tt: self._miss(kind, node, "no contact happened", params))
+        if on_timeout == "miss":
+            on_timeout = lambda tt: self._miss(kind, node, "no contact happened", params)   # noqa: E731
+        self._watch(check, on_timeout=on_timeout)
 
     def _inject_os(self, t, node, p):
         grip = self.sim.gripper
@@ -628,6 +638,7 @@ class AnomalyInjector:
         self.squish_armed = True
         params = {"cause_time": t, "side": side, "flap_height": float(height), "depth": depth,
                   "object": sim.gripper.held.name if sim.gripper.held is not None else None}
+        self._flap_params = {k: v for k, v in params.items() if k != "cause_time"}
         self._contact_onset("WC", node, params)
         return None
 

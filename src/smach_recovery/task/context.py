@@ -40,6 +40,8 @@ class TaskContext:
     rounds_this_object: int = 0                  # recovery rounds since the current object was chosen
     released_by: Optional[str] = None            # the node that has released the object and not yet ended
     node_starts: Dict[str, tuple] = field(default_factory=dict)   # node name -> (goal, start pose) of its last run
+    restart_at: Optional[str] = None             # after teaching grew the graph: the node to go on with
+    graph_revisions: int = 0                     # times the machine was rebuilt from a grown graph
 
     def summary(self):
         return {

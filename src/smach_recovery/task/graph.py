@@ -13,13 +13,26 @@ from ..io import check_schema_version, read_json, write_json
 from ..errors import ModelFileError
 from .errors import GraphError, UnknownNodeError
 
-__all__ = ["NodeSpec", "TaskGraph", "TASK_DONE", "TASK_FAILED", "GRAPH_SCHEMA_VERSION"]
+__all__ = ["NodeSpec", "TaskGraph", "TASK_DONE", "TASK_FAILED", "GRAPH_SCHEMA_VERSION", "adaptive_key"]
 
 TASK_DONE = "task_done"
 TASK_FAILED = "task_failed"
 GRAPH_SCHEMA_VERSION = 1
 _GRIPPER_ACTIONS = (None, "open", "close")
 _SUCCESSOR_RULES = ("first", "until_all_packed")
+
+
+def adaptive_key(node_id, label):
+    """The compound key (and graph name) of the adaptive node for anomaly ``label`` at node
+    ``node_id``: ``nominal_node_<id>_anomaly_type_<label>`` (paper, Appendix A).  The id is the
+    node the anomaly happened in, so an anomaly during an adaptive node N_ij names N_ijk."""
+    from ..errors import ConfigError
+
+    if isinstance(node_id, bool) or not isinstance(node_id, int) or node_id <= 0:
+        raise ConfigError(f"adaptive_key: node id must be a positive integer, got {node_id!r}")
+    if not isinstance(label, str) or not label.isidentifier():
+        raise ConfigError(f"adaptive_key: anomaly label must be an identifier such as 'TC', got {label!r}")
+    return f"nominal_node_{node_id}_anomaly_type_{label}"
 
 
 @dataclass
@@ -107,6 +120,49 @@ class TaskGraph:
     def next_node_id(self):
         return max((s.node_id for s in self.nodes.values()), default=0) + 1
 
+    def add_adaptive(self, parent, label, skill, goal_transform, introspection_model=None, node_id=None):
+        """Insert the adaptive node for anomaly ``label`` during ``parent`` (name or id) and return
+        its :class:`NodeSpec` (paper, Appendix A, "Graph Integration").
+
+        The node is named by the compound key :func:`adaptive_key` of the parent's id, so the
+        critic finds it on the pair's next anomaly; it is a new branch that ends where the parent
+        ends (the parent's successors and successor rule: the next milestone), keeps the
+        parent's behaviour (so it inherits the parent's re-enactment policies), goal rule and
+        gripper actions, and carries ``goal_transform`` (its goal in the frame of the parent's
+        goal, :class:`~smach_recovery.skills.adaptive.AdaptiveGoal`).  An anomaly during an
+        adaptive node that becomes persistent nests a further layer (its parent is then the
+        adaptive node).  Raises GraphError when the key exists already or the input is bad."""
+        spec = self.node(parent)
+        key = adaptive_key(spec.node_id, label)
+        if key in self.nodes:
+            raise GraphError(f"graph '{self.name}' already has the adaptive node '{key}'")
+        transform = [float(v) for v in goal_transform]
+        if len(transform) != 7 or not all(v == v and abs(v) < 1e6 for v in transform):
+            raise GraphError(f"adaptive node '{key}': goal_transform must be 7 finite numbers "
+                             f"[x y z qw qx qy qz], got {goal_transform!r}")
+        new = NodeSpec(node_id=self.next_node_id() if node_id is None else node_id, name=key, skill=str(skill),
+                       goal_rule=spec.goal_rule, successors=list(spec.successors), behavior=spec.behavior,
+                       kind="adaptive", on_enter_gripper=spec.on_enter_gripper,
+                       on_exit_gripper=spec.on_exit_gripper, successor_rule=spec.successor_rule,
+                       parent=spec.name, goal_transform=transform, introspection_model=introspection_model,
+                       retreat=spec.retreat)
+        self.add(new)
+        return new
+
+    def depth(self, key):
+        """0 for a nominal node, 1 for an adaptive node of a nominal one, 2 for N_ijk, ..."""
+        spec, d = self.node(key), 0
+        while spec.parent is not None:
+            spec, d = self.nodes[spec.parent], d + 1
+        return d
+
+    def nominal_root(self, key):
+        """The nominal node an adaptive node descends from (itself for a nominal node)."""
+        spec = self.node(key)
+        while spec.parent is not None:
+            spec = self.nodes[spec.parent]
+        return spec
+
     def validate(self, skills: Optional[Iterable[str]] = None, goal_rules: Optional[Iterable[str]] = None):
         """Raise GraphError listing every problem (unknown successors, skills, rules)."""
         problems = []
@@ -125,6 +181,8 @@ class TaskGraph:
                 problems.append(f"node '{spec.name}' uses unknown goal rule '{spec.goal_rule}'")
             if spec.parent is not None and spec.parent not in self.nodes:
                 problems.append(f"adaptive node '{spec.name}' names unknown parent '{spec.parent}'")
+            if spec.kind == "adaptive" and (spec.parent is None or spec.goal_transform is None):
+                problems.append(f"adaptive node '{spec.name}' needs a parent and a goal_transform")
         if problems:
             raise GraphError(f"task graph '{self.name}' is invalid:\n  - " + "\n  - ".join(problems)
                              + f"\n  nodes: {sorted(self.nodes)}; skills: {sorted(skills) if skills else '?'}")

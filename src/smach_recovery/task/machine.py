@@ -77,6 +77,7 @@ class NominalNode(smach.State):
         self.name = spec.name
         self.runtime = runtime
         self._skill = None
+        self.lineage = [(spec.name, spec.node_id)]     # build_state_machine adds an adaptive node's parents
 
     # the paper's three members --------------------------------------------------
     def get_dmp_model(self):
@@ -85,8 +86,13 @@ class NominalNode(smach.State):
         return self._skill
 
     def get_pose_goal(self, ctx):
-        return self.runtime.goals.goal(self.spec.goal_rule, ctx,
-                                       what=f"node {self.node_id} '{self.name}'")
+        """The goal of this run: the goal rule's pose now; an adaptive node's is its taught
+        transform applied to that pose, its parent's live goal (Appendix A)."""
+        goal = self.runtime.goals.goal(self.spec.goal_rule, ctx, what=f"node {self.node_id} '{self.name}'")
+        if self.spec.goal_transform is not None:
+            from ..skills.adaptive import AdaptiveGoal
+            goal = AdaptiveGoal(self.spec.goal_transform).apply(goal)
+        return goal
 
     def determine_successor(self, ctx):
         if self.spec.successor_rule == "until_all_packed":
@@ -392,18 +398,24 @@ def _peak_speed(times, poses):
     return float(v.max())
 
 
-def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True):
-    """A ``smach.StateMachine`` with one NominalNode per graph node.
+def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True, initial=None):
+    """A ``smach.StateMachine`` with one NominalNode per graph node (adaptive ones included).
 
-    Outcomes: ``task_done`` and ``task_failed``; userdata key ``context`` holds
-    the :class:`~smach_recovery.task.context.TaskContext`.
+    Outcomes: ``task_done`` and ``task_failed`` (and, with recovery, ``graph_grown``: teaching
+    added a node and the machine must be rebuilt); userdata key ``context`` holds the
+    :class:`~smach_recovery.task.context.TaskContext`.  ``initial``: the node to start at
+    (default the graph's start).
     """
     if validate:
         skills = runtime.skills.names() if hasattr(runtime.skills, "names") else None
         rules = runtime.goals.rule_names() if hasattr(runtime.goals, "rule_names") else None
         graph.validate(skills=skills, goal_rules=rules)
-    sm = smach.StateMachine(outcomes=[TASK_DONE, TASK_FAILED], input_keys=["context"], output_keys=["context"])
-    order = [graph.start] + [n for n in graph.nodes if n != graph.start]
+    from .recovery_state import GRAPH_GROWN
+
+    outcomes = [TASK_DONE, TASK_FAILED] + ([GRAPH_GROWN] if runtime.recovery is not None else [])
+    sm = smach.StateMachine(outcomes=outcomes, input_keys=["context"], output_keys=["context"])
+    first = graph.start if initial is None else graph.node(initial).name
+    order = [first] + [n for n in graph.nodes if n != first]
     with sm:
         for name in order:
             spec = graph.nodes[name]
@@ -412,6 +424,10 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True):
             if runtime.recovery is not None:
                 transitions[ANOMALY] = ANOMALY_HANDLING
             node = NominalNode(spec, runtime)
+            node.lineage = [(spec.name, spec.node_id)]          # itself, then its parents (adaptive)
+            while node.lineage[-1][0] != graph.nominal_root(node.lineage[-1][0]).name:
+                parent = graph.nodes[graph.nodes[node.lineage[-1][0]].parent]
+                node.lineage.append((parent.name, parent.node_id))
             if validate:
                 node.get_dmp_model()     # a missing/corrupt skill file fails here, before the robot moves
             smach.StateMachine.add(name, node, transitions=transitions)
@@ -421,6 +437,7 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True):
             transitions = {n: n for n in graph.nodes}
             transitions[HALT] = TASK_FAILED
             transitions[TASK_DONE] = TASK_DONE
+            transitions[GRAPH_GROWN] = GRAPH_GROWN
             smach.StateMachine.add(ANOMALY_HANDLING, handling, transitions=transitions)
     try:
         sm.check_consistency()

@@ -35,9 +35,13 @@ from ..errors import SmachRecoveryError
 from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
 from .graph import TASK_DONE
 
-__all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "MODALITIES", "timeline_line"]
+__all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "GRAPH_GROWN", "MODALITIES",
+           "timeline_line"]
 
 HALT = "halt"
+#: the machine's outcome after teaching added a node: the runner rebuilds the machine from the
+#: grown graph and goes on at ``ctx.restart_at`` with the same context
+GRAPH_GROWN = "graph_grown"
 #: classification modalities of the paper's Exp. 3: the classifier's label, or the true class
 MODALITIES = ("imperfect", "perfect")
 _log = logging.getLogger("smach_recovery.recovery")
@@ -85,6 +89,7 @@ class RecoveryRuntime:
     sleep: Callable[[float], None] = None
     store_false_alarm: Optional[Callable[[AnomalyFlag, object], None]] = None
     on_event: Optional[Callable[[dict], None]] = None
+    teaching: object = None               # task.adaptation.Teaching, or None: ``teach`` halts
     logger: logging.Logger = _log
 
     def __post_init__(self):
@@ -100,20 +105,22 @@ class RecoveryRuntime:
 
     # called by the nodes -------------------------------------------------------
     def node_succeeded(self, node, ctx):
-        """``node`` reached its milestone: the recovery of its anomaly (if any) is resolved."""
-        label = ctx.unresolved.pop(node.name, None)
-        for event in ctx.recoveries:
-            if event["node"] == node.name and event.get("result") is None:
-                event["result"] = "resolved"
-                event["resolved_at"] = round(float(self.clock()), 3)
-                self._emit(dict(event, kind="resolved"))
-        if label is None:
-            return
-        ctx.rounds_this_object = 0        # progress: the cap counts rounds since the last milestone
-        try:
-            self.critic.outcome(node.node_id, label, True)
-        except SmachRecoveryError as exc:
-            self.logger.warning("recovery critic: could not report (%s, %s) resolved: %s", node.name, label, exc)
+        """``node`` reached its milestone: the recovery of its anomaly (if any) is resolved -- and,
+        for an adaptive node, its parents' (the adaptive node reached their milestone for them)."""
+        for name, node_id in getattr(node, "lineage", None) or [(node.name, node.node_id)]:
+            label = ctx.unresolved.pop(name, None)
+            for event in ctx.recoveries:
+                if event["node"] == name and event.get("result") is None:
+                    event["result"] = "resolved"
+                    event["resolved_at"] = round(float(self.clock()), 3)
+                    self._emit(dict(event, kind="resolved", node=name, node_id=node_id))
+            if label is None:
+                continue
+            ctx.rounds_this_object = 0        # progress: the cap counts rounds since the last milestone
+            try:
+                self.critic.outcome(node_id, label, True)
+            except SmachRecoveryError as exc:
+                self.logger.warning("recovery critic: could not report (%s, %s) resolved: %s", name, label, exc)
 
     def _emit(self, event):
         if self.on_event is not None:
@@ -124,7 +131,7 @@ class AnomalyHandling(smach.State):
     """The ``anomaly_handling`` state (see the module docs); outcomes: every node name, ``halt``."""
 
     def __init__(self, graph, runtime):
-        super().__init__(outcomes=list(graph.nodes) + [HALT, TASK_DONE], io_keys=["context"])
+        super().__init__(outcomes=list(graph.nodes) + [HALT, TASK_DONE, GRAPH_GROWN], io_keys=["context"])
         self.graph = graph
         self.runtime = runtime
 
@@ -251,7 +258,48 @@ class AnomalyHandling(smach.State):
             if ctx.released_by is not None and ctx.released_by != target:
                 ctx.released_by = None
             return target
+        if d.action == "teach" and rec.teaching is not None:
+            return self._teach(ctx, anomaly, d, label, rec)
         if d.action in ("teach", "ask"):
-            ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: teaching adaptive nodes is not "
-                                            f"available yet")
+            ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: no teaching is set up "
+                                            f"(RecoveryRuntime.teaching)")
         return HALT
+
+    def _teach(self, ctx, anomaly, d, label, rec):
+        """A persistent anomaly: the robot holds while the operator demonstrates; the learned
+        adaptive node joins the graph and the machine is rebuilt to run it from here."""
+        from .adaptation import TEACHING_TAG
+
+        event = ctx.recoveries[-1]
+        rt = self.runtime
+        parent_goal = anomaly.get("goal")
+        if parent_goal is None:
+            parent_goal = ctx.goals.get(anomaly["node_id"])
+        if parent_goal is None:
+            event["reason"] = f"{d.reason}; no goal of node '{anomaly['node']}' to teach relative to"
+            return HALT
+        request = rec.teaching.request(anomaly["node"], label, parent_goal, rt.robot.current_pose(), d.reason)
+        rt.robot.set_active_tag(TEACHING_TAG)
+        try:
+            spec = rec.teaching.teach(request)
+        except SmachRecoveryError as exc:
+            event["reason"] = f"{d.reason}; teaching failed: {exc}"
+            event["result"] = "teaching_failed"
+            return HALT
+        finally:
+            rt.robot.set_active_tag(ANOMALY_TAG)
+        event.update(taught=spec.name, taught_node_id=spec.node_id, target=spec.name)
+        event["reason"] = f"{d.reason}; learned adaptive node {spec.node_id} '{spec.name}' from one demonstration"
+        learned = getattr(rec.critic, "adaptive_learned", None)
+        if learned is not None:
+            try:
+                learned(spec.name)
+            except SmachRecoveryError as exc:
+                rec.logger.warning("recovery critic: could not report %s learned: %s", spec.name, exc)
+        # the demonstration brought the arm to the new node's goal; the node runs from here (a
+        # short rejoin), then does the parent's exit actions and hands over to its successor
+        ctx.unresolved[anomaly["node"]] = label
+        ctx.reenacting.add(spec.name)
+        ctx.resume.pop(spec.name, None)
+        ctx.restart_at = spec.name
+        return GRAPH_GROWN

@@ -59,7 +59,11 @@ def test_round_trip_and_schema_check(tmp_path):
 def test_adaptive_node_can_be_added_at_run_time():
     g = kitting_graph()
     spec = NodeSpec(g.next_node_id(), "rec_pre_pick_to_pick_tool_collision", "adaptive_6", "pick",
-                    ["pick_to_pre_pick"], kind="adaptive", parent="pre_pick_to_pick")
+                    ["pick_to_pre_pick"], kind="adaptive", parent="pre_pick_to_pick",
+                    goal_transform=[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     g.add(spec)
     assert g.node(6).parent == "pre_pick_to_pick"
     g.validate()
+    g.node(6).goal_transform = None          # an adaptive node's goal is relative to its parent's
+    with pytest.raises(GraphError, match="needs a parent and a goal_transform"):
+        g.validate()
