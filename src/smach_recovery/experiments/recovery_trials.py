@@ -40,7 +40,7 @@ def _executions(tag_log, t_end):
 def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=3,
                        hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
-                       store_dir=None, teach=False, operator_seed=None):
+                       store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.
 
     ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
@@ -56,6 +56,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
+    from ..task.adaptation import TEACHING_TAG, conservative_reference, parse_conservative_reference
     from ..task.anomaly import FlagWatch
     from ..task.graph import TASK_DONE
     from ..task.kitting import kitting_graph
@@ -71,6 +72,12 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     robot.on_batch = intro.on_batch
     frames = SimFrames(sim, robot)
     skills = SkillLibrary(skills_dir)
+
+    def conservative_watch(_request, _demo, spec):
+        root = graph.nominal_root(spec.name).node_id
+        threshold = intro.adopt(spec.node_id, root, adaptive_detector_factor, demonstration=intro.rows_of(TEACHING_TAG))
+        return None if threshold is None else conservative_reference(root, threshold)
+
     gstore = None
     if store_dir is not None:
         from ..task.store import GraphStore, LayeredSkills
@@ -111,9 +118,17 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
             from ..task.adaptation import Teaching
             seed = int(sim_cfg.seed) if operator_seed is None else int(operator_seed)
             runtime.recovery.teaching = Teaching(graph, ScriptedOperator(sim, robot, rng=seed), store=gstore,
-                                                 policy=getattr(critic, "policy", None))
+                                                 policy=getattr(critic, "policy", None),
+                                                 introspection=conservative_watch)
+    def adopt_adaptive(g, _ctx=None):       # adaptive nodes: their root's model, a conservative threshold
+        for spec in g.nodes.values():
+            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
+            if ref is not None:
+                intro.adopt(spec.node_id, ref[0], threshold=ref[1])
+
+    adopt_adaptive(graph)
     robot.start_up()
-    outcome, ctx = run_graph(graph, runtime, total)
+    outcome, ctx = run_graph(graph, runtime, total, on_rebuild=adopt_adaptive)
     robot.wait(0.5)
     world = sim.world_summary()
     in_box = len(world.get("objects_in_box", []))

@@ -104,6 +104,29 @@ class InProcessIntrospection:
     def newest_stamp(self):
         return float(self._t[-1][-1]) if self._t else -np.inf
 
+    def adopt(self, node_id, parent_id, factor=0.5, threshold=None, demonstration=None):
+        """Watch adaptive node ``node_id`` with node ``parent_id``'s model and a conservative
+        threshold: ``threshold`` if given (a stored one), else
+        :meth:`~.detector.ForwardGradientDetector.conservative` of the parent's detector on the
+        ``demonstration`` rows.  Returns the threshold, or None when the parent has no detector
+        either (the node then runs unwatched) or the node has its own."""
+        parent = self.bundle.detectors.get(int(parent_id))
+        if parent is None or int(node_id) in self.bundle.detectors:
+            return None
+        det = parent.with_threshold(threshold) if threshold is not None else parent.conservative(factor, demonstration)
+        self.detector.detectors[int(node_id)] = det
+        return det.threshold
+
+    def rows_of(self, node_id):
+        """Feature rows (X) of the last contiguous run of ``node_id`` (e.g. the teaching tag)."""
+        _t, X, nodes = self.rows()
+        idx = np.flatnonzero(nodes == int(node_id))
+        if not len(idx):
+            return X[:0]
+        gaps = np.flatnonzero(np.diff(idx) > 1)
+        start = idx[gaps[-1] + 1] if len(gaps) else idx[0]
+        return X[start:idx[-1] + 1]
+
     # ------------------------------------------------------------------ the classification service's part
     def classify(self, flag: AnomalyFlag) -> ClassifiedAnomaly:
         if self.bundle.classifier is None:
@@ -124,7 +147,7 @@ class InProcessIntrospection:
         c = self.bundle.classifier.classify(X[sel])
         # the node's statistic, its filter started where the node's rows start inside the window
         value, returned = float("nan"), False
-        det = self.bundle.detectors.get(int(flag.node_id))
+        det = self.bundle.detectors.get(int(flag.node_id)) or self.detector.detectors.get(int(flag.node_id))
         if det is not None:
             own = np.flatnonzero(sel & (nodes == int(flag.node_id)))
             if len(own):

@@ -19,9 +19,11 @@ When the critic finds an anomaly persistent (``teach``), the machine's anomaly h
    write atomic).
 
 Introspection on an adaptive node (one demonstration is too little nominal data for a
-detector): until it has ``own_detector_after`` successful executions of its own, the node is
-watched by its parent's detector with a conservative threshold and classified with the
-parent's class models (:func:`conservative_detector`); see docs/recovery.md.  No ROS here.
+detector): the node is watched with its nominal root's model and a conservative threshold
+placed below what that model says of the demonstration itself
+(:meth:`~smach_recovery.introspection.detector.ForwardGradientDetector.conservative`), and
+classified with the shared class models; the reference is kept in the graph
+(:func:`conservative_reference`).  See docs/recovery.md.  No ROS here.
 """
 
 import logging
@@ -34,7 +36,8 @@ from ..errors import DataError, SmachRecoveryError
 from .graph import adaptive_key
 
 __all__ = ["TeachRequest", "Demonstration", "TeachingCancelled", "Teaching", "check_demonstration",
-           "TEACHING_TAG", "MIN_DEMO_SECONDS", "MAX_DEMO_ACCELERATION"]
+           "conservative_reference", "parse_conservative_reference", "TEACHING_TAG", "MIN_DEMO_SECONDS",
+           "MAX_DEMO_ACCELERATION"]
 
 #: skill tag while a demonstration is being recorded (not a node: no detector watches it)
 TEACHING_TAG = -2
@@ -44,6 +47,24 @@ MIN_DEMO_SECONDS = 0.5
 #: the arm, a bump): a person guiding Baxter stays far below it
 MAX_DEMO_ACCELERATION = 8.0
 _log = logging.getLogger("smach_recovery.teaching")
+
+
+def conservative_reference(parent_id, threshold):
+    """``NodeSpec.introspection_model`` of an adaptive node watched by node ``parent_id``'s model
+    with ``threshold``: ``"conservative:<parent id>:<threshold>"``."""
+    return f"conservative:{int(parent_id)}:{float(threshold):.6g}"
+
+
+def parse_conservative_reference(ref):
+    """``(parent id, threshold)`` of a :func:`conservative_reference`, or None for anything else."""
+    if not isinstance(ref, str) or not ref.startswith("conservative:"):
+        return None
+    try:
+        _, parent, threshold = ref.split(":")
+        return int(parent), float(threshold)
+    except ValueError:
+        raise DataError(f"introspection model reference {ref!r} is malformed "
+                        f"(expected conservative:<parent id>:<threshold>)") from None
 
 
 class TeachingCancelled(SmachRecoveryError):
@@ -126,10 +147,13 @@ class Teaching:
         Kept with each graph revision.
     attempts : int
         Demonstrations asked for before teaching gives up (a refused one counts).
+    introspection : callable(TeachRequest, Demonstration, NodeSpec) -> str or None
+        Sets up the new node's introspection (e.g. its conservative detector) and returns the
+        reference stored as ``NodeSpec.introspection_model`` (:func:`conservative_reference`).
     """
 
     def __init__(self, graph, operator: Callable, store=None, skills=None, on_announce=None, policy=None,
-                 attempts=3, logger=None):
+                 attempts=3, logger=None, introspection=None):
         from ..skills import SkillLibrary
 
         self.graph = graph
@@ -141,6 +165,7 @@ class Teaching:
         self.on_announce = on_announce
         self.policy = policy
         self.attempts = int(attempts)
+        self.introspection = introspection
         self.logger = logger or _log
         self.log = []                      # one entry per teaching: request, result, refusals
 
@@ -181,6 +206,8 @@ class Teaching:
                                  metadata={"parent": request.node, "label": request.label,
                                            "request": request.to_dict(), **demo.metadata})
             spec = self.graph.add_adaptive(request.node, request.label, request.key, goal.to_list())
+            if self.introspection is not None:
+                spec.introspection_model = self.introspection(request, demo, spec)
             if self.store is not None:
                 revision = self.store.save(self.graph, note=f"learned {spec.name} from one demonstration",
                                            policy=self.policy)
