@@ -49,6 +49,30 @@ def test_graph_show_and_validate(capsys, tmp_path):
     assert "no skill library" in capsys.readouterr().err
 
 
+def test_graph_show_prints_and_draws_a_learned_graph(capsys, tmp_path):
+    from smach_recovery.task.kitting import kitting_graph
+    from smach_recovery.task.store import GraphStore
+
+    store = GraphStore(tmp_path / "learned")
+    g = kitting_graph()
+    g.add_adaptive("move_to_box", "WC", "nominal_node_4_anomaly_type_WC", [0, 0, 0.05, 1, 0, 0, 0])
+    store.save(g, note="learned nominal_node_4_anomaly_type_WC")
+    dot = tmp_path / "graph.dot"
+    assert main(["graph", "show", "--store", str(store.path), "--picture", str(dot)]) == 0
+    out = capsys.readouterr().out
+    assert "revision 1" in out and "[6] nominal_node_4_anomaly_type_WC adaptive" in out and "1 adaptive" in out
+    text = dot.read_text()
+    assert '"move_to_box" -> "nominal_node_4_anomaly_type_WC" [style=dashed' in text
+    assert "milestone 3: move to box" in text
+    png = tmp_path / "graph.png"
+    assert main(["graph", "show", "--store", str(store.path), "--picture", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"            # graphviz drew it
+    assert main(["graph", "show", "--store", str(tmp_path / "empty")]) == 2
+    assert "no learned graph" in capsys.readouterr().err
+    assert main(["graph", "show", "--picture", str(tmp_path / "g.gif")]) == 2
+    assert "format must be one of" in capsys.readouterr().err
+
+
 def test_batch_teach_then_trial_packs_objects(tmp_path):
     skills = tmp_path / "skills"
     out = run_cli("sim", "teach", "--seed", "2", "--out", str(skills))
