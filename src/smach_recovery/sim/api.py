@@ -213,7 +213,22 @@ class SimulatorAPI:
     def world_summary(self):
         out = self.world.summary(len(self.coworker.placed))
         out["sensor_faults"] = {"dead_tactile_pads": [f for f in range(2) if self.tactile.dead[f]]}
+        out["scene"] = self.scene_view()
         return out
+
+    def scene_view(self):
+        """What a person next to the robot sees of the cell (the scripted operator's input):
+        the box wall's top height, the flaps standing on it (side -> m above the wall top) and
+        how far the held object hangs below the tool (m; None without one)."""
+        w = self.world
+        held = self.gripper.held
+        hang = None
+        if held is not None and held.name in w.objects:
+            obj = w.objects[held.name].pose
+            hang = max(0.0, float(self.arm.state_list()[2]) - (float(obj[2]) - float(held.spec.size[2]) / 2))
+        return {"box_wall_top": float(w.box_origin[2] + w.box_wall_height),
+                "flaps": {k: float(v) for k, v in w.flaps.items()},
+                "held_object": None if held is None else held.name, "held_hang": hang}
 
     def _object(self, name):
         if name not in self.world.objects:

@@ -9,13 +9,14 @@ what the arm did, deflections included, not the operator's plan).
 
 What the operator knows how to show (paper, Exp. 4):
 
-* **WC during move-to-box** (a flap left standing on the box wall): carry the object to the
-  box goal over the flap -- the arc clears the highest raised flap by ``clearance`` with
-  the held object hanging below the tool.
-* **TC during the pick descent** (a neighbour placed so close that a finger lands on it):
-  back up, turn the wrist by pi/2 about the approach axis and descend to the grasp again.
+* **move-to-box with a flap left standing on the box wall** (the robot reports WC, or whatever
+  its classifier made of it): up until the held object clears the highest raised flap by
+  ``clearance``, across, down to the box goal.
+* **the pick descent blocked** (TC or HC: a neighbour placed so close that a finger lands on
+  it): back up, turn the wrist by pi/2 about the approach axis and descend to the grasp again.
 
-Anything else raises :class:`~smach_recovery.task.adaptation.TeachingCancelled` (the operator
+The operator chooses by the scene, as a person would, not by the robot's label.  Anything else
+raises :class:`~smach_recovery.task.adaptation.TeachingCancelled` (the operator
 does not know what to show: the task stays paused).  Deterministic from its generator.
 """
 
@@ -27,11 +28,54 @@ from ..geometry import quat_from_axis_angle, quat_multiply, quat_to_matrix
 from ..skills.teacher import ScriptedTeacher
 from ..task.adaptation import Demonstration, TeachingCancelled
 
-__all__ = ["ScriptedOperator"]
+__all__ = ["ScriptedOperator", "plan_demonstration"]
+
+
+def plan_demonstration(request, scene, teacher, clearance=0.05):
+    """The operator's hand path ``(times, poses)`` for ``request`` in ``scene`` (a
+    :meth:`~smach_recovery.sim.api.SimulatorAPI.scene_view` dict): chosen by what the person
+    sees, not by the robot's label -- a standing flap at move-to-box, the pick descent blocked.
+    Raises TeachingCancelled when the operator sees nothing to show."""
+    start = np.asarray(request.start_pose, float)
+    goal = np.asarray(request.parent_goal, float)
+    if request.goal_rule == "box" and scene.get("flaps"):
+        # up until the held object clears the highest flap, across, down to the goal
+        top = float(scene["box_wall_top"]) + max(scene["flaps"].values())
+        z = max(top + clearance + float(scene.get("held_hang") or 0.0), float(goal[2]), float(start[2]))
+        up, above = start.copy(), goal.copy()
+        up[2] = above[2] = z
+        return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
+                                   ("pre_pick_to_pick", above, goal)])
+    if request.goal_rule == "pick" and request.label in ("TC", "HC"):
+        # back off the neighbour, turn the wrist by pi/2 about the approach axis, descend again
+        goal = goal.copy()
+        approach = quat_to_matrix(goal[3:])[:, 2]
+        goal[3:] = quat_multiply(quat_from_axis_angle(approach, math.pi / 2), goal[3:])
+        up = start.copy()
+        up[2] = max(start[2], goal[2]) + 0.06
+        above = goal.copy()
+        above[2] = up[2]
+        return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
+                                   ("pre_pick_to_pick", above, goal)])
+    raise TeachingCancelled(f"the scripted operator sees nothing to demonstrate for {request.label} at "
+                            f"'{request.node}' (goal rule {request.goal_rule}, scene {scene})")
+
+
+def _segments(teacher, parts):
+    """One continuous demonstration of consecutive human-like moves (the teacher's skills)."""
+    dt = 1.0 / teacher.rate
+    times, poses, t0 = [], [], 0.0
+    for skill, a, b in parts:
+        t, p = teacher.demonstrate(skill, a, b)
+        times.append(t0 + t)
+        poses.append(p)
+        t0 += float(t[-1]) + dt
+    return np.concatenate(times), np.vstack(poses)
 
 
 class ScriptedOperator:
-    """Demonstrations for persistent anomalies in the mock world (see the module docs).
+    """Demonstrations for persistent anomalies in the batch world (see the module docs): plans
+    with :func:`plan_demonstration` from the simulator's scene and guides the arm.
 
     Parameters
     ----------
@@ -53,62 +97,10 @@ class ScriptedOperator:
         self.shown = []                      # (key, seconds) of every demonstration given
 
     def __call__(self, request):
-        if request.label == "WC" and request.goal_rule == "box":
-            times, poses = self._over_the_flap(request)
-        elif request.label == "TC" and request.goal_rule == "pick":
-            times, poses = self._turned_wrist(request)
-        else:
-            raise TeachingCancelled(f"the scripted operator has no demonstration for {request.label} at "
-                                    f"'{request.node}' (goal rule {request.goal_rule})")
+        times, poses = plan_demonstration(request, self.sim.scene_view(), self.teacher, self.clearance)
         demo = self._guide(times, poses)
         self.shown.append((request.key, round(float(demo.times[-1] - demo.times[0]), 3)))
         return demo
-
-    # ------------------------------------------------------------------ what to show
-    def _hang(self):
-        """m the held object reaches below the tool origin (0 without one)."""
-        held = self.sim.gripper.held
-        if held is None:
-            return 0.0
-        tool_z = float(self.sim.endpoint_pose()[2])
-        obj = self.sim.object_poses()[held.name]
-        return max(0.0, tool_z - (float(obj[2]) - float(held.spec.size[2]) / 2))
-
-    def _over_the_flap(self, request):
-        """Up until the held object clears the highest raised flap, across, down to the goal."""
-        w = self.sim.world
-        top = float(w.box_origin[2] + w.box_wall_height) + max(w.flaps.values(), default=0.0)
-        start = np.asarray(request.start_pose, float)
-        goal = np.asarray(request.parent_goal, float)
-        z = max(top + self.clearance + self._hang(), float(goal[2]), float(start[2]))
-        up, above = start.copy(), goal.copy()
-        up[2] = above[2] = z
-        up[3:] = start[3:]
-        return self._segments([("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
-                               ("pre_pick_to_pick", above, goal)])
-
-    def _segments(self, parts):
-        """One continuous demonstration of consecutive human-like moves (the teacher's skills)."""
-        dt = 1.0 / self.teacher.rate
-        times, poses, t0 = [], [], 0.0
-        for skill, a, b in parts:
-            t, p = self.teacher.demonstrate(skill, a, b)
-            times.append(t0 + t)
-            poses.append(p)
-            t0 += float(t[-1]) + dt
-        return np.concatenate(times), np.vstack(poses)
-
-    def _turned_wrist(self, request):
-        start = np.asarray(request.start_pose, float)
-        goal = np.asarray(request.parent_goal, float).copy()
-        approach = quat_to_matrix(goal[3:])[:, 2]             # tool z: the approach axis
-        goal[3:] = quat_multiply(quat_from_axis_angle(approach, math.pi / 2), goal[3:])
-        up = start.copy()
-        up[2] = max(start[2], goal[2]) + 0.06                  # back off the neighbour first
-        above = goal.copy()
-        above[2] = up[2]
-        return self._segments([("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
-                               ("pre_pick_to_pick", above, goal)])
 
     # ------------------------------------------------------------------ guiding the arm
     def _guide(self, times, poses):
