@@ -14,6 +14,7 @@
   <arg name="max_future" default=""/>       <!-- s a sample or skill tag may be stamped after the node's clock -->
   <arg name="max_age" default=""/>          <!-- s it may be stamped before it (older: rejected as stale) -->
   <arg name="max_wait" default=""/>         <!-- s the classification waits for the post-window; empty: classification.max_wait -->
+  <arg name="store_dir" default=""/>        <!-- the learned graph's store: adaptive nodes get conservative detectors -->
 
   <!-- a killed redis-server is respawned (empty); the nodes reconnect by themselves -->
   <node pkg="smach_recovery" type="redis_buffer_server" name="redis" args="$(arg redis_port)" output="log"
@@ -22,6 +23,7 @@
     <param name="settings" value="$(arg settings)"/>
     <param name="redis_port" value="$(arg redis_port)" type="int"/>
     <param name="models_dir" value="$(arg models_dir)"/>
+    <param name="store_dir" value="$(arg store_dir)"/>
     <param if="$(eval rate != '')" name="rate" value="$(arg rate)" type="double"/>
     <param if="$(eval retention != '')" name="retention" value="$(arg retention)" type="double"/>
     <param if="$(eval max_latency != '')" name="max_latency" value="$(arg max_latency)" type="double"/>

@@ -19,6 +19,11 @@
   <arg name="models_dir" default=""/>          <!-- the introspection bundle (recovery:=true needs one) -->
   <arg name="redis_port" default="6379"/>
   <arg name="critic_state_path" default=""/>
+  <arg name="store_dir" default=""/>   <!-- the learned task graph's store (reused by the next run) -->
+  <arg name="teach" default="false"/>  <!-- a persistent anomaly pauses for a demonstration (needs store_dir) -->
+  <arg name="operator" default="$(arg teach)"/>   <!-- the mock world's scripted operator answers it -->
+  <arg name="operator_seed" default="11"/>
+  <arg name="teach_timeout" default="600"/>   <!-- s the task waits for a demonstration -->
 
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="config" value="$(arg world_config)"/>
@@ -35,10 +40,15 @@
     <include file="$(find smach_recovery)/launch/introspection.launch">
       <arg name="models_dir" value="$(arg models_dir)"/>
       <arg name="redis_port" value="$(arg redis_port)"/>
+      <arg name="store_dir" value="$(arg store_dir)"/>
     </include>
     <include file="$(find smach_recovery)/launch/recovery.launch">
       <arg name="state_path" value="$(arg critic_state_path)"/>
+      <arg name="store_dir" value="$(arg store_dir)"/>
     </include>
+    <node if="$(arg operator)" pkg="smach_recovery" type="scripted_operator" name="scripted_operator" output="log">
+      <param name="seed" value="$(arg operator_seed)" type="int"/>
+    </node>
   </group>
 
   <node pkg="smach_recovery" type="kitting_task" name="kitting_task" output="screen" required="$(arg required)">
@@ -49,5 +59,9 @@
     <param name="objects_total" value="$(arg objects_total)" type="int"/>
     <param name="recovery" value="$(arg recovery)" type="bool"/>
     <param name="modality" value="$(arg modality)"/>
+    <param name="store_dir" value="$(arg store_dir)"/>
+    <param name="teach" value="$(arg teach)" type="bool"/>
+    <param name="teach_timeout" value="$(arg teach_timeout)" type="double"/>
+    <param name="models_dir" value="$(arg models_dir)"/>
   </node>
 </launch>

@@ -6,6 +6,7 @@
   <arg name="state_path" default=""/>     <!-- empty: $ROS_HOME/smach_recovery/recovery_critic_state.json -->
   <arg name="seed" default=""/>           <!-- empty: the seed of `policies` -->
   <arg name="graph_path" default=""/>     <!-- empty: the kitting graph -->
+  <arg name="store_dir" default=""/>      <!-- the learned graph's store (followed as teaching grows it) -->
   <arg name="respawn_delay" default="1"/> <!-- s -->
 
   <node pkg="smach_recovery" type="recovery_critic" name="recovery_critic" output="log"
@@ -14,5 +15,6 @@
     <param name="state_path" value="$(arg state_path)"/>
     <param if="$(eval seed != '')" name="seed" value="$(arg seed)" type="int"/>
     <param name="graph_path" value="$(arg graph_path)"/>
+    <param name="store_dir" value="$(arg store_dir)"/>
   </node>
 </launch>

@@ -7,7 +7,11 @@
 # The recovery run uses the shipped skill library test/data/skills together with the
 # introspection bundle trained on it (test/data/introspection_bundle): detectors only fit the
 # skills they were trained on.  --nominal runs the taught skills without recovery instead.
-# Usage: tools/run_demo.sh [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect]
+# A flap left standing on the box wall makes one wall collision persistent: the task pauses, the
+# scripted operator demonstrates lifting over it, the adaptive node is learned into
+# demo_output/learned_graph (the task graph grows; drawn to demo_output/task_graph.png) and handles
+# the next such collision.  A second `make demo` reuses that learned graph (--forget starts afresh).
+# Usage: tools/run_demo.sh [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect] [--forget]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -20,13 +24,16 @@ SEED=0
 RETEACH=0
 NOMINAL=0
 MODALITY=imperfect
+STORE="$OUT/learned_graph"
+FORGET=0
 while [ $# -gt 0 ]; do
   case "$1" in
+    --forget) FORGET=1 ;;
     --reteach) RETEACH=1 ;;
     --seed) SEED="$2"; shift ;;
     --nominal) NOMINAL=1 ;;
     --modality) MODALITY="$2"; shift ;;
-    *) echo "usage: $0 [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect]" >&2; exit 2 ;;
+    *) echo "usage: $0 [--reteach] [--seed N] [--nominal] [--modality imperfect|perfect] [--forget]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -56,12 +63,22 @@ if [ "$NOMINAL" = 1 ]; then
     || { tail -30 "$OUT/kitting.log"; exit 1; }
 else
   REDIS_PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  [ "$FORGET" = 1 ] && rm -rf "$STORE"
+  if [ -f "$STORE/graph.json" ]; then
+    echo "[demo] reusing the learned task graph of an earlier run: $STORE (--forget starts afresh)"
+  else
+    echo "[demo] a new learned task graph: $STORE"
+  fi
   echo "[demo] running the kitting task with anomalies and the recovery loop (seed $SEED, $MODALITY classification)"
   roslaunch --port "$PORT" smach_recovery kitting_demo.launch skills_dir:="$ROOT/test/data/skills" \
     models_dir:="$ROOT/test/data/introspection_bundle" recovery:=true modality:="$MODALITY" \
     world_overlay:="$ROOT/config/demo_anomalies.yaml" redis_port:="$REDIS_PORT" \
     critic_state_path:="$OUT/critic_state.json" summary_path:="$OUT/summary.json" seed:="$SEED" \
+    store_dir:="$STORE" teach:=true teach_timeout:=120 \
     > "$OUT/kitting.log" 2>&1 || { tail -30 "$OUT/kitting.log"; exit 1; }
+  if [ -f "$STORE/graph.json" ]; then
+    python3 -m smach_recovery graph show --store "$STORE" --picture "$OUT/task_graph.png" | sed 's/^/[demo] /'
+  fi
 fi
 [ -f "$OUT/summary.json" ] || { echo "[demo] the task wrote no summary; see $OUT/kitting.log" >&2; tail -40 "$OUT/kitting.log"; exit 1; }
 python3 - "$OUT/summary.json" "$(( $(date +%s) - start ))" <<'PYEOF'
@@ -83,6 +100,16 @@ if s.get("recovery", {}).get("enabled"):
         print(f"[demo]   t={f.get('stamp', 0):9.3f}  node {e['node_id']} {e['node']:17s} true {e.get('true_label') or '-':4s}"
               f" flag {f.get('score', 0):8.1f} < {f.get('threshold', 0):7.1f}  label {label:13s}"
               f" {e.get('decision') or 'halt'}{target}  => {e.get('result') or 'unresolved'}")
+for t in s.get("teachings") or []:
+    req = t.get("request") or {}
+    if t.get("node"):
+        print(f"[demo] taught: a demonstration for ({req.get('node')}, {req.get('label')}) became adaptive node "
+              f"{t.get('node_id')} '{t['node']}' (graph revision {t.get('revision')}; refused first: {len(t.get('refused') or [])})")
+    else:
+        print(f"[demo] teaching for {req.get('key')} did not succeed: {t.get('refused')}")
+if s.get("graph_store"):
+    print(f"[demo] learned graph: revision {s.get('graph_revision')}, adaptive nodes {s.get('adaptive_nodes') or 'none'}"
+          f" ({s['graph_store']})")
 if s.get("world"):
     print(f"[demo] ground truth: {len(s['world'].get('objects_in_box', []))} objects in the box")
 for topic, r in sorted((s.get("topic_rates") or {}).items()):

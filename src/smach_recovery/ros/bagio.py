@@ -6,7 +6,7 @@ import rosbag
 from ..errors import DataError, ModelFileError
 from . import names
 
-__all__ = ["read_endpoint_and_tags"]
+__all__ = ["read_endpoint_and_tags", "read_endpoint"]
 
 
 def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=names.SKILL_TAG):
@@ -32,3 +32,22 @@ def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=
     order = np.argsort(stamps, kind="stable")
     return (np.asarray(stamps)[order], np.asarray(poses, dtype=float).reshape(-1, 7)[order],
             np.asarray(tag_stamps), np.asarray(tags, dtype=int))
+
+
+def read_endpoint(path, endpoint_topic=names.ENDPOINT_STATE):
+    """(stamps (N,), poses (N,7)) of the endpoint state in a bag, by header stamp (a
+    demonstration bag: no skill tags needed)."""
+    try:
+        bag = rosbag.Bag(path, "r")
+    except (OSError, rosbag.ROSBagException) as exc:
+        raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+    stamps, poses = [], []
+    with bag:
+        if endpoint_topic not in bag.get_type_and_topic_info().topics:
+            raise DataError(f"bag {path} has no topic {endpoint_topic}")
+        for _topic, msg, _t in bag.read_messages(topics=[endpoint_topic]):
+            p, q = msg.pose.position, msg.pose.orientation
+            stamps.append(msg.header.stamp.to_sec())
+            poses.append((p.x, p.y, p.z, q.w, q.x, q.y, q.z))
+    order = np.argsort(stamps, kind="stable")
+    return np.asarray(stamps)[order], np.asarray(poses, dtype=float).reshape(-1, 7)[order]

@@ -10,6 +10,9 @@ Parameters
     ``<state_path>.corrupt-<UTC time>`` with a warning and the critic starts with no counts.
 ~seed : int, default the settings' seed          seed of the sampled re-enactment targets
 ~graph_path : str, default ""                    a task graph JSON file (TaskGraph.save); "": the kitting graph
+~store_dir : str, default ""                     the learned graph's store (task.store.GraphStore): its current
+    revision is the graph, re-read whenever teaching writes a new one (so the next anomaly of a
+    taught pair is dispatched to its adaptive node by key)
 
 Provides
 --------
@@ -40,7 +43,7 @@ from .params import private_params
 __all__ = ["CriticService", "main", "OPTION_CHECKS"]
 
 OPTION_CHECKS = {"policies": lambda v, k: check_string(v, k), "state_path": lambda v, k: check_string(v, k),
-                 "graph_path": lambda v, k: check_string(v, k),
+                 "graph_path": lambda v, k: check_string(v, k), "store_dir": lambda v, k: check_string(v, k),
                  "seed": lambda v, k: check_number(v, k, 0, 2**32 - 1, integer=True)}
 
 
@@ -48,17 +51,38 @@ class CriticService:
     """The services' handlers around one :class:`~smach_recovery.recovery.RecoveryCritic` (one lock:
     rospy answers each service in its own thread)."""
 
-    def __init__(self, critic, info):
+    def __init__(self, critic, info, store=None):
         self.critic, self.info = critic, dict(info)
         self.lock = threading.Lock()
         self.requests = self.errors = 0
         self.decisions = {d: 0 for d in DECISIONS}
         self.restored = len(critic.counts())
+        self.store = store
+        self.revision = store.revision() if store is not None else None
+        self.reloads = 0
+
+    def refresh(self):
+        """Follow the store: a new revision (teaching added a node) replaces the critic's graph,
+        and the pairs of newly learned adaptive nodes start afresh."""
+        if self.store is None:
+            return
+        revision = self.store.revision()
+        if revision == self.revision:
+            return
+        old = set(self.critic.graph.nodes)
+        self.critic.graph = self.store.load()
+        self.revision = revision
+        self.reloads += 1
+        for name in sorted(set(self.critic.graph.nodes) - old):
+            if self.critic.graph.nodes[name].kind == "adaptive":
+                self.critic.adaptive_learned(name)
+                rospy.loginfo("recovery_critic: learned graph revision %d adds adaptive node '%s'", revision, name)
 
     def _answer(self, respond, fail):
         with self.lock:
             self.requests += 1
             try:
+                self.refresh()
                 return respond()
             except (SmachRecoveryError, ValueError, OSError) as exc:   # a bad request never takes the node down
                 self.errors += 1
@@ -87,7 +111,9 @@ class CriticService:
                       for (node, label), c in self.critic.counts().items()]
             return GetJsonResponse(json.dumps(dict(self.info, requests=self.requests, errors=self.errors,
                                                    decisions=self.decisions, restored_pairs=self.restored,
-                                                   counts=counts)))
+                                                   counts=counts, graph_revision=self.revision,
+                                                   graph_reloads=self.reloads,
+                                                   nodes=sorted(self.critic.graph.nodes))))
 
 
 def main():
@@ -97,6 +123,11 @@ def main():
         o = {k: OPTION_CHECKS[k](v, "~" + k) for k, v in o.items()}
         settings = load_recovery_settings(os.path.expanduser(o["policies"]) if o.get("policies") else None)
         graph = TaskGraph.load(os.path.expanduser(o["graph_path"])) if o.get("graph_path") else kitting_graph()
+        store = None
+        if o.get("store_dir"):
+            from ..task.store import GraphStore
+            store = GraphStore(os.path.expanduser(o["store_dir"]), warn=rospy.logwarn)
+            graph = store.load(default=lambda: graph)
         state_path = os.path.expanduser(o.get("state_path") or os.path.join(
             os.environ.get("ROS_HOME") or os.path.expanduser("~/.ros"), "smach_recovery", "recovery_critic_state.json"))
         critic = settings.critic(graph, seed=o.get("seed"), state_path=state_path, on_corrupt_state="move_aside",
@@ -106,7 +137,7 @@ def main():
         raise SystemExit(2)
     seed = o.get("seed", settings.seed)
     service = CriticService(critic, dict(state_path=state_path, graph=graph.name, policy_mode=settings.policy_mode,
-                                         seed=seed, max_rounds=settings.max_rounds))
+                                         seed=seed, max_rounds=settings.max_rounds), store=store)
     rospy.Service(names.RECOVERY_DECIDE, RecoveryDecision, service.decide)
     rospy.Service(names.RECOVERY_OUTCOME, RecoveryOutcome, service.outcome)
     rospy.Service("~stats", GetJson, service.stats)

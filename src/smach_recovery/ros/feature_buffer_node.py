@@ -23,6 +23,8 @@ overrides its value.
 ~max_age : float                       ... and one stamped more than this (s) before it (stamp 0 always)
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
+~store_dir : str, default ""           the learned task graph's store: adaptive nodes taught into it get
+                                       their conservative detectors (checked once a second)
 
 Subscribes
 ----------
@@ -45,6 +47,7 @@ message can stop a stream or the node.
 
 import json
 import logging
+import os
 import threading
 import time
 import traceback
@@ -258,9 +261,34 @@ class FeatureBufferNode:
                           flag.node, flag.stamp, flag.score, flag.threshold)
         del self.filter_times[:-5000]
 
-    def spin(self):
+    def follow_store(self, store):
+        """Adaptive nodes of the learned graph's current revision get their conservative
+        detectors (``NodeSpec.introspection_model``: the nominal root's model, a threshold set
+        when the node was taught); called about once a second."""
+        from ..task.adaptation import parse_conservative_reference
+
+        revision = store.revision()
+        if revision == getattr(self, "_store_revision", None) or self.bundle is None:
+            return
+        self._store_revision = revision
+        for spec in store.load().nodes.values():
+            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
+            parent = self.bundle.detectors.get(ref[0]) if ref is not None else None
+            if parent is not None and spec.node_id not in self.bundle.detectors:
+                self.online.detectors[spec.node_id] = parent.with_threshold(ref[1])
+                rospy.loginfo("introspection: adaptive node %d '%s' watched by node %d's model, threshold %.1f "
+                              "(learned graph revision %d)", spec.node_id, spec.name, ref[0], ref[1], revision)
+
+    def spin(self, store=None):
+        next_check = 0.0
         while not rospy.is_shutdown():
             t0 = time.perf_counter()
+            if store is not None and t0 >= next_check:
+                next_check = t0 + 1.0
+                try:
+                    self.follow_store(store)
+                except SmachRecoveryError as exc:
+                    self.log.warn("store", lambda: f"feature_buffer: learned graph store: {exc}")
             try:
                 self.step()
             except Exception:     # noqa: BLE001 -- the last guard of a node that must outlive any input
@@ -298,7 +326,12 @@ def main():
             bundle = IntrospectionBundle.load(models_dir)
         node = FeatureBufferNode(bundle=bundle, settings=load_settings(rospy.get_param("~settings", "")),
                                  **private_params(OPTION_CHECKS))
+        store_dir = rospy.get_param("~store_dir", "")
+        store = None
+        if store_dir:
+            from ..task.store import GraphStore
+            store = GraphStore(os.path.expanduser(str(store_dir)), warn=rospy.logwarn)
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)
-    node.spin()
+    node.spin(store)

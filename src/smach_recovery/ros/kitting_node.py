@@ -13,6 +13,15 @@ Parameters
                            classifies them, /recovery_critic/decide decides (task.recovery_state)
 ~modality : str            imperfect (the classifier's label) | perfect (the mock Baxter's ground truth,
                            /mock_baxter/anomaly_log, for flags that have one)
+~store_dir : str           the learned task graph's store (task.store.GraphStore): its current revision
+                           is the graph (else ~graph_path / the kitting graph), its skills join the
+                           library, and teaching writes there (default: none)
+~teach : bool              a persistent anomaly pauses the task for a demonstration through the teaching
+                           services (ros.teaching_service) and the learned adaptive node runs; needs
+                           ~store_dir (default false: teach halts, as before)
+~teach_timeout : float     s to wait for a demonstration (default 600)
+~models_dir : str          the introspection bundle, for the new node's conservative detector threshold
+                           from its demonstration (default: none)
 
 Uses: the trajectory action, the gripper service, /robot/limb/right/endpoint_state,
 tf2 object frames; publishes /smach_recovery/skill_tag.  With recovery: the flag topic, the
@@ -47,10 +56,23 @@ from .tf_frames import TfFrameSource
 __all__ = ["main", "run_kitting"]
 
 
-def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=None, modality=None):
+def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=None, modality=None,
+                store_dir=None, teach=False, teach_timeout=600.0, models_dir=None):
     r = ConfigReader(cfg, "task config")
     skills = SkillLibrary(skills_dir)
-    graph = TaskGraph.load(graph_path) if graph_path else kitting_graph()
+    default = (lambda: TaskGraph.load(graph_path)) if graph_path else kitting_graph
+    store = None
+    if store_dir:
+        from ..task.store import GraphStore, LayeredSkills
+        store = GraphStore(store_dir, warn=rospy.logwarn)
+        reused = store.exists()
+        graph = store.load(default=default)
+        skills = LayeredSkills(SkillLibrary(store.skills_path), skills)
+        adaptive = sorted(s.name for s in graph.nodes.values() if s.kind == "adaptive")
+        print(f"[graph] {'reusing the learned graph' if reused else 'a new learned-graph store'} {store.path}"
+              f" (revision {store.revision()}, {len(graph.nodes)} nodes, adaptive: {adaptive or 'none'})", flush=True)
+    else:
+        graph = default()
     robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
     frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
     runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
@@ -60,6 +82,14 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
     if opts["enabled"]:
         flags = _attach_recovery(runtime, robot, opts)
         runtime.verify_grasp = False     # the paper's stack: an empty grasp is the introspection's (NO)
+        if teach:
+            if store is None:
+                raise SmachRecoveryError("~teach needs ~store_dir: the learned node must be kept somewhere")
+            from ..task.adaptation import Teaching
+            from .teaching_service import RosTeachingOperator
+            operator = RosTeachingOperator(os.path.join(store.path, "demonstrations"), timeout=teach_timeout)
+            runtime.recovery.teaching = Teaching(graph, operator, store=store,
+                                                 introspection=_conservative_hook(graph, models_dir))
     wall0 = time.monotonic()
     outcome, ctx = run_graph(graph, runtime, objects_total or total)
     wall = time.monotonic() - wall0
@@ -81,7 +111,44 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
             item["true_label"] = true_label_of(float(stamp), truth)
     if flags is not None:
         summary["flag_watch"] = dict(runtime.recovery.watch.stats, rejected_malformed=flags.rejected)
+    teaching = runtime.recovery.teaching if runtime.recovery is not None else None
+    summary["teachings"] = list(teaching.log) if teaching is not None else []
+    summary["adaptive_nodes"] = sorted(s.name for s in graph.nodes.values() if s.kind == "adaptive")
+    summary["graph_revision"] = store.revision() if store is not None else None
+    summary["graph_store"] = store.path if store is not None else None
     return summary
+
+
+def _conservative_hook(graph, models_dir):
+    """Teaching's introspection hook: the new node's conservative threshold under its nominal
+    root's detector, placed on the demonstration bag's features (None without a bundle)."""
+    if not models_dir:
+        return None
+    from ..introspection.bundle import IntrospectionBundle
+    from ..introspection.features import default_spec
+    from ..task.adaptation import conservative_reference
+    from .bag_reading import open_bag, read_trial_streams
+    from .trial_extract import features_from_streams
+
+    bundle = IntrospectionBundle.load(os.path.expanduser(models_dir))
+
+    def hook(_request, demo, spec):
+        root = graph.nominal_root(spec.name).node_id
+        det = bundle.detectors.get(root)
+        if det is None:
+            return None
+        rows = None
+        try:
+            with open_bag(demo.source) as (bag, _note):
+                streams = read_trial_streams(bag)
+            (_t, rows), _stats = features_from_streams(default_spec(), streams)
+        except (SmachRecoveryError, OSError, AttributeError, KeyError, ValueError) as exc:
+            rospy.logwarn("teaching: no features from %s (%s): the threshold is set without them", demo.source, exc)
+        threshold = det.conservative(0.5, rows).threshold
+        rospy.loginfo("teaching: adaptive node %d watched by node %d's model, threshold %.1f", spec.node_id, root,
+                      threshold)
+        return conservative_reference(root, threshold)
+    return hook
 
 
 def _attach_recovery(runtime, robot, opts):
@@ -129,7 +196,11 @@ def main():
         objects_total = rospy.get_param("~objects_total", None)
         recovery = rospy.get_param("~recovery", None)
         modality = rospy.get_param("~modality", "") or None
-        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total, recovery, modality)
+        store_dir = os.path.expanduser(rospy.get_param("~store_dir", "") or "") or None
+        summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total, recovery, modality,
+                              store_dir=store_dir, teach=bool(rospy.get_param("~teach", False)),
+                              teach_timeout=float(rospy.get_param("~teach_timeout", 600.0)),
+                              models_dir=rospy.get_param("~models_dir", "") or None)
     except KeyError as exc:
         rospy.logfatal("kitting_task: missing required parameter %s", exc)
         raise SystemExit(2)
