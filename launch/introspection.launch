@@ -35,6 +35,7 @@
         name="anomaly_classification" output="log" respawn="true" respawn_delay="1">
     <param name="settings" value="$(arg settings)"/>
     <param name="models_dir" value="$(arg models_dir)"/>
+    <param name="store_dir" value="$(arg store_dir)"/>
     <param name="redis_port" value="$(arg redis_port)" type="int"/>
     <param if="$(eval rate != '')" name="rate" value="$(arg rate)" type="double"/>
     <param if="$(eval max_wait != '')" name="max_wait" value="$(arg max_wait)" type="double"/>

@@ -157,20 +157,23 @@ class ForwardGradientDetector:
 
     def conservative(self, factor=0.5, demonstration=None):
         """A fresh detector on the same model for an adaptive node without a nominal model of
-        its own (docs/recovery.md, "Introspection of adaptive nodes"): its threshold is the lower
-        of this one and the smallest windowed ∇L of ``demonstration`` (the feature rows recorded
-        while the operator demonstrated the node: its motion is not this node's, and the model
-        must not flag the difference), ``factor * |threshold|`` further below.  Only a much
-        larger drop -- a collision, a slip -- still flags."""
+        its own (docs/recovery.md, "Introspection of an adaptive node"): the paper's rule, min ∇L
+        minus ``factor`` (1/2) of the range, applied to the one ``demonstration`` (the feature
+        rows recorded while the operator demonstrated the node -- its motion is not this
+        node's, and the model must not flag the difference), never above this node's own
+        threshold and at least ``factor * |threshold|`` below the lower of the two.  Without a
+        demonstration: ``threshold - factor * |threshold|``.  Only a much larger drop -- a
+        collision, a slip -- still flags."""
         if not (factor >= 0.0 and np.isfinite(factor)):
             raise ConfigError(f"conservative factor must be a finite number >= 0, got {factor!r}")
-        base = self.threshold
+        base, margin = self.threshold, float(factor) * abs(self.threshold)
         if demonstration is not None and len(demonstration) > blind_steps(self.warmup, self.window) + 1:
             grads = nominal_gradients(self.model, [demonstration], self.warmup, self.window)[0]
             grads = grads[np.isfinite(grads)]
             if len(grads):
                 base = min(base, float(grads.min()))
-        return self.with_threshold(base - float(factor) * abs(self.threshold))
+                margin = max(margin, float(factor) * float(grads.max() - grads.min()))
+        return self.with_threshold(base - margin)
 
     def with_threshold(self, threshold):
         """A fresh detector on the same model with another threshold."""

@@ -6,6 +6,7 @@ Defaults come from the settings file (``config/introspection.yaml``: ``features.
 ``buffer``, ``classification``); a ``~param`` that is set overrides its value.
 
 ~models_dir : str (required)      an introspection bundle (smach_recovery.introspection.bundle)
+~store_dir : str, default ""      the learned task graph's store: flags of its adaptive nodes are classified too
 ~settings : str, default config/introspection.yaml   introspection settings file
 ~rate : float                     feature rate of the buffer (Hz)
 ~redis_host, ~redis_port, ~redis_key   the feature buffer (as the feature_buffer node)
@@ -22,6 +23,7 @@ Provides
 
 import json
 import math
+import os
 import threading
 import time
 
@@ -71,7 +73,8 @@ class ClassificationService:
     should re-run less, raises it for one that must never ignore a collision."""
 
     def __init__(self, bundle, buffer, pre, post, rate, max_wait=None, min_coverage=None,
-                 clock=None, sleep=None, is_shutdown=None, return_tail=0.25, false_alarm_min_confidence=None):
+                 clock=None, sleep=None, is_shutdown=None, return_tail=0.25, false_alarm_min_confidence=None,
+                 store=None):
         if max_wait is None or min_coverage is None:
             c = load_settings().classification
             max_wait = c.max_wait if max_wait is None else max_wait
@@ -83,6 +86,9 @@ class ClassificationService:
         if false_alarm_min_confidence is not None and bundle.classifier is not None:
             bundle.classifier.false_alarm_min_confidence = false_alarm_min_confidence   # validated there
         self.known_nodes = set(int(n) for n in bundle.detectors)
+        self.store = store                  # the learned graph's store: adaptive nodes become known
+        self.adaptive = {}                  # adaptive node id -> its conservative detector
+        self._store_revision = None
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
         self.return_tail = float(return_tail)
@@ -91,6 +97,26 @@ class ClassificationService:
         self.end_to_end = []        # ms from the clock passing t + post to the answer (adds the feature lag)
         self.requests = 0
         self.errors = 0
+
+    def _follow_store(self):
+        """Adaptive nodes of the learned graph's current revision: classified with the shared class
+        models, their end statistic from their conservative detector (the nominal root's model)."""
+        if self.store is None:
+            return
+        from ..task.adaptation import parse_conservative_reference
+
+        revision = self.store.revision()
+        if revision == self._store_revision:
+            return
+        if not self.store.exists():           # nothing taught yet
+            return
+        self._store_revision = revision
+        for spec in self.store.load().nodes.values():
+            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
+            parent = self.bundle.detectors.get(ref[0]) if ref is not None else None
+            if parent is not None:
+                self.adaptive[spec.node_id] = parent.with_threshold(ref[1])
+                self.known_nodes.add(spec.node_id)
 
     def handle(self, req):
         self.requests += 1
@@ -107,6 +133,7 @@ class ClassificationService:
         if self.bundle.classifier is None:
             raise ValueError("the introspection bundle has no class models")
         node = int(req.node_id)
+        self._follow_store()
         if node < 0 or (node > 0 and self.known_nodes and node not in self.known_nodes):
             raise ValueError(f"unknown node {node}: the bundle has models for nodes {sorted(self.known_nodes)} "
                              f"(0 = not given)")
@@ -120,7 +147,7 @@ class ClassificationService:
         # score the window while it arrives: every ~20 ms read the new rows and feed the
         # class filters, so once the post-window is in only its last rows remain
         session = self.bundle.classifier.session()
-        tail = _NodeTail(self.bundle.detectors.get(node), node, self.return_tail, self.rate)
+        tail = _NodeTail(self.bundle.detectors.get(node) or self.adaptive.get(node), node, self.return_tail, self.rate)
         session = _Both(session, tail)
         cursor = t - self.pre            # rows with stamp >= cursor are still to feed
         n_rows = 0
@@ -254,9 +281,14 @@ def main():
         pre, post = o["pre"], o["post"]
         buffer = RedisFeatureBuffer(int(bundle.manifest["dim"]), key=o["redis_key"], host=o["redis_host"],
                                     port=o["redis_port"])
+        store_dir = rospy.get_param("~store_dir", "")
+        store = None
+        if store_dir:
+            from ..task.store import GraphStore
+            store = GraphStore(os.path.expanduser(str(store_dir)), warn=rospy.logwarn)
         service = ClassificationService(bundle, buffer, pre, post, rate=o["rate"], max_wait=o["max_wait"],
                                         min_coverage=o["min_coverage"],
-                                        false_alarm_min_confidence=o["false_alarm_min_confidence"])
+                                        false_alarm_min_confidence=o["false_alarm_min_confidence"], store=store)
     except KeyError as exc:
         rospy.logfatal("anomaly_classification: missing required parameter %s", exc)
         raise SystemExit(2)

@@ -270,6 +270,8 @@ class FeatureBufferNode:
         revision = store.revision()
         if revision == getattr(self, "_store_revision", None) or self.bundle is None:
             return
+        if not store.exists():                # nothing taught yet
+            return
         self._store_revision = revision
         for spec in store.load().nodes.values():
             ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None

@@ -163,7 +163,8 @@ def _attach_recovery(runtime, robot, opts):
             return true_label_of(float(flag.stamp), [{"onset": a["stamp"], "label": a["label"]} for a in truth])
     runtime.recovery = RecoveryRuntime(
         watch=watch, classifier=ClassificationClient(), critic=CriticClient(), modality=opts["modality"],
-        oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"], hold_timeout=opts["hold_timeout"],
+        oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"],
+        max_resumes_in_a_row=opts["max_resumes_in_a_row"], hold_timeout=opts["hold_timeout"],
         retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event,
         store_false_alarm=lambda flag, c: flags.false_alarms.append(
             {"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id), "window_rows": int(c.window_rows)}))

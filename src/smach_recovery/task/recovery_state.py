@@ -11,7 +11,8 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    failed recovery, never a default label;
 2. halts when the current object already had ``max_rounds_per_object`` recovery rounds since
    its last resolved one (a flagged node reaching its milestone is progress and resets the count;
-   rounds without it are a loop that is not converging);
+   rounds without it are a loop that is not converging); a resumed false alarm is not a round, but
+   more than ``max_resumes_in_a_row`` of them without any node reaching its milestone halt too;
 3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
    ``reenact`` / ``adapt`` go to the target node (which then starts from where the arm stopped,
    its goal from the goal rules now; a grasping node re-opens the gripper first), ``resume``
@@ -83,6 +84,7 @@ class RecoveryRuntime:
     modality: str = "imperfect"
     oracle: Optional[Callable[[AnomalyFlag], Optional[str]]] = None
     max_rounds_per_object: int = 3
+    max_resumes_in_a_row: int = 5        # false alarms resumed without a node reaching its milestone
     hold_timeout: float = 30.0
     retry_period: float = 1.0
     clock: Callable[[], float] = None
@@ -107,6 +109,7 @@ class RecoveryRuntime:
     def node_succeeded(self, node, ctx):
         """``node`` reached its milestone: the recovery of its anomaly (if any) is resolved -- and,
         for an adaptive node, its parents' (the adaptive node reached their milestone for them)."""
+        ctx.resumes_in_a_row = 0
         for name, node_id in getattr(node, "lineage", None) or [(node.name, node.node_id)]:
             label = ctx.unresolved.pop(name, None)
             for event in ctx.recoveries:
@@ -238,6 +241,16 @@ class AnomalyHandling(smach.State):
     def _dispatch(self, ctx, anomaly, flag, c, d, label, rec):
         node = anomaly["node"]
         if d.action == "resume":
+            # a false alarm is not a recovery round (the cap on those counts recoveries that do
+            # not converge); a robot that keeps resuming without a milestone stops all the same
+            ctx.rounds_this_object -= 1
+            ctx.resumes_in_a_row += 1
+            if ctx.resumes_in_a_row > rec.max_resumes_in_a_row:
+                ctx.recoveries[-1]["reason"] = (f"{ctx.resumes_in_a_row} false alarms resumed in a row without a "
+                                                f"node reaching its milestone (max_resumes_in_a_row "
+                                                f"{rec.max_resumes_in_a_row})")
+                ctx.recoveries[-1]["decision"] = HALT
+                return HALT
             ctx.recoveries[-1]["result"] = "resumed"
             if anomaly.get("goal") is not None:
                 ctx.resume[d.target] = anomaly["goal"]

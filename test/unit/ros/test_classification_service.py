@@ -184,3 +184,32 @@ def test_an_operator_can_set_how_sure_a_false_alarm_must_be():
     with pytest.raises(ValueError, match="false_alarm_min_confidence"):
         ClassificationService(bundle, None, pre=2.0, post=2.0, rate=RATE, max_wait=1.0, min_coverage=0.5,
                               false_alarm_min_confidence=2.0)
+
+
+def test_flags_of_an_adaptive_node_are_classified_once_the_store_has_it(tmp_path):
+    from smach_recovery.task.adaptation import conservative_reference
+    from smach_recovery.task.kitting import kitting_graph
+    from smach_recovery.task.store import GraphStore
+
+    class Det:
+        threshold = -80.0
+
+        def with_threshold(self, threshold):
+            out = Det()
+            out.threshold = threshold
+            return out
+
+    store = GraphStore(tmp_path / "learned")
+    clock = Clock(100.0)
+    bundle = SimpleNamespace(detectors={4: Det()},
+                             classifier=AnomalyClassifier({"HC": Model(0.0), "TC": Model(1.0)}))
+    svc = ClassificationService(bundle, Buffer(clock, start=90.0), pre=2.0, post=2.0, rate=RATE, max_wait=1.0,
+                                clock=clock, sleep=clock.sleep, is_shutdown=lambda: False, store=store)
+    answer = svc.handle(SimpleNamespace(anomaly_start_time_in_secs=97.0, node_id=6))
+    assert not answer.ok and "unknown node 6" in answer.message            # not taught yet
+    g = kitting_graph()
+    spec = g.add_adaptive("move_to_box", "WC", "over_the_flap", [0, 0, 0, 1, 0, 0, 0])
+    spec.introspection_model = conservative_reference(4, -413.5)
+    store.save(g)
+    svc._follow_store()
+    assert 6 in svc.known_nodes and svc.adaptive[6].threshold == -413.5   # node 4's model, its own threshold

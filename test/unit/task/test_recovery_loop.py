@@ -196,3 +196,17 @@ def test_flag_watch_trips_only_for_the_armed_node():
 def test_flag_rejects_a_non_finite_stamp():
     with pytest.raises(ValueError, match="finite"):
         AnomalyFlag(float("nan"), 1, 0.0, 0.0)
+
+
+def test_resumed_false_alarms_are_not_recovery_rounds_but_a_storm_of_them_halts():
+    # three false alarms resumed on the way to the box, then a real push: still recovered (the
+    # per-object cap of 3 counts recoveries, not resumes)
+    sm, ud, ctx, robot, _, stored = machine([(4, 0), (4, 1), (4, 2), (4, 3)],
+                                            [("unknown", True)] * 3 + ["HC"], cap=3)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [e["decision"] for e in ctx.recoveries] == ["resume"] * 3 + ["reenact"] and len(stored) == 3
+    # false alarms without end: after max_resumes_in_a_row (5) resumes with no milestone, halt
+    sm, ud, ctx, robot, _, _ = machine([(4, v) for v in range(10)], [("unknown", True)] * 10, cap=3)
+    assert sm.execute(ud) == TASK_FAILED
+    assert [e["decision"] for e in ctx.recoveries] == ["resume"] * 5 + ["halt"]
+    assert "max_resumes_in_a_row 5" in ctx.recoveries[-1]["reason"]
