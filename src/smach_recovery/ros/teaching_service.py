@@ -171,14 +171,12 @@ class RosTeachingOperator:
 def _wait_for_recorder(topic, proc, timeout=10.0):
     """True once a ``rosbag record`` node subscribes to ``topic`` (the operator must not move
     before the recording runs); False on a timeout or when rosbag exited."""
-    import rosgraph
-
-    master = rosgraph.Master(rospy.get_name())
+    master = rospy.get_master()
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
         try:
-            _pubs, subs, _srvs = master.getSystemState()
-        except (OSError, rosgraph.MasterError):
+            _code, _msg, (_pubs, subs, _srvs) = master.getSystemState()
+        except (OSError, ValueError, TypeError):
             subs = []
         for name, nodes in subs:
             if name == topic and any(n.startswith("/record_") for n in nodes):

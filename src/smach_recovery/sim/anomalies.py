@@ -214,6 +214,7 @@ class AnomalyInjector:
         self.next_time = math.inf
         self._flap_node = None
         self._flap_params = None           # the standing flap's WC parameters (re-recorded on re-runs)
+        self._tc_standing = None           # (node, neighbour, params) of a TC neighbour left standing
         self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
         # what each anomaly class (ANOMALY_KINDS) does to the world
         self._injectors = {"HC": self._inject_hc, "TC": self._inject_tc, "OS": self._inject_os,
@@ -232,6 +233,19 @@ class AnomalyInjector:
                 self.sim.world.set_box_flap(side, 0.0)
             self._flap_node = None
             self._flap_params = None
+        if self._tc_standing is not None and tag == self._tc_standing[0]:
+            node, name, params = self._tc_standing
+            obj = self.sim.world.objects[name]
+            target = params.get("target")
+            if obj.status in (IN_BIN, ON_TABLE) and target in self.sim.world.objects and \
+                    self.sim.world.objects[target].status in (IN_BIN, ON_TABLE) and \
+                    float(np.linalg.norm(obj.pose[:2] - np.asarray(params["neighbour_xy"], float))) < 0.01:
+                # the neighbour still stands where a finger lands on it: a persistent tool collision
+                self.squish_armed = True
+                self._contact_onset("TC", tag, dict(params, cause_time=t, persisting=True), tool_only=True,
+                                    on_timeout=None)
+            else:
+                self._tc_standing = None
         if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None:
             # the flap left standing is still in the way: the node met it, and every re-run of it
             # that meets it again is another wall collision (a persistent one, paper Exp. 4)
@@ -477,6 +491,8 @@ class AnomalyInjector:
                         self._contact_onset("TC", node, params, tool_only=True)
                         if self.cfg.tc_transient:
                             self._clear_when_backed_off(name, top)
+                        else:                    # it stays: every re-run of the descent meets it
+                            self._tc_standing = (node, name, {k: v for k, v in params.items() if k != "cause_time"})
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
 
