@@ -54,7 +54,9 @@ cell:
 recovery:                  # the recovery loop (task.recovery_state; docs/recovery.md)
   enabled: false           # kitting_task ~recovery / kitting_demo.launch recovery:= override it
   modality: imperfect      # imperfect: the classifier's label; perfect: the mock's true class (a flag that has one)
-  max_rounds_per_object: 3 # recovery rounds for one object before the task halts (never a loop)
+  max_rounds_per_object: 4 # recovery rounds for one object before the task halts (never a loop): the critic
+                           # makes a pair persistent after 2 unresolved re-enactments, so 4 leaves room for
+                           # one misread label before the teach (3 halted those: Exp. 4b, docs/recovery.md)
   max_resumes_in_a_row: 5  # false alarms resumed with no node reaching its milestone before the task halts
   hold_timeout: 30.0       # s the robot holds while the classifier / critic service is away, then halts
   retry_period: 1.0        # s between retries of an unavailable service

@@ -102,4 +102,6 @@ def test_evaluate_recovery_bad_bait_or_nothing_to_run(tmp_path):
                      "--bait must be in [0, 100]")
     assert_error(run_cli("evaluate", "recovery", "--exp", 3, "--seed", 0, "--out", out, "--trials-per-cell", 0,
                          "--nominal", 0), "nothing to run")
+    assert_error(run_cli("evaluate", "recovery", "--exp", "4b", "--seed", 0, "--out", out, "--trials", 0),
+                 "--trials must be >= 1")
     assert not out.exists()

@@ -39,7 +39,10 @@ def add_parser(sub):
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     r = s.add_parser("recovery", help="re-enactment success with the recovery loop (paper Exp. 3) on batch trials")
-    r.add_argument("--exp", type=int, choices=[3], required=True, help="the paper's experiment (3: re-enactment)")
+    r.add_argument("--exp", choices=["3", "4b"], required=True,
+                   help="the paper's experiment: 3 re-enactment of accidental anomalies; 4b adaptation to a "
+                        "persistent wall collision (teaching by the scripted operator inside each trial)")
+    r.add_argument("--trials", type=int, default=8, help="--exp 4b: trials per modality (default 8)")
     r.add_argument("--seed", type=int, required=True, help="root seed (world seeds, the critic's draws)")
     r.add_argument("--out", required=True, help="output directory (metrics.json; trials cached in OUT/trials)")
     r.add_argument("--trials-per-cell", type=int, default=8,
@@ -103,6 +106,35 @@ def run(args):
     return _run_introspection(args)
 
 
+def _run_adaptation(args, say):
+    from ..errors import SmachRecoveryError
+    from ..experiments.adaptation_eval import evaluate_adaptation
+
+    if args.trials < 1:
+        print("error: --trials must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        m = evaluate_adaptation(args.exp, args.seed, args.out, trials=args.trials, skills_dir=args.skills,
+                                bundle_dir=args.bundle, log=say)
+    except (SmachRecoveryError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"Exp. {args.exp} (mock world, batch simulator; the paper's column is its real Baxter):")
+    print("| modality | succeeded | 95 % interval | paper | teachings (learned / refused demos) | adapt dispatches "
+          "| adaptive executions | adaptive-node flags (false alarms) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for mod, v in m["modalities"].items():
+        lo, hi = v["wilson95"] or (None, None)
+        print(f"| {mod} | {v['succeeded']}/{v['trials']} = {100 * v['success_rate']:.1f} % | "
+              f"[{100 * lo:.0f}, {100 * hi:.0f}] | {v['paper_rate']} % | {v['teachings']} ({v['learned']} / "
+              f"{v['refused_demonstrations']}) | {v['adapt_dispatches']} | {v['adaptive_executions']} | "
+              f"{v['adaptive_flags']} ({v['adaptive_false_alarms']}) |")
+        for f in v["failures"]:
+            print(f"  FAILED {f['name']}: {f['error']} ({f['objects_in_box']} in the box)")
+    print(f"wrote {args.out}/metrics.json ({m['wall_seconds']} s)")
+    return 0
+
+
 def _run_recovery(args):
     import json
     import os
@@ -116,6 +148,8 @@ def _run_recovery(args):
     def say(msg):
         print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
 
+    if args.exp == "4b":
+        return _run_adaptation(args, say)
     if args.trials_per_cell < 0 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:
         print("error: --jobs must be >= 1, --trials-per-cell, --baseline-per-cell and --nominal >= 0",
               file=sys.stderr)

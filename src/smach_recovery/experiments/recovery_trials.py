@@ -38,7 +38,7 @@ def _executions(tag_log, t_end):
 
 
 def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
-                       objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=3,
+                       objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=4,
                        hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
                        store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.

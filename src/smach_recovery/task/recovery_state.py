@@ -83,7 +83,7 @@ class RecoveryRuntime:
     critic: object
     modality: str = "imperfect"
     oracle: Optional[Callable[[AnomalyFlag], Optional[str]]] = None
-    max_rounds_per_object: int = 3
+    max_rounds_per_object: int = 4
     max_resumes_in_a_row: int = 5        # false alarms resumed without a node reaching its milestone
     hold_timeout: float = 30.0
     retry_period: float = 1.0

@@ -1,0 +1,136 @@
+"""``evaluate recovery --exp 4b``: adaptation to a persistent anomaly in the batch world (paper, Exp. 4).
+
+Exp. 4b (paper: a tall object that keeps hitting the box wall during move-to-box; the operator
+teaches lifting over the wall): every trial carries two objects, and the co-worker leaves a box
+flap standing where each object crosses the wall (move-to-box visits 0 and 3 -- the first
+object's two re-enactments are visits 1 and 2).  The robot starts with the nominal graph (a
+store of its own per trial), so each trial must: flag the wall collision, re-enact it twice
+(it persists), pause and learn an adaptive node from the scripted operator's one demonstration,
+run it, and -- for the second object -- dispatch to it by key.  A trial succeeds when the task
+ends ``task_done`` with both objects really in the box (the simulator's ground truth).
+
+Per modality (``perfect`` / ``imperfect`` classification) ``metrics.json`` holds the success
+count with its Wilson 95 % interval, how many teachings were needed (and refused
+demonstrations), how often the second collision went to the adaptive node (``adapt``), the
+adaptive node's executions and flags (identification on adaptive nodes: a flag there with no
+true anomaly is a false alarm), and the failures with their reasons.  Trials are cached in
+``OUT/trials`` (one JSON per trial, keyed by its spec).
+
+Exp. 4a (a neighbour so close that a finger keeps hitting it at pick) and 4c (an object already
+in the place slot) are not here yet: in the MuJoCo world the first finger contact moves the
+neighbour, and re-enactment then succeeds (docs/recovery.md, "Still missing").
+"""
+
+import dataclasses
+import os
+import shutil
+import time
+
+from ..io import read_json, write_json
+from .plan import COWORKERS, trial_configs, trial_seed
+from .recovery_eval import wilson
+
+__all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics", "PAPER_EXP4", "ADAPTATION_EXPERIMENTS"]
+
+#: the paper's Exp. 4 adaptive recovery (real Baxter, %)
+PAPER_EXP4 = {"perfect": 85.0, "imperfect": 77.5}
+#: experiments this module runs: name -> (anomaly entries (kind, node, visit), objects)
+ADAPTATION_EXPERIMENTS = {"4b": ((("WC", 4, 0), ("WC", 4, 3)), 2)}
+SCHEMA_VERSION = 1
+
+
+def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfect")):
+    if exp not in ADAPTATION_EXPERIMENTS:
+        raise ValueError(f"adaptation experiment must be one of {sorted(ADAPTATION_EXPERIMENTS)}, got {exp!r}")
+    entries, objects = ADAPTATION_EXPERIMENTS[exp]
+    specs = []
+    for i in range(int(trials)):
+        base = {"kind": "anomaly", "exp": exp, "scenario_index": 6, "coworker": i % len(COWORKERS),
+                "seed": trial_seed(seed, 40, i), "index": i, "objects": objects,
+                "entries": [list(e) for e in entries]}
+        for m in modalities:
+            specs.append(dict(base, name=f"exp{exp}_{i:03d}_{m}", modality=m))
+    return specs
+
+
+def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
+    """One trial of ``spec`` in this process, quietly, learning into ``store_dir`` (emptied first)."""
+    import logging
+
+    from ..introspection.bundle import IntrospectionBundle
+    from ..recovery import load_recovery_settings
+    from ..task.runner import quiet_smach
+    from .recovery_trials import run_recovery_trial
+
+    logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
+    quiet_smach()
+    sim_cfg, task_cfg = trial_configs(spec)
+    plan = dataclasses.replace(sim_cfg.anomalies, enabled=True, scenario="list",
+                               entries=[tuple(e) for e in spec["entries"]])
+    sim_cfg = dataclasses.replace(sim_cfg, anomalies=plan)
+    shutil.rmtree(store_dir, ignore_errors=True)
+    return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
+                              load_recovery_settings(), spec["name"], objects_total=spec["objects"],
+                              critic_seed=critic_seed, sim_limit=150.0 + 60.0 * spec["objects"],
+                              store_dir=store_dir, teach=True)
+
+
+def adaptation_metrics(records):
+    """Per modality: success, teachings, adapt dispatches, adaptive-node flags, failures."""
+    out = {}
+    for m in sorted({r["modality"] for r in records}):
+        rs = [r for r in records if r["modality"] == m]
+        ok = sum(1 for r in rs if r["success"])
+        taught = [t for r in rs for t in r.get("teachings", [])]
+        adaptive_ids = {}
+        for r in rs:
+            for t in r.get("teachings", []):
+                if t.get("node_id"):
+                    adaptive_ids.setdefault(r["name"], set()).add(int(t["node_id"]))
+        executions = sum(sum(1 for e in r["executions"] if e[0] in adaptive_ids.get(r["name"], ())) for r in rs)
+        flags = [f for r in rs for f in r["flags"] if int(f["node_id"]) in adaptive_ids.get(r["name"], ())]
+        out[m] = {
+            "trials": len(rs), "succeeded": ok, "success_rate": round(ok / len(rs), 4) if rs else None,
+            "wilson95": wilson(ok, len(rs)),
+            "teachings": len(taught), "learned": sum(1 for t in taught if t.get("node")),
+            "refused_demonstrations": sum(len(t.get("refused") or []) for t in taught),
+            "trials_that_taught": sum(1 for r in rs if r.get("teachings")),
+            "adapt_dispatches": sum(1 for r in rs for e in r["recoveries"] if e.get("decision") == "adapt"),
+            "adaptive_executions": executions,
+            "adaptive_flags": len(flags),
+            "adaptive_false_alarms": sum(1 for f in flags if f.get("true_label") is None),
+            "adaptive_true_flags": sum(1 for f in flags if f.get("true_label") is not None),
+            "paper_rate": PAPER_EXP4.get(m),
+            "failures": [{"name": r["name"], "error": r["error"], "objects_in_box": r["objects_in_box"]}
+                         for r in rs if not r["success"]],
+        }
+    return out
+
+
+def evaluate_adaptation(exp, seed, out_dir, trials=8, skills_dir=None, bundle_dir=None, modalities=("perfect", "imperfect"),
+                        log=print):
+    """Run (or reuse from ``OUT/trials``) every planned trial; writes and returns ``metrics.json``."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    skills_dir = skills_dir or os.path.join(root, "test", "data", "skills")
+    bundle_dir = bundle_dir or os.path.join(root, "test", "data", "introspection_bundle")
+    trials_dir = os.path.join(out_dir, "trials")
+    os.makedirs(trials_dir, exist_ok=True)
+    t0 = time.perf_counter()
+    records = []
+    for spec in plan_adaptation_trials(exp, seed, trials, modalities):
+        path = os.path.join(trials_dir, f"{spec['name']}.json")
+        rec = read_json(path, "trial record") if os.path.exists(path) else None
+        if rec is None or rec.get("spec") != spec:
+            rec = run_adaptation_spec(spec, skills_dir, bundle_dir, os.path.join(out_dir, "stores", spec["name"]),
+                                      critic_seed=spec["index"])
+            rec["spec"] = spec
+            write_json(path, rec)
+        records.append(rec)
+        log(f"{spec['name']}: {'ok' if rec['success'] else 'FAILED'} ({rec['objects_in_box']}/{spec['objects']} in the box, "
+            f"{len(rec.get('teachings', []))} teaching(s), decisions "
+            f"{[e.get('decision') for e in rec['recoveries']]}){'' if rec['success'] else ': ' + str(rec['error'])}")
+    metrics = {"schema_version": SCHEMA_VERSION, "experiment": f"exp{exp}", "seed": int(seed), "trials": int(trials),
+               "world": "mock world (batch simulator, MuJoCo)", "skills": skills_dir, "bundle": bundle_dir,
+               "wall_seconds": round(time.perf_counter() - t0, 1), "modalities": adaptation_metrics(records)}
+    write_json(os.path.join(out_dir, "metrics.json"), metrics)
+    return metrics
