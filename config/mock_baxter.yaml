@@ -173,6 +173,8 @@ anomalies:                        # scripted co-worker's anomalies (sim/anomalie
   tc_delay: [0.0, 0.15]           # the co-worker places the neighbour early in the descent
   tc_overlap: [0.006, 0.012]      # m the neighbour reaches past the finger's centre line (capped by the target)
   tc_transient: true              # accidental: once the robot backs off, the co-worker takes the neighbour away (back later)
+  wc_flap_stays: false            # false: the co-worker folds a raised flap back at the next move-to-pre-pick; true: it
+                                  # stays for the whole run (a wall every later object meets: persistent, Exp. 4b)
   os_delay: [0.4, 0.8]            # late enough that the second before the slip is all holding
   os_grip_ratio: [0.7, 1.05]      # grip friction / what the object's weight needs (< 1 slips at once; > 1 on the move's inertia)
   no_delay: [0.2, 0.8]

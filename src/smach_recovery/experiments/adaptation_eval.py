@@ -1,9 +1,13 @@
 """``evaluate recovery --exp 4b``: adaptation to a persistent anomaly in the batch world (paper, Exp. 4).
 
 Exp. 4b (paper: a tall object that keeps hitting the box wall during move-to-box; the operator
-teaches lifting over the wall): every trial carries two objects, and the co-worker leaves a box
-flap standing where each object crosses the wall (move-to-box visits 0 and 3 -- the first
-object's two re-enactments are visits 1 and 2).  The robot starts with the nominal graph (a
+teaches lifting over the wall): every trial carries two objects, and the co-worker raises a box
+flap where the first object crosses the wall (move-to-box visit 0; it stays while the robot
+re-enacts and is folded back when the arm leaves for the next object) and raises it again for the
+second object (visit 3 or 4: the first object's re-enactments before the teaching are visits 1-2,
+or 1-3 after a misread label).  A flap left standing for the whole run
+(``anomalies.wc_flap_stays``) also blocks the way out of the box after place, which the operator
+has no demonstration for.  The robot starts with the nominal graph (a
 store of its own per trial), so each trial must: flag the wall collision, re-enact it twice
 (it persists), pause and learn an adaptive node from the scripted operator's one demonstration,
 run it, and -- for the second object -- dispatch to it by key.  A trial succeeds when the task
@@ -35,7 +39,7 @@ __all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics"
 #: the paper's Exp. 4 adaptive recovery (real Baxter, %)
 PAPER_EXP4 = {"perfect": 85.0, "imperfect": 77.5}
 #: experiments this module runs: name -> (anomaly entries (kind, node, visit), objects)
-ADAPTATION_EXPERIMENTS = {"4b": ((("WC", 4, 0), ("WC", 4, 3)), 2)}
+ADAPTATION_EXPERIMENTS = {"4b": ((("WC", 4, 0), ("WC", 4, 3), ("WC", 4, 4)), 2)}
 SCHEMA_VERSION = 1
 
 

@@ -228,7 +228,7 @@ class AnomalyInjector:
         self.squish_armed = False
         if tag <= 0:
             return
-        if tag == 1 and self.sim.world.flaps and self._flap_node is not None:
+        if tag == 1 and self.sim.world.flaps and self._flap_node is not None and not self.cfg.wc_flap_stays:
             for side in list(self.sim.world.flaps):       # the co-worker folds the flap back
                 self.sim.world.set_box_flap(side, 0.0)
             self._flap_node = None

@@ -490,6 +490,7 @@ class AnomalyConfig(_Section):
     tc_delay: Tuple[float, float] = (0.0, 0.15)
     tc_overlap: Tuple[float, float] = (0.006, 0.012)
     tc_transient: bool = True
+    wc_flap_stays: bool = False
     os_delay: Tuple[float, float] = (0.4, 0.8)
     os_grip_ratio: Tuple[float, float] = (0.7, 1.05)
     no_delay: Tuple[float, float] = (0.2, 0.8)
@@ -523,6 +524,7 @@ class AnomalyConfig(_Section):
         "tc_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "tc_overlap": lambda v, k: _interval(v, k, 0.0, 0.012),
         "tc_transient": _boolean,
+        "wc_flap_stays": _boolean,
         "os_delay": lambda v, k: _interval(v, k, 0.0, 1.0),
         "os_grip_ratio": lambda v, k: _interval(v, k, 0.0, 10.0),
         "no_delay": lambda v, k: _interval(v, k, 0.0, 1.0),

@@ -5,11 +5,11 @@ import pytest
 from smach_recovery.experiments.adaptation_eval import adaptation_metrics, plan_adaptation_trials
 
 
-def test_the_plan_pairs_modalities_on_one_world_and_leaves_flaps_at_both_crossings():
+def test_the_plan_pairs_modalities_on_one_world_and_raises_the_flap_for_both_objects():
     specs = plan_adaptation_trials("4b", seed=2, trials=3)
     assert [s["name"] for s in specs[:2]] == ["exp4b_000_perfect", "exp4b_000_imperfect"]
     assert specs[0]["seed"] == specs[1]["seed"] != specs[2]["seed"]
-    assert specs[0]["entries"] == [["WC", 4, 0], ["WC", 4, 3]] and specs[0]["objects"] == 2
+    assert specs[0]["entries"] == [["WC", 4, 0], ["WC", 4, 3], ["WC", 4, 4]] and specs[0]["objects"] == 2
     assert plan_adaptation_trials("4b", seed=2, trials=3) == specs              # seeded
     assert plan_adaptation_trials("4b", seed=3, trials=3)[0]["seed"] != specs[0]["seed"]
     with pytest.raises(ValueError, match="4b"):
