@@ -28,7 +28,7 @@ classified with the shared class models; the reference is kept in the graph
 
 import logging
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 
