@@ -139,6 +139,12 @@ class RosRobot:
         resp = self._gripper(width=float(width), wait=True)
         return GripperResult(resp.width, resp.gripping, resp.message)
 
+    def robot_time(self):
+        """The robot's clock now: the newest endpoint-state stamp (ROS time before any arrived)."""
+        with self._lock:
+            stamp = self._robot_stamp if self._robot_stamp > rospy.Time(0) else rospy.Time.now()
+        return stamp.to_sec()
+
     def tag_listeners(self):
         """How many subscribers (e.g. a rosbag recorder) listen to the skill-tag topic."""
         return self._tag_pub.get_num_connections()

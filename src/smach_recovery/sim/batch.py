@@ -113,6 +113,10 @@ class SimRobot:
         self.wait(lo + (hi - lo) * float(self._latency_rng.random()) ** 3)
 
     # ------------------------------------------------------------------ RobotInterface
+    def robot_time(self):
+        """The robot's clock now (sim time: the stamps of the sensor streams)."""
+        return self.sim.time
+
     def current_pose(self):
         return self.sim.endpoint_pose()
 

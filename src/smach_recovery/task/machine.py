@@ -25,7 +25,7 @@ import smach
 from ..errors import SmachRecoveryError
 from .errors import GraphError
 from .graph import TASK_DONE, TASK_FAILED, NodeSpec, TaskGraph
-from .interfaces import PREEMPTED, SUCCEEDED
+from .interfaces import ABORTED, PREEMPTED, SUCCEEDED
 from .context import NodeRecord
 from .anomaly import ANOMALY_TAG
 from ..geometry import quat_angle, quat_conjugate, quat_multiply, quat_slerp
@@ -163,6 +163,25 @@ class NominalNode(smach.State):
         rec = self.runtime.recovery
         return rec is not None and rec.watch.tripped()
 
+    def _blocked(self, result):
+        """With the recovery loop, a trajectory the arm could not finish (something stopped it:
+        Baxter's squish reaction against an obstacle, then the time-out) is an anomaly the
+        detector missed -- a slow push into a wall barely moves ∇L.  It is posted to the watch
+        as a flag (source ``blocked_trajectory``) on the robot's clock, so it is classified and
+        recovered like any other.  True when the watch tripped on it."""
+        from .anomaly import AnomalyFlag
+
+        rt = self.runtime
+        rec = rt.recovery
+        if rec is None or rt.shutdown_requested():
+            return False
+        now = rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
+        rec.watch.arm(self.node_id)           # the node is still the armed one; a fresh trip
+        rec.watch.post(AnomalyFlag(float(now), self.node_id, float("nan"), float("nan"), source="blocked_trajectory"))
+        rt.logger.warning("node %d '%s': trajectory %s (%s): handled as an anomaly", self.node_id, self.name,
+                          result.status, result.message)
+        return rec.watch.tripped()
+
     def _trajectory(self, times, poses, timeout):
         rt = self.runtime
         if rt.recovery is None:
@@ -213,6 +232,8 @@ class NominalNode(smach.State):
                 return ANOMALY, "", goal
         result = self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
         if self._flagged():
+            return ANOMALY, "", goal
+        if result.status == ABORTED and self._blocked(result):
             return ANOMALY, "", goal
         if result.status != SUCCEEDED:
             return FAILED, f"node {self.node_id} '{self.name}': trajectory {result.status}: {result.message}", goal

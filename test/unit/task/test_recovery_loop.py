@@ -9,7 +9,7 @@ from smach_recovery.recovery import RecoveryCritic
 from smach_recovery.task.anomaly import ANOMALY_TAG, AnomalyFlag, ClassifiedAnomaly, FlagWatch
 from smach_recovery.task.context import TaskContext
 from smach_recovery.task.graph import TASK_DONE, TASK_FAILED
-from smach_recovery.task.interfaces import PREEMPTED, SUCCEEDED, TrajectoryResult
+from smach_recovery.task.interfaces import ABORTED, PREEMPTED, SUCCEEDED, TrajectoryResult
 from smach_recovery.task.kitting import kitting_graph
 from smach_recovery.task.machine import RECOVERY_TAG_BASE, build_state_machine
 from smach_recovery.task.recovery_state import RecoveryRuntime, Unavailable
@@ -210,3 +210,40 @@ def test_resumed_false_alarms_are_not_recovery_rounds_but_a_storm_of_them_halts(
     assert sm.execute(ud) == TASK_FAILED
     assert [e["decision"] for e in ctx.recoveries] == ["resume"] * 5 + ["halt"]
     assert "max_resumes_in_a_row 5" in ctx.recoveries[-1]["reason"]
+
+
+class BlockedRobot(FlaggingRobot):
+    """A trajectory that the arm cannot finish (an obstacle the detector did not flag): aborted."""
+
+    def __init__(self, robot, watch, blocked):
+        super().__init__(robot, watch, [])
+        self.blocked = list(blocked)           # [(node id, visit)]
+
+    def execute_trajectory(self, times, poses, timeout=None, preempt=None):
+        key = (self.tag, self.visits.get(self.tag, 0))
+        if key in self.blocked:
+            self.blocked.remove(key)
+            self.robot.pose = poses[len(poses) // 3].copy()
+            return TrajectoryResult(ABORTED, self.robot.pose.copy(), "did not reach its last waypoint")
+        return self.robot.execute_trajectory(times, poses, timeout)
+
+
+def test_a_blocked_trajectory_the_detector_missed_is_handled_as_an_anomaly():
+    sm, ud, ctx, robot, runtime, _ = machine([], ["WC"])
+    blocked = BlockedRobot(robot.robot, runtime.recovery.watch, [(4, 0)])
+    runtime.recovery.watch.on_trip(lambda f: blocked.hold())
+    runtime.robot = blocked
+    sm = build_state_machine(kitting_graph(), runtime)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    (event,) = ctx.recoveries
+    assert event["flag"]["source"] == "blocked_trajectory" and event["flag"]["score"] is None
+    assert (event["node_id"], event["label"], event["decision"], event["result"]) == (4, "WC", "reenact", "resolved")
+    # without the recovery loop an aborted trajectory still fails the node, as before
+    frames, robot2, runtime2 = make_world(1)
+    runtime2.robot = BlockedRobot(robot2, FlagWatch(), [(4, 0)])
+    runtime2.goals.frames = frames
+    ctx2 = TaskContext(objects_total=1)
+    ud2 = smach.UserData()
+    ud2.context = ctx2
+    assert build_state_machine(kitting_graph(), runtime2).execute(ud2) == TASK_FAILED
+    assert "aborted" in ctx2.error
