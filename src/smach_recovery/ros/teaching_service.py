@@ -154,17 +154,23 @@ class RosTeachingOperator:
             self._done.set()
         return TriggerResponse(True, "cancelled")
 
-    def _stop_recording(self):
+    def _stop_recording(self, timeout=20.0):
+        """SIGINT rosbag and wait until the bag is closed: ``rosbag record`` is a wrapper whose
+        recorder child finishes writing after the wrapper exited (``X.bag.active`` is renamed to
+        ``X.bag`` when the bag is complete)."""
         if self._recording is None:
             return
-        proc = self._recording[0]
+        proc, bag = self._recording[0], self._recording[1]
+        deadline = time.monotonic() + timeout
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
             try:
-                proc.wait(15.0)
+                proc.wait(timeout)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+        while time.monotonic() < deadline and (os.path.exists(bag + ".active") or not os.path.exists(bag)):
+            time.sleep(0.1)
         self._recording = None
 
 

@@ -191,8 +191,8 @@ class Teaching:
             self.on_announce(dict(request.to_dict(), message=message))
         last = None
         for attempt in range(1, self.attempts + 1):
-            demo = self.operator(request)
             try:
+                demo = self.operator(request)            # TeachingCancelled goes up: nothing learned
                 times, poses = check_demonstration(demo, what=f"demonstration {attempt} for '{request.key}'")
                 goal = AdaptiveGoal.from_demonstration(request.parent_goal, poses[-1])
                 skill = CartesianSkill.learn(request.key, times, poses, adaptive_goal=goal)

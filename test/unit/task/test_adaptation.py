@@ -245,3 +245,18 @@ def test_a_cancelled_or_unlearnable_teaching_changes_nothing(tmp_path):
         teaching.teach(_request(teaching))
     assert set(g.nodes) == set(kitting_graph().nodes) and not store.exists()
     assert not SkillLibrary(store.skills_path).exists()
+
+
+def test_a_demonstration_that_cannot_be_read_is_asked_for_again(tmp_path):
+    g = kitting_graph()
+    answers = [DataError("demonstration bag x.bag: cannot open bag"), _smooth_demo()]
+
+    def operator(_req):
+        a = answers.pop(0)
+        if isinstance(a, Exception):
+            raise a
+        return a
+
+    teaching = Teaching(g, operator=operator, store=GraphStore(tmp_path / "learned"))
+    spec = teaching.teach(_request(teaching))
+    assert spec.name in g.nodes and "cannot open bag" in teaching.log[0]["refused"][0]
