@@ -56,7 +56,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
-    from ..task.adaptation import TEACHING_TAG, conservative_reference, parse_conservative_reference
+    from ..task.adaptation import TEACHING_TAG, conservative_detectors, conservative_reference
     from ..task.anomaly import FlagWatch
     from ..task.graph import TASK_DONE
     from ..task.kitting import kitting_graph
@@ -120,15 +120,11 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
             runtime.recovery.teaching = Teaching(graph, ScriptedOperator(sim, robot, rng=seed), store=gstore,
                                                  policy=getattr(critic, "policy", None),
                                                  introspection=conservative_watch)
-    def adopt_adaptive(g, _ctx=None):       # adaptive nodes: their root's model, a conservative threshold
-        for spec in g.nodes.values():
-            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
-            if ref is not None:
-                intro.adopt(spec.node_id, ref[0], threshold=ref[1])
-
-    adopt_adaptive(graph)
+    # adaptive nodes of a stored graph: their root's model, their stored conservative threshold
+    # (a node taught in this run gets its detector at teaching, conservative_watch)
+    intro.detector.detectors.update(conservative_detectors(graph, bundle.detectors))
     robot.start_up()
-    outcome, ctx = run_graph(graph, runtime, total, on_rebuild=adopt_adaptive)
+    outcome, ctx = run_graph(graph, runtime, total)
     robot.wait(0.5)
     world = sim.world_summary()
     in_box = len(world.get("objects_in_box", []))

@@ -103,20 +103,14 @@ class ClassificationService:
         models, their end statistic from their conservative detector (the nominal root's model)."""
         if self.store is None:
             return
-        from ..task.adaptation import parse_conservative_reference
+        from ..task.adaptation import conservative_detectors
 
-        revision = self.store.revision()
-        if revision == self._store_revision:
+        changed = self.store.read_if_changed(self._store_revision)
+        if changed is None:
             return
-        if not self.store.exists():           # nothing taught yet
-            return
-        self._store_revision = revision
-        for spec in self.store.load().nodes.values():
-            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
-            parent = self.bundle.detectors.get(ref[0]) if ref is not None else None
-            if parent is not None:
-                self.adaptive[spec.node_id] = parent.with_threshold(ref[1])
-                self.known_nodes.add(spec.node_id)
+        graph, self._store_revision = changed
+        self.adaptive.update(conservative_detectors(graph, self.bundle.detectors))
+        self.known_nodes.update(self.adaptive)
 
     def handle(self, req):
         self.requests += 1

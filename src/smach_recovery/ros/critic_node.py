@@ -66,11 +66,11 @@ class CriticService:
         and the pairs of newly learned adaptive nodes start afresh."""
         if self.store is None:
             return
-        revision = self.store.revision()
-        if revision == self.revision:
+        changed = self.store.read_if_changed(self.revision)
+        if changed is None:
             return
         old = set(self.critic.graph.nodes)
-        self.critic.graph = self.store.load()
+        self.critic.graph, revision = changed
         self.revision = revision
         self.reloads += 1
         for name in sorted(set(self.critic.graph.nodes) - old):

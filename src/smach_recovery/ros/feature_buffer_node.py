@@ -265,21 +265,18 @@ class FeatureBufferNode:
         """Adaptive nodes of the learned graph's current revision get their conservative
         detectors (``NodeSpec.introspection_model``: the nominal root's model, a threshold set
         when the node was taught); called about once a second."""
-        from ..task.adaptation import parse_conservative_reference
+        from ..task.adaptation import conservative_detectors
 
-        revision = store.revision()
-        if revision == getattr(self, "_store_revision", None) or self.bundle is None:
+        if self.bundle is None:
             return
-        if not store.exists():                # nothing taught yet
+        changed = store.read_if_changed(getattr(self, "_store_revision", None))
+        if changed is None:
             return
-        self._store_revision = revision
-        for spec in store.load().nodes.values():
-            ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
-            parent = self.bundle.detectors.get(ref[0]) if ref is not None else None
-            if parent is not None and spec.node_id not in self.bundle.detectors:
-                self.online.detectors[spec.node_id] = parent.with_threshold(ref[1])
-                rospy.loginfo("introspection: adaptive node %d '%s' watched by node %d's model, threshold %.1f "
-                              "(learned graph revision %d)", spec.node_id, spec.name, ref[0], ref[1], revision)
+        graph, self._store_revision = changed
+        for node_id, det in conservative_detectors(graph, self.bundle.detectors).items():
+            self.online.detectors[node_id] = det
+            rospy.loginfo("introspection: adaptive node %d '%s' watched with threshold %.1f (learned graph "
+                          "revision %d)", node_id, graph.node(node_id).name, det.threshold, self._store_revision)
 
     def spin(self, store=None):
         next_check = 0.0

@@ -16,7 +16,19 @@ import subprocess
 import tempfile
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["free_port", "private_roslaunch", "include_launch"]
+__all__ = ["free_port", "private_roslaunch", "include_launch", "interrupt"]
+
+
+def interrupt(proc, timeout):
+    """SIGINT ``proc`` (roslaunch, rosbag: a clean shutdown that closes bags) and wait for it;
+    killed after ``timeout`` s.  Nothing to do when it already ended."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def include_launch(name, **args):
@@ -47,13 +59,7 @@ def private_roslaunch(launch_xml, log_path=None, timeout=60.0):
     try:
         yield proc, port
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        interrupt(proc, timeout)
         if log is not None:
             log.close()
         os.unlink(path)

@@ -21,7 +21,6 @@ makes :class:`Teaching` ask again: the request is published anew and the buttons
 
 import json
 import os
-import signal
 import subprocess
 import threading
 import time
@@ -35,6 +34,7 @@ from ..errors import DataError, SmachRecoveryError
 from ..task.adaptation import Demonstration, TeachingCancelled
 from . import names
 from .bagio import read_endpoint
+from .launching import interrupt
 from .trial_recorder import _interrupt_with_parent
 
 __all__ = ["RosTeachingOperator", "DEMO_TOPICS"]
@@ -162,13 +162,7 @@ class RosTeachingOperator:
             return
         proc, bag = self._recording[0], self._recording[1]
         deadline = time.monotonic() + timeout
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        interrupt(proc, timeout)
         while time.monotonic() < deadline and (os.path.exists(bag + ".active") or not os.path.exists(bag)):
             time.sleep(0.1)
         self._recording = None

@@ -30,6 +30,7 @@ import rospy
 from ..errors import SmachRecoveryError
 from ..io import atomic_write_text
 from . import names
+from .launching import interrupt
 
 __all__ = ["DEFAULT_TOPICS", "experiment_dir", "TrialRecorder", "main"]
 
@@ -71,13 +72,7 @@ class TrialRecorder:
 
     def stop(self, timeout=15.0):
         """SIGINT rosbag (it closes the bag), then write the labels."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        interrupt(self.proc, timeout)
         labels = self.labels if self.labels is not None else self._ground_truth_labels()
         atomic_write_text(os.path.join(self.dir, "anomaly_labels.txt"), "".join(f"{x}\n" for x in labels))
         return self.dir

@@ -77,6 +77,11 @@ _CONTACT_ONSET = 1.5          # N of environment contact force that marks a coll
 G = 9.81
 
 
+def _without_cause(params):
+    """An injection's parameters without its ``cause_time`` (kept for later re-records)."""
+    return {k: v for k, v in params.items() if k != "cause_time"}
+
+
 def anomaly_labels_text(records):
     """``anomaly_labels.txt`` content: one label per line, in onset order."""
     return "".join(f"{r.label}\n" for r in sorted(records, key=lambda r: r.onset))
@@ -241,17 +246,13 @@ class AnomalyInjector:
                     self.sim.world.objects[target].status in (IN_BIN, ON_TABLE) and \
                     float(np.linalg.norm(obj.pose[:2] - np.asarray(params["neighbour_xy"], float))) < 0.01:
                 # the neighbour still stands where a finger lands on it: a persistent tool collision
-                self.squish_armed = True
-                self._contact_onset("TC", tag, dict(params, cause_time=t, persisting=True), tool_only=True,
-                                    on_timeout=None)
+                self._persisting("TC", tag, params, t, tool_only=True)
             else:
                 self._tc_standing = None
         if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None:
             # the flap left standing is still in the way: the node met it, and every re-run of it
             # that meets it again is another wall collision (a persistent one, paper Exp. 4)
-            params = dict(self._flap_params, cause_time=t, persisting=True)
-            self.squish_armed = True
-            self._contact_onset("WC", tag, params, on_timeout=None)
+            self._persisting("WC", tag, self._flap_params, t)
         visit = self.visits.get(tag, 0)
         self.visits[tag] = visit + 1
         for kind, params in self.plan.select(tag, visit, self.rng):
@@ -492,7 +493,7 @@ class AnomalyInjector:
                         if self.cfg.tc_transient:
                             self._clear_when_backed_off(name, top)
                         else:                    # it stays: every re-run of the descent meets it
-                            self._tc_standing = (node, name, {k: v for k, v in params.items() if k != "cause_time"})
+                            self._tc_standing = (node, name, _without_cause(params))
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
 
@@ -521,6 +522,13 @@ class AnomalyInjector:
             return False
 
         self._watch(check)
+
+    def _persisting(self, kind, node, params, t, tool_only=False):
+        """A condition left in place (a standing flap, a neighbour): the node's re-run that meets
+        it again is another anomaly of ``kind`` (no miss logged when it does not)."""
+        self.squish_armed = True
+        self._contact_onset(kind, node, dict(params, cause_time=t, persisting=True), tool_only=tool_only,
+                            on_timeout=None)
 
     def _contact_onset(self, kind, node, params, tool_only=False, on_timeout="miss"):
         sim = self.sim
@@ -654,7 +662,7 @@ class AnomalyInjector:
         self.squish_armed = True
         params = {"cause_time": t, "side": side, "flap_height": float(height), "depth": depth,
                   "object": sim.gripper.held.name if sim.gripper.held is not None else None}
-        self._flap_params = {k: v for k, v in params.items() if k != "cause_time"}
+        self._flap_params = _without_cause(params)
         self._contact_onset("WC", node, params)
         return None
 

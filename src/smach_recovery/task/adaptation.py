@@ -36,7 +36,7 @@ from ..errors import DataError, SmachRecoveryError
 from .graph import adaptive_key
 
 __all__ = ["TeachRequest", "Demonstration", "TeachingCancelled", "Teaching", "check_demonstration",
-           "conservative_reference", "parse_conservative_reference", "TEACHING_TAG", "MIN_DEMO_SECONDS",
+           "conservative_reference", "parse_conservative_reference", "conservative_detectors", "TEACHING_TAG", "MIN_DEMO_SECONDS",
            "MAX_DEMO_ACCELERATION"]
 
 #: skill tag while a demonstration is being recorded (not a node: no detector watches it)
@@ -65,6 +65,19 @@ def parse_conservative_reference(ref):
     except ValueError:
         raise DataError(f"introspection model reference {ref!r} is malformed "
                         f"(expected conservative:<parent id>:<threshold>)") from None
+
+
+def conservative_detectors(graph, detectors):
+    """``{node id: detector}`` for the adaptive nodes of ``graph`` that carry a
+    :func:`conservative_reference` and have no detector of their own in ``detectors`` (node id ->
+    ForwardGradientDetector): their nominal root's detector with the stored threshold."""
+    out = {}
+    for spec in graph.nodes.values():
+        ref = parse_conservative_reference(spec.introspection_model) if spec.kind == "adaptive" else None
+        if ref is None or spec.node_id in detectors or ref[0] not in detectors:
+            continue
+        out[spec.node_id] = detectors[ref[0]].with_threshold(ref[1])
+    return out
 
 
 class TeachingCancelled(SmachRecoveryError):

@@ -149,19 +149,20 @@ class TaskGraph:
         self.add(new)
         return new
 
+    def lineage(self, key):
+        """``[node, its parent, ..., the nominal node it descends from]`` (NodeSpecs)."""
+        chain = [self.node(key)]
+        while chain[-1].parent is not None:
+            chain.append(self.nodes[chain[-1].parent])
+        return chain
+
     def depth(self, key):
         """0 for a nominal node, 1 for an adaptive node of a nominal one, 2 for N_ijk, ..."""
-        spec, d = self.node(key), 0
-        while spec.parent is not None:
-            spec, d = self.nodes[spec.parent], d + 1
-        return d
+        return len(self.lineage(key)) - 1
 
     def nominal_root(self, key):
         """The nominal node an adaptive node descends from (itself for a nominal node)."""
-        spec = self.node(key)
-        while spec.parent is not None:
-            spec = self.nodes[spec.parent]
-        return spec
+        return self.lineage(key)[-1]
 
     def validate(self, skills: Optional[Iterable[str]] = None, goal_rules: Optional[Iterable[str]] = None):
         """Raise GraphError listing every problem (unknown successors, skills, rules)."""

@@ -445,10 +445,7 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True, i
             if runtime.recovery is not None:
                 transitions[ANOMALY] = ANOMALY_HANDLING
             node = NominalNode(spec, runtime)
-            node.lineage = [(spec.name, spec.node_id)]          # itself, then its parents (adaptive)
-            while node.lineage[-1][0] != graph.nominal_root(node.lineage[-1][0]).name:
-                parent = graph.nodes[graph.nodes[node.lineage[-1][0]].parent]
-                node.lineage.append((parent.name, parent.node_id))
+            node.lineage = [(s.name, s.node_id) for s in graph.lineage(name)]   # itself, then its parents
             if validate:
                 node.get_dmp_model()     # a missing/corrupt skill file fails here, before the robot moves
             smach.StateMachine.add(name, node, transitions=transitions)

@@ -53,12 +53,12 @@ def recovery_options(task_cfg, enabled=None, modality=None, source="task config"
     return opts
 
 
-def run_graph(graph, runtime, objects_total, on_rebuild=None):
+def run_graph(graph, runtime, objects_total):
     """Execute ``graph`` once; returns (outcome, TaskContext).
 
     When teaching grows the graph (outcome ``graph_grown``) the machine is rebuilt from the
     grown graph and goes on at ``ctx.restart_at`` with the same context -- the robot holds
-    meanwhile, nothing else restarts.  ``on_rebuild(graph, ctx)`` is told each time."""
+    meanwhile, nothing else restarts."""
     from .recovery_state import GRAPH_GROWN
 
     ctx = TaskContext(objects_total=objects_total)
@@ -72,8 +72,6 @@ def run_graph(graph, runtime, objects_total, on_rebuild=None):
             return outcome, ctx
         initial, ctx.restart_at = ctx.restart_at, None
         ctx.graph_revisions += 1
-        if on_rebuild is not None:
-            on_rebuild(graph, ctx)
 
 
 def quiet_smach(logger=None):

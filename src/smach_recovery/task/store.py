@@ -107,6 +107,15 @@ class GraphStore:
             return default()
         return self.read()[0]
 
+    def read_if_changed(self, known_revision):
+        """``(TaskGraph, revision)`` of the current revision when it is not ``known_revision``,
+        else None (None too for an empty store): one read, for nodes that follow the store."""
+        if not self.exists():
+            return None
+        graph, record = self.read()
+        revision = int(record["revision"])
+        return None if revision == known_revision else (graph, revision)
+
     def revision(self):
         """The current revision number (0 for an empty store)."""
         if not self.exists():
