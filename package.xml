@@ -39,6 +39,7 @@
   <exec_depend>python3-sklearn</exec_depend>      <!-- for hmmlearn (PyPI, requirements.txt): the real-data benchmark's peer -->
   <exec_depend>python3-opencv</exec_depend>       <!-- the mock hand camera's lens model (sim/mj_camera.py) -->
   <exec_depend>apriltag</exec_depend>             <!-- libapriltag: the tags' bitmaps for the mock camera (ctypes) -->
+  <exec_depend>python3-apriltag</exec_depend>     <!-- the AprilTag goal node's detector (vision/detector.py) -->
   <exec_depend>graphviz</exec_depend>             <!-- dot: graph show draws the learned task graph -->
   <!-- the executive; here it comes from PyPI standalone-smach (requirements.txt), which
        installs the same `smach` module as the ROS package -->

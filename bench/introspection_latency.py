@@ -39,7 +39,7 @@ def main():
     redis_port = free_port()
     xml = "\n".join([
         "<launch>",
-        include_launch("kitting_demo.launch", skills_dir=os.path.abspath(args.skills), seed=args.seed,
+        include_launch("kitting_demo.launch", skills_dir=os.path.abspath(args.skills), seed=args.seed, vision="false",
                        required="false"),
         include_launch("introspection.launch", redis_port=redis_port, models_dir=os.path.abspath(args.models)),
         "</launch>"])

@@ -36,7 +36,7 @@ def one_run(seed, args, workdir):
     summary = os.path.join(workdir, f"summary_{seed}.json")
     xml = "\n".join([
         "<launch>",
-        include_launch("kitting_demo.launch", skills_dir=os.path.abspath(args.skills), seed=seed,
+        include_launch("kitting_demo.launch", skills_dir=os.path.abspath(args.skills), seed=seed, vision="false",
                        objects_total=args.objects, recovery="true", models_dir=os.path.abspath(args.models),
                        redis_port=free_port(), world_overlay=os.path.abspath(args.overlay),
                        critic_state_path=os.path.join(workdir, f"critic_{seed}.json"), summary_path=summary,

@@ -40,7 +40,7 @@ def one_run(seed, objects, skills, models, log_path, timeout):
         os.unlink(summary)
     xml = "\n".join([
         "<launch>",
-        include_launch("kitting_demo.launch", skills_dir=skills, seed=seed, objects_total=objects,
+        include_launch("kitting_demo.launch", skills_dir=skills, seed=seed, objects_total=objects, vision="false",
                        summary_path=summary, required="false"),
         include_launch("introspection.launch", redis_port=free_port(), models_dir=models),
         "</launch>"])

@@ -51,6 +51,13 @@ cell:
     - {name: soap_box, size: [0.095, 0.065, 0.055]}
     - {name: spray_bottle, size: [0.068, 0.068, 0.230]}
 
+vision:                    # goals from the camera (kitting_task ~vision; ros/apriltag_goal_node.py, docs/vision.md)
+  max_age: 1.0             # s: an object or box frame older than this is not a goal ("no goal", with the reason)
+  look_pose: [0.35, -0.15, 0.17, 0.0, 1.0, 0.0, 0.0]   # where the arm re-scans from: between the bin and
+                           # the box, near the robot, at the transit height -- out of the camera's way
+  rescan_settle: 1.0       # s waited there for fresh frames (5 at the camera's 5 fps)
+  rescan_after: 2.0        # s with no object seen in the bin before pre-pick re-scans
+
 recovery:                  # the recovery loop (task.recovery_state; docs/recovery.md)
   enabled: false           # kitting_task ~recovery / kitting_demo.launch recovery:= override it
   modality: imperfect      # imperfect: the classifier's label; perfect: the mock's true class (a flag that has one)

@@ -24,6 +24,8 @@
   <arg name="operator" default="$(arg teach)"/>   <!-- the mock world's scripted operator answers it -->
   <arg name="operator_seed" default="11"/>
   <arg name="teach_timeout" default="600"/>   <!-- s the task waits for a demonstration -->
+  <arg name="vision" default="true"/>   <!-- goals from the hand camera (AprilTag goal node); false: the
+                                             mock's ground-truth tf, for experiments that isolate the rest -->
 
   <include file="$(find smach_recovery)/launch/mock_baxter.launch">
     <arg name="config" value="$(arg world_config)"/>
@@ -32,7 +34,14 @@
     <arg name="wrench_rate" value="$(arg wrench_rate)"/>
     <arg name="tactile_rate" value="$(arg tactile_rate)"/>
     <arg name="endpoint_rate" value="$(arg endpoint_rate)"/>
+    <arg name="camera" value="$(arg vision)"/>
+    <arg name="ground_truth_tf" value="$(eval not arg('vision'))"/>
   </include>
+
+  <node if="$(arg vision)" pkg="smach_recovery" type="apriltag_goals" name="apriltag_goals" output="log">
+    <param name="world_config" value="$(arg world_config)"/>
+    <param name="world_overlay" value="$(arg world_overlay)"/>
+  </node>
 
   <node pkg="smach_recovery" type="topic_rate_monitor" name="topic_rate_monitor" output="log"/>
 
@@ -63,5 +72,6 @@
     <param name="teach" value="$(arg teach)" type="bool"/>
     <param name="teach_timeout" value="$(arg teach_timeout)" type="double"/>
     <param name="models_dir" value="$(arg models_dir)"/>
+    <param name="vision" value="$(arg vision)" type="bool"/>
   </node>
 </launch>

@@ -8,6 +8,8 @@
   <arg name="endpoint_rate" default="100"/>
   <arg name="loop_rate" default="100"/>
   <arg name="output" default="log"/>
+  <arg name="camera" default="false"/>           <!-- render the left hand camera (sensor_msgs/Image, 5 fps) -->
+  <arg name="ground_truth_tf" default="true"/>   <!-- the objects' and box's true frames on tf -->
 
   <node pkg="smach_recovery" type="mock_baxter" name="mock_baxter" output="$(arg output)" required="true">
     <param name="config" value="$(arg config)"/>
@@ -18,5 +20,7 @@
     <param name="rates/tactile_dynamic" value="$(arg tactile_rate)" type="int"/>
     <param name="rates/endpoint_state" value="$(arg endpoint_rate)" type="int"/>
     <param name="loop_rate" value="$(arg loop_rate)" type="double"/>
+    <param name="camera" value="$(arg camera)" type="bool"/>
+    <param name="ground_truth_tf" value="$(arg ground_truth_tf)" type="bool"/>
   </node>
 </launch>

@@ -12,6 +12,7 @@
   <arg name="required" default="true"/>
 
   <include file="$(find smach_recovery)/launch/kitting_demo.launch">
+    <arg name="vision" value="false"/>   <!-- ground-truth goals: recordings for the introspection datasets -->
     <arg name="skills_dir" value="$(arg skills_dir)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="objects_total" value="$(arg objects_total)"/>

@@ -34,7 +34,7 @@ def main():
 
     root = tempfile.mkdtemp(prefix="replay_fixture_")
     xml = "<launch>\n" + include_launch("kitting_demo.launch", skills_dir=f"{REPO}/test/data/skills",
-                                         seed=args.seed, objects_total=1) + f"""
+                                         seed=args.seed, objects_total=1, vision="false") + f"""
   <node pkg="smach_recovery" type="trial_recorder" name="trial_recorder" output="screen">
     <param name="root" value="{root}"/>
     <param name="topics" value="{TOPICS}"/>

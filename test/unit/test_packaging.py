@@ -40,6 +40,7 @@ DEPENDENCY_KEYS = {
     "hmmlearn": None,               # PyPI; its scikit-learn is Debian's python3-sklearn
     "mujoco": None,                 # PyPI; the mock Baxter's physics
     "cv2": "python3-opencv",
+    "apriltag": "python3-apriltag",   # the AprilTag goal node's detector
 }
 # requirements.txt names of the PyPI-only modules
 PYPI_NAMES = {"movement_primitives": "movement-primitives", "hmmlearn": "hmmlearn", "mujoco": "mujoco"}

@@ -93,10 +93,17 @@ def add_parser(sub):
     c.add_argument("--jobs", type=int, default=2)
     c.add_argument("--skills", default=None, help="skill library (default test/data/skills)")
     c.add_argument("--seed", type=int, default=0)
+    v = s.add_parser("vision", help="the AprilTag goal chain on rendered hand-camera scenes against the mock "
+                                    "world's ground truth (issue 15)")
+    v.add_argument("--scenes", type=int, default=100, help="random scenes, one frame each (default 100)")
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--out", default="vision_eval", help="output folder (metrics.json, errors.csv)")
     return p
 
 
 def run(args):
+    if args.evaluate_command == "vision":
+        return _run_vision(args)
     if args.evaluate_command == "real":
         return _run_real(args)
     if args.evaluate_command == "mock-vs-real":
@@ -104,6 +111,36 @@ def run(args):
     if args.evaluate_command == "recovery":
         return _run_recovery(args)
     return _run_introspection(args)
+
+
+def _run_vision(args):
+    from ..experiments.vision_eval import TARGETS, evaluate_vision
+
+    if args.scenes < 1:
+        print("error: --scenes must be >= 1", file=sys.stderr)
+        return 2
+    t0 = time.monotonic()
+    m = evaluate_vision(args.out, seed=args.seed, scenes=args.scenes,
+                        log=lambda msg: print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True))
+    print(f"AprilTag goals on {m['scenes']} rendered scenes (mock world, seed {m['seed']}; targets "
+          f"<= {TARGETS['position_mm']:g} mm, <= {TARGETS['rotation_deg']:g} deg):")
+    print("| where | objects | position median / p95 / max (mm) | rotation median / p95 / max (deg) |")
+    print("|---|---|---|---|")
+    for w, e in m["pose_error"].items():
+        p, r = e["position_mm"], e["rotation_deg"]
+        if p is None:
+            continue
+        print(f"| {w} | {p['n']} | {p['median']} / {p['p95']} / {p['max']} | {r['median']} / {r['p95']} / {r['max']} |")
+    wt = m["within_targets"]
+    print(f"within both targets: {wt['n']}/{wt['of']} ({100 * wt['share']:.1f} %)")
+    print(f"unoccluded visible tags detected: {m['unoccluded_detection_rate']}; by covered share: "
+          + ", ".join(f"{k} {v['detected']}/{v['tags']}" for k, v in m["detection_rate_by_occlusion"].items()))
+    print(f"false detections: {m['false_detections']['ids']} ids, {m['false_detections']['objects']} objects")
+    tw, tc = m["time_per_frame_ms"]["wall"], m["time_per_frame_ms"]["cpu"]
+    print(f"time per frame: {tw['median']} ms wall (p95 {tw['p95']}), {tc['median']} ms CPU; "
+          f"{100 * m['cpu_share_at_rate']:.1f} % of a core at {m['camera']['rate_hz']:g} fps")
+    print(f"wrote {args.out}/metrics.json ({m['wall_seconds']} s)")
+    return 0
 
 
 def _run_adaptation(args, say):

@@ -22,6 +22,9 @@ Parameters
 ~teach_timeout : float     s to wait for a demonstration (default 600)
 ~models_dir : str          the introspection bundle, for the new node's conservative detector threshold
                            from its demonstration (default: none)
+~vision : bool             the object and box frames come from the camera (the AprilTag goal node): frames
+                           older than the task YAML's ``vision.max_age`` are no goal, and a missing one is
+                           re-scanned for from ``vision.look_pose`` (default false: ground-truth frames)
 
 Uses: the trajectory action, the gripper service, /robot/limb/right/endpoint_state,
 tf2 object frames; publishes /smach_recovery/skill_tag.  With recovery: the flag topic, the
@@ -57,7 +60,7 @@ __all__ = ["main", "run_kitting"]
 
 
 def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=None, modality=None,
-                store_dir=None, teach=False, teach_timeout=600.0, models_dir=None):
+                store_dir=None, teach=False, teach_timeout=600.0, models_dir=None, vision=False):
     r = ConfigReader(cfg, "task config")
     skills = SkillLibrary(skills_dir)
     default = (lambda: TaskGraph.load(graph_path)) if graph_path else kitting_graph
@@ -74,9 +77,11 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
     else:
         graph = default()
     robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
-    frames = TfFrameSource(base_frame=r.str("base_frame", "base"))
+    frames = TfFrameSource(base_frame=r.str("base_frame", "base"),
+                           max_age=r.float("vision.max_age", 1.0, min=0.0) if vision else None)
     runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
-                                                sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown)
+                                                sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown,
+                                                vision=vision)
     opts = recovery_options(cfg, enabled=recovery, modality=modality)
     flags = None
     if opts["enabled"]:
@@ -98,6 +103,10 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
                     "history": [vars(h) for h in ctx.history]})
     summary["topic_rates"] = _get_json(names.RATE_MONITOR_RATES)   # None without a monitor
     summary["world"] = _get_json(names.WORLD_SUMMARY)             # None on a real robot
+    summary["goals"] = {"source": "camera" if vision else "ground_truth",
+                        "rescans": [{"time": round(float(t), 3), "why": why} for t, why in runtime.goals.rescans]}
+    if vision:
+        summary["vision"] = _get_json(names.VISION_STATS)
     summary["recovery"] = {"enabled": opts["enabled"], "modality": opts["modality"]}
     summary["anomalies"] = _get_json(names.ANOMALY_GROUND_TRUTH) if opts["enabled"] else None
     summary["flags"] = flags.snapshot() if flags is not None else []
@@ -201,7 +210,8 @@ def main():
         summary = run_kitting(cfg, os.path.expanduser(skills_dir), graph_path, objects_total, recovery, modality,
                               store_dir=store_dir, teach=bool(rospy.get_param("~teach", False)),
                               teach_timeout=float(rospy.get_param("~teach_timeout", 600.0)),
-                              models_dir=rospy.get_param("~models_dir", "") or None)
+                              models_dir=rospy.get_param("~models_dir", "") or None,
+                              vision=bool(rospy.get_param("~vision", False)))
     except KeyError as exc:
         rospy.logfatal("kitting_task: missing required parameter %s", exc)
         raise SystemExit(2)

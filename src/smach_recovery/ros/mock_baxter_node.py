@@ -10,6 +10,12 @@ Parameters
 ~loop_rate : float, default 100   simulation/publication loop rate (Hz); samples are published in batches
 ~settle_timeout : float, default 2  simulated s after a trajectory's last waypoint before the action aborts (obstructed)
 ~tf_rate : float, default 30      rate of the ground-truth tf frames
+~ground_truth_tf : bool, default true   publish the objects' and the box's true frames on tf (false when
+    the AprilTag goal node supplies them from the camera)
+~truth_prefix : str, default ""    with ~ground_truth_tf false, publish the true frames under this prefix
+    instead (e.g. ``truth/``: ``truth/object_<name>``), to check the camera's frames against them
+~camera : bool, default the config's ``camera.enabled``   render Baxter's left hand camera (MuJoCo,
+    its own thread at ``camera.rate``, never waited for by the physics: sim/mj_camera.py)
 
 Publishes
 ---------
@@ -17,7 +23,10 @@ Publishes
 /robotiq_force_torque_wrench (geometry_msgs/WrenchStamped)
 /TactileSensor4/StaticData (smach_recovery/StaticData), /TactileSensor4/Dynamic (smach_recovery/Dynamic)
 /robot/end_effector/right_gripper/state (smach_recovery/GripperState)
-tf: base -> object_<name>, base -> packaging_box, base -> right_gripper
+tf: base -> right_gripper; base -> object_<name>, base -> packaging_box (~ground_truth_tf)
+With ~camera: /cameras/left_hand_camera/image (sensor_msgs/Image, rgb8),
+/cameras/left_hand_camera/camera_info (sensor_msgs/CameraInfo), static tf base -> left_hand_camera
+(the optical frame)
 
 Provides
 --------
@@ -60,9 +69,16 @@ __all__ = ["MockBaxterNode", "main"]
 
 
 class MockBaxterNode:
-    def __init__(self, cfg: SimConfig, loop_rate=100.0, tf_rate=30.0, base_frame="base", settle_timeout=2.0):
+    def __init__(self, cfg: SimConfig, loop_rate=100.0, tf_rate=30.0, base_frame="base", settle_timeout=2.0,
+                 ground_truth_tf=True, camera=None, truth_prefix=""):
         self.sim = Simulator(cfg)
         self.lock = threading.RLock()
+        self.ground_truth_tf = bool(ground_truth_tf)
+        self.truth_prefix = "" if self.ground_truth_tf else str(truth_prefix or "")
+        self.camera = None
+        if cfg.camera.enabled if camera is None else camera:
+            from .camera_publisher import CameraPublisher
+            self.camera = CameraPublisher(cfg, self.lock, base_frame=base_frame, stamp=self._stamp)
         self.loop_period = 1.0 / float(loop_rate)
         self.settle_timeout = float(settle_timeout)
         self.lag_max = 0.0                   # s the simulation fell behind the wall clock (worst)
@@ -101,6 +117,8 @@ class MockBaxterNode:
     def spin(self):
         self.action.start()
         self.t0 = rospy.Time.now().to_sec()
+        if self.camera is not None:
+            self.camera.start()
         wall0 = time.monotonic()
         next_tf = 0.0
         while not rospy.is_shutdown():
@@ -114,6 +132,8 @@ class MockBaxterNode:
                     batch = None
             if batch is not None:
                 self._publish(batch)
+                if self.camera is not None:
+                    self.camera.offer(self.sim)
             if lag > 1.0:
                 rospy.logwarn_throttle(10.0, "mock_baxter: simulation %.2f s behind the wall clock (machine "
                                        "overloaded); sensor stamps follow the simulation" % lag)
@@ -163,8 +183,11 @@ class MockBaxterNode:
     def _publish_tf(self):
         with self.lock:
             stamp = self._stamp(self.sim.time)
-            frames = {"object_" + n: p for n, p in self.sim.object_poses().items()}
-            frames["packaging_box"] = self.sim.box_pose()
+            frames = {}
+            if self.ground_truth_tf or self.truth_prefix:
+                pre = self.truth_prefix
+                frames = {pre + "object_" + n: p for n, p in self.sim.object_poses().items()}
+                frames[pre + "packaging_box"] = self.sim.box_pose()
             frames["right_gripper"] = self.sim.endpoint_pose()
         msgs = []
         for name, pose in frames.items():
@@ -288,6 +311,8 @@ class MockBaxterNode:
             summary = self.sim.world_summary()
             holds = list(self.holds)
         summary["wall_clock_lag_max_s"] = round(float(self.lag_max), 4)
+        if self.camera is not None:
+            summary["camera"] = self.camera.stats()
         t0 = self.t0 or 0.0
         summary["holds"] = [round(t0 + sim_t, 6) for _wall, sim_t in holds]   # ROS stamps (robot clock)
         summary["holds_wall"] = [round(wall, 6) for wall, _sim_t in holds]    # wall clock (= ROS time)
@@ -311,8 +336,18 @@ def main():
         loop_rate = float(rospy.get_param("~loop_rate", 100.0))
         settle_timeout = float(rospy.get_param("~settle_timeout", 2.0))
         tf_rate = float(rospy.get_param("~tf_rate", 30.0))
+        ground_truth_tf = bool(rospy.get_param("~ground_truth_tf", True))
+        truth_prefix = str(rospy.get_param("~truth_prefix", ""))
+        camera = rospy.get_param("~camera", "")
+        camera = None if camera in ("", None) else bool(camera)
     except (SmachRecoveryError, ValueError, TypeError) as exc:
         rospy.logfatal("mock_baxter: bad configuration: %s", exc)
         raise SystemExit(2)
     rospy.loginfo("mock_baxter: config %s, seed %s", path, cfg.seed)
-    MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate, settle_timeout=settle_timeout).spin()
+    node = MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate, settle_timeout=settle_timeout,
+                          ground_truth_tf=ground_truth_tf, camera=camera, truth_prefix=truth_prefix)
+    try:
+        node.spin()
+    finally:
+        if node.camera is not None:
+            node.camera.stop()

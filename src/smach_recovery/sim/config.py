@@ -578,6 +578,13 @@ def _tag_ids(value, key):
     return tuple(sorted(out))
 
 
+def _box_tag_ids(value, key):
+    """The packaging box's four marker ids (0..586, -1: none)."""
+    if not isinstance(value, (list, tuple)) or len(value) != 4:
+        raise ConfigError(f"{key}: expected a list of 4 tag ids (-1: no marker there), got {value!r}")
+    return tuple(_number(v, f"{key}[{i}]", -1, _TAG_ID_MAX, integer=True) for i, v in enumerate(value))
+
+
 @dataclass(frozen=True)
 class CameraConfig(_Section):
     """Baxter's left hand camera as MuJoCo renders it (``sim/mj_camera.py``), and the AprilTag
@@ -600,7 +607,10 @@ class CameraConfig(_Section):
     10/8 of the edge -- plus ``tag_margin`` on each side; on a narrower face the tag shrinks to
     fit (``sim/mj_scene.py``: ``tag_layout``).  ``tag_ids`` maps an object name to its five
     ids ``[top, +x, -x, +y, -y]`` (-1: no tag there); an object not listed has its catalogue
-    ``tag_id`` on top and ``10 * tag_id + f`` on side f = 1..4.  Every id must be unique.
+    ``tag_id`` on top and ``10 * tag_id + f`` on side f = 1..4.  ``box_tag_ids`` are the
+    packaging box's markers: ``world.tag_size`` tags printed on a mat the box stands on, two
+    beyond its +y wall and two beyond its +x wall (``sim/mj_scene.py``: ``box_markers``; -1:
+    none), so the camera finds the box while objects fill it.  Every id must be unique.
 
     ``enabled`` says whether a camera is made at all (by the ROS node, later; a
     :class:`~.mj_camera.HandCamera` made by hand renders regardless); false, the default,
@@ -619,6 +629,7 @@ class CameraConfig(_Section):
     noise_std: float = 2.0
     tag_margin: float = 0.002
     tag_ids: Tuple = ()
+    box_tag_ids: Tuple[int, ...] = (100, 101, 102, 103)
 
     _CHECKS = {
         "enabled": _boolean,
@@ -634,6 +645,7 @@ class CameraConfig(_Section):
         "noise_std": _nonneg(100.0),
         "tag_margin": _nonneg(0.05),
         "tag_ids": _tag_ids,
+        "box_tag_ids": _box_tag_ids,
     }
 
     def _check(self, path):
@@ -670,6 +682,10 @@ class CameraConfig(_Section):
                 if tid in seen:
                     raise ConfigError(f"{where}: tag id {tid} is already on {seen[tid]}")
                 seen[tid] = f"{o.name} {face}"
+        for k, tid in enumerate(self.box_tag_ids):
+            if tid >= 0 and tid in seen:
+                raise ConfigError(f"{path}.box_tag_ids[{k}]: tag id {tid} is already on {seen[tid]}")
+            seen[tid] = f"packaging_box marker {k}"
 
     def to_dict(self):
         out = super().to_dict()

@@ -15,9 +15,15 @@ No randomness here: the engine is deterministic given its calls.
 """
 
 import math
+import os
 
-import mujoco
-import numpy as np
+# headless by default: MuJoCo picks its OpenGL back-end (for the hand camera's renderer) when it
+# is first imported -- GLFW unless MUJOCO_GL says otherwise, and GLFW needs a display
+if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from .arm import quat_matrix
 from .mj_scene import (ARM_JOINTS, FINGER_JOINTS, FLAP_HEIGHT_MAX, FLAP_SIDES, SENSOR_LAYOUT,

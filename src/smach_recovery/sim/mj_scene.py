@@ -188,6 +188,33 @@ def tag_layout(cfg):
             pos = n * (offset[face] + TAG_THICKNESS)
             quat = _matrix_quat(np.column_stack([x, y, n]))
             out.append(TagPlacement(spec.name, face, int(tid), float(edge), tuple(float(v) for v in pos), quat))
+    out.extend(box_markers(cfg))
+    return out
+
+
+#: m between a box wall's outside and the printed square of a box marker
+BOX_MARKER_GAP = 0.05
+#: the object name of the packaging box's markers in a :class:`TagPlacement`
+BOX_MARKER_OBJECT = "packaging_box"
+
+
+def box_markers(cfg):
+    """The packaging box's markers (:class:`TagPlacement`, object :data:`BOX_MARKER_OBJECT`,
+    faces ``mark0..3``): ``world.tag_size`` tags on a mat under the box, face up, in the box frame
+    (inner floor centre): two beyond its +y wall (at x = -/+ a quarter of the inner length), two
+    beyond its +x wall (at y = -/+ a quarter of the inner width) -- the sides away from the robot,
+    which its arm crosses least -- :data:`BOX_MARKER_GAP` off the wall, so that from the camera
+    above the walls do not hide them."""
+    box = cfg.world.box
+    size = float(cfg.world.tag_size)
+    ix, iy = (float(v) for v in box.inner_size)
+    off = float(box.wall_thickness) + BOX_MARKER_GAP + size * _PRINT_RATIO / 2
+    z = -float(box.floor_thickness) + TAG_THICKNESS
+    spots = ((-ix / 4, iy / 2 + off), (ix / 4, iy / 2 + off), (ix / 2 + off, -iy / 4), (ix / 2 + off, iy / 4))
+    out = []
+    for k, (tid, (px, py)) in enumerate(zip(cfg.camera.box_tag_ids, spots)):
+        if tid >= 0:
+            out.append(TagPlacement(BOX_MARKER_OBJECT, f"mark{k}", int(tid), size, (px, py, z), (1.0, 0.0, 0.0, 0.0)))
     return out
 
 
@@ -202,14 +229,15 @@ def _tag_assets(layout):
     return lines
 
 
-def _tag_geoms(spec, layout):
-    """The tag cards of object ``spec``: no contacts (contype = conaffinity = 0), no mass."""
+def _tag_geoms(name, layout):
+    """The tag cards of object ``name``: no contacts (contype = conaffinity = 0), no mass."""
     lines = []
     for t in layout:
-        if t.object != spec.name:
+        if t.object != name:
             continue
         half = t.edge * _PRINT_RATIO / 2
-        n = np.array(t.pos) / np.linalg.norm(t.pos)
+        w, x, y, z = t.quat
+        n = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])   # the tag's z
         centre = np.array(t.pos) - n * TAG_THICKNESS / 2      # the card's centre, behind the printed face
         lines.append(f'      <geom name="{tag_geom_name(t.object, t.face)}" type="box"'
                      f' size="{_f(half, half, TAG_THICKNESS / 2)}" pos="{_f(*centre)}" quat="{_f(*t.quat)}"'
@@ -301,6 +329,8 @@ def build_mjcf(cfg, visual=False, canvas=None):
         tag = side.replace("+", "p").replace("-", "m")
         add(f'      <geom name="box_wall_{tag}" type="box" pos="{_f(cx, cy, wh / 2)}" size="{_f(hx, hy, wh / 2)}"'
             f' friction="0.5 0.005 0.0001" {static}/>')
+    if visual:
+        out.extend(_tag_geoms(BOX_MARKER_OBJECT, layout))
     add('    </body>')
     # the flaps: mocap bodies (a static body's geometry cannot move once compiled), folded away
     # below the table until an anomaly raises one (MjEngine.set_flap)
@@ -339,7 +369,7 @@ def build_mjcf(cfg, visual=False, canvas=None):
             add(f'      <geom name="{object_geom_name(spec.name)}" type="box" size="{_f(*half)}"'
                 f' friction="{_f(mu, 0.01, 0.0001)}" priority="1" {static}/>')
         if visual:
-            out.extend(_tag_geoms(spec, layout))
+            out.extend(_tag_geoms(spec.name, layout))
         add('    </body>')
     # the arm: carriage (wrist position) -> hand (wrist rotation, tool axes) -> gripper (FT sensor)
     add(f'    <body name="carriage" pos="{_f(*wrist_home)}" gravcomp="1">')

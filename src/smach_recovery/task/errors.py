@@ -2,7 +2,7 @@
 
 from ..errors import ConfigError, SmachRecoveryError
 
-__all__ = ["GraphError", "GoalError", "WorkspaceViolation", "UnknownNodeError"]
+__all__ = ["GraphError", "GoalError", "GoalUnavailable", "WorkspaceViolation", "UnknownNodeError"]
 
 
 class GraphError(SmachRecoveryError, ValueError):
@@ -18,6 +18,15 @@ class UnknownNodeError(GraphError, KeyError):
 
 class GoalError(SmachRecoveryError, RuntimeError):
     """A goal cannot be computed (no object in view, unknown frame, ...)."""
+
+
+class GoalUnavailable(GoalError):
+    """No goal: a frame the rule needs is not served now (not in view, hidden, stale).
+    ``frame`` names it; the message has the reason and the age of its last sighting."""
+
+    def __init__(self, frame, message):
+        super().__init__(message)
+        self.frame = frame
 
 
 class WorkspaceViolation(GoalError, ConfigError):

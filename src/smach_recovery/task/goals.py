@@ -11,8 +11,14 @@ Rules (paper, "Goal Setting"):
   the objects already packed;
 * ``place`` — the box slot chosen by how many objects are already packed.
 
-Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2
-frames of the mock world's ground truth today, AprilTag detections later.
+Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2 frames from the
+AprilTag goal node (the camera) or the mock world's ground truth.
+
+**When a frame is not there** (out of view, hidden, older than the frame source's maximum age)
+the provider does not guess: with a ``rescan`` callable (the runtime's: move the arm to the look
+pose, out of the camera's way, and wait for fresh frames) it re-scans once and looks again, then
+answers "no goal" (:class:`~.errors.GoalUnavailable`, with the frame source's reason and age).
+The pick rule then chooses the next object in the bin, as after a no-object anomaly.
 """
 
 import time
@@ -22,7 +28,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from ..geometry import DOWN_QUAT, pose_to_matrix, quat_from_axis_angle, quat_multiply, quat_to_matrix
-from .errors import GoalError, WorkspaceViolation
+from .errors import GoalError, GoalUnavailable, WorkspaceViolation
 
 __all__ = ["GoalRule", "PrePickGoal", "PickGoal", "PostPickGoal", "BoxGoal", "PlaceGoal",
            "GoalProvider", "grasp_orientation", "default_rules"]
@@ -78,7 +84,7 @@ class PickGoal(GoalRule):
         try:
             grasp = provider.grasp_pose(ctx.current_object)
             provider.cell.workspace.check(grasp, f"grasp pose of '{ctx.current_object}'")
-        except (GoalError, WorkspaceViolation):
+        except GoalError:                  # gone (no goal even after a re-scan) or out of reach
             ctx.current_object = provider.next_object()
             grasp = provider.grasp_pose(ctx.current_object)
         ctx.grasp_pose = grasp
@@ -146,8 +152,11 @@ class GoalProvider:
 
     def __init__(self, frames, cell, rules=None, wait_for_object=60.0,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                 poll_period=0.1):
+                 poll_period=0.1, rescan: Optional[Callable[[str], None]] = None, rescan_after=2.0):
         self.frames = frames
+        self.rescan = rescan
+        self.rescan_after = float(rescan_after)
+        self.rescans = []                    # (clock, why) of every re-scan
         self.cell = cell
         self.rules: Dict[str, GoalRule] = dict(rules or default_rules())
         self.wait_for_object = float(wait_for_object)
@@ -167,11 +176,25 @@ class GoalProvider:
         self.cell.workspace.check(pose, f"{what} (rule '{rule_name}')")
         return pose
 
+    def _rescan(self, why):
+        if self.rescan is None:
+            return False
+        self.rescans.append((self._clock(), why))
+        self.rescan(why)
+        return True
+
     def frame(self, name):
+        """(7,) pose of frame ``name``; re-scans once if it is not served, then GoalUnavailable."""
         try:
             return np.asarray(self.frames.lookup(name), dtype=float)
         except LookupError as exc:
-            raise GoalError(f"frame '{name}' is not available: {exc}") from None
+            first = exc
+        if self._rescan(f"frame '{name}': {first}"):
+            try:
+                return np.asarray(self.frames.lookup(name), dtype=float)
+            except LookupError as exc:
+                raise GoalUnavailable(name, f"no goal: frame '{name}' is not available after a re-scan: {exc}") from None
+        raise GoalUnavailable(name, f"no goal: frame '{name}' is not available: {first}")
 
     def object_in_box(self, name):
         """True if object ``name`` lies in the packaging box now (False if it is not in view):
@@ -201,11 +224,17 @@ class GoalProvider:
         return [name for _, name in sorted(found)]
 
     def next_object(self):
-        deadline = self._clock() + self.wait_for_object
+        start = self._clock()
+        deadline = start + self.wait_for_object
+        scanned = False
         while True:
             queue = self.objects_in_bin()
             if queue:
                 return queue[0]
+            if not scanned and self.rescan is not None and self._clock() - start >= self.rescan_after:
+                scanned = True                # nothing in view for a while: look again, out of the camera's way
+                self._rescan(f"no object seen in the collection bin for {self._clock() - start:.1f} s")
+                continue
             if self._clock() >= deadline:
                 raise GoalError(f"pre_pick goal: no object appeared in the collection bin within "
                                 f"{self.wait_for_object:.1f} s (bin x,y in {self.cell.bin_lower.tolist()}.."

@@ -63,6 +63,24 @@ class NodeRuntime:
     rejoin_tolerance: float = 0.01       # m: a re-enacted node farther from its nominal path transits first
     rejoin_far: float = 0.05             # m: ... and farther than this rejoins at or above the transit height
     rejoin_turn: float = 0.05            # rad: ... or turned more than this from it
+    look_pose: object = None             # (7,) where the arm re-scans from (out of the camera's way); None: never
+    rescan_settle: float = 1.0           # s waited at the look pose for fresh camera frames
+    sleep: Callable[[float], None] = time.sleep
+
+    def look(self, why):
+        """A re-scan (the goal provider's ``rescan``): the arm moves to ``look_pose`` -- straight,
+        at transit speed, skill tag 0 (no skill: nothing scores it) -- and waits
+        ``rescan_settle`` s, so the camera sees what the arm hid."""
+        if self.look_pose is None:
+            return
+        self.logger.warning("no goal (%s): re-scanning from the look pose", why)
+        start = np.asarray(self.robot.current_pose(), dtype=float)
+        times, poses = _transit(start, np.asarray(self.look_pose, dtype=float), min(0.25, self.max_linear_speed))
+        self.robot.set_active_tag(0)
+        result = self.robot.execute_trajectory(times, poses, timeout=times[-1] + self.trajectory_timeout_margin)
+        if result.status != SUCCEEDED:
+            self.logger.warning("re-scan: the move to the look pose ended %s (%s)", result.status, result.message)
+        self.sleep(self.rescan_settle)
 
 
 class NominalNode(smach.State):

@@ -6,6 +6,7 @@ same machine with the same settings.
 
 import time
 
+import numpy as np
 import smach
 
 from ..config import ConfigReader
@@ -18,8 +19,10 @@ __all__ = ["runtime_from_config", "run_graph", "quiet_smach", "recovery_options"
 
 
 def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, sleep=time.sleep,
-                        shutdown_requested=lambda: False, source="task config"):
-    """(NodeRuntime, CellGeometry, objects_total) from the task YAML dict."""
+                        shutdown_requested=lambda: False, source="task config", vision=False):
+    """(NodeRuntime, CellGeometry, objects_total) from the task YAML dict.  ``vision``: the frames
+    come from the camera (the AprilTag goal node), so a missing frame is re-scanned for from the
+    YAML's ``vision.look_pose`` (with ground truth a missing frame is gone: no re-scan)."""
     r = ConfigReader(task_cfg, source)
     cell = CellGeometry.from_reader(r.sub("cell"))
     goals = GoalProvider(frames, cell, wait_for_object=r.float("wait_for_object", 60.0, min=0.0),
@@ -31,7 +34,16 @@ def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, s
         verify_grasp=r.bool("gripper.verify_grasp", True),
         max_linear_speed=r.float("trajectory.max_linear_speed", 0.5, min=0.01),
         dt=r.float("trajectory.dt", 0.01, min=0.001),
-        clock=clock, shutdown_requested=shutdown_requested)
+        clock=clock, shutdown_requested=shutdown_requested, sleep=sleep)
+    if vision and r.get("vision.look_pose") is not None:
+        from ..geometry import quat_normalize
+        look = np.array(r.vector("vision.look_pose", 7), dtype=float)
+        look[3:] = quat_normalize(look[3:])
+        cell.workspace.check(look, f"{source}: vision.look_pose")
+        runtime.look_pose = look
+        runtime.rescan_settle = r.float("vision.rescan_settle", 1.0, min=0.0)
+        goals.rescan = runtime.look
+        goals.rescan_after = r.float("vision.rescan_after", 2.0, min=0.0)
     return runtime, cell, r.int("objects_total", 6, min=1)
 
 

@@ -27,7 +27,7 @@ from smach_recovery.sim.config import TAG_FACES
 from smach_recovery.sim.mj_camera import (APRILTAG_PIXEL_OFFSET, CameraThread, HandCamera, camera_rng,
                                           tag_object_points)
 from smach_recovery.sim.mj_engine import MjEngine
-from smach_recovery.sim.mj_scene import build_mjcf, tag_geom_name, tag_layout
+from smach_recovery.sim.mj_scene import BOX_MARKER_GAP, BOX_MARKER_OBJECT, build_mjcf, tag_geom_name, tag_layout
 
 DOWN = (0.0, math.sqrt(0.5), -math.sqrt(0.5), 0.0)          # optical frame looking straight down
 _DETECTOR = None
@@ -134,9 +134,18 @@ def test_a_bad_tag_id_or_a_missing_library_is_named(monkeypatch):
 # ----------------------------------------------------------------------------- the scene
 def test_tags_fit_their_faces_and_follow_the_sizing_rule():
     cfg = SimConfig()
-    layout = tag_layout(cfg)
-    ids = [t.tag_id for t in layout]
-    assert len(ids) == len(set(ids)) == 5 * len(cfg.objects)            # every face of every object
+    everything = tag_layout(cfg)
+    ids = [t.tag_id for t in everything]
+    assert len(ids) == len(set(ids)) == 5 * len(cfg.objects) + 4        # every face of every object, 4 box markers
+    markers = [t for t in everything if t.object == BOX_MARKER_OBJECT]
+    assert [t.tag_id for t in markers] == list(cfg.camera.box_tag_ids) == [100, 101, 102, 103]
+    ix, iy = cfg.world.box.inner_size
+    for t in markers:              # on the table, face up, beyond the +x / +y walls by the gap, whole
+        assert t.edge == cfg.world.tag_size and t.quat == (1.0, 0.0, 0.0, 0.0)
+        assert t.pos[2] == pytest.approx(-cfg.world.box.floor_thickness + 0.0005)
+        out = max(t.pos[0] - ix / 2, t.pos[1] - iy / 2) - cfg.world.box.wall_thickness
+        assert out == pytest.approx(BOX_MARKER_GAP + t.edge * 10 / 16)
+    layout = [t for t in everything if t.object != BOX_MARKER_OBJECT]
     by = {(t.object, t.face): t for t in layout}
     assert [by[("tea_box", f)].tag_id for f in TAG_FACES] == [1, 11, 12, 13, 14]
     m = cfg.camera.tag_margin
@@ -152,8 +161,8 @@ def test_tags_fit_their_faces_and_follow_the_sizing_rule():
                 t.face, (s.size[0], s.size[2]))
             assert 1.25 * t.edge + 2 * m <= min(ext) + 1e-9
         assert t.edge <= cfg.world.tag_size
-    cfg2 = SimConfig.from_dict({"camera": {"tag_ids": {"tea_box": [100, -1, -1, 101, -1]}}})
-    assert [(t.face, t.tag_id) for t in tag_layout(cfg2) if t.object == "tea_box"] == [("top", 100), ("+y", 101)]
+    cfg2 = SimConfig.from_dict({"camera": {"tag_ids": {"tea_box": [200, -1, -1, 201, -1]}}})
+    assert [(t.face, t.tag_id) for t in tag_layout(cfg2) if t.object == "tea_box"] == [("top", 200), ("+y", 201)]
 
 
 def test_the_physics_model_carries_no_tags_and_the_tags_no_contacts_or_mass():
@@ -349,3 +358,12 @@ def test_the_default_side_ids_must_be_tag36h11_ids_and_a_folding_distortion_is_r
     cfg = _config(distortion=[-1.5, 0.0, 0.0, 0.0, 0.0])
     with pytest.raises(ConfigError, match="camera.distortion"):
         HandCamera(cfg, camera_rng(0))
+
+
+def test_a_box_marker_id_used_twice_is_refused():
+    with pytest.raises(ConfigError, match=r"box_tag_ids\[0\]: tag id 1 is already on tea_box top"):
+        SimConfig.from_dict({"camera": {"box_tag_ids": [1, 101, 102, 103]}})
+    with pytest.raises(ConfigError, match="4 tag ids"):
+        SimConfig.from_dict({"camera": {"box_tag_ids": [100, 101]}})
+    cfg = SimConfig.from_dict({"camera": {"box_tag_ids": [-1, 101, -1, 103]}})
+    assert [t.tag_id for t in tag_layout(cfg) if t.object == BOX_MARKER_OBJECT] == [101, 103]

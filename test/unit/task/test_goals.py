@@ -113,3 +113,83 @@ def test_a_tall_object_standing_in_the_box_is_in_the_box_one_held_above_it_is_no
     assert not goals.object_in_box("a")              # carried 5 cm above the wall top
     frames.poses["object_tall"][:2] = [0.80, 0.10]   # back in the bin
     assert not goals.object_in_box("tall")
+
+
+# ----------------------------------------------------------------------------- no goal, re-scan
+class _HiddenFrames(DictFrames):
+    """Frames that are not served until a re-scan has happened (the arm was in the way)."""
+
+    def __init__(self, poses, hidden):
+        super().__init__(poses)
+        self.hidden = set(hidden)
+        self.scans = []
+
+    def lookup(self, frame, timeout=1.0):
+        if frame in self.hidden:
+            raise LookupError(f"{frame} was last updated 3.2 s ago: hidden by the robot's arm")
+        return super().lookup(frame, timeout)
+
+    def frames(self, prefix=""):
+        return [f for f in super().frames(prefix) if f not in self.hidden]
+
+    def rescan(self, why):
+        self.scans.append(why)
+        self.hidden.clear()
+
+
+def test_a_frame_not_served_is_rescanned_for_then_used():
+    from smach_recovery.task.errors import GoalUnavailable
+
+    frames = _HiddenFrames(world().poses, ["packaging_box"])
+    goals = make(frames)
+    goals.rescan = frames.rescan
+    ctx = TaskContext(objects_total=6, held_object_size=np.array([0.06, 0.1, 0.12]))
+    g = goals.goal("box", ctx)
+    assert len(frames.scans) == 1 and "hidden by the robot's arm" in frames.scans[0]
+    assert abs(g[0] - 0.60) < 1e-9 and len(goals.rescans) == 1
+    # without a re-scan (ground truth): no goal at once, with the frame source's reason
+    frames2 = _HiddenFrames(world().poses, ["packaging_box"])
+    goals2 = make(frames2)
+    with pytest.raises(GoalUnavailable, match="no goal: frame 'packaging_box'.*3.2 s ago") as e:
+        goals2.goal("box", ctx)
+    assert e.value.frame == "packaging_box" and isinstance(e.value, GoalError)
+
+
+def test_pick_rescans_for_its_object_and_takes_the_next_if_it_stays_gone():
+    frames = world()
+    goals = make(frames)
+    ctx = TaskContext(objects_total=6)
+    goals.goal("pre_pick", ctx)
+    assert ctx.current_object == "b"
+    scans = []
+
+    def rescan(why):                        # the object really is gone: a re-scan does not bring it back
+        scans.append(why)
+
+    goals.rescan = rescan
+    del frames.poses["object_b"]
+    g = goals.goal("pick", ctx)
+    assert len(scans) == 1 and "object_b" in scans[0]
+    assert ctx.current_object == "a"
+    np.testing.assert_allclose(g[:2], [0.70, 0.20])
+
+
+def test_pre_pick_rescans_once_when_the_bin_looks_empty():
+    frames = _HiddenFrames(world().poses, ["object_a", "object_b"])
+    goals = make(frames)
+    goals.wait_for_object = 10.0
+    goals.rescan_after = 2.0
+    goals.rescan = frames.rescan
+    ctx = TaskContext(objects_total=6)
+    goals.goal("pre_pick", ctx)
+    assert len(frames.scans) == 1 and "no object seen in the collection bin for 2.0 s" in frames.scans[0]
+    assert ctx.current_object == "b"
+    # an empty bin for real: one re-scan, then the usual time-out
+    frames3 = DictFrames({"packaging_box": pose(0.60, -0.55, -0.20, [1, 0, 0, 0])})
+    goals3 = make(frames3)
+    calls = []
+    goals3.rescan = calls.append
+    goals3.rescan_after = 0.5
+    with pytest.raises(GoalError, match="no object appeared"):
+        goals3.goal("pre_pick", ctx)
+    assert len(calls) == 1
