@@ -52,7 +52,9 @@ cell:
     - {name: spray_bottle, size: [0.068, 0.068, 0.230]}
 
 vision:                    # goals from the camera (kitting_task ~vision; ros/apriltag_goal_node.py, docs/vision.md)
-  max_age: 1.0             # s: an object or box frame older than this is not a goal ("no goal", with the reason)
+  max_age: 2.0             # s: an object or box frame older than this is not a goal ("no goal", with the reason);
+                           # the camera path (render 0.1-0.3 s, niced below the physics, then detection) runs
+                           # 0.3-1.5 s behind on this 2-core machine with the whole recovery stack up
   look_pose: [0.35, -0.15, 0.17, 0.0, 1.0, 0.0, 0.0]   # where the arm re-scans from: between the bin and
                            # the box, near the robot, at the transit height -- out of the camera's way
   rescan_settle: 1.0       # s waited there for fresh frames (5 at the camera's 5 fps)

@@ -8,7 +8,7 @@ Parameters
 ~tag_table : str            a tag table YAML instead (``vision/tags.py``: a real cell's measured tags)
 ~base_frame : str, default ``base``
 ~gripper_frame : str, default ``right_gripper``   the arm's frame, for "hidden by the arm"
-~max_image_age : float, default 1.0   s; an image older than this when its turn comes is skipped
+~max_image_age : float, default 2.0   s; an image older than this when its turn comes is skipped
 ~hold_hidden : float, default 20      s an object hidden by the arm keeps its last pose
 ~window : int, default 5              still frames averaged per object
 ~min_margin : float, default 30       decision margin below which a decode is dropped
@@ -26,6 +26,7 @@ import json
 import os
 import threading
 import time
+from collections import deque
 
 import rospy
 import tf2_ros
@@ -47,7 +48,7 @@ __all__ = ["AprilTagGoalNode", "main"]
 
 
 class AprilTagGoalNode:
-    def __init__(self, pipeline, base_frame="base", gripper_frame="right_gripper", max_image_age=1.0):
+    def __init__(self, pipeline, base_frame="base", gripper_frame="right_gripper", max_image_age=2.0):
         self.pipeline = pipeline
         self.base_frame = base_frame
         self.gripper_frame = gripper_frame
@@ -61,6 +62,7 @@ class AprilTagGoalNode:
         self.wall0 = time.monotonic()
         self.internal_errors = 0
         self.stale_images = 0
+        self.ages = deque(maxlen=500)        # s from an image's stamp to its processing (camera latency)
         self.srv = rospy.Service(names.VISION_STATS, GetJson, self._on_stats)
         self.sub_info = rospy.Subscriber(names.HAND_CAMERA_INFO, CameraInfo, self._on_info, queue_size=1)
         self.sub_image = rospy.Subscriber(names.HAND_CAMERA_IMAGE, Image, self._on_image, queue_size=1,
@@ -92,6 +94,7 @@ class AprilTagGoalNode:
     def _image(self, msg):
         stamp = msg.header.stamp
         age = (rospy.Time.now() - stamp).to_sec()
+        self.ages.append(age)
         if stamp.to_sec() > 0 and age > self.max_image_age:
             self.stale_images += 1
             rospy.logwarn_throttle(30.0, "apriltag_goals: skipping images %.2f s old (max %.2f s): the node "
@@ -126,6 +129,11 @@ class AprilTagGoalNode:
         out.update({"cpu_seconds": round(self.cpu_seconds, 3), "wall_seconds": round(wall, 3),
                     "cpu_share": round(self.cpu_seconds / max(wall, 1e-9), 4), "stale_images": self.stale_images,
                     "internal_errors": self.internal_errors})
+        ages = sorted(self.ages)
+        if ages:
+            out["image_age_s"] = {"median": round(ages[len(ages) // 2], 3),
+                                  "p95": round(ages[min(len(ages) - 1, int(0.95 * len(ages)))], 3),
+                                  "max": round(ages[-1], 3), "n": len(ages)}
         return out
 
     def _on_stats(self, _req):
@@ -154,7 +162,7 @@ def main():
         pipeline = VisionPipeline(table, detector, tracker, warn=lambda m: rospy.logwarn("apriltag_goals: " + m))
         node = AprilTagGoalNode(pipeline, base_frame=rospy.get_param("~base_frame", "base"),
                                 gripper_frame=rospy.get_param("~gripper_frame", "right_gripper"),
-                                max_image_age=float(rospy.get_param("~max_image_age", 1.0)))
+                                max_image_age=float(rospy.get_param("~max_image_age", 2.0)))
     except (SmachRecoveryError, ValueError, TypeError, OSError) as exc:
         rospy.logfatal("apriltag_goals: bad configuration: %s", exc)
         raise SystemExit(2)

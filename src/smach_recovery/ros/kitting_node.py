@@ -78,7 +78,7 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
         graph = default()
     robot = RosRobot(connect_timeout=r.float("connect_timeout", 30.0, min=0.1))
     frames = TfFrameSource(base_frame=r.str("base_frame", "base"),
-                           max_age=r.float("vision.max_age", 1.0, min=0.0) if vision else None)
+                           max_age=r.float("vision.max_age", 2.0, min=0.0) if vision else None)
     runtime, _cell, total = runtime_from_config(cfg, robot, frames, skills, clock=rospy.get_time,
                                                 sleep=rospy.sleep, shutdown_requested=rospy.is_shutdown,
                                                 vision=vision)

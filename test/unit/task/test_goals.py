@@ -193,3 +193,27 @@ def test_pre_pick_rescans_once_when_the_bin_looks_empty():
     with pytest.raises(GoalError, match="no object appeared"):
         goals3.goal("pre_pick", ctx)
     assert len(calls) == 1
+
+
+def test_the_runtime_rescans_from_the_look_pose_only_with_vision():
+    from smach_recovery.config import default_config_path, load_yaml
+    from smach_recovery.task.runner import runtime_from_config
+
+    from .helpers import LineLibrary, TeleportRobot
+
+    cfg = load_yaml(default_config_path("task.yaml"))
+    frames = world()
+    robot = TeleportRobot(frames, pose(0.6, -0.5, 0.2))
+    slept = []
+    rt, _cell, _n = runtime_from_config(cfg, robot, frames, LineLibrary([]), sleep=slept.append, vision=True)
+    np.testing.assert_allclose(rt.look_pose, cfg["vision"]["look_pose"])
+    assert rt.goals.rescan == rt.look
+    rt.goals.rescan("frame 'object_a': not seen")
+    np.testing.assert_allclose(robot.pose[:3], cfg["vision"]["look_pose"][:3])
+    assert robot.tags[-1] == 0 and slept == [cfg["vision"]["rescan_settle"]]
+    # ground truth: a missing frame is gone, no re-scan
+    rt2, _c, _n = runtime_from_config(cfg, robot, frames, LineLibrary([]))
+    assert rt2.look_pose is None and rt2.goals.rescan is None
+    bad = dict(cfg, vision=dict(cfg["vision"], look_pose=[3.0, 0.0, 0.2, 0, 1, 0, 0]))
+    with pytest.raises(WorkspaceViolation, match="vision.look_pose"):
+        runtime_from_config(bad, robot, frames, LineLibrary([]), vision=True)
