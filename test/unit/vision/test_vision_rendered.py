@@ -184,3 +184,19 @@ def test_the_tracker_tells_hidden_by_the_arm_from_gone(world):
     assert "object_soap_box" not in tracker.served()
     assert tracker.tracks["object_soap_box"].state == TrackState.NOT_SEEN
     assert "not seen where it was" in tracker.reason("object_soap_box")
+
+
+def test_the_benchmark_command_measures_what_it_says(tmp_path):
+    from smach_recovery.cli import main as cli_main
+
+    out = tmp_path / "vision_eval"
+    assert cli_main(["evaluate", "vision", "--scenes", "3", "--seed", "4", "--out", str(out)]) == 0
+    import json
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["scenes"] == 3 and m["objects_reported"] >= 3 * 3
+    assert m["false_detections"]["ids"] == 0 and m["false_detections"]["objects"] == 0
+    assert m["unoccluded_detection_rate"] >= 0.9
+    assert m["pose_error"]["box_markers"]["position_mm"]["n"] == 3
+    rows = (out / "errors.csv").read_text().splitlines()
+    assert rows[0].startswith("scene,frame,where") and len(rows) == 1 + m["objects_reported"]
+    assert cli_main(["evaluate", "vision", "--scenes", "0", "--out", str(out)]) == 2
