@@ -35,14 +35,10 @@ def random_bin(engine, cfg, rng):
         engine.park(s.name)
     chosen = rng.permutation(len(cfg.objects))[:int(rng.integers(3, len(cfg.objects) + 1))]
     spots = []
+    from smach_recovery.experiments.vision_eval import bin_spot
     for i in chosen:
         s = cfg.objects[i]
-        for _ in range(500):
-            x = rng.uniform(w.bin_min[0] + 0.05, w.bin_max[0] - 0.05)
-            y = rng.uniform(w.bin_min[1] + 0.05, w.bin_max[1] - 0.05)
-            if all(math.hypot(x - a, y - b) > 0.12 for a, b in spots):
-                break
-        spots.append((x, y))
+        x, y = bin_spot(rng, w, spots)
         yaw = rng.uniform(-math.pi, math.pi)
         q = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
         h = s.size[2] / 2

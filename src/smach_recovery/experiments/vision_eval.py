@@ -53,6 +53,18 @@ def _lying(q):
     return np.array([c * w0 - c * x0, c * x0 + c * w0, c * y0 + c * z0, c * z0 - c * y0])
 
 
+def bin_spot(rng, world, spots, gap=0.12, tries=500):
+    """A random (x, y) in the bin ``gap`` m from every spot in ``spots`` (appended to it; the
+    last draw if none is free)."""
+    for _ in range(tries):
+        x = rng.uniform(world.bin_min[0] + 0.05, world.bin_max[0] - 0.05)
+        y = rng.uniform(world.bin_min[1] + 0.05, world.bin_max[1] - 0.05)
+        if all(math.hypot(x - a, y - b) > gap for a, b in spots):
+            break
+    spots.append((x, y))
+    return x, y
+
+
 def random_scene(engine, cfg, rng):
     """Park everything, place a random scene; returns {name: 'bin' | 'box' | 'held'} and the
     occluder (name or None; 'held': in the air, as the gripper would hold it)."""
@@ -67,12 +79,7 @@ def random_scene(engine, cfg, rng):
     where, spots = {}, []
     for i in order[:n_bin]:
         s = cfg.objects[i]
-        for _ in range(500):
-            x = rng.uniform(w.bin_min[0] + 0.05, w.bin_max[0] - 0.05)
-            y = rng.uniform(w.bin_min[1] + 0.05, w.bin_max[1] - 0.05)
-            if all(math.hypot(x - a, y - b) > 0.12 for a, b in spots):
-                break
-        spots.append((x, y))
+        x, y = bin_spot(rng, w, spots)
         q, h = _quat_z(rng.uniform(-math.pi, math.pi)), s.size[2] / 2
         if s.shape == "box" and rng.uniform() < 0.3:
             q, h = _lying(q), s.size[1] / 2

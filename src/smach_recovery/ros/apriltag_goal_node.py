@@ -30,7 +30,6 @@ from collections import deque
 
 import rospy
 import tf2_ros
-from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 
@@ -42,7 +41,7 @@ from ..geometry import matrix_to_pose, pose_to_matrix
 from ..vision import ObjectTracker, TagDetector, TagTable
 from ..vision.pipeline import VisionPipeline
 from . import names
-from .convert import pose_to_transform, transform_to_pose
+from .convert import stamped_transforms, transform_to_pose
 
 __all__ = ["AprilTagGoalNode", "main"]
 
@@ -109,15 +108,7 @@ class AprilTagGoalNode:
                                         T_base_cam, gripper)
             status = self.pipeline.tracker.status(stamp.to_sec())
         if res.skipped is None and res.served:
-            out = []
-            for frame, pose in res.served.items():
-                tf = TransformStamped()
-                tf.header.stamp = stamp
-                tf.header.frame_id = self.base_frame
-                tf.child_frame_id = frame
-                pose_to_transform(pose, tf.transform)
-                out.append(tf)
-            self.tf.sendTransform(out)
+            self.tf.sendTransform(stamped_transforms(stamp, self.base_frame, res.served))
         if res.skipped is None:
             self.pub_status.publish(String(json.dumps({"stamp": stamp.to_sec(), "objects": status})))
 

@@ -55,3 +55,18 @@ def msg_to_wrench(msg):
 def msg_to_twist(msg):
     l, a = msg.linear, msg.angular
     return np.array([l.x, l.y, l.z, a.x, a.y, a.z])
+
+
+def stamped_transforms(stamp, parent, poses):
+    """``geometry_msgs/TransformStamped`` list: ``parent -> name`` for every (7,) pose of ``poses``."""
+    from geometry_msgs.msg import TransformStamped
+
+    out = []
+    for name, pose in poses.items():
+        tf = TransformStamped()
+        tf.header.stamp = stamp
+        tf.header.frame_id = parent
+        tf.child_frame_id = name
+        pose_to_transform(pose, tf.transform)
+        out.append(tf)
+    return out

@@ -51,7 +51,7 @@ import actionlib
 import numpy as np
 import rospy
 import tf2_ros
-from geometry_msgs.msg import TransformStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 
 from smach_recovery.msg import (Dynamic, DynamicData, EndpointState, FollowCartesianTrajectoryAction, SkillTag,
                                 FollowCartesianTrajectoryResult, FollowCartesianTrajectoryFeedback,
@@ -62,7 +62,7 @@ from smach_recovery.srv import (GetJson, GetJsonResponse, GripperCommand, Grippe
 from ..errors import SmachRecoveryError
 from ..sim import SimConfig, Simulator, WorkspaceError
 from . import names
-from .convert import msg_to_pose, pose_to_msg, pose_to_transform, twist_to_msg, wrench_to_msg
+from .convert import msg_to_pose, pose_to_msg, stamped_transforms, twist_to_msg, wrench_to_msg
 from .params import load_node_config
 
 __all__ = ["MockBaxterNode", "main"]
@@ -189,15 +189,7 @@ class MockBaxterNode:
                 frames = {pre + "object_" + n: p for n, p in self.sim.object_poses().items()}
                 frames[pre + "packaging_box"] = self.sim.box_pose()
             frames["right_gripper"] = self.sim.endpoint_pose()
-        msgs = []
-        for name, pose in frames.items():
-            tf = TransformStamped()
-            tf.header.stamp = stamp
-            tf.header.frame_id = self.base_frame
-            tf.child_frame_id = name
-            pose_to_transform(pose, tf.transform)
-            msgs.append(tf)
-        self.tf.sendTransform(msgs)
+        self.tf.sendTransform(stamped_transforms(stamp, self.base_frame, frames))
 
     # ------------------------------------------------------------ interfaces
     def _on_trajectory(self, goal):
