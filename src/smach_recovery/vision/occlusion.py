@@ -1,8 +1,11 @@
 """Whether the robot's own arm hides a place from the camera.
 
-The hand, the gripper and the forearm above them are taken as one box in the tool frame (the
-``right_gripper`` frame: z out of the fingers; the box reaches ``up`` m back along -z toward the
-wrist and the forearm, ``down`` m past the fingertips, ``half_width`` m either side).  A point is
+The gripper and the wrist above it are taken as one box in the tool frame (the ``right_gripper``
+frame: z out of the fingers; the box reaches ``up`` = 0.25 m back along -z -- the Robotiq gripper,
+the FT sensor and the wrist --, ``down`` = 0.03 m past the fingertips, ``half_width`` = 0.06 m
+either side).  Near the camera a box projects large: one twice as wide reaching 0.4 m up covered
+37-69 % of the image and held objects that were gone (``vision_rescan.test``); this one covers
+9-15 %, about the rendered hand's footprint with a margin.  A point is
 hidden when its image position falls inside the convex hull of the box's projected corners,
 grown by ``margin_px``, and the box is nearer the camera than the point.  The tracker uses it
 to tell "hidden by the arm, still where it was" from "not seen where it should be".
@@ -16,7 +19,7 @@ __all__ = ["ArmOccluder"]
 
 
 class ArmOccluder:
-    def __init__(self, camera, half_width=0.08, up=0.40, down=0.03, margin_px=12.0):
+    def __init__(self, camera, half_width=0.06, up=0.25, down=0.03, margin_px=12.0):
         self.camera = camera
         h = float(half_width)
         self._corners = np.array([[sx * h, sy * h, z, 1.0] for sx in (-1, 1) for sy in (-1, 1)

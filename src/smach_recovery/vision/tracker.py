@@ -11,9 +11,10 @@ After each frame every tracked object has a :class:`TrackState`:
 
 * ``visible`` -- seen in this frame; served with the frame's stamp;
 * ``hidden_by_arm`` -- not seen, and the robot's own arm (:class:`~.occlusion.ArmOccluder`) now
-  covers where it was: nothing the robot did moved it there, so its last pose is still served
-  for up to ``hold_hidden`` s after the last sighting (a pick goal is read while the hand hovers
-  right above the object);
+  covers where it was, and it was seen (or hidden) in the frame before: its last pose is still
+  served for up to ``hold_hidden`` s after the last sighting (a pick goal is read while the hand
+  hovers right above the object).  An object already ``not_seen`` stays so when the arm then
+  covers its place;
 * ``out_of_view`` -- not seen, and where it was is outside the image;
 * ``not_seen`` -- not seen although nothing known hides it (occluded by something else, taken
   away, knocked over, or its tag unreadable for a frame).
@@ -125,7 +126,10 @@ class ObjectTracker:
         v = camera.K[1, 1] * p[1] / p[2] + camera.K[1, 2]
         if not (0 <= u < camera.width and 0 <= v < camera.height):
             return TrackState.OUT_OF_VIEW
-        if occluder is not None and gripper_pose is not None and occluder.hides(tr.pose[:3], gripper_pose, T_base_cam):
+        # hidden only if it has been seen or hidden since: an object already missing while nothing
+        # hid it (taken away, knocked off) is not brought back by the arm later covering its place
+        if tr.state in (TrackState.VISIBLE, TrackState.HIDDEN) and occluder is not None and gripper_pose is not None \
+                and occluder.hides(tr.pose[:3], gripper_pose, T_base_cam):
             return TrackState.HIDDEN
         return TrackState.NOT_SEEN
 

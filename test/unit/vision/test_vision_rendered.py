@@ -176,6 +176,12 @@ def test_the_tracker_tells_hidden_by_the_arm_from_gone(world):
     tracker.update(7.0, seen, world["model"], world["T_base_cam"], hover, occ)    # hidden longer than hold_hidden
     assert "object_tea_box" not in tracker.served()
     assert "last seen 7.0 s ago" in tracker.reason("object_tea_box")
+    # gone while nothing hid it, then the arm comes over its place: still not served
+    tracker.update(7.2, {}, world["model"], world["T_base_cam"], far, occ)
+    assert tracker.tracks["object_tea_box"].state == TrackState.NOT_SEEN
+    tracker.update(7.4, {}, world["model"], world["T_base_cam"], hover, occ)
+    assert tracker.tracks["object_tea_box"].state == TrackState.NOT_SEEN
+    tracker.update(7.6, seen, world["model"], world["T_base_cam"], far, occ)
     # the soap box taken away with the arm elsewhere: not served, and said why
     eng.park("soap_box")
     mujoco.mj_forward(eng.model, eng.data)
