@@ -168,6 +168,7 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
     from ..sim.mj_camera import HandCamera, camera_rng
     from ..sim.mj_engine import MjEngine
     from ..vision import CameraModel, TagDetector, TagTable, estimate_objects, image_to_gray
+    from ..vision.tags import support_planes
 
     os.makedirs(out_dir, exist_ok=True)
     cfg = SimConfig.from_dict({"engine": "mujoco", "seed": int(seed), "camera": {"enabled": True}})
@@ -178,6 +179,7 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
     det = TagDetector()
     T_base_cam = pose_to_matrix(np.array(cfg.camera.pose))
     p_cam = np.array(cfg.camera.pose[:3])
+    supports = support_planes(cfg)                     # as the goal node has them
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x715,)))
     rows, times, cpu, corner_err = [], [], [], []
     per_bin = {b: [0, 0] for b in _OCCLUSION_BINS}
@@ -192,7 +194,7 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
         w0, c0 = time.perf_counter(), time.thread_time()
         gray = image_to_gray(frame.image, "rgb8", frame.image.shape[1], frame.image.shape[0], camera=model)
         dets = det.detect(gray)
-        obs, _stats = estimate_objects(dets, model, table, T_base_cam)
+        obs, _stats = estimate_objects(dets, model, table, T_base_cam, supports=supports)
         times.append(time.perf_counter() - w0)
         cpu.append(time.thread_time() - c0)
         in_scene = {t.tag_id for t in frame.tags.values()

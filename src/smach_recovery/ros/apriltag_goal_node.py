@@ -6,6 +6,8 @@ Parameters
     markers) the tag table is made from (``vision.TagTable.from_sim_config``)
 ~world_overlay : str        a YAML deep-merged over it (as the mock Baxter's ``~overlay``)
 ~tag_table : str            a tag table YAML instead (``vision/tags.py``: a real cell's measured tags)
+~supports : list            heights (base z, m) of surfaces objects stand on everywhere, for the support
+    prior (default with the world config: the box floor over the box, then the table; with ~tag_table: none)
 ~base_frame : str, default ``base``
 ~gripper_frame : str, default ``right_gripper``   the arm's frame, for "hidden by the arm"
 ~max_image_age : float, default 2.0   s; an image older than this when its turn comes is skipped
@@ -39,6 +41,7 @@ from ..config import deep_update, default_config_path, load_yaml
 from ..errors import SmachRecoveryError
 from ..geometry import matrix_to_pose, pose_to_matrix
 from ..vision import ObjectTracker, TagDetector, TagTable
+from ..vision.tags import support_planes
 from ..vision.pipeline import VisionPipeline
 from . import names
 from .convert import stamped_transforms, transform_to_pose
@@ -132,25 +135,36 @@ class AprilTagGoalNode:
 
 
 def tag_table_from_params():
+    """(TagTable, support heights) from ``~tag_table`` or the world config."""
     path = rospy.get_param("~tag_table", "")
+    supports = rospy.get_param("~supports", None)
     if path:
-        return TagTable.from_dict(load_yaml(os.path.expanduser(path)), source=path)
-    from ..sim import SimConfig
-    data = load_yaml(os.path.expanduser(rospy.get_param("~world_config", default_config_path("mock_baxter.yaml"))))
-    overlay = rospy.get_param("~world_overlay", "")
-    if overlay:
-        data = deep_update(data, load_yaml(os.path.expanduser(overlay)))
-    return TagTable.from_sim_config(SimConfig.from_dict(data))
+        table, default = TagTable.from_dict(load_yaml(os.path.expanduser(path)), source=path), ()
+    else:
+        from ..sim import SimConfig
+        data = load_yaml(os.path.expanduser(rospy.get_param("~world_config", default_config_path("mock_baxter.yaml"))))
+        overlay = rospy.get_param("~world_overlay", "")
+        if overlay:
+            data = deep_update(data, load_yaml(os.path.expanduser(overlay)))
+        cfg = SimConfig.from_dict(data)
+        table = TagTable.from_sim_config(cfg)
+        default = support_planes(cfg)
+    if supports is None:
+        return table, default
+    if not isinstance(supports, (list, tuple)) or not all(isinstance(z, (int, float)) for z in supports):
+        raise ValueError(f"~supports must be a list of heights (m), got {supports!r}")
+    return table, tuple(float(z) for z in supports)
 
 
 def main():
     rospy.init_node("apriltag_goals")
     try:
-        table = tag_table_from_params()
+        table, supports = tag_table_from_params()
         tracker = ObjectTracker(window=int(rospy.get_param("~window", 5)),
                                 hold_hidden=float(rospy.get_param("~hold_hidden", 20.0)))
         detector = TagDetector(min_margin=float(rospy.get_param("~min_margin", 30.0)))
-        pipeline = VisionPipeline(table, detector, tracker, warn=lambda m: rospy.logwarn("apriltag_goals: " + m))
+        pipeline = VisionPipeline(table, detector, tracker, warn=lambda m: rospy.logwarn("apriltag_goals: " + m),
+                                  supports=supports)
         node = AprilTagGoalNode(pipeline, base_frame=rospy.get_param("~base_frame", "base"),
                                 gripper_frame=rospy.get_param("~gripper_frame", "right_gripper"),
                                 max_image_age=float(rospy.get_param("~max_image_age", 2.0)))

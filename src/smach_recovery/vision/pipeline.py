@@ -34,8 +34,10 @@ class FrameResult:
 
 
 class VisionPipeline:
-    def __init__(self, table, detector=None, tracker=None, warn=None, max_error_px=3.0, resting_sigma_deg=2.0):
+    def __init__(self, table, detector=None, tracker=None, warn=None, max_error_px=3.0, resting_sigma_deg=2.0,
+                 supports=()):
         self.table = table
+        self.supports = tuple(float(z) for z in supports)
         self.detector = detector or TagDetector()
         self.tracker = tracker or ObjectTracker()
         self.camera = None
@@ -93,7 +95,7 @@ class VisionPipeline:
             res.skipped = exc.reason
             return res
         obs, st = estimate_objects(dets, self.camera, self.table, T_base_cam, max_error_px=self.max_error_px,
-                                   resting_sigma_deg=self.resting_sigma_deg)
+                                   resting_sigma_deg=self.resting_sigma_deg, supports=self.supports)
         for tid in st.unknown_ids:
             self.unknown_ids[tid] += 1
             self._once(f"id:{tid}", f"tag id {tid} is not in the tag table: ignored")

@@ -23,6 +23,13 @@ For each object (every tag of one tf frame, :class:`~.tags.TagTable`) seen in th
    ``resting_sigma_deg``): the maximum a-posteriori pose under "objects stand or lie on a flat
    surface within a few degrees".  The image still wins where it is clear -- a big tag, or two
    tags -- and an object tilted past 10 deg (held, leaning) gets no prior.
+5. **Support prior** (``supports``: the surfaces things stand on, first match wins -- the box
+   floor over the box's inner rectangle, then the table everywhere -- and the object's size in the
+   tag table).  Seen from above, one small tag fixes
+   its depth by its apparent size only: 1 % of size is 1 cm at 1 m, the largest error left after
+   the tilt prior.  A resting object whose bottom comes out within 2.5 cm of a support plane is
+   refined with its bottom on that plane (sigma 2 mm) in the same least squares; one held in the
+   air, or stacked, is farther from every plane and keeps the image's depth.
 
 An object whose corners still re-project worse than ``max_error_px`` (rms) after refinement is
 not reported (a tag read at the wrong place, or two objects' tags confused): counted in
@@ -63,6 +70,7 @@ class PoseStats:
     unknown_ids: List[int] = field(default_factory=list)    # detected ids not in the table
     inconsistent: List[str] = field(default_factory=list)   # frames dropped for their error
     ambiguous: List[str] = field(default_factory=list)      # frames dropped: two poses fit, neither resting
+    supported: List[str] = field(default_factory=list)      # frames placed on a support plane
 
 
 def _rt_matrix(cv2, rvec, tvec):
@@ -87,28 +95,58 @@ def _resting(T_base):
 RESTING_MAX_TILT_DEG = 10.0
 
 
-def _resting_map(cv2, obj, img, T, camera, T_base_cam, sigma_px, sigma_deg):
-    """The pose maximising the corners' likelihood times the resting prior (from ``T``)."""
+def support_under(supports, xy):
+    """The height of the first support (a height, or ``(height, polygon)`` with an (n, 2) convex
+    polygon in the base xy plane) under point ``xy``; None if none is."""
+    for sup in supports:
+        if isinstance(sup, (int, float)):
+            return float(sup)
+        z, poly = sup
+        P = np.asarray(poly, dtype=float)
+        edges = np.roll(P, -1, axis=0) - P
+        rel = np.asarray(xy, dtype=float) - P
+        cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
+        if (cross >= 0).all() or (cross <= 0).all():
+            return float(z)
+    return None
+
+
+def _resting_map(cv2, obj, img, T, camera, T_base_cam, sigma_px, sigma_deg, half_height=None, supports=(),
+                 support_sigma=0.002, support_capture=0.025):
+    """The pose maximising the corners' likelihood times the resting prior (from ``T``); with
+    the object's half extent along its resting axis and support planes (base z), also a prior
+    that its bottom lies on the nearest plane within ``support_capture``."""
     from scipy.optimize import least_squares
 
-    j = int(np.argmax(np.abs((T_base_cam @ T)[2, :3])))
-    Rbc = T_base_cam[:3, :3]
+    T_b = T_base_cam @ T
+    j = int(np.argmax(np.abs(T_b[2, :3])))
+    Rbc, tbc = T_base_cam[:3, :3], T_base_cam[:3, 3]
     s_tilt = math.sin(math.radians(sigma_deg))
+    plane = None
+    if half_height is not None and supports:
+        bottom = T_b[2, 3] - half_height[j]
+        near = support_under(supports, T_b[:2, 3])
+        if near is not None and abs(bottom - near) <= support_capture:
+            plane, hz = float(near), float(half_height[j])
 
     def residuals(x):
         R = cv2.Rodrigues(x[:3])[0]
         proj = cv2.projectPoints(obj, x[:3], x[3:], camera.K, camera.D)[0].reshape(-1, 2)
         a = Rbc @ R[:, j]
         a = a if a[2] >= 0 else -a
-        return np.concatenate([((proj - img) / sigma_px).ravel(), a[:2] / s_tilt])
+        res = [((proj - img) / sigma_px).ravel(), a[:2] / s_tilt]
+        if plane is not None:
+            z = float(Rbc[2] @ x[3:] + tbc[2])
+            res.append(np.array([(z - hz - plane) / support_sigma]))
+        return np.concatenate(res)
 
     x0 = np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
     sol = least_squares(residuals, x0, method="lm", x_scale=np.r_[np.full(3, 1e-2), np.full(3, 1e-3)])
-    return _rt_matrix(cv2, sol.x[:3], sol.x[3:])
+    return _rt_matrix(cv2, sol.x[:3], sol.x[3:]), plane is not None
 
 
 def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.5, max_error_px=3.0,
-                     resting_sigma_deg=2.0, corner_sigma_px=0.3, min_tag_pixels=20.0):
+                     resting_sigma_deg=2.0, corner_sigma_px=0.3, min_tag_pixels=20.0, supports=()):
     """({frame: :class:`ObjectObservation`}, :class:`PoseStats`) of one image's ``detections``
     (:class:`~.detector.Detection` list) with ``camera`` (:class:`~.camera_model.CameraModel`)
     and ``table`` (:class:`~.tags.TagTable`); ``T_base_cam`` (4, 4) the optical frame in the
@@ -168,8 +206,11 @@ def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.
             T, err = T_ref, err_ref
         if (resting_sigma_deg is not None and T_base_cam is not None
                 and _resting(T_base_cam @ T) >= math.cos(math.radians(RESTING_MAX_TILT_DEG))):
-            T = _resting_map(cv2, obj, img, T, camera, T_base_cam, float(corner_sigma_px), float(resting_sigma_deg))
+            T, supported = _resting_map(cv2, obj, img, T, camera, T_base_cam, float(corner_sigma_px),
+                                        float(resting_sigma_deg), table.half_extent(frame), supports)
             err = _rms(cv2, obj, img, T, camera)
+            if supported:
+                stats.supported.append(frame)
         if err > max_error_px or T[2, 3] <= 0:
             stats.inconsistent.append(frame)
             continue

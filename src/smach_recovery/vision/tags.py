@@ -8,8 +8,9 @@ renders); a real cell's is measured and written as YAML (:meth:`TagTable.from_di
     tags:
       - {id: 1, frame: object_tea_box, face: top, edge: 0.06, pose: [0, 0, 0.0355, 1, 0, 0, 0]}
 
-``edge`` is the black square's edge in m (the AprilTag size convention); ``pose`` [x y z qw qx qy
-qz] is the tag frame (origin at the printed face's centre, z out of the face, x right and y up of
+``sizes`` (optional: ``{object_tea_box: [0.075, 0.062, 0.070]}``) are the objects' extents along
+their frame's axes (the support prior of :mod:`.pose`).  ``edge`` is the black square's edge in m
+(the AprilTag size convention); ``pose`` [x y z qw qx qy qz] is the tag frame (origin at the printed face's centre, z out of the face, x right and y up of
 the upright tag) in the object's frame.
 """
 
@@ -21,7 +22,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..geometry import pose_to_matrix
 
-__all__ = ["TagSpec", "TagTable"]
+__all__ = ["TagSpec", "TagTable", "support_planes"]
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,11 @@ class TagSpec:
 class TagTable:
     """Tag id -> :class:`TagSpec`; every id once, every edge > 0."""
 
-    def __init__(self, specs):
+    def __init__(self, specs, sizes=None):
+        self.sizes = {str(k): tuple(float(v) for v in val) for k, val in (sizes or {}).items()}
+        for k, v in self.sizes.items():
+            if len(v) != 3 or not all(x > 0 for x in v):
+                raise ConfigError(f"tag table: size of {k} must be 3 extents > 0 m, got {list(v)}")
         self._by_id: Dict[int, TagSpec] = {}
         for s in specs:
             if not isinstance(s, TagSpec):
@@ -71,7 +76,7 @@ class TagTable:
         for t in tag_layout(cfg):
             frame = box_frame if t.object == BOX_MARKER_OBJECT else object_prefix + t.object
             specs.append(TagSpec(int(t.tag_id), frame, t.face, float(t.edge), tuple(t.pos) + tuple(t.quat)))
-        return cls(specs)
+        return cls(specs, sizes={object_prefix + o.name: tuple(o.size) for o in cfg.objects})
 
     @classmethod
     def from_dict(cls, data, source="tag table"):
@@ -96,11 +101,23 @@ class TagTable:
             if not isinstance(t["frame"], str) or not t["frame"]:
                 raise ConfigError(f"{where}: frame must be a tf frame name, got {t['frame']!r}")
             specs.append(TagSpec(tid, t["frame"], str(t.get("face", "")), edge, pose[:3] + tuple(float(v) for v in q)))
-        return cls(specs)
+        sizes = data.get("sizes") or {}
+        if not isinstance(sizes, dict):
+            raise ConfigError(f"{source}: sizes must map a frame to its [x y z] extents (m), got {sizes!r}")
+        try:
+            return cls(specs, sizes={k: [float(x) for x in v] for k, v in sizes.items()})
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: sizes: {exc}") from None
 
     def to_dict(self):
         return {"tags": [{"id": s.tag_id, "frame": s.frame, "face": s.face, "edge": s.edge,
-                          "pose": [round(float(v), 9) for v in s.pose]} for s in self]}
+                          "pose": [round(float(v), 9) for v in s.pose]} for s in self],
+                "sizes": {k: list(v) for k, v in sorted(self.sizes.items())}}
+
+    def half_extent(self, frame):
+        """(3,) half the object's extents along its axes (None if its size is not known)."""
+        size = self.sizes.get(frame)
+        return None if size is None else np.asarray(size, dtype=float) / 2.0
 
     def get(self, tag_id):
         return self._by_id.get(int(tag_id))
@@ -119,3 +136,17 @@ class TagTable:
 
     def tags_of(self, frame):
         return [s for s in self if s.frame == frame]
+
+
+def support_planes(cfg):
+    """The mock cell's support surfaces for the pose prior: the box floor over its inner
+    rectangle (base xy), then the table."""
+    import math as _m
+
+    box = cfg.world.box
+    bx, by = (float(v) for v in box.position)
+    c, s = _m.cos(float(box.yaw)), _m.sin(float(box.yaw))
+    hx, hy = (float(v) / 2 for v in box.inner_size)
+    poly = [(bx + c * x - s * y, by + s * x + c * y) for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
+    tz = float(cfg.world.table_z)
+    return ((tz + float(box.floor_thickness), poly), tz)

@@ -132,3 +132,23 @@ def test_the_pipeline_skips_and_counts_bad_input_and_warns_once_per_reason():
                              "short_data": 1, "bad_stamp": 1, "out_of_order": 1}
     assert sum("499" in w for w in warnings) == 1 and sum("bad_camera_info" not in w and "focal" in w
                                                          for w in warnings) == 1
+
+
+def test_support_planes_pick_the_box_floor_inside_the_box_and_the_table_elsewhere():
+    from smach_recovery.vision.pose import support_under
+    from smach_recovery.vision.tags import support_planes
+
+    cfg = SimConfig()
+    sup = support_planes(cfg)
+    tz, ft = cfg.world.table_z, cfg.world.box.floor_thickness
+    bx, by = cfg.world.box.position
+    assert support_under(sup, (bx + 0.1, by - 0.1)) == tz + ft
+    assert support_under(sup, (0.7, 0.2)) == tz                       # the bin: the table
+    assert support_under(((0.5, [(0, 0), (1, 0), (1, 1), (0, 1)]),), (2.0, 2.0)) is None
+    table = TagTable.from_sim_config(cfg)
+    assert np.allclose(table.half_extent("object_tea_box"), np.array([0.075, 0.062, 0.070]) / 2)
+    assert table.half_extent("packaging_box") is None
+    assert TagTable.from_dict(table.to_dict()).sizes == table.sizes
+    with pytest.raises(ConfigError, match="size of x"):
+        TagTable.from_dict({"tags": [{"id": 1, "frame": "x", "edge": 0.05, "pose": [0, 0, 0, 1, 0, 0, 0]}],
+                            "sizes": {"x": [0.1, -1, 0.1]}})

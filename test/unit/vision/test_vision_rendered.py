@@ -17,6 +17,7 @@ from smach_recovery.sim import SimConfig
 from smach_recovery.sim.mj_camera import HandCamera, camera_rng
 from smach_recovery.sim.mj_engine import MjEngine
 from smach_recovery.sim.mj_scene import object_body_name
+from smach_recovery.vision.tags import support_planes
 from smach_recovery.vision import (ArmOccluder, CameraModel, ObjectTracker, TagDetector, TagTable, TrackState,
                                    estimate_objects, image_to_gray)
 
@@ -69,7 +70,8 @@ def _truth(w):
 def _see(w, stamp=0.0):
     frame = w["camera"].render(w["camera"].snapshot(w["engine"], stamp=stamp))
     gray = image_to_gray(frame.image.tobytes(), "rgb8", frame.image.shape[1], frame.image.shape[0], camera=w["model"])
-    obs, stats = estimate_objects(w["detector"].detect(gray), w["model"], w["table"], w["T_base_cam"])
+    obs, stats = estimate_objects(w["detector"].detect(gray), w["model"], w["table"], w["T_base_cam"],
+                                  supports=support_planes(w["cfg"]))
     return frame, obs, stats
 
 
