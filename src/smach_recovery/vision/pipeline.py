@@ -37,7 +37,7 @@ class VisionPipeline:
     def __init__(self, table, detector=None, tracker=None, warn=None, max_error_px=3.0, resting_sigma_deg=2.0,
                  supports=()):
         self.table = table
-        self.supports = tuple(float(z) for z in supports)
+        self.supports = tuple(supports)          # heights or (height, polygon): vision.pose.support_under
         self.detector = detector or TagDetector()
         self.tracker = tracker or ObjectTracker()
         self.camera = None

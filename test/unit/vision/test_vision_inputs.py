@@ -108,7 +108,9 @@ def test_the_pipeline_skips_and_counts_bad_input_and_warns_once_per_reason():
     warnings = []
     table = TagTable.from_sim_config(SimConfig())
     unknown = Detection(499, np.array([[10.0, 10], [20, 10], [20, 20], [10, 20]]), 0, 80.0)
-    pipe = VisionPipeline(table, detector=_FakeDetector([unknown]), warn=warnings.append)
+    from smach_recovery.vision.tags import support_planes
+    pipe = VisionPipeline(table, detector=_FakeDetector([unknown]), warn=warnings.append,
+                          supports=support_planes(SimConfig()))
     img = np.zeros((48, 64, 3), np.uint8).tobytes()
     T = np.eye(4)
     T[2, 3] = 1.0

@@ -208,3 +208,20 @@ def test_the_benchmark_command_measures_what_it_says(tmp_path):
     rows = (out / "errors.csv").read_text().splitlines()
     assert rows[0].startswith("scene,frame,where") and len(rows) == 1 + m["objects_reported"]
     assert cli_main(["evaluate", "vision", "--scenes", "0", "--out", str(out)]) == 2
+
+
+def test_the_pipeline_serves_a_rendered_frame_as_the_goal_node_does(world):
+    from smach_recovery.vision.pipeline import VisionPipeline
+
+    _place(world, SCENES[1])
+    pipe = VisionPipeline(world["table"], supports=support_planes(world["cfg"]))
+    assert pipe.set_camera_info(world["camera"].camera_info().to_dict()) is None
+    frame = world["camera"].render(world["camera"].snapshot(world["engine"], stamp=1.0))
+    img = frame.image
+    res = pipe.process(1.0, img.tobytes(), "rgb8", img.shape[1], img.shape[0], 3 * img.shape[1], world["T_base_cam"])
+    truth = _truth(world)
+    assert res.skipped is None and set(res.served) == set(truth)
+    for name, pose in res.served.items():
+        dp, dr = _error(pose_to_matrix(pose), truth[name])
+        assert dp <= POS_MM and dr <= ROT_DEG, (name, dp, dr)
+    assert pipe.stats()["frames"] == 1 and pipe.stats()["skipped"] == {}
