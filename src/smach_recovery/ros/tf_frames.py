@@ -66,6 +66,16 @@ class TfFrameSource:
                                   f"{self.max_age:g} s old)" + (f": {why}" if why else ""))
         return transform_to_pose(tf.transform)
 
+    def lookup_fresh(self, frame, timeout=1.0):
+        """As :meth:`lookup`, but a frame the goal node serves only because the arm hides it
+        (its last pose) is refused: a re-enacted pick needs the camera to have seen it again."""
+        with self._lock:
+            st = self._status.get(frame)
+        if isinstance(st, dict) and st.get("state") == "hidden_by_arm":
+            raise LookupError(f"{frame} is served from its last sighting only ({st.get('reason', 'hidden')}); "
+                              "a re-enactment needs it seen again")
+        return self.lookup(frame, timeout)
+
     def frames(self, prefix=""):
         listing = yaml.safe_load(self.buffer.all_frames_as_yaml()) or {}
         if not isinstance(listing, dict):

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..errors import DataError
-from ..geometry import as_pose
+from ..geometry import as_pose, quat_to_matrix
 from .anomalies import DISTURBANCE_KINDS
 from .arm import Trajectory, validate_trajectory
 from .forces import ExternalForce
@@ -63,6 +63,29 @@ class SimulatorAPI:
         self.dt = float(config.physics_dt)
         seqs = np.random.SeedSequence(config.seed).spawn(len(RNG_STREAMS))
         self.rngs = {name: np.random.default_rng(s) for name, s in zip(RNG_STREAMS, seqs)}
+
+    # ------------------------------------------------------------------ the co-worker's hand (camera only)
+    #: s the co-worker's hand stays in view after putting an object down or taking one away
+    HAND_LINGER = 0.6
+    #: the way the hand withdraws (unit): up and away across the table, where the co-worker stands
+    HAND_AWAY = np.array([0.45, 0.0, 0.89])
+
+    def _hand_event(self, t0, t1, where):
+        """The co-worker's hand is at ``where`` (3,) from ``t0`` to ``t1`` s, then withdraws over
+        :attr:`HAND_LINGER` s.  Only the hand camera shows it (no contact, no physics)."""
+        events = self.__dict__.setdefault("_hand_events", [])
+        events.append((float(t0), float(t1), np.asarray(where, dtype=float).copy()))
+        del events[:-20]
+
+    def coworker_hand(self, t=None):
+        """(3,) where the co-worker's hand is at sim time ``t`` (default now), None if out of the
+        scene: by an object it has just put in the bin or taken away, on the arm while it pushes."""
+        t = self.time if t is None else float(t)
+        for t0, t1, where in reversed(self.__dict__.get("_hand_events", ())):
+            if t0 <= t <= t1 + self.HAND_LINGER:
+                s = max(0.0, t - t1) / self.HAND_LINGER
+                return where + 0.35 * s * self.HAND_AWAY
+        return None
 
     def _init_readouts(self, config):
         """The sensor read-out models, stream clocks and the bookkeeping both worlds keep."""
@@ -135,6 +158,12 @@ class SimulatorAPI:
         if not isinstance(force, ExternalForce):
             raise DataError(f"add_external_force needs an ExternalForce, got {type(force).__name__}")
         self.external_forces.append(force)
+        # the hand that pushes: at the application point, on the side it pushes from
+        pose = self.endpoint_pose()
+        f = np.asarray(force.force, dtype=float)
+        at = pose[:3] + quat_to_matrix(pose[3:]) @ np.asarray(force.point, dtype=float)
+        at = at - 0.06 * f / max(float(np.linalg.norm(f)), 1e-9)
+        self._hand_event(force.start, force.start + force.duration, at)
 
     def set_active_tag(self, tag):
         """The running task node / skill tag (0 idle); drives the anomaly injector."""
@@ -164,6 +193,9 @@ class SimulatorAPI:
         ``requeue``: the co-worker puts it back into the bin later (last in its queue, after its
         usual delay); otherwise it is gone for good."""
         obj = self._object(name)
+        if obj.pose is not None:
+            self._hand_event(self.time, self.time, np.asarray(obj.pose[:3], dtype=float)
+                             + [0.0, 0.0, 0.5 * float(obj.spec.size[2]) + 0.02])
         if self.gripper.held is not None and self.gripper.held.name == name:
             self.gripper.drop_held()
         if name in self.coworker.order:

@@ -56,7 +56,7 @@ from ..errors import ConfigError
 from ..geometry import quat_from_axis_angle, quat_to_matrix
 from .apriltag_bitmaps import tag_bitmap
 from .config import SimConfig
-from .mj_scene import (CAMERA_NAME, TAG_TEXELS, build_mjcf, object_body_name, tag_geom_name, tag_layout,
+from .mj_scene import (CAMERA_NAME, COWORKER_HAND, HAND_PARK, TAG_TEXELS, build_mjcf, object_body_name, tag_geom_name, tag_layout,
                        tag_texture_name)
 
 # headless by default: MuJoCo picks its OpenGL back-end when it is first imported (GLFW unless
@@ -156,6 +156,7 @@ class Snapshot:
     mocap_quat: np.ndarray
     camera_pose: np.ndarray                  # (7,) optical frame, base frame
     camera_twist: np.ndarray                 # (6,) linear, angular velocity (base frame)
+    hand: np.ndarray = None                   # (3,) the co-worker's hand; None: out of the scene
 
 
 @dataclass(frozen=True)
@@ -230,6 +231,7 @@ class HandCamera:
         fill_tag_textures(m, self.layout)
         self._colour(m)
         self.cam_id = m.camera(CAMERA_NAME).id
+        self.hand_mocap = int(m.body_mocapid[m.body(COWORKER_HAND).id])
         self.tag_geom = {t.tag_id: m.geom(tag_geom_name(t.object, t.face)).id for t in self.layout}
         self._tags = {t.tag_id: t for t in self.layout}
         self.obj_body = {s.name: m.body(object_body_name(s.name)).id for s in cfg.objects}
@@ -321,9 +323,10 @@ class HandCamera:
         """A :class:`Snapshot` of ``engine`` (an :class:`~.mj_engine.MjEngine`, or anything with
         one as ``.engine``, e.g. an MjSimulator) at sim time ``stamp`` (default the engine's
         ``data.time``); the copy is made under ``lock`` if given (the physics thread's)."""
+        hand = engine.coworker_hand(stamp) if hasattr(engine, "coworker_hand") else None
         engine = getattr(engine, "engine", engine)
         d = engine.data
-        if engine.model.nq != self.model.nq or engine.model.nmocap != self.model.nmocap:
+        if engine.model.nq != self.model.nq or engine.model.nmocap + 1 != self.model.nmocap:
             raise ValueError("the engine's model is not this camera's scene (different qpos / mocap layout)")
         if lock is None:
             snap = (d.qpos.copy(), d.qvel.copy(), d.mocap_pos.copy(), d.mocap_quat.copy(), float(d.time))
@@ -333,7 +336,7 @@ class HandCamera:
         index = self._index
         self._index += 1
         return Snapshot(index, snap[4] if stamp is None else float(stamp), *snap[:4],
-                        self._pose.copy(), self._twist.copy())
+                        self._pose.copy(), self._twist.copy(), None if hand is None else np.array(hand, dtype=float))
 
     def render(self, snap):
         """The :class:`Frame` of snapshot ``snap``; in the thread that called it first."""
@@ -347,8 +350,10 @@ class HandCamera:
         t0 = time.perf_counter()
         d.qpos[:] = snap.qpos
         d.qvel[:] = snap.qvel
-        d.mocap_pos[:] = snap.mocap_pos
-        d.mocap_quat[:] = snap.mocap_quat
+        n = len(snap.mocap_pos)
+        d.mocap_pos[:n] = snap.mocap_pos
+        d.mocap_quat[:n] = snap.mocap_quat
+        d.mocap_pos[self.hand_mocap] = HAND_PARK if snap.hand is None else snap.hand
         # the camera's MuJoCo frame: x right, y up, looking along -z (the optical frame's y, z flipped)
         R_opt = quat_to_matrix(snap.camera_pose[3:])
         R_mj = R_opt * np.array([1.0, -1.0, -1.0])
@@ -613,7 +618,7 @@ class CameraThread:
         t = float(eng.data.time if stamp is None else stamp)
         if t + 1e-9 < self._next_k / self.rate:
             return False
-        snap = self.camera.snapshot(eng, t, self.lock)
+        snap = self.camera.snapshot(engine, t, self.lock)          # the simulator, if given: its co-worker hand too
         self._next_k = int(math.floor(t * self.rate + 1e-9)) + 1
         with self._cond:
             if self._pending is not None:

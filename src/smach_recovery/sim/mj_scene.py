@@ -94,6 +94,9 @@ def wrist_from_tool(pose, offset):
 
 # ----------------------------------------------------------------------------- AprilTags
 CAMERA_NAME = "hand_camera"
+#: the co-worker's hand in the camera's copy of the scene (a mocap body) and where it waits
+COWORKER_HAND = "coworker_hand"
+HAND_PARK = (3.0, 3.0, -1.0)
 TAG_THICKNESS = 0.0005          # m: the printed card (its front face is the tag plane)
 TAG_TEXELS = 16                 # texels per tag cell (a 10 x 10 tag -> 160 x 160 texture: crisp edges)
 #: the printed square (black square + its one-cell white border) over the black square's edge
@@ -418,6 +421,14 @@ def build_mjcf(cfg, visual=False, canvas=None):
     add('      </body>')
     add('    </body>')
     if visual:
+        # the co-worker's hand: a mocap body of the camera's copy only (after every physics body,
+        # so the flaps keep their mocap ids), parked out of view until the co-worker reaches in
+        add(f'    <body name="{COWORKER_HAND}" mocap="true" pos="{_f(*HAND_PARK)}">')
+        add('      <geom name="coworker_palm" type="box" size="0.045 0.05 0.014" contype="0" conaffinity="0"'
+            ' rgba="0.87 0.68 0.56 1"/>')
+        add('      <geom name="coworker_forearm" type="capsule" fromto="0.02 0 0.02 0.16 0 0.30" size="0.032"'
+            ' contype="0" conaffinity="0" rgba="0.35 0.42 0.55 1"/>')
+        add('    </body>')
         out.extend(_camera_lines(cfg, canvas))
     add('  </worldbody>')
     # actuators: the impedance controller and the fingers

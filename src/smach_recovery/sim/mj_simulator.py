@@ -304,7 +304,11 @@ class MjSimulator(SimulatorAPI):
         self.last_contact = (f_tool, f_sup)
         self._squish(t, f_tool + f_sup, self.period)
         if t >= self.coworker.next_time:
-            self.coworker.update(t, self._hand_footprint())
+            placed = self.coworker.update(t, self._hand_footprint())
+            if placed is not None:            # the hand that put it there (seen by the hand camera)
+                pose = self.world.objects[placed].pose
+                self._hand_event(t, t, np.asarray(pose[:3], dtype=float)
+                                 + [0.0, 0.0, 0.5 * float(self.specs[placed].size[2]) + 0.02])
         if t >= self.anomalies.next_time:
             self.anomalies.update(t)
         pc, vc, qc, wc = self.arm.step_setpoint(t + self.period, self.period)

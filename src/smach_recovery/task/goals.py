@@ -14,6 +14,10 @@ Rules (paper, "Goal Setting"):
 Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2 frames from the
 AprilTag goal node (the camera) or the mock world's ground truth.
 
+**A re-enactment looks again**: while a node is re-enacted (``require_fresh``, set by the node),
+a pose the camera keeps only because the arm hides the object is not used -- the arm hovering or
+grasping where an object was taken away would otherwise be sent to it again.
+
 **When a frame is not there** (out of view, hidden, older than the frame source's maximum age)
 the provider does not guess: with a ``rescan`` callable (the runtime's: move the arm to the look
 pose, out of the camera's way, and wait for fresh frames) it re-scans once and looks again, then
@@ -157,6 +161,7 @@ class GoalProvider:
         self.rescan = rescan
         self.rescan_after = float(rescan_after)
         self.rescans = []                    # (clock, why) of every re-scan
+        self.require_fresh = False           # set by a re-enacted node: frames must be seen anew
         self.cell = cell
         self.rules: Dict[str, GoalRule] = dict(rules or default_rules())
         self.wait_for_object = float(wait_for_object)
@@ -183,15 +188,21 @@ class GoalProvider:
         self.rescan(why)
         return True
 
+    def _lookup(self, name):
+        fresh = getattr(self.frames, "lookup_fresh", None) if self.require_fresh else None
+        return np.asarray((fresh or self.frames.lookup)(name), dtype=float)
+
     def frame(self, name):
-        """(7,) pose of frame ``name``; re-scans once if it is not served, then GoalUnavailable."""
+        """(7,) pose of frame ``name``; re-scans once if it is not served, then GoalUnavailable.
+        With ``require_fresh`` (a re-enacted node) a frame source that can tell a pose seen now
+        from one kept while the arm hides it (``lookup_fresh``) must have seen it now."""
         try:
-            return np.asarray(self.frames.lookup(name), dtype=float)
+            return self._lookup(name)
         except LookupError as exc:
             first = exc
         if self._rescan(f"frame '{name}': {first}"):
             try:
-                return np.asarray(self.frames.lookup(name), dtype=float)
+                return self._lookup(name)
             except LookupError as exc:
                 raise GoalUnavailable(name, f"no goal: frame '{name}' is not available after a re-scan: {exc}") from None
         raise GoalUnavailable(name, f"no goal: frame '{name}' is not available: {first}")

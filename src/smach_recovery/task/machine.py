@@ -224,7 +224,12 @@ class NominalNode(smach.State):
             if self._flagged():
                 return ANOMALY, "", None
             tracked = ctx.current_object
-            goal = self.get_pose_goal(ctx)
+            goals = rt.goals
+            goals.require_fresh = self.name in ctx.reenacting
+            try:
+                goal = self.get_pose_goal(ctx)
+            finally:
+                goals.require_fresh = False
             if self.spec.goal_rule == "pick" and tracked is not None and (
                     ctx.current_object != tracked
                     or (ctx.hover_grasp is not None and not _same_goal(ctx.hover_grasp, goal))):

@@ -27,7 +27,7 @@ from smach_recovery.sim.config import TAG_FACES
 from smach_recovery.sim.mj_camera import (APRILTAG_PIXEL_OFFSET, CameraThread, HandCamera, camera_rng,
                                           tag_object_points)
 from smach_recovery.sim.mj_engine import MjEngine
-from smach_recovery.sim.mj_scene import BOX_MARKER_GAP, BOX_MARKER_OBJECT, build_mjcf, tag_geom_name, tag_layout
+from smach_recovery.sim.mj_scene import BOX_MARKER_GAP, BOX_MARKER_OBJECT, COWORKER_HAND, build_mjcf, tag_geom_name, tag_layout
 
 DOWN = (0.0, math.sqrt(0.5), -math.sqrt(0.5), 0.0)          # optical frame looking straight down
 _DETECTOR = None
@@ -171,9 +171,14 @@ def test_the_physics_model_carries_no_tags_and_the_tags_no_contacts_or_mass():
     assert "tag_" not in build_mjcf(on) and "hand_camera" not in build_mjcf(on)
     plain = mujoco.MjModel.from_xml_string(build_mjcf(on))
     vis = mujoco.MjModel.from_xml_string(build_mjcf(on, visual=True))
-    assert (vis.nq, vis.nv, vis.nmocap, vis.nbody) == (plain.nq, plain.nv, plain.nmocap, plain.nbody)
-    np.testing.assert_array_equal(vis.body_mass, plain.body_mass)
-    np.testing.assert_array_equal(vis.body_inertia, plain.body_inertia)
+    # the camera's copy has one body more: the co-worker's hand, a mocap body after all the others
+    assert (vis.nq, vis.nv, vis.nmocap, vis.nbody) == (plain.nq, plain.nv, plain.nmocap + 1, plain.nbody + 1)
+    hand = vis.body(COWORKER_HAND).id
+    assert hand == plain.nbody and int(vis.body_mocapid[hand]) == plain.nmocap
+    assert all(int(vis.geom_contype[g]) == 0 and int(vis.geom_conaffinity[g]) == 0
+               for g in range(vis.ngeom) if int(vis.geom_bodyid[g]) == hand)
+    np.testing.assert_array_equal(vis.body_mass[:-1], plain.body_mass)
+    np.testing.assert_array_equal(vis.body_inertia[:-1], plain.body_inertia)
     t = vis.geom(tag_geom_name("tea_box", "top"))
     assert (int(t.contype[0]), int(t.conaffinity[0])) == (0, 0)
     # the tags touch nothing: with sleeping off (whose thresholds scale with a body's extent,
@@ -367,3 +372,31 @@ def test_a_box_marker_id_used_twice_is_refused():
         SimConfig.from_dict({"camera": {"box_tag_ids": [100, 101]}})
     cfg = SimConfig.from_dict({"camera": {"box_tag_ids": [-1, 101, -1, 103]}})
     assert [t.tag_id for t in tag_layout(cfg) if t.object == BOX_MARKER_OBJECT] == [101, 103]
+
+
+def test_the_coworkers_hand_is_seen_putting_objects_down_and_pushing():
+    """The hand that places an object stays over it for a moment (hiding its tag), then leaves;
+    a push brings it to the arm; without an event it is out of the scene."""
+    cfg = _config()
+    sim = Simulator(cfg)
+    cam = HandCamera(cfg, camera_rng(1))
+    assert sim.coworker_hand() is None
+    seen = None
+    for _ in range(200):
+        sim.advance(0.05)
+        if sim.coworker_hand() is not None:
+            seen = sim.time
+            break
+    assert seen is not None, "the co-worker placed nothing in 10 s"
+    placed = sim.coworker.placed[-1]
+    frame = cam.render(cam.snapshot(sim))
+    tag = cfg.camera.face_ids(next(o for o in cfg.objects if o.name == placed))[0]
+    assert frame.tags[tag].occluded, "the hand putting the object down hides its top tag"
+    sim.advance(sim.HAND_LINGER + 0.1)
+    assert sim.coworker_hand() is None
+    frame = cam.render(cam.snapshot(sim))
+    assert not frame.tags[tag].occluded
+    sim.inject("HC", link="tool", force=[0.0, 8.0, 0.0], duration=0.3)
+    sim.advance(0.1)
+    hand = sim.coworker_hand()
+    assert hand is not None and np.linalg.norm(hand - sim.endpoint_pose()[:3]) < 0.2

@@ -217,3 +217,28 @@ def test_the_runtime_rescans_from_the_look_pose_only_with_vision():
     bad = dict(cfg, vision=dict(cfg["vision"], look_pose=[3.0, 0.0, 0.2, 0, 1, 0, 0]))
     with pytest.raises(WorkspaceViolation, match="vision.look_pose"):
         runtime_from_config(bad, robot, frames, LineLibrary([]), vision=True)
+
+
+def test_a_reenacted_pick_does_not_use_a_pose_kept_while_the_arm_hid_the_object():
+    class KeptFrames(DictFrames):
+        """object_b is served from its last sighting only (the arm hides it)."""
+        kept = {"object_b"}
+
+        def lookup_fresh(self, frame, timeout=1.0):
+            if frame in self.kept:
+                raise LookupError(f"{frame} is served from its last sighting only (hidden by the robot's arm)")
+            return self.lookup(frame, timeout)
+
+    frames = KeptFrames(world().poses)
+    goals = make(frames)
+    ctx = TaskContext(objects_total=6)
+    goals.goal("pre_pick", ctx)
+    assert ctx.current_object == "b"
+    goals.goal("pick", ctx)                         # a first pick may use it
+    assert ctx.current_object == "b"
+    scans = []
+    goals.rescan = lambda why: (scans.append(why), frames.kept.clear())
+    goals.require_fresh = True                      # re-enacted: the camera must see it again
+    g = goals.goal("pick", ctx)
+    assert len(scans) == 1 and "last sighting only" in scans[0]
+    assert ctx.current_object == "b" and abs(g[0] - 0.65) < 1e-9
