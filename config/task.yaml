@@ -59,6 +59,8 @@ vision:                    # goals from the camera (kitting_task ~vision; ros/ap
                            # the box, near the robot, at the transit height -- out of the camera's way
   rescan_settle: 1.0       # s waited there for fresh frames (5 at the camera's 5 fps)
   rescan_after: 2.0        # s with no object seen in the bin before pre-pick re-scans
+  rescan_wait: 5.0         # s a re-scan keeps looking for the frame (the camera runs behind on a loaded
+                           # machine: up to 2-3 s while a demonstration is learned) before it is no goal
 
 recovery:                  # the recovery loop (task.recovery_state; docs/recovery.md)
   enabled: false           # kitting_task ~recovery / kitting_demo.launch recovery:= override it

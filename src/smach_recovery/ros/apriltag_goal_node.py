@@ -10,7 +10,8 @@ Parameters
     prior (default with the world config: the box floor over the box, then the table; with ~tag_table: none)
 ~base_frame : str, default ``base``
 ~gripper_frame : str, default ``right_gripper``   the arm's frame, for "hidden by the arm"
-~max_image_age : float, default 2.0   s; an image older than this when its turn comes is skipped
+~max_image_age : float, default 10    s; an image older than this when its turn comes is skipped (a
+    backlog guard: a late frame is still the newest news -- the goal side judges its age)
 ~hold_hidden : float, default 20      s an object hidden by the arm keeps its last pose
 ~window : int, default 5              still frames averaged per object
 ~min_margin : float, default 30       decision margin below which a decode is dropped
@@ -50,7 +51,7 @@ __all__ = ["AprilTagGoalNode", "main"]
 
 
 class AprilTagGoalNode:
-    def __init__(self, pipeline, base_frame="base", gripper_frame="right_gripper", max_image_age=2.0):
+    def __init__(self, pipeline, base_frame="base", gripper_frame="right_gripper", max_image_age=10.0):
         self.pipeline = pipeline
         self.base_frame = base_frame
         self.gripper_frame = gripper_frame
@@ -167,7 +168,7 @@ def main():
                                   supports=supports)
         node = AprilTagGoalNode(pipeline, base_frame=rospy.get_param("~base_frame", "base"),
                                 gripper_frame=rospy.get_param("~gripper_frame", "right_gripper"),
-                                max_image_age=float(rospy.get_param("~max_image_age", 2.0)))
+                                max_image_age=float(rospy.get_param("~max_image_age", 10.0)))
     except (SmachRecoveryError, ValueError, TypeError, OSError) as exc:
         rospy.logfatal("apriltag_goals: bad configuration: %s", exc)
         raise SystemExit(2)

@@ -20,8 +20,8 @@ grasping where an object was taken away would otherwise be sent to it again.
 
 **When a frame is not there** (out of view, hidden, older than the frame source's maximum age)
 the provider does not guess: with a ``rescan`` callable (the runtime's: move the arm to the look
-pose, out of the camera's way, and wait for fresh frames) it re-scans once and looks again, then
-answers "no goal" (:class:`~.errors.GoalUnavailable`, with the frame source's reason and age).
+pose, out of the camera's way, and wait for fresh frames) it re-scans once and looks again for up
+to ``rescan_wait`` s (the camera may be behind on a loaded machine), then answers "no goal" (:class:`~.errors.GoalUnavailable`, with the frame source's reason and age).
 The pick rule then chooses the next object in the bin, as after a no-object anomaly.
 """
 
@@ -156,10 +156,12 @@ class GoalProvider:
 
     def __init__(self, frames, cell, rules=None, wait_for_object=60.0,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                 poll_period=0.1, rescan: Optional[Callable[[str], None]] = None, rescan_after=2.0):
+                 poll_period=0.1, rescan: Optional[Callable[[str], None]] = None, rescan_after=2.0,
+                 rescan_wait=5.0):
         self.frames = frames
         self.rescan = rescan
         self.rescan_after = float(rescan_after)
+        self.rescan_wait = float(rescan_wait)
         self.rescans = []                    # (clock, why) of every re-scan
         self.require_fresh = False           # set by a re-enacted node: frames must be seen anew
         self.cell = cell
@@ -201,10 +203,17 @@ class GoalProvider:
         except LookupError as exc:
             first = exc
         if self._rescan(f"frame '{name}': {first}"):
-            try:
-                return self._lookup(name)
-            except LookupError as exc:
-                raise GoalUnavailable(name, f"no goal: frame '{name}' is not available after a re-scan: {exc}") from None
+            # the camera may be behind (a loaded machine renders late): look again for up to
+            # rescan_wait s before it is no goal
+            deadline = self._clock() + self.rescan_wait
+            while True:
+                try:
+                    return self._lookup(name)
+                except LookupError as exc:
+                    if self._clock() >= deadline:
+                        raise GoalUnavailable(name, f"no goal: frame '{name}' is not available {self.rescan_wait:g} s "
+                                                    f"after a re-scan: {exc}") from None
+                self._sleep(self._poll)
         raise GoalUnavailable(name, f"no goal: frame '{name}' is not available: {first}")
 
     def object_in_box(self, name):

@@ -44,6 +44,7 @@ def runtime_from_config(task_cfg, robot, frames, skills, clock=time.monotonic, s
         runtime.rescan_settle = r.float("vision.rescan_settle", 1.0, min=0.0)
         goals.rescan = runtime.look
         goals.rescan_after = r.float("vision.rescan_after", 2.0, min=0.0)
+        goals.rescan_wait = r.float("vision.rescan_wait", 5.0, min=0.0)
     return runtime, cell, r.int("objects_total", 6, min=1)
 
 
