@@ -39,6 +39,8 @@
   </include>
 
   <node if="$(arg vision)" pkg="smach_recovery" type="apriltag_goals" name="apriltag_goals" output="log">
+    <!-- OpenBLAS's idle worker spins: with its default 2 threads the node took 70 % of a core, with 1 about 20 % -->
+    <env name="OPENBLAS_NUM_THREADS" value="1"/>
     <param name="world_config" value="$(arg world_config)"/>
     <param name="world_overlay" value="$(arg world_overlay)"/>
   </node>

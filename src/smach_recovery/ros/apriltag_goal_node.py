@@ -21,6 +21,10 @@ Publishes: tf base -> object_<name>, base -> packaging_box (stamped with the ima
 /apriltag_goals/objects (std_msgs/String, JSON: each object's state, age of its last sighting, reason)
 Provides: /apriltag_goals/stats (smach_recovery/GetJson): frames, rejects per reason, unknown ids, CPU
 
+Run it with ``OPENBLAS_NUM_THREADS=1`` (the launch files do): OpenBLAS's idle worker thread spins
+after every small matrix call, and with its default two threads the node took 70 % of a core on
+this 2-core machine instead of about 20 %.
+
 A malformed image, a wrong encoding, a CameraInfo with a zero focal length or a tag id not in
 the table is logged once with the reason, counted, and skipped; the node stays up.
 """
