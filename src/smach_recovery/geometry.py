@@ -122,6 +122,12 @@ def quat_angle(a, b):
     return 2.0 * np.arccos(min(1.0, d))
 
 
+def rotation_angle(Ra, Rb):
+    """Rotation angle (rad, in [0, pi]) between two rotation matrices."""
+    c = (np.trace(np.asarray(Ra, dtype=float).T @ np.asarray(Rb, dtype=float)) - 1.0) / 2.0
+    return float(np.arccos(min(1.0, max(-1.0, c))))
+
+
 def quat_slerp(a, b, t):
     a = quat_normalize(a)
     b = quat_normalize(b)

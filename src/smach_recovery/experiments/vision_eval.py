@@ -30,8 +30,8 @@ import time
 
 import numpy as np
 
-from ..geometry import pose_to_matrix
-from ..sim.mj_scene import object_body_name
+from ..geometry import pose_to_matrix, rotation_angle
+from ..sim.mj_scene import BOX_MARKER_OBJECT, object_body_name
 from ..io import atomic_write_text, write_json
 
 __all__ = ["evaluate_vision", "TARGETS"]
@@ -147,9 +147,15 @@ def _truth_poses(engine, cfg, where):
 
 
 def _errors(T, truth):
-    dp = 1000.0 * float(np.linalg.norm(T[:3, 3] - truth[:3, 3]))
-    c = (np.trace(truth[:3, :3].T @ T[:3, :3]) - 1.0) / 2.0
-    return dp, math.degrees(math.acos(max(-1.0, min(1.0, c))))
+    return (1000.0 * float(np.linalg.norm(T[:3, 3] - truth[:3, 3])),
+            math.degrees(rotation_angle(truth[:3, :3], T[:3, :3])))
+
+
+def _occlusion_bin(share):
+    """The :data:`_OCCLUSION_BINS` entry of a covered share (0: its own bin)."""
+    if share == 0.0:
+        return _OCCLUSION_BINS[0]
+    return next(b for b in _OCCLUSION_BINS[1:] if b[0] < share <= b[1])
 
 
 def _summary(values):
@@ -165,7 +171,7 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
     import cv2
 
     from ..sim import SimConfig
-    from ..sim.mj_camera import HandCamera, camera_rng
+    from ..sim.mj_camera import MAX_VIEW_ANGLE, MIN_TAG_PIXELS, HandCamera, camera_rng
     from ..sim.mj_engine import MjEngine
     from ..vision import CameraModel, TagDetector, TagTable, estimate_objects, image_to_gray
     from ..vision.tags import support_planes
@@ -198,7 +204,7 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
         times.append(time.perf_counter() - w0)
         cpu.append(time.thread_time() - c0)
         in_scene = {t.tag_id for t in frame.tags.values()
-                    if t.object == "packaging_box" or (t.object in where)}
+                    if t.object == BOX_MARKER_OBJECT or t.object in where}
         for d in dets:
             t = frame.tags.get(d.tag_id)
             # a false detection: an id not in view, or a decode away from where that tag is (its
@@ -212,19 +218,17 @@ def evaluate_vision(out_dir, seed=0, scenes=100, log=print):
         found = {d.tag_id for d in dets}
         seen_frames = set()
         for t in frame.tags.values():
-            if not t.visible and not (t.in_image and t.view_angle <= math.radians(60) and t.pixels >= 20):
+            # one the camera can see (in the image, facing it, big enough) whatever covers it
+            if not (t.in_image and t.view_angle <= MAX_VIEW_ANGLE and t.pixels >= MIN_TAG_PIXELS):
                 continue
-            if t.object != "packaging_box" and t.object not in where:
+            if t.object != BOX_MARKER_OBJECT and t.object not in where:
                 continue
             share = covered_share(cam, t, p_cam)
-            for b in _OCCLUSION_BINS:
-                lo, hi = b
-                if (share == 0.0 and b == (0.0, 0.0)) or (lo < share <= hi and b != (0.0, 0.0)):
-                    per_bin[b][0] += 1
-                    per_bin[b][1] += int(t.tag_id in found)
+            counts = per_bin[_occlusion_bin(share)]
+            counts[0] += 1
+            counts[1] += int(t.tag_id in found)
             if share == 0.0:
-                frame_name = "packaging_box" if t.object == "packaging_box" else "object_" + t.object
-                seen_frames.add(frame_name)
+                seen_frames.add(table.get(t.tag_id).frame)
                 if t.tag_id not in found:
                     missed_unoccluded.append({"scene": k, "tag": t.tag_id, "pixels": round(t.pixels, 1),
                                               "view_angle_deg": round(math.degrees(t.view_angle), 1)})

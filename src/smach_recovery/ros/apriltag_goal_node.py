@@ -114,7 +114,7 @@ class AprilTagGoalNode:
         with self.lock:
             res = self.pipeline.process(stamp.to_sec(), msg.data, msg.encoding, msg.width, msg.height, msg.step,
                                         T_base_cam, gripper)
-            status = self.pipeline.tracker.status(stamp.to_sec())
+            status = self.pipeline.tracker.status(stamp.to_sec()) if res.skipped is None else None
         if res.skipped is None and res.served:
             self.tf.sendTransform(stamped_transforms(stamp, self.base_frame, res.served))
         if res.skipped is None:

@@ -45,11 +45,14 @@ class TfFrameSource:
             with self._lock:
                 self._status = data["objects"]
 
-    def reason(self, frame):
-        """The goal node's last word on ``frame`` ('' if it has none)."""
+    def _status_of(self, frame):
         with self._lock:
             st = self._status.get(frame)
-        return st.get("reason", "") if isinstance(st, dict) else ""
+        return st if isinstance(st, dict) else {}
+
+    def reason(self, frame):
+        """The goal node's last word on ``frame`` ('' if it has none)."""
+        return self._status_of(frame).get("reason", "")
 
     def lookup(self, frame, timeout=1.0):
         try:
@@ -69,9 +72,8 @@ class TfFrameSource:
     def lookup_fresh(self, frame, timeout=1.0):
         """As :meth:`lookup`, but a frame the goal node serves only because the arm hides it
         (its last pose) is refused: a re-enacted pick needs the camera to have seen it again."""
-        with self._lock:
-            st = self._status.get(frame)
-        if isinstance(st, dict) and st.get("state") == "hidden_by_arm":
+        st = self._status_of(frame)
+        if st.get("state") == "hidden_by_arm":
             raise LookupError(f"{frame} is served from its last sighting only ({st.get('reason', 'hidden')}); "
                               "a re-enactment needs it seen again")
         return self.lookup(frame, timeout)

@@ -77,6 +77,12 @@ class SimulatorAPI:
         events.append((float(t0), float(t1), np.asarray(where, dtype=float).copy()))
         del events[:-20]
 
+    def _hand_over(self, name):
+        """The co-worker's hand just above object ``name`` (it puts it down or takes it away)."""
+        obj = self.world.objects[name]
+        self._hand_event(self.time, self.time, np.asarray(obj.pose[:3], dtype=float)
+                         + [0.0, 0.0, 0.5 * float(obj.spec.size[2]) + 0.02])
+
     def coworker_hand(self, t=None):
         """(3,) where the co-worker's hand is at sim time ``t`` (default now), None if out of the
         scene: by an object it has just put in the bin or taken away, on the arm while it pushes."""
@@ -194,8 +200,7 @@ class SimulatorAPI:
         usual delay); otherwise it is gone for good."""
         obj = self._object(name)
         if obj.pose is not None:
-            self._hand_event(self.time, self.time, np.asarray(obj.pose[:3], dtype=float)
-                             + [0.0, 0.0, 0.5 * float(obj.spec.size[2]) + 0.02])
+            self._hand_over(name)
         if self.gripper.held is not None and self.gripper.held.name == name:
             self.gripper.drop_held()
         if name in self.coworker.order:

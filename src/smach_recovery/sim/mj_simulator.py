@@ -306,9 +306,7 @@ class MjSimulator(SimulatorAPI):
         if t >= self.coworker.next_time:
             placed = self.coworker.update(t, self._hand_footprint())
             if placed is not None:            # the hand that put it there (seen by the hand camera)
-                pose = self.world.objects[placed].pose
-                self._hand_event(t, t, np.asarray(pose[:3], dtype=float)
-                                 + [0.0, 0.0, 0.5 * float(self.specs[placed].size[2]) + 0.02])
+                self._hand_over(placed)
         if t >= self.anomalies.next_time:
             self.anomalies.update(t)
         pc, vc, qc, wc = self.arm.step_setpoint(t + self.period, self.period)

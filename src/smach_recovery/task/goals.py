@@ -32,7 +32,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from ..geometry import DOWN_QUAT, pose_to_matrix, quat_from_axis_angle, quat_multiply, quat_to_matrix
-from .errors import GoalError, GoalUnavailable, WorkspaceViolation
+from .errors import GoalError, GoalUnavailable
 
 __all__ = ["GoalRule", "PrePickGoal", "PickGoal", "PostPickGoal", "BoxGoal", "PlaceGoal",
            "GoalProvider", "grasp_orientation", "default_rules"]

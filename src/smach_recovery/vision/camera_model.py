@@ -8,18 +8,16 @@ into the grey image the tag detector reads.  Bad input raises :class:`VisionInpu
 wrong and what was expected.
 """
 
-import math
-
 import numpy as np
 
 from ..errors import DataError
 
 __all__ = ["CameraModel", "VisionInputError", "image_to_gray", "ENCODINGS"]
 
-#: ``sensor_msgs/Image`` encodings read: channels and which of them is green-ish (grey weights)
+#: ``sensor_msgs/Image`` encodings read: their channels
 ENCODINGS = {"mono8": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}
-#: plumb-bob / rational-polynomial coefficient counts OpenCV takes
-_DISTORTION = {"plumb_bob": (5,), "rational_polynomial": (8,), "": (0,), "none": (0,)}
+#: distortion model -> the coefficient counts taken (0: an undistorted camera)
+_DISTORTION = {"plumb_bob": (0, 4, 5), "rational_polynomial": (0, 8), "": (0,), "none": (0,)}
 
 
 class VisionInputError(DataError):
@@ -65,9 +63,9 @@ class CameraModel:
         if model not in _DISTORTION:
             raise VisionInputError("bad_camera_info", f"CameraInfo distortion_model '{model}' is not one of "
                                    f"{sorted(m for m in _DISTORTION if m)}")
-        if len(D) not in _DISTORTION[model] and not (len(D) == 0 or (model == "plumb_bob" and len(D) in (4, 5))):
+        if len(D) not in _DISTORTION[model]:
             raise VisionInputError("bad_camera_info", f"CameraInfo D has {len(D)} values; '{model}' needs "
-                                   f"{_DISTORTION[model][0]}")
+                                   f"{_DISTORTION[model][-1]}")
         self.K, self.D = K, D
         self.width, self.height = width, height
         self.frame_id = str(frame_id)
@@ -133,8 +131,3 @@ def image_to_gray(data, encoding, width, height, step=None, camera=None):
             "bgra8": cv2.COLOR_BGRA2GRAY}[enc]
     return cv2.cvtColor(np.ascontiguousarray(img), code)
 
-
-def angle_between(Ra, Rb):
-    """Rotation angle (rad) between two rotation matrices."""
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return math.acos(max(-1.0, min(1.0, float(c))))

@@ -29,6 +29,15 @@ __all__ = ["Detection", "TagDetector", "APRILTAG_PIXEL_OFFSET"]
 #: the C library's pixel centres are at +0.5 (pixel i spans [i, i + 1]), OpenCV's at integers
 APRILTAG_PIXEL_OFFSET = 0.5
 
+#: cells across a printed tag36h11 (white border, black border, 6 x 6 bits)
+_CELLS = 10
+#: the white border's cells, the black border's cells, the cell-grid centres (in cell units)
+_WHITE_RING = np.zeros((_CELLS, _CELLS), bool)
+_WHITE_RING[0, :] = _WHITE_RING[-1, :] = _WHITE_RING[:, 0] = _WHITE_RING[:, -1] = True
+_BLACK_RING = np.zeros((_CELLS, _CELLS), bool)
+_BLACK_RING[1, 1:-1] = _BLACK_RING[-2, 1:-1] = _BLACK_RING[1:-1, 1] = _BLACK_RING[1:-1, -2] = True
+_CENTRES = np.stack(np.meshgrid(np.arange(_CELLS), np.arange(_CELLS)), axis=-1).reshape(1, -1, 2) + 0.5
+
 
 @dataclass(frozen=True)
 class Detection:
@@ -92,7 +101,7 @@ class TagDetector:
         """The printed frame of a decoded tag: white border bright, black border dark (cell centres)."""
         import cv2
 
-        n = 10                                            # cells across the printed tag (36h11)
+        n = _CELLS
         dst = np.array([[1, 1], [9, 1], [9, 9], [1, 9]], dtype=np.float32) * cell
         M = cv2.getPerspectiveTransform(corners.astype(np.float32), dst)
         h, w = gray.shape
@@ -101,15 +110,10 @@ class TagDetector:
         cells = warped.reshape(n, cell, n, cell)[:, c0:c1, :, c0:c1].mean(axis=(1, 3))
         # which cells lie inside the image (a tag at the image's edge has part of its white
         # border outside: those cannot be checked, and nothing there covers the tag)
-        centres = (np.stack(np.meshgrid(np.arange(n), np.arange(n)), axis=-1).reshape(-1, 2) + 0.5) * cell
-        px = cv2.perspectiveTransform(centres.reshape(1, -1, 2).astype(np.float32), np.linalg.inv(M))[0]
+        px = cv2.perspectiveTransform((_CENTRES * cell).astype(np.float32), np.linalg.inv(M))[0]
         inside = ((px[:, 0] >= 1) & (px[:, 0] <= w - 2) & (px[:, 1] >= 1) & (px[:, 1] <= h - 2)).reshape(n, n)
-        ring = np.zeros((n, n), bool)
-        ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
-        black_ring = np.zeros((n, n), bool)
-        black_ring[1, 1:-1] = black_ring[-2, 1:-1] = black_ring[1:-1, 1] = black_ring[1:-1, -2] = True
-        white_cells = cells[ring & inside]
-        black_cells = cells[black_ring]
+        white_cells = cells[_WHITE_RING & inside]
+        black_cells = cells[_BLACK_RING]
         inner = cells[2:8, 2:8].ravel()
         black = float(np.median(black_cells))
         white = float(np.percentile(inner, 90))

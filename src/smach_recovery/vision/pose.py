@@ -44,7 +44,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from ..geometry import matrix_to_pose
+from ..geometry import matrix_to_pose, rotation_angle
 
 __all__ = ["ObjectObservation", "PoseStats", "estimate_objects"]
 
@@ -70,7 +70,6 @@ class PoseStats:
     unknown_ids: List[int] = field(default_factory=list)    # detected ids not in the table
     inconsistent: List[str] = field(default_factory=list)   # frames dropped for their error
     ambiguous: List[str] = field(default_factory=list)      # frames dropped: two poses fit, neither resting
-    supported: List[str] = field(default_factory=list)      # frames placed on a support plane
 
 
 def _rt_matrix(cv2, rvec, tvec):
@@ -93,6 +92,7 @@ def _resting(T_base):
 
 #: an object's axis within this of the vertical counts as resting (the prior applies)
 RESTING_MAX_TILT_DEG = 10.0
+_RESTING_MIN = math.cos(math.radians(RESTING_MAX_TILT_DEG))
 
 
 def support_under(supports, xy):
@@ -142,7 +142,7 @@ def _resting_map(cv2, obj, img, T, camera, T_base_cam, sigma_px, sigma_deg, half
 
     x0 = np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
     sol = least_squares(residuals, x0, method="lm", x_scale=np.r_[np.full(3, 1e-2), np.full(3, 1e-3)])
-    return _rt_matrix(cv2, sol.x[:3], sol.x[3:]), plane is not None
+    return _rt_matrix(cv2, sol.x[:3], sol.x[3:])
 
 
 def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.5, max_error_px=3.0,
@@ -172,10 +172,8 @@ def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.
         img = np.vstack([d.corners for _, d in members])
         cands = []
         for spec, d in members:
-            h = spec.edge / 2.0
-            local = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
             try:
-                n, rvecs, tvecs, _err = cv2.solvePnPGeneric(local, d.corners.reshape(-1, 1, 2), camera.K, camera.D,
+                n, rvecs, tvecs, _err = cv2.solvePnPGeneric(spec.square(), d.corners.reshape(-1, 1, 2), camera.K, camera.D,
                                                             flags=cv2.SOLVEPNP_IPPE_SQUARE)
             except cv2.error:
                 continue
@@ -194,9 +192,7 @@ def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.
             err, T = max(close, key=lambda c: (_resting(T_base_cam @ c[1]), -c[0]))
         else:
             err, T = min(close, key=lambda c: c[0])
-        ambiguous = any(not np.allclose(T2, T, atol=1e-9) and
-                        np.degrees(np.arccos(np.clip((np.trace(T[:3, :3].T @ T2[:3, :3]) - 1) / 2, -1, 1))) > 2.0
-                        for _, T2 in close)
+        ambiguous = any(rotation_angle(T[:3, :3], T2[:3, :3]) > math.radians(2.0) for _, T2 in close)
         rvec = cv2.Rodrigues(T[:3, :3])[0]
         tvec = T[:3, 3].reshape(3, 1).copy()
         rvec, tvec = cv2.solvePnPRefineLM(obj.reshape(-1, 1, 3), img.reshape(-1, 1, 2), camera.K, camera.D, rvec, tvec)
@@ -204,17 +200,16 @@ def estimate_objects(detections, camera, table, T_base_cam=None, ambiguity_px=0.
         err_ref = _rms(cv2, obj, img, T_ref, camera)
         if err_ref <= err + 1e-9:
             T, err = T_ref, err_ref
-        if (resting_sigma_deg is not None and T_base_cam is not None
-                and _resting(T_base_cam @ T) >= math.cos(math.radians(RESTING_MAX_TILT_DEG))):
-            T, supported = _resting_map(cv2, obj, img, T, camera, T_base_cam, float(corner_sigma_px),
-                                        float(resting_sigma_deg), table.half_extent(frame), supports)
+        resting = T_base_cam is not None and _resting(T_base_cam @ T) >= _RESTING_MIN
+        if resting and resting_sigma_deg is not None:
+            T = _resting_map(cv2, obj, img, T, camera, T_base_cam, float(corner_sigma_px), float(resting_sigma_deg),
+                             table.half_extent(frame), supports)
             err = _rms(cv2, obj, img, T, camera)
-            if supported:
-                stats.supported.append(frame)
+            resting = _resting(T_base_cam @ T) >= _RESTING_MIN
         if err > max_error_px or T[2, 3] <= 0:
             stats.inconsistent.append(frame)
             continue
-        if ambiguous and (T_base_cam is None or _resting(T_base_cam @ T) < math.cos(math.radians(RESTING_MAX_TILT_DEG))):
+        if ambiguous and not resting:
             # two poses fit the image and nothing settles which: no pose is better than a wrong one
             stats.ambiguous.append(frame)
             continue

@@ -38,12 +38,16 @@ class TagSpec:
         """(4, 4) tag frame -> object frame."""
         return pose_to_matrix(np.asarray(self.pose, dtype=float))
 
-    def corners(self):
-        """(4, 3) the black square's corners in the object frame (top-left, top-right,
-        bottom-right, bottom-left of the upright tag: ``cv2.SOLVEPNP_IPPE_SQUARE`` order)."""
+    def square(self):
+        """(4, 3) the black square's corners in the tag frame (top-left, top-right, bottom-right,
+        bottom-left of the upright tag: ``cv2.SOLVEPNP_IPPE_SQUARE`` order)."""
         h = self.edge / 2.0
-        local = np.array([[-h, h, 0.0, 1.0], [h, h, 0.0, 1.0], [h, -h, 0.0, 1.0], [-h, -h, 0.0, 1.0]])
-        return (local @ self.T.T)[:, :3]
+        return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+    def corners(self):
+        """(4, 3) the black square's corners in the object frame (:meth:`square` order)."""
+        T = self.T
+        return self.square() @ T[:3, :3].T + T[:3, 3]
 
 
 class TagTable:

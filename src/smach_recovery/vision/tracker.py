@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import matrix_to_pose, quat_from_matrix, quat_to_matrix
+from ..geometry import quat_from_matrix, quat_to_matrix, rotation_angle
 
 __all__ = ["ObjectTracker", "TrackState", "Track"]
 
@@ -52,7 +52,6 @@ class Track:
     frame: str
     samples: deque
     last_seen: float
-    first_seen: float
     state: str = TrackState.VISIBLE
     tags: tuple = ()
     moves: int = 0
@@ -93,7 +92,7 @@ class ObjectTracker:
             T = obs.T_base
             tr = self.tracks.get(frame)
             if tr is None:
-                tr = self.tracks[frame] = Track(frame, deque(maxlen=self.window), stamp, stamp)
+                tr = self.tracks[frame] = Track(frame, deque(maxlen=self.window), stamp)
             elif tr.pose is not None and self._moved(tr.pose, T):
                 tr.samples.clear()
                 tr.moves += 1
@@ -111,9 +110,7 @@ class ObjectTracker:
 
     def _moved(self, pose, T):
         d = float(np.linalg.norm(T[:3, 3] - pose[:3]))
-        R0 = quat_to_matrix(pose[3:])
-        c = (np.trace(R0.T @ T[:3, :3]) - 1.0) / 2.0
-        return d > self.move_m or math.acos(max(-1.0, min(1.0, c))) > self.move_rad
+        return d > self.move_m or rotation_angle(quat_to_matrix(pose[3:]), T[:3, :3]) > self.move_rad
 
     @staticmethod
     def _unseen_state(tr, camera, T_base_cam, gripper_pose, occluder):

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from smach_recovery.geometry import pose_to_matrix, quat_to_matrix
+from smach_recovery.geometry import pose_to_matrix
 from smach_recovery.sim import SimConfig
 from smach_recovery.sim.mj_camera import HandCamera, camera_rng
 from smach_recovery.sim.mj_engine import MjEngine
