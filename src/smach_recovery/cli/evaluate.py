@@ -39,10 +39,12 @@ def add_parser(sub):
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     r = s.add_parser("recovery", help="re-enactment success with the recovery loop (paper Exp. 3) on batch trials")
-    r.add_argument("--exp", choices=["3", "4b"], required=True,
-                   help="the paper's experiment: 3 re-enactment of accidental anomalies; 4b adaptation to a "
-                        "persistent wall collision (teaching by the scripted operator inside each trial)")
-    r.add_argument("--trials", type=int, default=8, help="--exp 4b: trials per modality (default 8)")
+    r.add_argument("--exp", choices=["3", "4a1", "4a2", "4b", "4c"], required=True,
+                   help="the paper's experiment: 3 re-enactment of accidental anomalies; adaptation to persistent "
+                        "anomalies, the scripted operator teaching inside each trial: 4a1 a tool collision at pick "
+                        "(a neighbour too close), 4a2 a wall collision at move-to-box (a raised flap), 4b both, 4c "
+                        "both and a tool collision at place (the slot taken)")
+    r.add_argument("--trials", type=int, default=8, help="--exp 4a1/4a2/4b/4c: trials per modality (default 8)")
     r.add_argument("--seed", type=int, required=True, help="root seed (world seeds, the critic's draws)")
     r.add_argument("--out", required=True, help="output directory (metrics.json; trials cached in OUT/trials)")
     r.add_argument("--trials-per-cell", type=int, default=8,
@@ -185,7 +187,7 @@ def _run_recovery(args):
     def say(msg):
         print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
 
-    if args.exp == "4b":
+    if args.exp != "3":
         return _run_adaptation(args, say)
     if args.trials_per_cell < 0 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:
         print("error: --jobs must be >= 1, --trials-per-cell, --baseline-per-cell and --nominal >= 0",

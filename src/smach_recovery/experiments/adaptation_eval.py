@@ -1,28 +1,46 @@
-"""``evaluate recovery --exp 4b``: adaptation to a persistent anomaly in the batch world (paper, Exp. 4).
+"""``evaluate recovery --exp 4a1|4a2|4b|4c``: adaptation to persistent anomalies in the batch world
+(paper, Exp. 4; its sub-experiment names).
 
-Exp. 4b (paper: a tall object that keeps hitting the box wall during move-to-box; the operator
-teaches lifting over the wall): every trial carries two objects, and the co-worker raises a box
-flap where the first object crosses the wall (move-to-box visit 0; it stays while the robot
-re-enacts and is folded back when the arm leaves for the next object) and raises it again for the
-second object (visit 3 or 4: the first object's re-enactments before the teaching are visits 1-2,
-or 1-3 after a misread label).  A flap left standing for the whole run
-(``anomalies.wc_flap_stays``) also blocks the way out of the box after place, which the operator
-has no demonstration for.  The robot starts with the nominal graph (a
-store of its own per trial), so each trial must: flag the wall collision, re-enact it twice
-(it persists), pause and learn an adaptive node from the scripted operator's one demonstration,
-run it, and -- for the second object -- dispatch to it by key.  A trial succeeds when the task
-ends ``task_done`` with both objects really in the box (the simulator's ground truth).
+* **4a1** (paper 4a.1, "@2TC": two objects placed so close that a finger keeps hitting the
+  neighbour at pick; the operator teaches turning the wrist by pi/2 about the approach axis): the
+  co-worker puts a neighbour where a finger of the first object's pick descends
+  (pre-pick-to-pick visit 0) and leaves it standing (``anomalies.tc_transient: false``), so every
+  re-enacted descent -- the re-enacted pre-pick goes back to the same object -- lands on it again;
+  the second object gets its own close neighbour (visit 3, or 4 after a misread label), which
+  the learned node avoids at once.  Both objects are ones the turned grasp can hold
+  (:func:`turnable_objects`: not the soap box, longer than the opening allows).
+* **4a2** (paper 4a.2, "@3WC": a tall object that keeps hitting the box wall during move-to-box;
+  the operator teaches lifting over the wall): the co-worker raises a box flap where the first
+  object crosses the wall (move-to-box visit 0; it stays while the robot re-enacts and is folded
+  back when the arm leaves for the next object) and raises it again for the second object (visit
+  3 or 4: the first object's re-enactments before the teaching are visits 1-2, or 1-3 after a
+  misread label).  A flap left standing for the whole run (``anomalies.wc_flap_stays``) also
+  blocks the way out of the box after place, which the operator has no demonstration for.
+* **4b** (paper 4b, "@2TC, @3WC": two adaptations learned incrementally in one run): both of the
+  above for each of the two objects -- the first object's pick and move-to-box each need a
+  teaching, the second object's are dispatched to the two adaptive nodes by key.
+
+The robot starts with the nominal graph (a store of its own per trial), so each trial must: flag
+the collision, re-enact it twice (it persists), pause and learn an adaptive node from the scripted
+operator's one demonstration, run it, and -- for the second object -- dispatch to it by key.  A
+trial succeeds when the task ends ``task_done`` with both objects really in the box (the
+simulator's ground truth).
 
 Per modality (``perfect`` / ``imperfect`` classification) ``metrics.json`` holds the success
 count with its Wilson 95 % interval, how many teachings were needed (and refused
-demonstrations), how often the second collision went to the adaptive node (``adapt``), the
-adaptive node's executions and flags (identification on adaptive nodes: a flag there with no
-true anomaly is a false alarm), and the failures with their reasons.  Trials are cached in
+demonstrations), how often a later collision went to an adaptive node (``adapt``), the adaptive
+nodes' executions and flags (identification on adaptive nodes: a flag there with no true
+anomaly is a false alarm), and the failures with their reasons.  Trials are cached in
 ``OUT/trials`` (one JSON per trial, keyed by its spec).
 
-Exp. 4a (a neighbour so close that a finger keeps hitting it at pick) and 4c (an object already
-in the place slot) are not here yet: in the MuJoCo world the first finger contact moves the
-neighbour, and re-enactment then succeeds (docs/recovery.md, "Still missing").
+* **4c** (paper 4c, "@2TC, @3WC, @4TC": three adaptations): 4b and an object standing in the
+  place slot (the co-worker has put it where the held object is to go, and leaves it; for the
+  second object it moves it into that object's slot); the operator teaches moving across to a
+  clear slot of the other row, and the learned displacement is applied to the second object's
+  slot.
+
+Visits count a node's runs (a node going on after its own transit back onto its path is the
+same run).
 """
 
 import dataclasses
@@ -36,22 +54,52 @@ from .recovery_eval import wilson
 
 __all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics", "PAPER_EXP4", "ADAPTATION_EXPERIMENTS"]
 
-#: the paper's Exp. 4 adaptive recovery (real Baxter, %)
-PAPER_EXP4 = {"perfect": 85.0, "imperfect": 77.5}
-#: experiments this module runs: name -> (anomaly entries (kind, node, visit), objects)
-ADAPTATION_EXPERIMENTS = {"4b": ((("WC", 4, 0), ("WC", 4, 3), ("WC", 4, 4)), 2)}
+#: the paper's Exp. 4 adaptive recovery success (real Baxter, %): 4a.1 as its text gives it, the
+#: other sub-experiments by the average over 4a-4c the text gives (85.0 / 77.5 %)
+PAPER_EXP4 = {"4a1": {"perfect": 90.0, "imperfect": 95.0}, "average": {"perfect": 85.0, "imperfect": 77.5}}
+_TC_AT_PICK = (("TC", 2, 0), ("TC", 2, 3), ("TC", 2, 4))
+_WC_AT_BOX = (("WC", 4, 0), ("WC", 4, 3), ("WC", 4, 4))
+_TC_AT_PLACE = (("TC", 5, 0), ("TC", 5, 3), ("TC", 5, 4))
+#: experiments this module runs: name -> (anomaly entries (kind, node, visit), objects, anomaly settings)
+ADAPTATION_EXPERIMENTS = {
+    # a neighbour so close that a finger lands on it, left standing: every pick descent meets it
+    "4a1": (_TC_AT_PICK, 2, {"tc_transient": False}),
+    # a box flap raised where the held object crosses the wall, standing while the robot re-enacts
+    "4a2": (_WC_AT_BOX, 2, {}),
+    "4b": (_TC_AT_PICK + _WC_AT_BOX, 2, {"tc_transient": False}),
+    # and an object standing in the place slot, left there
+    "4c": (_TC_AT_PICK + _WC_AT_BOX + _TC_AT_PLACE, 2, {"tc_transient": False}),
+}
 SCHEMA_VERSION = 1
+
+
+def turnable_objects(sim_cfg, n, seed, clearance=0.01):
+    """``n`` objects (seeded order) the gripper can also grasp turned by pi/2 about the approach
+    axis: round ones, and boxes whose longer side leaves ``clearance`` each side in the open
+    gripper (the soap box, 0.095 m long in a 0.10 m opening, does not).  Exp. 4a.1's
+    demonstration turns the wrist; the paper's trials used objects that allow it."""
+    import numpy as np
+
+    width = float(sim_cfg.gripper.max_width)
+    names = [o.name for o in sim_cfg.objects
+             if o.shape == "bottle" or max(o.size[:2]) + 2 * clearance <= width + 1e-9]
+    if len(names) < n:
+        raise ValueError(f"only {len(names)} objects ({names}) can be grasped turned by pi/2; {n} needed")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(41,)))
+    return tuple(names[i] for i in rng.permutation(len(names))[:n])
 
 
 def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfect")):
     if exp not in ADAPTATION_EXPERIMENTS:
         raise ValueError(f"adaptation experiment must be one of {sorted(ADAPTATION_EXPERIMENTS)}, got {exp!r}")
-    entries, objects = ADAPTATION_EXPERIMENTS[exp]
+    entries, objects, settings = ADAPTATION_EXPERIMENTS[exp]
     specs = []
     for i in range(int(trials)):
         base = {"kind": "anomaly", "exp": exp, "scenario_index": 6, "coworker": i % len(COWORKERS),
                 "seed": trial_seed(seed, 40, i), "index": i, "objects": objects,
                 "entries": [list(e) for e in entries]}
+        if settings:
+            base["anomalies"] = dict(settings)
         for m in modalities:
             specs.append(dict(base, name=f"exp{exp}_{i:03d}_{m}", modality=m))
     return specs
@@ -70,8 +118,12 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
     quiet_smach()
     sim_cfg, task_cfg = trial_configs(spec)
     plan = dataclasses.replace(sim_cfg.anomalies, enabled=True, scenario="list",
-                               entries=[tuple(e) for e in spec["entries"]])
+                               entries=[tuple(e) for e in spec["entries"]], **spec.get("anomalies", {}))
     sim_cfg = dataclasses.replace(sim_cfg, anomalies=plan)
+    if any(e[0] == "TC" and e[1] == 2 for e in spec["entries"]):
+        # the co-worker puts down first objects the taught wrist turn can grasp the other way
+        first = turnable_objects(sim_cfg, spec["objects"], spec["seed"])
+        sim_cfg = dataclasses.replace(sim_cfg, coworker=dataclasses.replace(sim_cfg.coworker, first=first))
     shutil.rmtree(store_dir, ignore_errors=True)
     return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
                               load_recovery_settings(), spec["name"], objects_total=spec["objects"],
@@ -79,7 +131,7 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
                               store_dir=store_dir, teach=True)
 
 
-def adaptation_metrics(records):
+def adaptation_metrics(records, exp="average"):
     """Per modality: success, teachings, adapt dispatches, adaptive-node flags, failures."""
     out = {}
     for m in sorted({r["modality"] for r in records}):
@@ -104,7 +156,7 @@ def adaptation_metrics(records):
             "adaptive_flags": len(flags),
             "adaptive_false_alarms": sum(1 for f in flags if f.get("true_label") is None),
             "adaptive_true_flags": sum(1 for f in flags if f.get("true_label") is not None),
-            "paper_rate": PAPER_EXP4.get(m),
+            "paper_rate": PAPER_EXP4.get(exp, PAPER_EXP4["average"]).get(m),
             "failures": [{"name": r["name"], "error": r["error"], "objects_in_box": r["objects_in_box"]}
                          for r in rs if not r["success"]],
         }
@@ -135,6 +187,6 @@ def evaluate_adaptation(exp, seed, out_dir, trials=8, skills_dir=None, bundle_di
             f"{[e.get('decision') for e in rec['recoveries']]}){'' if rec['success'] else ': ' + str(rec['error'])}")
     metrics = {"schema_version": SCHEMA_VERSION, "experiment": f"exp{exp}", "seed": int(seed), "trials": int(trials),
                "world": "mock world (batch simulator, MuJoCo)", "skills": skills_dir, "bundle": bundle_dir,
-               "wall_seconds": round(time.perf_counter() - t0, 1), "modalities": adaptation_metrics(records)}
+               "wall_seconds": round(time.perf_counter() - t0, 1), "modalities": adaptation_metrics(records, exp)}
     write_json(os.path.join(out_dir, "metrics.json"), metrics)
     return metrics

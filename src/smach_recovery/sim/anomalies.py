@@ -73,6 +73,8 @@ SCENARIOS = {
 }
 SCENARIOS["exp3_wc"] = SCENARIOS["exp3"] + (("WC", 4),)
 
+#: skill tag of a node's transit back onto its path (task.machine: 1000 + node id)
+_RECOVERY_TAG_BASE = 1000
 _CONTACT_ONSET = 1.5          # N of environment contact force that marks a collision onset
 G = 9.81
 
@@ -220,6 +222,9 @@ class AnomalyInjector:
         self._flap_node = None
         self._flap_params = None           # the standing flap's WC parameters (re-recorded on re-runs)
         self._tc_standing = None           # (node, neighbour, params) of a TC neighbour left standing
+        self._slot_standing = None         # (node, obstacle, params) of an object left in a place slot
+        self._last_tag = 0                 # the last skill tag > 0
+        self._slot_obstacles: List[str] = []   # objects put into place slots (in the held one's way)
         self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
         # what each anomaly class (ANOMALY_KINDS) does to the world
         self._injectors = {"HC": self._inject_hc, "TC": self._inject_tc, "OS": self._inject_os,
@@ -233,12 +238,16 @@ class AnomalyInjector:
         self.squish_armed = False
         if tag <= 0:
             return
+        # the node going on after its own transit back onto its path (tag 1000 + node): the
+        # same run, not another meeting with a condition left standing
+        rejoined = self._last_tag == _RECOVERY_TAG_BASE + tag
+        self._last_tag = tag
         if tag == 1 and self.sim.world.flaps and self._flap_node is not None and not self.cfg.wc_flap_stays:
             for side in list(self.sim.world.flaps):       # the co-worker folds the flap back
                 self.sim.world.set_box_flap(side, 0.0)
             self._flap_node = None
             self._flap_params = None
-        if self._tc_standing is not None and tag == self._tc_standing[0]:
+        if self._tc_standing is not None and tag == self._tc_standing[0] and not rejoined:
             node, name, params = self._tc_standing
             obj = self.sim.world.objects[name]
             target = params.get("target")
@@ -249,14 +258,24 @@ class AnomalyInjector:
                 self._persisting("TC", tag, params, t, tool_only=True)
             else:
                 self._tc_standing = None
-        if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None:
+        if self._slot_standing is not None and tag == self._slot_standing[0] and not rejoined:
+            node, name, params = self._slot_standing
+            obj = self.sim.world.objects[name]
+            if obj.status == IN_BOX and self.sim.gripper.held is not None and \
+                    float(np.linalg.norm(obj.pose[:2] - np.asarray(params["slot_xy"], float))) < 0.01:
+                # the object still stands in the slot: the re-run descent lands on it again
+                self._persisting("TC", tag, dict(params, object=self.sim.gripper.held.name), t)
+            else:
+                self._slot_standing = None
+        if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None and not rejoined:
             # the flap left standing is still in the way: the node met it, and every re-run of it
             # that meets it again is another wall collision (a persistent one, paper Exp. 4)
             self._persisting("WC", tag, self._flap_params, t)
-        visit = self.visits.get(tag, 0)
-        self.visits[tag] = visit + 1
-        for kind, params in self.plan.select(tag, visit, self.rng):
-            self._when_trajectory(t, kind, tag, params)
+        if not rejoined:                   # visits count the node's runs
+            visit = self.visits.get(tag, 0)
+            self.visits[tag] = visit + 1
+            for kind, params in self.plan.select(tag, visit, self.rng):
+                self._when_trajectory(t, kind, tag, params)
         if self.cfg.enabled:
             self._nominal_disturbances(t)
 
@@ -365,7 +384,7 @@ class AnomalyInjector:
         spec = self.sim.world.objects[name].spec
         return (np.asarray(xy, dtype=float), yaw, np.array(spec.size[:2]) / 2)
 
-    def _free(self, name, xy, yaw, ignore=(), margin=0.002):
+    def _free(self, name, xy, yaw, ignore=(), margin=0.002, in_box=False):
         w = self.sim.world
         mine = self._footprint(name, xy, yaw)
         for other in w.placed((IN_BIN, ON_TABLE, IN_BOX)):
@@ -374,7 +393,7 @@ class AnomalyInjector:
             o = w.objects[other]
             if footprints_overlap(mine, self._footprint(other, o.pose[:2], quat_yaw(o.pose[3:])), margin):
                 return False
-        if w.in_box_footprint(xy):
+        if w.in_box_footprint(xy) != bool(in_box):
             return False
         return True
 
@@ -448,6 +467,8 @@ class AnomalyInjector:
     def _inject_tc(self, t, node, p):
         sim, rng, w = self.sim, self.rng, self.sim.world
         g = sim.cfg.gripper
+        if sim.gripper.held is not None and p.get("target") is None:
+            return self._inject_tc_slot(t, node, p)      # placing: an object already in the slot
         target = p.get("target") or self._target_below()
         if target is None:
             return self._miss("TC", node, "no object below the gripper")
@@ -497,18 +518,67 @@ class AnomalyInjector:
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
 
-    def _clear_when_backed_off(self, name, top, clearance=0.03):
-        """An accidental tool collision: once the fingertips are ``clearance`` above the
-        neighbour's top (the robot backed off), the co-worker takes the neighbour away and puts
-        it back into the bin later (``tc_transient``)."""
+    def _inject_tc_slot(self, t, node, p):
+        """A tool collision while placing: the co-worker has put an object where the held one is
+        to go (the slot the descent ends in), standing on the box floor; the held object lands on
+        it (paper Exp. 4c, "@4TC").  It stays unless ``tc_transient`` (then the co-worker takes it
+        away once the robot has backed off)."""
+        sim, rng, w = self.sim, self.rng, self.sim.world
+        traj = sim.arm.trajectory
+        held = sim.gripper.held
+        if traj is None:
+            return self._miss("TC", node, "no place trajectory to put an object in the way of")
+        pose, _R = self._tool()
+        bottom_now = float(sim.object_poses()[held.name][2]) - held.spec.size[2] / 2
+        drop = float(pose[2]) - bottom_now                    # tool above the held object's bottom
+        bottom_final = float(traj.p[-1][2]) - drop
+        xy = np.asarray(traj.p[-1][:2], dtype=float)
+        floor = float(w.box_origin[2])
+        if p.get("neighbour"):
+            names = [p["neighbour"]]
+        else:
+            names = [n for n, o in w.objects.items() if o.status == PENDING] + \
+                [n for n in w.placed((IN_BIN, ON_TABLE)) if n != held.name]
+            rng.shuffle(names)
+            # one the co-worker put in the way before, still in the box: moved into this slot
+            names = [n for n in self._slot_obstacles if w.objects[n].status == IN_BOX] + names
+        for name in names:
+            spec = w.objects[name].spec
+            top = floor + spec.size[2]
+            # it must stand below the held object now and above where the descent ends
+            if not (top > bottom_final + 0.01 and bottom_now > top + 0.01):
+                continue
+            yaw = float(w.box_yaw) + float(rng.uniform(-0.2, 0.2))      # stood square in the box, roughly
+            if not self._free(name, xy, yaw, ignore=(held.name,), margin=0.002, in_box=True):
+                continue
+            status = w.objects[name].status
+            sim.place_object(name, np.concatenate([[xy[0], xy[1], floor + spec.size[2] / 2], yaw_quat(yaw)]))
+            if name not in self._slot_obstacles:
+                self._slot_obstacles.append(name)
+            params = {"cause_time": t, "neighbour": name, "moved_from": status, "slot_xy": xy.tolist(),
+                      "object": held.name, "place": True}
+            self.squish_armed = True
+            self._contact_onset("TC", node, params)
+            if self.cfg.tc_transient:
+                self._clear_when_backed_off(name, top, reach=drop)
+            else:                                # it stays: every re-run of the descent meets it
+                self._slot_standing = (node, name, _without_cause(params))
+            return None
+        return self._miss("TC", node, "no object fits under the held one in the slot", {"object": held.name})
+
+    def _clear_when_backed_off(self, name, top, clearance=0.03, reach=None):
+        """An accidental tool collision: once the fingertips (or what is ``reach`` m below the
+        tool: a held object's bottom) are ``clearance`` above the neighbour's top (the robot
+        backed off), the co-worker takes the neighbour away and puts it back into the bin later
+        (``tc_transient``)."""
         sim, g = self.sim, self.sim.cfg.gripper
-        tip = g.pad_length / 2 + g.tip_extension
+        tip = g.pad_length / 2 + g.tip_extension if reach is None else float(reach)
 
         touched = []
 
         def check(t):
             obj = sim.world.objects[name]
-            if obj.status not in (IN_BIN, ON_TABLE):
+            if obj.status not in (IN_BIN, ON_TABLE, IN_BOX):
                 return True                          # already gone (picked, moved)
             tip_z = sim.endpoint_pose()[2] - tip
             if not touched:                          # first the collision ...

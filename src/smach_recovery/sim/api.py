@@ -255,17 +255,27 @@ class SimulatorAPI:
 
     def scene_view(self):
         """What a person next to the robot sees of the cell (the scripted operator's input):
-        the box wall's top height, the flaps standing on it (side -> m above the wall top) and
-        how far the held object hangs below the tool (m; None without one)."""
+        the box wall's top height, the flaps standing on it (side -> m above the wall top), how
+        far the held object hangs below the tool (m; None without one) and its half width, the
+        box's slot centres (base xy) and the objects standing in the box (xy, top z, half
+        width)."""
         w = self.world
         held = self.gripper.held
         hang = None
         if held is not None and held.name in w.objects:
             obj = w.objects[held.name].pose
             hang = max(0.0, float(self.arm.state_list()[2]) - (float(obj[2]) - float(held.spec.size[2]) / 2))
+        slots = (w.box_R @ w.box_slots().T).T + w.box_origin
+        in_box = [{"name": n, "xy": [float(v) for v in w.objects[n].pose[:2]],
+                   "top": float(w.objects[n].pose[2] + w.objects[n].spec.size[2] / 2),
+                   "half": float(np.max(w.objects[n].spec.size[:2]) / 2)}
+                  for n in w.placed((IN_BOX,)) if held is None or n != held.name]
         return {"box_wall_top": float(w.box_origin[2] + w.box_wall_height),
                 "flaps": {k: float(v) for k, v in w.flaps.items()},
-                "held_object": None if held is None else held.name, "held_hang": hang}
+                "held_object": None if held is None else held.name, "held_hang": hang,
+                "held_half": None if held is None else float(np.max(held.spec.size[:2]) / 2),
+                "box_slots": [[float(v) for v in q[:2]] for q in slots], "box_yaw": float(w.box_yaw),
+                "box_objects": in_box}
 
     def _object(self, name):
         if name not in self.world.objects:

@@ -408,9 +408,11 @@ class CoworkerConfig(_Section):
     margin: float = 0.04
     yaw_range: Tuple[float, float] = (-math.pi, math.pi)
     max_attempts: int = 500
+    first: Tuple[str, ...] = ()      # objects put down first, in this order (the rest: random)
 
     _CHECKS = {
         "enabled": _boolean,
+        "first": lambda v, k: _names(v, k),
         "first_delay": lambda v, k: _interval(v, k, 0.0),
         "delay": lambda v, k: _interval(v, k, 0.0),
         "margin": _nonneg(0.2),
@@ -420,6 +422,15 @@ class CoworkerConfig(_Section):
 
 
 ANOMALY_KINDS = ANOMALY_LABELS      # the labels an injected anomaly can have
+
+
+def _names(value, key):
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{key}: expected a list of object names, got {value!r}")
+    names = tuple(_identifier(v, f"{key}[{i}]") for i, v in enumerate(value))
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{key}: object names must not repeat, got {list(names)}")
+    return names
 
 
 def _entries(value, key):

@@ -14,6 +14,9 @@ What the operator knows how to show (paper, Exp. 4):
   ``clearance``, across, down to the box goal.
 * **the pick descent blocked** (TC or HC: a neighbour placed so close that a finger lands on
   it): back up, turn the wrist by pi/2 about the approach axis and descend to the grasp again.
+* **the place slot taken** (an object standing where the held one is to go): up until the held
+  object clears it, across the box to the nearest clear slot of the other row, down to the
+  placing height there -- the adaptive node keeps that displacement, relative to whichever slot it is given.
 
 The operator chooses by the scene, as a person would, not by the robot's label.  Anything else
 raises :class:`~smach_recovery.task.adaptation.TeachingCancelled` (the operator
@@ -57,8 +60,46 @@ def plan_demonstration(request, scene, teacher, clearance=0.05):
         above[2] = up[2]
         return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
                                    ("pre_pick_to_pick", above, goal)])
+    if request.goal_rule == "place" and scene.get("box_objects"):
+        target = _clear_slot(goal[:2], scene)
+        if target is not None:
+            # up until the held object clears what stands in the slot, across to the nearest
+            # clear slot, down to the placing height there
+            tops = [o["top"] for o in scene["box_objects"]]
+            hang = float(scene.get("held_hang") or 0.0)
+            z = max(float(start[2]), float(goal[2]), max(tops) + hang + clearance)
+            up, above, down = start.copy(), goal.copy(), goal.copy()
+            up[2] = z
+            above[:2] = down[:2] = target
+            above[2] = z
+            return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
+                                       ("pre_pick_to_pick", above, down)])
     raise TeachingCancelled(f"the scripted operator sees nothing to demonstrate for {request.label} at "
                             f"'{request.node}' (goal rule {request.goal_rule}, scene {scene})")
+
+
+def _clear_slot(xy, scene, gap=0.02):
+    """Where a person puts the held object when its box slot is taken: a slot of the other row
+    (across the box: the slots along the row are the ones the robot fills next), else any, the
+    nearest to ``xy`` where the held object stands clear (``gap``) of every object in the box;
+    None when there is none."""
+    half = float(scene.get("held_half") or 0.05)
+    yaw = float(scene.get("box_yaw") or 0.0)
+    c, s = np.cos(yaw), np.sin(yaw)
+    best, rank = None, None
+    for slot in scene.get("box_slots") or []:
+        slot = np.asarray(slot, float)
+        d = slot - np.asarray(xy, float)
+        if float(np.linalg.norm(d)) < 0.01:
+            continue
+        if not all(np.linalg.norm(slot - np.asarray(o["xy"], float)) > half + o["half"] + gap
+                   for o in scene["box_objects"]):
+            continue
+        along, across = c * d[0] + s * d[1], -s * d[0] + c * d[1]          # box frame
+        key = (abs(across) <= abs(along), float(np.linalg.norm(d)))       # the other row first
+        if rank is None or key < rank:
+            best, rank = slot, key
+    return best
 
 
 def _segments(teacher, parts):

@@ -37,7 +37,7 @@ from .graph import adaptive_key
 
 __all__ = ["TeachRequest", "Demonstration", "TeachingCancelled", "Teaching", "check_demonstration",
            "conservative_reference", "parse_conservative_reference", "conservative_detectors", "TEACHING_TAG", "MIN_DEMO_SECONDS",
-           "MAX_DEMO_ACCELERATION"]
+           "MAX_DEMO_ACCELERATION", "without_release", "RELEASE_DISTANCE"]
 
 #: skill tag while a demonstration is being recorded (not a node: no detector watches it)
 TEACHING_TAG = -2
@@ -141,6 +141,26 @@ def check_demonstration(demo, what="demonstration", min_seconds=MIN_DEMO_SECONDS
     return times, poses
 
 
+#: m the operator pulls the arm before the learned skill starts (see :func:`without_release`)
+RELEASE_DISTANCE = 0.02
+
+
+def without_release(times, poses, distance=RELEASE_DISTANCE):
+    """The demonstration from where the arm is ``distance`` m from where it started: a
+    demonstration begins where the robot held after the collision -- pressed on what it hit --
+    and its first centimetres are the operator pulling it off.  That is not part of the skill:
+    the node, dispatched after the same collision, first transits to the skill's start on its
+    own (a recovery motion, tag 1000 + node id, that no model scores), so the contact's release
+    -- as deep as the contact was hard -- never happens inside the node's scored run.  Returns
+    ``(times, poses, trimmed seconds)``; unchanged when the arm never gets that far."""
+    d = np.linalg.norm(poses[:, :3] - poses[0, :3], axis=1)
+    far = np.flatnonzero(d >= float(distance))
+    if not len(far) or far[0] == 0 or far[0] >= len(times) - 20:
+        return times, poses, 0.0
+    k = int(far[0])
+    return times[k:] - times[k], poses[k:], float(times[k] - times[0])
+
+
 class Teaching:
     """Turns a persistent anomaly into an adaptive node (see the module docs).
 
@@ -206,7 +226,12 @@ class Teaching:
         for attempt in range(1, self.attempts + 1):
             try:
                 demo = self.operator(request)            # TeachingCancelled goes up: nothing learned
-                times, poses = check_demonstration(demo, what=f"demonstration {attempt} for '{request.key}'")
+                what = f"demonstration {attempt} for '{request.key}'"
+                times, poses = check_demonstration(demo, what=what)
+                times, poses, trimmed = without_release(times, poses)
+                if times[-1] < MIN_DEMO_SECONDS:
+                    raise DataError(f"{what}: too short to learn from after the first {RELEASE_DISTANCE:.2f} m "
+                                    f"({times[-1]:.2f} s left, need {MIN_DEMO_SECONDS:.2f} s)")
                 goal = AdaptiveGoal.from_demonstration(request.parent_goal, poses[-1])
                 skill = CartesianSkill.learn(request.key, times, poses, adaptive_goal=goal)
             except DataError as exc:
@@ -228,6 +253,7 @@ class Teaching:
             entry["node"] = spec.name
             entry["node_id"] = spec.node_id
             entry["fit"] = {k: round(float(v), 5) for k, v in skill.fit.items()}
+            entry["release_trimmed_s"] = round(trimmed, 3)
             self.logger.warning("teaching: learned adaptive node %d '%s' (parent '%s', behaviour %d)",
                                 spec.node_id, spec.name, spec.parent, spec.behavior)
             return spec

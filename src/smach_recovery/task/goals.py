@@ -3,7 +3,9 @@
 Rules (paper, "Goal Setting"):
 
 * ``pre_pick`` — the next object in queue order, right to left (smallest y
-  first), hovering ``hover_height`` above its grasp point (never below
+  first) -- or, re-enacted, the object the robot was working on while it is still in the bin
+  (a re-enactment re-attempts the same object at its new pose; an object put down by the
+  co-worker meanwhile waits its turn) --, hovering ``hover_height`` above its grasp point (never below
   ``transit_z``, so what the gripper carries clears the tallest object in the bin);
 * ``pick`` — the grasp pose of the tracked object (looked up again: it may have moved);
 * ``post_pick`` — back to the hover pose above where the object was grasped;
@@ -68,7 +70,9 @@ class PrePickGoal(GoalRule):
     name = "pre_pick"
 
     def goal(self, provider, ctx):
-        name = provider.next_object()
+        name = ctx.current_object
+        if not (provider.require_fresh and name is not None and name in provider.objects_in_bin()):
+            name = provider.next_object()
         ctx.current_object = name
         grasp = provider.grasp_pose(name)
         ctx.hover_grasp = grasp

@@ -110,6 +110,10 @@ class NominalNode(smach.State):
         if self.spec.goal_transform is not None:
             from ..skills.adaptive import AdaptiveGoal
             goal = AdaptiveGoal(self.spec.goal_transform).apply(goal)
+            if self.spec.goal_rule == "pick":
+                # the grasp the arm makes is the adapted one (a wrist turned by pi/2): the lift
+                # after it goes back up above it as it is, not turning the wrist back
+                ctx.grasp_pose = np.asarray(goal, float).copy()
         return goal
 
     def determine_successor(self, ctx):

@@ -336,3 +336,48 @@ def test_a_nominal_disturbance_moves_the_sensors_but_is_no_anomaly():
             sim.inject(kind, **params)
     with pytest.raises(DataError, match="kind must be one of"):
         sim.anomalies.disturb("HC")
+
+
+def _carry_over_slot(robot, slot=0, height=0.02):
+    """Above box slot ``slot`` (the held object's bottom 0.05 m over the wall top); returns the
+    placing pose (the held object's bottom ``height`` above the floor)."""
+    sim = robot.sim
+    held = sim.gripper.held
+    box = sim.box_pose()
+    xyz = box[:3] + sim.box_slots()[slot]
+    ee = sim.endpoint_pose()
+    hang = ee[2] - (sim.object_poses()[held.name][2] - held.spec.size[2] / 2)
+    target = np.concatenate([[xyz[0], xyz[1], box[2] + height + hang], ee[3:]])
+    high = above(target, 0.0)
+    high[2] = box[2] + sim.cfg.world.box.wall_height + hang + 0.05
+    robot.execute_trajectory([2.0], [high])
+    return target, high
+
+
+def test_tc_at_place_an_object_stands_in_the_slot_and_stays_for_the_rerun():
+    sim, robot = sim_with_object("cracker_box", seed=3, anomalies=AnomalyConfig(tc_transient=False))
+    _, gr = pick(robot, "cracker_box")
+    assert gr.gripping
+    target, high = _carry_over_slot(robot, slot=0)
+    robot.set_active_tag(5)
+    sim.inject("TC", delay=0.05)
+    result = robot.execute_trajectory([1.5], [target])
+    assert result.status == ABORTED                      # the held object landed on it
+    (rec,) = sim.anomaly_log
+    assert rec.label == "TC" and rec.params["place"] and rec.params["object"] == "cracker_box"
+    obstacle = rec.params["neighbour"]
+    low = [n for n in sim.object_poses() if sim.object_info(n).size[2] < 0.15 and n != "cracker_box"]
+    assert obstacle in low and obstacle in sim.world_summary()["objects_in_box"]      # fits under it
+    slot_xy = (sim.box_pose()[:3] + sim.box_slots()[0])[:2]
+    assert np.linalg.norm(sim.object_poses()[obstacle][:2] - slot_xy) < 0.01
+    # the robot backs off and re-runs the place: the object is still there, a persistent TC
+    robot.set_active_tag(0)
+    robot.execute_trajectory([1.0], [high])
+    robot.set_active_tag(5)
+    robot.execute_trajectory([1.5], [target])
+    assert [r.label for r in sim.anomaly_log] == ["TC", "TC"] and sim.anomaly_log[1].params["persisting"]
+    # the node going on after its own transit back onto its path is the same run: no new meeting
+    robot.set_active_tag(1005)
+    robot.set_active_tag(5)
+    robot.wait(1.0)
+    assert len(sim.anomaly_log) == 2

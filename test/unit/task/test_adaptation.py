@@ -15,6 +15,7 @@ from smach_recovery.skills import ScriptedTeacher, SkillLibrary
 from smach_recovery.task.adaptation import (Demonstration, Teaching, TeachingCancelled, check_demonstration,
                                             conservative_reference, parse_conservative_reference)
 from smach_recovery.task.errors import GraphError
+from smach_recovery.task.context import TaskContext
 from smach_recovery.task.graph import TASK_DONE, adaptive_key
 from smach_recovery.task.kitting import kitting_graph
 from smach_recovery.task.machine import NodeRuntime, NominalNode
@@ -92,13 +93,16 @@ def test_an_adaptive_goal_follows_the_parents_live_goal():
     spec = g.add_adaptive("pre_pick_to_pick", "TC", "turned_pick", transform)
     goals = _Goals(_pose(0.7, 0.1, 0.05))
     node = NominalNode(spec, NodeRuntime(robot=None, goals=goals, skills=None))
-    got = node.get_pose_goal(ctx=None)
+    ctx = TaskContext(objects_total=1)
+    got = node.get_pose_goal(ctx)
     assert np.allclose(got, pose_compose(goals.value, transform))
     assert got[2] == pytest.approx(0.07)                    # tool z points down: -2 cm along it is up
+    # the grasp made is the adapted one: the lift after it hovers above it, wrist still turned
+    assert np.allclose(ctx.grasp_pose, got)
     # the object moved and turned: the taught correction moves and turns with it
     yaw = quat_from_axis_angle([0.0, 0.0, 1.0], 0.4)
     goals.value = _pose(0.6, -0.1, 0.05, quat_multiply(yaw, DOWN))
-    assert np.allclose(node.get_pose_goal(ctx=None), pose_compose(goals.value, transform))
+    assert np.allclose(node.get_pose_goal(ctx), pose_compose(goals.value, transform))
 
 
 # ----------------------------------------------------------------------------- the store
@@ -260,3 +264,20 @@ def test_a_demonstration_that_cannot_be_read_is_asked_for_again(tmp_path):
     teaching = Teaching(g, operator=operator, store=GraphStore(tmp_path / "learned"))
     spec = teaching.teach(_request(teaching))
     assert spec.name in g.nodes and "cannot open bag" in teaching.log[0]["refused"][0]
+
+
+def test_the_skill_starts_where_the_operator_has_pulled_the_arm_off_what_it_pressed_on():
+    from smach_recovery.task.adaptation import RELEASE_DISTANCE, without_release
+
+    times = np.linspace(0.0, 3.0, 301)
+    poses = np.tile(_pose(0.7, 0.2, 0.04), (301, 1))
+    poses[:, 2] += np.clip(times - 0.5, 0.0, None) * 0.05         # held still 0.5 s, then up at 5 cm/s
+    t, p, trimmed = without_release(times, poses)
+    assert trimmed == pytest.approx(0.5 + RELEASE_DISTANCE / 0.05, abs=0.011)
+    assert t[0] == 0.0 and np.isclose(t[-1], 3.0 - trimmed) and np.allclose(p[-1], poses[-1])
+    assert np.linalg.norm(p[0, :3] - poses[0, :3]) >= RELEASE_DISTANCE
+    # an arm that never gets that far from its start is left as it is
+    small = poses.copy()
+    small[:, 2] = poses[0, 2] + 0.001 * times
+    t2, p2, trimmed2 = without_release(times, small)
+    assert trimmed2 == 0.0 and t2 is times and p2 is small

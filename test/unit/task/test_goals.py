@@ -242,3 +242,23 @@ def test_a_reenacted_pick_does_not_use_a_pose_kept_while_the_arm_hid_the_object(
     g = goals.goal("pick", ctx)
     assert len(scans) == 1 and "last sighting only" in scans[0]
     assert ctx.current_object == "b" and abs(g[0] - 0.65) < 1e-9
+
+
+def test_a_reenacted_pre_pick_goes_back_to_its_object_while_it_is_in_the_bin():
+    frames = world()
+    goals = make(frames)
+    ctx = TaskContext(objects_total=6)
+    goals.goal("pre_pick", ctx)
+    assert ctx.current_object == "b"
+    # the robot backed off "b" (a finger hit a neighbour); meanwhile the co-worker put "d" down,
+    # first in queue order (smallest y)
+    frames.poses["object_d"] = pose(0.62, -0.08, -0.14, [1, 0, 0, 0])
+    assert goals.objects_in_bin()[0] == "d"
+    assert goals.goal("pre_pick", ctx) is not None and ctx.current_object == "d"     # nominal: queue order
+    ctx.current_object = "b"
+    goals.require_fresh = True                       # what a re-enacted node sets
+    g = goals.goal("pre_pick", ctx)
+    assert ctx.current_object == "b"                 # re-enacted: the same object, at its pose now
+    np.testing.assert_allclose(g[:3], [0.65, -0.05, -0.10 + 0.15])
+    del frames.poses["object_b"]                     # taken away: the next one in the bin
+    assert goals.goal("pre_pick", ctx) is not None and ctx.current_object == "d"
