@@ -39,12 +39,14 @@ def add_parser(sub):
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     r = s.add_parser("recovery", help="re-enactment success with the recovery loop (paper Exp. 3) on batch trials")
-    r.add_argument("--exp", choices=["3", "4a1", "4a2", "4b", "4c"], required=True,
+    r.add_argument("--exp", choices=["3", "4a1", "4a2", "4b", "4c", "5", "6roa", "all"], required=True,
                    help="the paper's experiment: 3 re-enactment of accidental anomalies; adaptation to persistent "
                         "anomalies, the scripted operator teaching inside each trial: 4a1 a tool collision at pick "
                         "(a neighbour too close), 4a2 a wall collision at move-to-box (a raised flap), 4b both, 4c "
-                        "both and a tool collision at place (the slot taken)")
-    r.add_argument("--trials", type=int, default=8, help="--exp 4a1/4a2/4b/4c: trials per modality (default 8)")
+                        "both and a tool collision at place (the slot taken); 5 re-enactments and adaptations "
+                        "in one run; 6roa a push during an adaptive node; all: each of them into OUT/exp<name>, and "
+                        "the success by counts over Exp. 3-6 beside the paper's (OUT/summary.json)")
+    r.add_argument("--trials", type=int, default=8, help="--exp 4a1 ... 6roa: trials per modality (default 8)")
     r.add_argument("--seed", type=int, required=True, help="root seed (world seeds, the critic's draws)")
     r.add_argument("--out", required=True, help="output directory (metrics.json; trials cached in OUT/trials)")
     r.add_argument("--trials-per-cell", type=int, default=8,
@@ -164,13 +166,63 @@ def _run_adaptation(args, say):
     print("|---|---|---|---|---|---|---|---|")
     for mod, v in m["modalities"].items():
         lo, hi = v["wilson95"] or (None, None)
+        if not v["trials"]:
+            print(f"| {mod} | no trial ran its planned anomalies | | {v['paper_rate']} % | | | | |")
+            continue
         print(f"| {mod} | {v['succeeded']}/{v['trials']} = {100 * v['success_rate']:.1f} % | "
               f"[{100 * lo:.0f}, {100 * hi:.0f}] | {v['paper_rate']} % | {v['teachings']} ({v['learned']} / "
               f"{v['refused_demonstrations']}) | {v['adapt_dispatches']} | {v['adaptive_executions']} | "
               f"{v['adaptive_flags']} ({v['adaptive_false_alarms']}) |")
         for f in v["failures"]:
             print(f"  FAILED {f['name']}: {f['error']} ({f['objects_in_box']} in the box)")
+        if v["not_run"]:
+            print(f"  not counted ({len(v['not_run'])}: the world found no room for a planned anomaly): "
+                  f"{', '.join(v['not_run'])}")
     print(f"wrote {args.out}/metrics.json ({m['wall_seconds']} s)")
+    return 0
+
+
+#: the paper's success over Exp. 3-6 by counts (real Baxter, %)
+PAPER_EXP3_6 = {"perfect": 96.33, "imperfect": 88.33}
+
+
+def _run_all(args, say):
+    """``--exp all``: Exp. 3 and every adaptation experiment, each into ``OUT/exp<name>`` (their
+    trial caches make a re-run resume), then the success by counts over all of them."""
+    import argparse
+    import os
+
+    from ..experiments.adaptation_eval import ADAPTATION_EXPERIMENTS
+    from ..experiments.recovery_eval import wilson
+    from ..io import read_json, write_json
+
+    totals = {m: [0, 0] for m in PAPER_EXP3_6}
+    rows = []
+    for exp in ["3"] + list(ADAPTATION_EXPERIMENTS):
+        sub = argparse.Namespace(**dict(vars(args), exp=exp, out=os.path.join(args.out, f"exp{exp}")))
+        say(f"Exp. {exp} -> {sub.out}")
+        rc = _run_recovery(sub)
+        if rc != 0:
+            return rc
+        m = read_json(os.path.join(sub.out, "metrics.json"), "metrics")
+        for mod in PAPER_EXP3_6:
+            v = m["modalities"].get(mod)
+            if v is None:
+                continue
+            ok, n = (v["total"]["success"], v["total"]["n"]) if exp == "3" else (v["succeeded"], v["trials"])
+            totals[mod][0] += ok
+            totals[mod][1] += n
+            rows.append({"experiment": exp, "modality": mod, "succeeded": ok, "trials": n})
+    summary = {"seed": int(args.seed), "world": "mock world (batch simulator, MuJoCo)", "experiments": rows,
+               "by_counts": {m: {"succeeded": k, "trials": n, "rate": round(k / n, 4) if n else None,
+                                 "wilson95": wilson(k, n), "paper_percent": PAPER_EXP3_6[m]}
+                             for m, (k, n) in totals.items()}}
+    write_json(os.path.join(args.out, "summary.json"), summary)
+    print("Exp. 3-6 by counts (mock world, batch simulator; the paper's column is its real Baxter):")
+    for mod, v in summary["by_counts"].items():
+        rate = "-" if v["rate"] is None else f"{100 * v['rate']:.1f} %"
+        print(f"  {mod}: {v['succeeded']}/{v['trials']} = {rate} (paper {v['paper_percent']} %)")
+    print(f"wrote {args.out}/summary.json")
     return 0
 
 
@@ -187,6 +239,8 @@ def _run_recovery(args):
     def say(msg):
         print(f"[{time.monotonic() - t0:7.1f} s] {msg}", flush=True)
 
+    if args.exp == "all":
+        return _run_all(args, say)
     if args.exp != "3":
         return _run_adaptation(args, say)
     if args.trials_per_cell < 0 or args.baseline_per_cell < 0 or args.nominal < 0 or args.jobs < 1:

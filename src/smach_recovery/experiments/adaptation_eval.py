@@ -1,4 +1,4 @@
-"""``evaluate recovery --exp 4a1|4a2|4b|4c``: adaptation to persistent anomalies in the batch world
+"""``evaluate recovery --exp 4a1|4a2|4b|4c|5|6roa``: adaptation to persistent anomalies in the batch world
 (paper, Exp. 4; its sub-experiment names).
 
 * **4a1** (paper 4a.1, "@2TC": two objects placed so close that a finger keeps hitting the
@@ -7,7 +7,7 @@
   (pre-pick-to-pick visit 0) and leaves it standing (``anomalies.tc_transient: false``), so every
   re-enacted descent -- the re-enacted pre-pick goes back to the same object -- lands on it again;
   the second object gets its own close neighbour (visit 3, or 4 after a misread label), which
-  the learned node avoids at once.  Both objects are ones the turned grasp can hold
+  the learned node avoids at once.  The cell holds only objects the turned grasp can hold
   (:func:`turnable_objects`: not the soap box, longer than the opening allows).
 * **4a2** (paper 4a.2, "@3WC": a tall object that keeps hitting the box wall during move-to-box;
   the operator teaches lifting over the wall): the co-worker raises a box flap where the first
@@ -39,6 +39,18 @@ anomaly is a false alarm), and the failures with their reasons.  Trials are cach
   clear slot of the other row, and the learned displacement is applied to the second object's
   slot.
 
+* **5** (paper Exp. 5, "@2TC-RE @3HC-RE @3WC-AD @4TC-AD": both policies in one run): the
+  first object meets an accidental TC at pick (the neighbour is taken away once the robot backs
+  off: re-enacted), an accidental HC at move-to-box (re-enacted) and an object left in its place
+  slot (persistent: taught); the second object meets a raised flap at move-to-box (taught) and an
+  object in its slot (dispatched to the adaptive node).  The paper ran Exp. 5 with the
+  adaptations of Exp. 4 already learned; here they are learned inside the run.
+* **6roa** (paper Exp. 6 ROA, "@3WC-AD1, @HC->OS-RE": a re-enactment over an adaptation): 4a2,
+  and a person pushing the held object (30 N, 0.3 s) while the second object is carried over
+  the flap by the adaptive node -- an anomaly during an adaptive node, often knocking the
+  object out (OS); the adaptive node's inherited policies re-enact (a re-pick after an OS).
+  Exp. 6 AOA (an adaptation over an adaptation) is not here (docs/recovery.md, "Still missing").
+
 Visits count a node's runs (a node going on after its own transit back onto its path is the
 same run).
 """
@@ -52,11 +64,15 @@ from ..io import read_json, write_json
 from .plan import COWORKERS, trial_configs, trial_seed
 from .recovery_eval import wilson
 
-__all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics", "PAPER_EXP4", "ADAPTATION_EXPERIMENTS"]
+__all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics", "planned_anomalies_happened",
+           "PAPER_EXP4", "ADAPTATION_EXPERIMENTS", "turnable_objects"]
 
 #: the paper's Exp. 4 adaptive recovery success (real Baxter, %): 4a.1 as its text gives it, the
 #: other sub-experiments by the average over 4a-4c the text gives (85.0 / 77.5 %)
-PAPER_EXP4 = {"4a1": {"perfect": 90.0, "imperfect": 95.0}, "average": {"perfect": 85.0, "imperfect": 77.5}}
+PAPER_EXP4 = {"4a1": {"perfect": 90.0, "imperfect": 95.0}, "average": {"perfect": 85.0, "imperfect": 77.5},
+              # Exp. 5 (re-enactment and adaptation in one run) and Exp. 6 ROA (re-enactment over an
+              # adaptation), as the paper's text gives them
+              "5": {"perfect": 90.0, "imperfect": 80.0}, "6roa": {"perfect": 100.0, "imperfect": 70.0}}
 _TC_AT_PICK = (("TC", 2, 0), ("TC", 2, 3), ("TC", 2, 4))
 _WC_AT_BOX = (("WC", 4, 0), ("WC", 4, 3), ("WC", 4, 4))
 _TC_AT_PLACE = (("TC", 5, 0), ("TC", 5, 3), ("TC", 5, 4))
@@ -69,24 +85,27 @@ ADAPTATION_EXPERIMENTS = {
     "4b": (_TC_AT_PICK + _WC_AT_BOX, 2, {"tc_transient": False}),
     # and an object standing in the place slot, left there
     "4c": (_TC_AT_PICK + _WC_AT_BOX + _TC_AT_PLACE, 2, {"tc_transient": False}),
+    # paper Exp. 5, "@2TC-RE @3HC-RE @3WC-AD @4TC-AD": the first object meets an accidental TC
+    # at pick (the co-worker takes the neighbour away), an accidental HC at move-to-box and an
+    # object left in its place slot (persistent: taught); the second object meets a flap at
+    # move-to-box (its visit 2: persistent, taught) and an object in its slot (to the adaptive node)
+    "5": ((("TC", 2, 0, {"stays": False}), ("HC", 4, 0), ("WC", 4, 2)) + _TC_AT_PLACE, 2, {"tc_transient": False}),
+    # paper Exp. 6 ROA, "@3WC-AD1, @HC->OS-RE": a person pushes the held object while the
+    # second object is carried over the flap by the adaptive node (node 6 run 1; a push this
+    # hard often knocks it out of the fingers: an OS), which the inherited policies re-enact
+    "6roa": (_WC_AT_BOX + (("HC", 6, 1, {"link": "held_object", "force": 30.0, "duration": 0.3}),), 2, {}),
 }
 SCHEMA_VERSION = 1
 
 
-def turnable_objects(sim_cfg, n, seed, clearance=0.01):
-    """``n`` objects (seeded order) the gripper can also grasp turned by pi/2 about the approach
-    axis: round ones, and boxes whose longer side leaves ``clearance`` each side in the open
-    gripper (the soap box, 0.095 m long in a 0.10 m opening, does not).  Exp. 4a.1's
-    demonstration turns the wrist; the paper's trials used objects that allow it."""
-    import numpy as np
-
+def turnable_objects(sim_cfg, clearance=0.01):
+    """The objects the gripper can also grasp turned by pi/2 about the approach axis: round ones,
+    and boxes whose longer side leaves ``clearance`` each side in the open gripper (the soap box,
+    0.095 m long in a 0.10 m opening, does not).  Exp. 4a.1's demonstration turns the wrist; the
+    paper's trials used objects that allow it, and the robot picks whatever is next in the bin."""
     width = float(sim_cfg.gripper.max_width)
-    names = [o.name for o in sim_cfg.objects
-             if o.shape == "bottle" or max(o.size[:2]) + 2 * clearance <= width + 1e-9]
-    if len(names) < n:
-        raise ValueError(f"only {len(names)} objects ({names}) can be grasped turned by pi/2; {n} needed")
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(41,)))
-    return tuple(names[i] for i in rng.permutation(len(names))[:n])
+    return tuple(o.name for o in sim_cfg.objects
+                 if o.shape == "bottle" or max(o.size[:2]) + 2 * clearance <= width + 1e-9)
 
 
 def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfect")):
@@ -100,6 +119,10 @@ def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfec
                 "entries": [list(e) for e in entries]}
         if settings:
             base["anomalies"] = dict(settings)
+        transient = settings.get("tc_transient", True)
+        if any(e[0] == "TC" and e[1] == 2 and (e[3] if len(e) > 3 else {}).get("stays", not transient)
+               for e in entries):
+            base["world_objects"] = "turnable"      # a persistent TC at pick: see turnable_objects
         for m in modalities:
             specs.append(dict(base, name=f"exp{exp}_{i:03d}_{m}", modality=m))
     return specs
@@ -120,10 +143,10 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
     plan = dataclasses.replace(sim_cfg.anomalies, enabled=True, scenario="list",
                                entries=[tuple(e) for e in spec["entries"]], **spec.get("anomalies", {}))
     sim_cfg = dataclasses.replace(sim_cfg, anomalies=plan)
-    if any(e[0] == "TC" and e[1] == 2 for e in spec["entries"]):
-        # the co-worker puts down first objects the taught wrist turn can grasp the other way
-        first = turnable_objects(sim_cfg, spec["objects"], spec["seed"])
-        sim_cfg = dataclasses.replace(sim_cfg, coworker=dataclasses.replace(sim_cfg.coworker, first=first))
+    if spec.get("world_objects") == "turnable":
+        # only objects the taught wrist turn can grasp the other way are in the cell
+        keep = set(turnable_objects(sim_cfg))
+        sim_cfg = dataclasses.replace(sim_cfg, objects=tuple(o for o in sim_cfg.objects if o.name in keep))
     shutil.rmtree(store_dir, ignore_errors=True)
     return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
                               load_recovery_settings(), spec["name"], objects_total=spec["objects"],
@@ -131,11 +154,24 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
                               store_dir=store_dir, teach=True)
 
 
+def planned_anomalies_happened(record):
+    """Did the trial meet what it was planned for?  Every visit-0 entry of its plan (the first
+    object's conditions) must be in its anomaly log: the world may find no room for a condition
+    (no neighbour fits beside the target, say) -- such a trial tests nothing and is not counted."""
+    entries = (record.get("spec") or {}).get("entries") or []
+    seen = {(a["label"], a["node_id"]) for a in record.get("anomalies", [])}
+    return all((e[0], e[1]) in seen for e in entries if e[2] == 0)
+
+
 def adaptation_metrics(records, exp="average"):
-    """Per modality: success, teachings, adapt dispatches, adaptive-node flags, failures."""
+    """Per modality: success, teachings, adapt dispatches, adaptive-node flags, failures; trials
+    whose planned anomalies did not happen (:func:`planned_anomalies_happened`) are listed as
+    ``not_run`` and not counted."""
     out = {}
     for m in sorted({r["modality"] for r in records}):
-        rs = [r for r in records if r["modality"] == m]
+        every = [r for r in records if r["modality"] == m]
+        rs = [r for r in every if planned_anomalies_happened(r)]
+        not_run = [r["name"] for r in every if not planned_anomalies_happened(r)]
         ok = sum(1 for r in rs if r["success"])
         taught = [t for r in rs for t in r.get("teachings", [])]
         adaptive_ids = {}
@@ -159,6 +195,7 @@ def adaptation_metrics(records, exp="average"):
             "paper_rate": PAPER_EXP4.get(exp, PAPER_EXP4["average"]).get(m),
             "failures": [{"name": r["name"], "error": r["error"], "objects_in_box": r["objects_in_box"]}
                          for r in rs if not r["success"]],
+            "not_run": not_run,
         }
     return out
 

@@ -163,7 +163,8 @@ class AnomalyPlan:
         if not cfg.enabled or cfg.scenario == "none":
             return cls()
         if cfg.scenario == "list":
-            return cls([PlannedAnomaly(kind, node, visit) for kind, node, visit in cfg.entries])
+            return cls([PlannedAnomaly(e[0], e[1], e[2], tuple(sorted(dict(e[3]).items())) if len(e) > 3 else ())
+                        for e in cfg.entries])
         if cfg.scenario == "random":
             probs = {(n, k): p for n, k, p in cfg.probabilities if p > 0}
             return cls(probabilities=probs, max_per_trial=cfg.max_per_trial)
@@ -224,7 +225,7 @@ class AnomalyInjector:
         self._tc_standing = None           # (node, neighbour, params) of a TC neighbour left standing
         self._slot_standing = None         # (node, obstacle, params) of an object left in a place slot
         self._last_tag = 0                 # the last skill tag > 0
-        self._slot_obstacles: List[str] = []   # objects put into place slots (in the held one's way)
+        self.slot_obstacles: List[str] = []   # objects put into place slots (in the held one's way)
         self.squish_armed = False          # Baxter's squish reaction on around an injected TC/WC
         # what each anomaly class (ANOMALY_KINDS) does to the world
         self._injectors = {"HC": self._inject_hc, "TC": self._inject_tc, "OS": self._inject_os,
@@ -261,10 +262,12 @@ class AnomalyInjector:
         if self._slot_standing is not None and tag == self._slot_standing[0] and not rejoined:
             node, name, params = self._slot_standing
             obj = self.sim.world.objects[name]
-            if obj.status == IN_BOX and self.sim.gripper.held is not None and \
+            held = self.sim.gripper.held
+            if obj.status == IN_BOX and held is not None and held.name == params["object"] and \
                     float(np.linalg.norm(obj.pose[:2] - np.asarray(params["slot_xy"], float))) < 0.01:
-                # the object still stands in the slot: the re-run descent lands on it again
-                self._persisting("TC", tag, dict(params, object=self.sim.gripper.held.name), t)
+                # the object still stands in the slot of the object still held: the re-run
+                # descent lands on it again (another object goes to another slot)
+                self._persisting("TC", tag, params, t)
             else:
                 self._slot_standing = None
         if tag == self._flap_node and self.sim.world.flaps and self._flap_params is not None and not rejoined:
@@ -284,7 +287,8 @@ class AnomalyInjector:
 
         Class parameters (all optional): HC ``force`` (N, scalar or (3,) base-frame vector),
         ``duration``, ``link`` (arm|tool|held_object), ``point`` (tool frame); TC
-        ``neighbour``, ``side`` (+1/-1 along tool y), ``overlap``; OS ``ratio`` (grip
+        ``neighbour``, ``side`` (+1/-1 along tool y), ``overlap``, ``stays`` (left standing: a
+        persistent TC; default not ``tc_transient``); OS ``ratio`` (grip
         friction / what the weight needs); NO ``action`` (remove|knock); WC ``side``
         (+x|-x|+y|-y), ``height`` (flap height above the wall, else from the running
         trajectory and ``depth``).
@@ -347,6 +351,8 @@ class AnomalyInjector:
         frac = float(self.rng.uniform(lo, hi))
 
         def seen(t):
+            if self.tag == _RECOVERY_TAG_BASE + node:
+                return False                       # the node's own transit first: wait for its skill
             traj = arm.trajectory
             if traj is None or traj.t[0] < t_tag - 1e-9 or self.tag != node:
                 return self.tag != node            # the node ended without a trajectory: give up
@@ -488,10 +494,17 @@ class AnomalyInjector:
             + [n for n in w.placed((IN_BIN, ON_TABLE)) if n != target])
         rng.shuffle(names) if not p.get("neighbour") else None
         sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
+        stays = self._stays(p)
+        # a neighbour left standing (a persistent TC) is one that only a finger meets: the palm
+        # at the end of the descent clears its top, so the wrist turn the operator teaches avoids
+        # it (a tall one beside a short target blocks the palm too: no turn of the wrist helps)
+        palm_final = final_z + g.pad_length / 2 + g.palm_offset
         for name in names:
             spec = w.objects[name].spec
             top = w.table_z + spec.size[2]
             if not (top > tip_final + 0.01 and tip_now > top + 0.01):
+                continue
+            if stays and top > palm_final - 0.01:
                 continue
             for side in sides:
                 for _ in range(12):
@@ -511,12 +524,17 @@ class AnomalyInjector:
                                   "side": side, "overlap": overlap, "neighbour_xy": xy}
                         self.squish_armed = True
                         self._contact_onset("TC", node, params, tool_only=True)
-                        if self.cfg.tc_transient:
+                        if not stays:
                             self._clear_when_backed_off(name, top)
                         else:                    # it stays: every re-run of the descent meets it
                             self._tc_standing = (node, name, _without_cause(params))
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
+
+    def _stays(self, p):
+        """Is the TC's neighbour left standing?  The entry's ``stays`` param, else not
+        ``tc_transient``."""
+        return bool(p["stays"]) if "stays" in p else not self.cfg.tc_transient
 
     def _inject_tc_slot(self, t, node, p):
         """A tool collision while placing: the co-worker has put an object where the held one is
@@ -541,7 +559,7 @@ class AnomalyInjector:
                 [n for n in w.placed((IN_BIN, ON_TABLE)) if n != held.name]
             rng.shuffle(names)
             # one the co-worker put in the way before, still in the box: moved into this slot
-            names = [n for n in self._slot_obstacles if w.objects[n].status == IN_BOX] + names
+            names = [n for n in self.slot_obstacles if w.objects[n].status == IN_BOX] + names
         for name in names:
             spec = w.objects[name].spec
             top = floor + spec.size[2]
@@ -553,13 +571,13 @@ class AnomalyInjector:
                 continue
             status = w.objects[name].status
             sim.place_object(name, np.concatenate([[xy[0], xy[1], floor + spec.size[2] / 2], yaw_quat(yaw)]))
-            if name not in self._slot_obstacles:
-                self._slot_obstacles.append(name)
+            if name not in self.slot_obstacles:
+                self.slot_obstacles.append(name)
             params = {"cause_time": t, "neighbour": name, "moved_from": status, "slot_xy": xy.tolist(),
                       "object": held.name, "place": True}
             self.squish_armed = True
             self._contact_onset("TC", node, params)
-            if self.cfg.tc_transient:
+            if not self._stays(p):
                 self._clear_when_backed_off(name, top, reach=drop)
             else:                                # it stays: every re-run of the descent meets it
                 self._slot_standing = (node, name, _without_cause(params))

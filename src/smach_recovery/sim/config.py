@@ -408,11 +408,9 @@ class CoworkerConfig(_Section):
     margin: float = 0.04
     yaw_range: Tuple[float, float] = (-math.pi, math.pi)
     max_attempts: int = 500
-    first: Tuple[str, ...] = ()      # objects put down first, in this order (the rest: random)
 
     _CHECKS = {
         "enabled": _boolean,
-        "first": lambda v, k: _names(v, k),
         "first_delay": lambda v, k: _interval(v, k, 0.0),
         "delay": lambda v, k: _interval(v, k, 0.0),
         "margin": _nonneg(0.2),
@@ -424,28 +422,31 @@ class CoworkerConfig(_Section):
 ANOMALY_KINDS = ANOMALY_LABELS      # the labels an injected anomaly can have
 
 
-def _names(value, key):
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{key}: expected a list of object names, got {value!r}")
-    names = tuple(_identifier(v, f"{key}[{i}]") for i, v in enumerate(value))
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{key}: object names must not repeat, got {list(names)}")
-    return names
+#: per-entry anomaly parameters a config may give (the injectors' keyword parameters)
+_ENTRY_PARAMS = {"stays": _boolean, "link": lambda v, k: _choice(v, k, {"arm", "tool", "held_object"}),
+                 "force": lambda v, k: _number(v, k, 0.0, 500.0), "duration": lambda v, k: _number(v, k, 0.0, 5.0)}
 
 
 def _entries(value, key):
-    """``[{kind, node, visit}, ...]`` -> tuple of (kind, node, visit)."""
+    """``[{kind, node, visit, params}, ...]`` -> tuple of (kind, node, visit[, params])."""
     if not isinstance(value, (list, tuple)):
         raise ConfigError(f"{key}: expected a list of {{kind, node, visit}}, got {value!r}")
     out = []
     for i, e in enumerate(value):
         e = _mapping(e, f"{key}[{i}]")
-        unknown = sorted(set(e) - {"kind", "node", "visit"})
+        unknown = sorted(set(e) - {"kind", "node", "visit", "params"})
         if unknown or "kind" not in e or "node" not in e:
-            raise ConfigError(f"{key}[{i}]: expected keys kind, node (and visit), got {sorted(e)}")
+            raise ConfigError(f"{key}[{i}]: expected keys kind, node (and visit, params), got {sorted(e)}")
         kind = _choice(e["kind"], f"{key}[{i}].kind", set(ANOMALY_KINDS))
-        out.append((kind, _number(e["node"], f"{key}[{i}].node", 1, 99, integer=True),
-                    _number(e.get("visit", 0), f"{key}[{i}].visit", 0, 1000, integer=True)))
+        entry = (kind, _number(e["node"], f"{key}[{i}].node", 1, 99, integer=True),
+                 _number(e.get("visit", 0), f"{key}[{i}].visit", 0, 1000, integer=True))
+        if e.get("params"):
+            params = _mapping(e["params"], f"{key}[{i}].params")
+            bad = sorted(set(params) - set(_ENTRY_PARAMS))
+            if bad:
+                raise ConfigError(f"{key}[{i}].params: unknown {bad}; known: {sorted(_ENTRY_PARAMS)}")
+            entry += (tuple(sorted((k, _ENTRY_PARAMS[k](v, f"{key}[{i}].params.{k}")) for k, v in params.items())),)
+        out.append(entry)
     return tuple(out)
 
 

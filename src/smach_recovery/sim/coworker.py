@@ -15,7 +15,6 @@ import math
 
 import numpy as np
 
-from ..errors import ConfigError
 from .world import IN_BIN, ON_TABLE, yaw_quat, quat_yaw
 
 __all__ = ["Coworker", "footprints_overlap"]
@@ -60,11 +59,6 @@ class Coworker:
         self.rng = rng
         names = list(world.objects)
         self.order = [names[i] for i in rng.permutation(len(names))] if cfg.enabled else []
-        unknown = [n for n in cfg.first if n not in world.objects]
-        if unknown:
-            raise ConfigError(f"coworker.first: unknown object(s) {unknown}; objects: {names}")
-        if self.order and cfg.first:           # these first, in this order; the rest as drawn
-            self.order = list(cfg.first) + [n for n in self.order if n not in cfg.first]
         self.placed = []
         self.next_time = float(rng.uniform(*cfg.first_delay)) if self.order else math.inf
 

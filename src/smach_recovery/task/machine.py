@@ -251,6 +251,10 @@ class NominalNode(smach.State):
         if resume is None and self.name not in ctx.reenacting:
             ctx.node_starts[self.name] = (np.asarray(goal, float).copy(), np.asarray(start, float).copy())
             times, poses = self.plan(start, goal)
+        elif resume is None and self.spec.kind == "adaptive" and not _same_goal(start, goal):
+            times, poses = self._adaptive_start(start, goal)
+            if self._flagged():
+                return ANOMALY, "", goal
         else:
             started = ctx.node_starts.get(self.name)
             origin = started[1] if started is not None and _same_goal(started[0], goal) else None
@@ -293,6 +297,24 @@ class NominalNode(smach.State):
         start[:3] = np.asarray(goal[:3], float) + (skill.start[:3] - skill.goal[:3])
         start[3:] = quat_multiply(goal[3:], quat_multiply(quat_conjugate(skill.goal[3:]), skill.start[3:]))
         return start
+
+    def _adaptive_start(self, start, goal):
+        """An adaptive node dispatched after its anomaly (the arm stopped where it met it --
+        pressed on a neighbour, against a flap): first straight up by the release distance the
+        operator's demonstration began with (a recovery motion, tag 1000 + node id, that no model
+        scores: the contact's release, as deep as the contact was hard), then the skill from
+        there to its goal.  Not the skill's nominal start: that is the first object's collision
+        pose relative to the first goal, which means nothing for an object of another height."""
+        from .adaptation import RELEASE_DISTANCE
+
+        rt = self.runtime
+        up = np.asarray(start, float).copy()
+        up[2] += RELEASE_DISTANCE
+        rt.robot.set_active_tag(RECOVERY_TAG_BASE + self.node_id)
+        t_tr, p_tr = _transit(start, up, min(0.1, rt.max_linear_speed))
+        self._trajectory(t_tr, p_tr, t_tr[-1] + rt.trajectory_timeout_margin)
+        rt.robot.set_active_tag(self.node_id)
+        return self.plan(rt.robot.current_pose(), goal)
 
     def _rejoin(self, start, goal, origin=None):
         """A re-enactment or a resume: the skill starts from the pose where the arm stopped

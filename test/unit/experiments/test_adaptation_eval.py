@@ -10,7 +10,7 @@ def test_the_plan_pairs_modalities_on_one_world_and_raises_the_flap_for_both_obj
     assert [s["name"] for s in specs[:2]] == ["exp4a2_000_perfect", "exp4a2_000_imperfect"]
     assert specs[0]["seed"] == specs[1]["seed"] != specs[2]["seed"]
     assert specs[0]["entries"] == [["WC", 4, 0], ["WC", 4, 3], ["WC", 4, 4]] and specs[0]["objects"] == 2
-    assert "anomalies" not in specs[0]
+    assert "anomalies" not in specs[0] and "world_objects" not in specs[0]
     assert plan_adaptation_trials("4a2", seed=2, trials=3) == specs              # seeded
     assert plan_adaptation_trials("4a2", seed=3, trials=3)[0]["seed"] != specs[0]["seed"]
     with pytest.raises(ValueError, match="4a1"):
@@ -21,6 +21,7 @@ def test_the_pick_collision_plans_leave_the_neighbour_standing_and_4b_has_both()
     tc = plan_adaptation_trials("4a1", seed=2, trials=1)[0]
     assert tc["entries"] == [["TC", 2, 0], ["TC", 2, 3], ["TC", 2, 4]]
     assert tc["anomalies"] == {"tc_transient": False}      # not cleared away after the first touch
+    assert tc["world_objects"] == "turnable"               # objects the turned grasp can hold
     both = plan_adaptation_trials("4b", seed=2, trials=1)[0]
     assert both["entries"] == tc["entries"] + [["WC", 4, 0], ["WC", 4, 3], ["WC", 4, 4]]
     assert both["anomalies"] == {"tc_transient": False}
@@ -48,3 +49,43 @@ def test_metrics_count_success_teachings_adapt_dispatches_and_adaptive_flags():
     assert p["wilson95"][0] < 0.5 < p["wilson95"][1] and p["paper_rate"] == 85.0
     assert m["imperfect"]["success_rate"] == 1.0 and m["imperfect"]["paper_rate"] == 77.5
     assert adaptation_metrics(records, "4a1")["perfect"]["paper_rate"] == 90.0    # the paper's 4a.1
+
+
+def test_exp5_and_6roa_plans_mix_accidental_and_persistent_anomalies():
+    five = plan_adaptation_trials("5", seed=2, trials=1)[0]
+    assert five["entries"][0] == ["TC", 2, 0, {"stays": False}]     # accidental: the neighbour is taken away
+    assert ["HC", 4, 0] in five["entries"] and ["WC", 4, 2] in five["entries"] and ["TC", 5, 0] in five["entries"]
+    assert five["anomalies"] == {"tc_transient": False}              # the place slot's object stays
+    assert "world_objects" not in five                               # its TC at pick is accidental
+    roa = plan_adaptation_trials("6roa", seed=2, trials=1)[0]
+    assert roa["entries"][-1] == ["HC", 6, 1, {"link": "held_object", "force": 30.0, "duration": 0.3}]
+
+
+def test_entry_params_in_a_config_are_checked():
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.sim.config import SimConfig
+
+    c = SimConfig.from_dict({"anomalies": {"entries": [
+        {"kind": "HC", "node": 6, "visit": 1, "params": {"link": "held_object", "force": 30}}, {"kind": "TC", "node": 2}]}})
+    assert c.anomalies.entries == (("HC", 6, 1, (("force", 30.0), ("link", "held_object"))), ("TC", 2, 0))
+    with pytest.raises(ConfigError, match="params: unknown \\['colour'\\]"):
+        SimConfig.from_dict({"anomalies": {"entries": [{"kind": "HC", "node": 6, "params": {"colour": "red"}}]}})
+    with pytest.raises(ConfigError, match="link"):
+        SimConfig.from_dict({"anomalies": {"entries": [{"kind": "HC", "node": 6, "params": {"link": "elbow"}}]}})
+
+
+def test_a_trial_whose_planned_anomaly_found_no_room_is_not_counted():
+    ran = dict(_record("a_perfect", "perfect", True, ["reenact", "reenact", "teach", "adapt"]),
+               spec={"entries": [["TC", 2, 0], ["TC", 2, 3]]}, anomalies=[{"label": "TC", "node_id": 2}])
+    empty = dict(_record("b_perfect", "perfect", True, []), spec={"entries": [["TC", 2, 0], ["TC", 2, 3]]},
+                 anomalies=[])                               # no neighbour fitted: nothing was tested
+    m = adaptation_metrics([ran, empty], "4a1")["perfect"]
+    assert (m["trials"], m["succeeded"], m["not_run"]) == (1, 1, ["b_perfect"])
+
+
+def test_the_turned_grasp_holds_round_objects_and_boxes_short_enough_for_the_opening():
+    from smach_recovery.experiments.adaptation_eval import turnable_objects
+    from smach_recovery.sim import SimConfig
+
+    names = turnable_objects(SimConfig())
+    assert "soap_box" not in names and {"tea_box", "cracker_box", "juice_bottle"} <= set(names)

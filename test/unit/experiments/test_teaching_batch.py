@@ -66,3 +66,50 @@ def test_the_learned_graph_persists_and_a_later_run_adapts_at_once(taught):
     assert r["success"], r["error"]
     assert [(e["decision"], e["target"]) for e in r["recoveries"]][:1] == [("adapt", KEY)]
     assert r["teachings"] == [] and r["graph_revisions"] == 0
+
+
+def _spec_trial(store, exp, index=0, seed=2, modality="perfect"):
+    """Trial ``index`` of ``evaluate recovery --exp EXP --seed SEED`` (the evaluator's own spec)."""
+    from smach_recovery.experiments.adaptation_eval import plan_adaptation_trials, run_adaptation_spec
+
+    spec = next(s for s in plan_adaptation_trials(exp, seed, trials=index + 1) if s["index"] == index
+                and s["modality"] == modality)
+    return run_adaptation_spec(spec, os.path.join(ROOT, "test", "data", "skills"),
+                               os.path.join(ROOT, "test", "data", "introspection_bundle"), str(store),
+                               critic_seed=index)
+
+
+def test_a_neighbour_left_standing_makes_the_pick_collision_persistent_and_the_turned_pick_handles_both(tmp_path):
+    key = "nominal_node_2_anomaly_type_TC"
+    r = _spec_trial(tmp_path / "store", "4a1")
+    assert r["success"], r["error"]
+    tcs = [a for a in r["anomalies"] if a["label"] == "TC"]
+    # the first object's descent meets the neighbour on every re-run: the re-enacted pre-pick goes
+    # back to that object, and the neighbour is still there
+    assert [a["params"].get("persisting") for a in tcs[:3]] == [None, True, True]
+    assert len({a["params"]["neighbour"] for a in tcs[:3]}) == 1
+    decisions = [(e["node_id"], e["decision"]) for e in r["recoveries"]]
+    assert decisions[:4] == [(2, "reenact"), (2, "reenact"), (2, "teach"), (2, "adapt")]
+    assert r["recoveries"][3]["target"] == key and r["recoveries"][3]["result"] == "resolved"
+    (entry,) = r["teachings"]
+    assert entry["node"] == key and entry["release_trimmed_s"] > 0      # the pull off the neighbour is not the skill
+    # both objects were grasped the turned way and lifted by the nominal lift (node 3) without a flag
+    assert r["nodes"].count(6) >= 2 and r["nodes"].count(3) == 2
+    assert not [f for f in r["flags"] if f["node_id"] in (3, 6) and f["true_label"] is None]
+
+
+def test_an_object_left_in_the_place_slot_is_taught_around_and_the_next_slot_taken_is_handled(tmp_path):
+    from smach_recovery.task.store import GraphStore
+
+    key = "nominal_node_5_anomaly_type_TC"
+    r = _spec_trial(tmp_path / "store", "4c", index=1)
+    assert r["success"], r["error"]
+    at_place = [a for a in r["anomalies"] if a["label"] == "TC" and a["params"].get("place")]
+    assert [a["params"].get("persisting") for a in at_place[:3]] == [None, True, True]
+    assert [e["decision"] for e in r["recoveries"] if e["node_id"] == 5][:4] == ["reenact", "reenact", "teach",
+                                                                                 "adapt"]
+    assert {t["node"] for t in r["teachings"]} >= {key, "nominal_node_2_anomaly_type_TC",
+                                                  "nominal_node_4_anomaly_type_WC"}
+    graph = GraphStore(tmp_path / "store").load()
+    shift = graph.node(key).goal_transform
+    assert abs(shift[0]) > 0.1 or abs(shift[1]) > 0.1              # moved to another slot, not on top

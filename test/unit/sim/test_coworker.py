@@ -81,21 +81,3 @@ def test_nothing_is_put_under_the_working_gripper():
     xy, _, half = sim._hand_footprint()
     np.testing.assert_allclose(xy, sim.endpoint_pose()[:2], atol=0.01)
     assert half[0] >= 0.07
-
-
-def test_objects_named_first_are_put_down_first_and_unknown_names_are_refused():
-    import dataclasses
-
-    from smach_recovery.errors import ConfigError
-    from smach_recovery.sim.coworker import Coworker
-
-    base = Simulator(SimConfig(seed=4))
-    drawn = list(base.coworker.order)
-    sim = Simulator(SimConfig(seed=4, coworker=dataclasses.replace(SimConfig().coworker,
-                                                                    first=("tea_box", "juice_bottle"))))
-    assert sim.coworker.order[:2] == ["tea_box", "juice_bottle"]
-    assert sim.coworker.order[2:] == [n for n in drawn if n not in ("tea_box", "juice_bottle")]   # the rest as drawn
-    with pytest.raises(ConfigError, match="coworker.first.*teapot"):
-        Coworker(dataclasses.replace(SimConfig().coworker, first=("teapot",)), sim.world, np.random.default_rng(0))
-    with pytest.raises(ConfigError, match="repeat"):
-        SimConfig.from_dict({"coworker": {"first": ["tea_box", "tea_box"]}})
