@@ -495,16 +495,10 @@ class AnomalyInjector:
         rng.shuffle(names) if not p.get("neighbour") else None
         sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
         stays = self._stays(p)
-        # a neighbour left standing (a persistent TC) is one that only a finger meets: the palm
-        # at the end of the descent clears its top, so the wrist turn the operator teaches avoids
-        # it (a tall one beside a short target blocks the palm too: no turn of the wrist helps)
-        palm_final = final_z + g.pad_length / 2 + g.palm_offset
         for name in names:
             spec = w.objects[name].spec
             top = w.table_z + spec.size[2]
             if not (top > tip_final + 0.01 and tip_now > top + 0.01):
-                continue
-            if stays and top > palm_final - 0.01:
                 continue
             for side in sides:
                 for _ in range(12):
