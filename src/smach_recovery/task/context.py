@@ -25,6 +25,8 @@ class TaskContext:
     objects_packed: int = 0
     current_object: Optional[str] = None
     grasp_pose: Optional[np.ndarray] = None      # pose at which the current object was grasped
+    grasp_turn: float = 0.0                      # rad about the vertical the grasp was turned from the
+                                                 # goal rule's (an adaptive pick): carried to the box
     hover_grasp: Optional[np.ndarray] = None     # the grasp pose pre_pick hovered over (the object then)
     held_object_size: Optional[np.ndarray] = None
     goals: Dict[int, np.ndarray] = field(default_factory=dict)  # last goal per node id

@@ -13,6 +13,10 @@ Rules (paper, "Goal Setting"):
   the objects already packed;
 * ``place`` — the box slot chosen by how many objects are already packed.
 
+``box`` and ``place`` face the box's yaw, turned by ``ctx.grasp_turn``: an object grasped the
+adapted way (a wrist turned by pi/2 at an adaptive pick) is carried and put down as grasped --
+the wrist is not turned back on the way, and the object lands in the box as it would have.
+
 Poses come from a :class:`~smach_recovery.task.interfaces.FrameSource`: tf2 frames from the
 AprilTag goal node (the camera) or the mock world's ground truth.
 
@@ -96,6 +100,7 @@ class PickGoal(GoalRule):
             ctx.current_object = provider.next_object()
             grasp = provider.grasp_pose(ctx.current_object)
         ctx.grasp_pose = grasp
+        ctx.grasp_turn = 0.0
         ctx.held_object_size = provider.cell.object_sizes.get(ctx.current_object)
         return grasp
 
@@ -124,7 +129,7 @@ class BoxGoal(GoalRule):
         goal = np.empty(7)
         goal[:3] = box[:3]
         goal[2] = box[2] + top + cell.box_hover_clearance + below
-        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:])), DOWN_QUAT)
+        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:]) + ctx.grasp_turn), DOWN_QUAT)
         return goal
 
 
@@ -143,7 +148,7 @@ class PlaceGoal(GoalRule):
         goal = np.empty(7)
         goal[:3] = slot[:3]
         goal[2] = slot[2] + half + cell.place_clearance
-        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:])), DOWN_QUAT)
+        goal[3:] = quat_multiply(quat_from_axis_angle([0, 0, 1], _yaw_of(box[3:]) + ctx.grasp_turn), DOWN_QUAT)
         return goal
 
 

@@ -112,7 +112,9 @@ class NominalNode(smach.State):
             goal = AdaptiveGoal(self.spec.goal_transform).apply(goal)
             if self.spec.goal_rule == "pick":
                 # the grasp the arm makes is the adapted one (a wrist turned by pi/2): the lift
-                # after it goes back up above it as it is, not turning the wrist back
+                # after it goes back up above it as it is, not turning the wrist back, and the box
+                # and place goals keep the turn (the object lands in the box as it would have)
+                ctx.grasp_turn = _yaw_between(ctx.grasp_pose[3:], goal[3:]) if ctx.grasp_pose is not None else 0.0
                 ctx.grasp_pose = np.asarray(goal, float).copy()
         return goal
 
@@ -282,6 +284,7 @@ class NominalNode(smach.State):
                 ctx.packed_objects.append(ctx.current_object)
                 ctx.current_object = None
                 ctx.grasp_pose = None
+                ctx.grasp_turn = 0.0
                 ctx.held_object_size = None
                 ctx.rounds_this_object = 0
             ctx.released_by = self.name
@@ -382,6 +385,14 @@ class NominalNode(smach.State):
         rt = self.runtime
         times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
         return self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
+
+
+def _yaw_between(qa, qb):
+    """The rotation about the base vertical from orientation ``qa`` to ``qb`` (rad, wrapped)."""
+    from ..geometry import quat_to_matrix
+
+    xa, xb = quat_to_matrix(np.asarray(qa, float))[:, 0], quat_to_matrix(np.asarray(qb, float))[:, 0]
+    return float(np.arctan2(xa[0] * xb[1] - xa[1] * xb[0], xa[0] * xb[0] + xa[1] * xb[1]))
 
 
 def _same_goal(a, b, tol=0.02, angle=0.1):

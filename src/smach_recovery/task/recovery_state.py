@@ -229,6 +229,7 @@ class AnomalyHandling(smach.State):
         ctx.objects_packed += 1
         ctx.packed_objects.append(name)
         ctx.current_object = ctx.grasp_pose = ctx.held_object_size = None
+        ctx.grasp_turn = 0.0
         ctx.rounds_this_object = 0
         ctx.recoveries[-1]["reason"] += f"; '{name}' dropped into the box: counted as packed"
         ctx.recoveries[-1]["result"] = "resolved"

@@ -83,6 +83,8 @@ class _Goals:
         self.value = np.asarray(goal, float)
 
     def goal(self, rule, ctx, what=""):
+        if rule == "pick" and ctx is not None:          # as PickGoal: the grasp it gives
+            ctx.grasp_pose, ctx.grasp_turn = self.value.copy(), 0.0
         return self.value.copy()
 
 
@@ -97,8 +99,10 @@ def test_an_adaptive_goal_follows_the_parents_live_goal():
     got = node.get_pose_goal(ctx)
     assert np.allclose(got, pose_compose(goals.value, transform))
     assert got[2] == pytest.approx(0.07)                    # tool z points down: -2 cm along it is up
-    # the grasp made is the adapted one: the lift after it hovers above it, wrist still turned
+    # the grasp made is the adapted one: the lift after it hovers above it, wrist still turned,
+    # and the box and place goals keep the turn
     assert np.allclose(ctx.grasp_pose, got)
+    assert abs(ctx.grasp_turn) == pytest.approx(np.pi / 2)      # about tool z (pointing down): -pi/2 about base z
     # the object moved and turned: the taught correction moves and turns with it
     yaw = quat_from_axis_angle([0.0, 0.0, 1.0], 0.4)
     goals.value = _pose(0.6, -0.1, 0.05, quat_multiply(yaw, DOWN))

@@ -262,3 +262,16 @@ def test_a_reenacted_pre_pick_goes_back_to_its_object_while_it_is_in_the_bin():
     np.testing.assert_allclose(g[:3], [0.65, -0.05, -0.10 + 0.15])
     del frames.poses["object_b"]                     # taken away: the next one in the bin
     assert goals.goal("pre_pick", ctx) is not None and ctx.current_object == "d"
+
+
+def test_box_and_place_goals_keep_an_adapted_grasp_turn():
+    goals = make(world())
+    ctx = TaskContext(objects_total=6, held_object_size=np.array([0.06, 0.1, 0.12]))
+    x0 = quat_to_matrix(goals.goal("place", ctx)[3:])[:, 0]
+    ctx.grasp_turn = np.pi / 2                        # grasped with the wrist turned (an adaptive pick)
+    for rule in ("box", "place"):
+        x = quat_to_matrix(goals.goal(rule, ctx)[3:])[:, 0]
+        assert np.degrees(np.arctan2(x0[0] * x[1] - x0[1] * x[0], x0 @ x)) == pytest.approx(90.0, abs=1e-6)
+    goals.goal("pre_pick", ctx)
+    goals.goal("pick", ctx)                           # a nominal grasp: no turn any more
+    assert ctx.grasp_turn == 0.0
