@@ -263,10 +263,12 @@ class AnomalyInjector:
             node, name, params = self._slot_standing
             obj = self.sim.world.objects[name]
             held = self.sim.gripper.held
+            reach = 0.0 if held is None else (float(np.max(held.spec.size[:2])) + float(np.max(obj.spec.size[:2]))) / 2
             if obj.status == IN_BOX and held is not None and held.name == params["object"] and \
-                    float(np.linalg.norm(obj.pose[:2] - np.asarray(params["slot_xy"], float))) < 0.01:
-                # the object still stands in the slot of the object still held: the re-run
-                # descent lands on it again (another object goes to another slot)
+                    float(np.linalg.norm(obj.pose[:2] - np.asarray(params["slot_xy"], float))) < reach - 0.01:
+                # the object is still in the way in the slot of the object still held (pushed
+                # about by the last descent, perhaps): the re-run lands on it again (another
+                # object goes to another slot)
                 self._persisting("TC", tag, params, t)
             else:
                 self._slot_standing = None
