@@ -92,8 +92,13 @@ class CameraPublisher:
             img.step = img.width * 3
             img.data = frame.image.tobytes()
             self._info.header.stamp = img.header.stamp
-            self.pub_info.publish(self._info)
-            self.pub_image.publish(img)
+            try:
+                self.pub_info.publish(self._info)
+                self.pub_image.publish(img)
+            except rospy.ROSException:           # the node is shutting down: its topics closed
+                if rospy.is_shutdown():
+                    return
+                raise
             self.published += 1
             self.publish_seconds += time.perf_counter() - t0
 

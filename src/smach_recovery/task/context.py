@@ -38,6 +38,7 @@ class TaskContext:
     recoveries: List[dict] = field(default_factory=list)   # one entry per handled flag
     resume: Dict[str, np.ndarray] = field(default_factory=dict)   # node name -> goal to resume toward
     reenacting: Set[str] = field(default_factory=set)      # nodes entered as a re-enactment target
+    adapting: Set[str] = field(default_factory=set)        # adaptive nodes the critic dispatched to (adapt)
     unresolved: Dict[str, str] = field(default_factory=dict)   # node name -> label being recovered
     rounds_this_object: int = 0                  # recovery rounds since the current object was chosen
     resumes_in_a_row: int = 0                    # false alarms resumed since a node last reached its milestone

@@ -163,6 +163,7 @@ class NominalNode(smach.State):
             else:
                 rt.robot.set_active_tag(0)
         ctx.reenacting.discard(self.name)
+        ctx.adapting.discard(self.name)
         if outcome == ANOMALY:
             flag = rec.watch.flag()
             ctx.anomaly = {"flag": flag, "node": self.name, "node_id": self.node_id, "goal": goal,
@@ -253,7 +254,8 @@ class NominalNode(smach.State):
         if resume is None and self.name not in ctx.reenacting:
             ctx.node_starts[self.name] = (np.asarray(goal, float).copy(), np.asarray(start, float).copy())
             times, poses = self.plan(start, goal)
-        elif resume is None and self.spec.kind == "adaptive" and not _same_goal(start, goal):
+        elif resume is None and self.name in ctx.adapting:
+            ctx.adapting.discard(self.name)
             times, poses = self._adaptive_start(start, goal)
             if self._flagged():
                 return ANOMALY, "", goal
@@ -302,7 +304,7 @@ class NominalNode(smach.State):
         return start
 
     def _adaptive_start(self, start, goal):
-        """An adaptive node dispatched after its anomaly (the arm stopped where it met it --
+        """An adaptive node the critic dispatched to (``adapt``) after its anomaly (the arm stopped where it met it --
         pressed on a neighbour, against a flap): first straight up by the release distance the
         operator's demonstration began with (a recovery motion, tag 1000 + node id, that no model
         scores: the contact's release, as deep as the contact was hard), then the skill from

@@ -269,6 +269,8 @@ class AnomalyHandling(smach.State):
             ctx.unresolved[node] = label
             ctx.resume.pop(target, None)
             ctx.reenacting.add(target)
+            if d.action == "adapt":
+                ctx.adapting.add(target)         # from where its anomaly stopped the arm
             if ctx.released_by is not None and ctx.released_by != target:
                 ctx.released_by = None
             return target
