@@ -129,8 +129,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     world = sim.world_summary()
     # what the robot packed: an object the co-worker stood in a place slot (a TC at place) is in
     # the box too, but not the robot's doing
-    obstacles = set(getattr(sim.anomalies, "slot_obstacles", ()))
-    in_box = len([n for n in world.get("objects_in_box", []) if n not in obstacles])
+    in_box = len([n for n in world.get("objects_in_box", []) if n not in sim.anomalies.slot_obstacles])
     anomalies = [r.to_dict() for r in sim.anomaly_log]
     flags = [dict(f.to_dict(), true_label=true_label_of(f.stamp, sim.anomaly_log)) for f in intro.flags]
     holds = list(robot.hold_log)

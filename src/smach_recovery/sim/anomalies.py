@@ -52,6 +52,7 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from ..errors import DataError
+from ..task.anomaly import RECOVERY_TAG_BASE
 from .arm import quat_matrix
 from ..labels import LABEL_NAMES
 from .config import ANOMALY_KINDS
@@ -73,8 +74,6 @@ SCENARIOS = {
 }
 SCENARIOS["exp3_wc"] = SCENARIOS["exp3"] + (("WC", 4),)
 
-#: skill tag of a node's transit back onto its path (task.machine: 1000 + node id)
-_RECOVERY_TAG_BASE = 1000
 _CONTACT_ONSET = 1.5          # N of environment contact force that marks a collision onset
 G = 9.81
 
@@ -241,7 +240,7 @@ class AnomalyInjector:
             return
         # the node going on after its own transit back onto its path (tag 1000 + node): the
         # same run, not another meeting with a condition left standing
-        rejoined = self._last_tag == _RECOVERY_TAG_BASE + tag
+        rejoined = self._last_tag == RECOVERY_TAG_BASE + tag
         self._last_tag = tag
         if tag == 1 and self.sim.world.flaps and self._flap_node is not None and not self.cfg.wc_flap_stays:
             for side in list(self.sim.world.flaps):       # the co-worker folds the flap back
@@ -353,7 +352,7 @@ class AnomalyInjector:
         frac = float(self.rng.uniform(lo, hi))
 
         def seen(t):
-            if self.tag == _RECOVERY_TAG_BASE + node:
+            if self.tag == RECOVERY_TAG_BASE + node:
                 return False                       # the node's own transit first: wait for its skill
             traj = arm.trajectory
             if traj is None or traj.t[0] < t_tag - 1e-9 or self.tag != node:
@@ -491,10 +490,7 @@ class AnomalyInjector:
         tool_yaw = math.atan2(ydir[1], ydir[0]) - math.pi / 2
         tpos = w.objects[target].pose
         probe_line = sim.gripper.width / 2 + g.finger_thickness / 2
-        names = [p["neighbour"]] if p.get("neighbour") else (
-            [n for n, o in w.objects.items() if o.status == PENDING]
-            + [n for n in w.placed((IN_BIN, ON_TABLE)) if n != target])
-        rng.shuffle(names) if not p.get("neighbour") else None
+        names = self._neighbours(p, target)
         sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
         stays = self._stays(p)
         for name in names:
@@ -527,6 +523,17 @@ class AnomalyInjector:
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
 
+    def _neighbours(self, p, other):
+        """The objects a TC may put in the way: the entry's ``neighbour``, else every one not yet
+        put down or standing in the bin or on the table but ``other``, in a seeded random order."""
+        if p.get("neighbour"):
+            return [p["neighbour"]]
+        w = self.sim.world
+        names = [n for n, o in w.objects.items() if o.status == PENDING] + \
+            [n for n in w.placed((IN_BIN, ON_TABLE)) if n != other]
+        self.rng.shuffle(names)
+        return names
+
     def _stays(self, p):
         """Is the TC's neighbour left standing?  The entry's ``stays`` param, else not
         ``tc_transient``."""
@@ -548,12 +555,8 @@ class AnomalyInjector:
         bottom_final = float(traj.p[-1][2]) - drop
         xy = np.asarray(traj.p[-1][:2], dtype=float)
         floor = float(w.box_origin[2])
-        if p.get("neighbour"):
-            names = [p["neighbour"]]
-        else:
-            names = [n for n, o in w.objects.items() if o.status == PENDING] + \
-                [n for n in w.placed((IN_BIN, ON_TABLE)) if n != held.name]
-            rng.shuffle(names)
+        names = self._neighbours(p, held.name)
+        if not p.get("neighbour"):
             # one the co-worker put in the way before, still in the box: moved into this slot
             names = [n for n in self.slot_obstacles if w.objects[n].status == IN_BOX] + names
         for name in names:

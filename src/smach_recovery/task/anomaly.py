@@ -29,6 +29,8 @@ __all__ = ["true_label_of", "EARLY", "LATE", "AnomalyFlag", "FlagWatch", "Classi
 
 #: the skill tag while the robot handles an anomaly (the original stack's -1)
 ANOMALY_TAG = -1
+#: skill tag of a node's recovery motion (its transit back onto its path): 1000 + node id
+RECOVERY_TAG_BASE = 1000
 #: a flag belongs to a true anomaly whose onset is at most EARLY s after and LATE s before it
 EARLY, LATE = 0.25, 2.0
 

@@ -27,11 +27,10 @@ from .errors import GraphError
 from .graph import TASK_DONE, TASK_FAILED, NodeSpec, TaskGraph
 from .interfaces import ABORTED, PREEMPTED, SUCCEEDED
 from .context import NodeRecord
-from .anomaly import ANOMALY_TAG
+from .anomaly import ANOMALY_TAG, RECOVERY_TAG_BASE
+from .goals import _yaw_of
 from ..geometry import quat_angle, quat_conjugate, quat_multiply, quat_slerp
 
-#: skill tag of a node's recovery motion (its transit back onto the nominal path): 1000 + node id
-RECOVERY_TAG_BASE = 1000
 
 __all__ = ["NodeRuntime", "NominalNode", "build_state_machine", "FAILED", "ANOMALY", "ANOMALY_HANDLING"]
 
@@ -114,7 +113,8 @@ class NominalNode(smach.State):
                 # the grasp the arm makes is the adapted one (a wrist turned by pi/2): the lift
                 # after it goes back up above it as it is, not turning the wrist back, and the box
                 # and place goals keep the turn (the object lands in the box as it would have)
-                ctx.grasp_turn = _yaw_between(ctx.grasp_pose[3:], goal[3:]) if ctx.grasp_pose is not None else 0.0
+                ctx.grasp_turn = 0.0 if ctx.grasp_pose is None else float(
+                    (_yaw_of(goal[3:]) - _yaw_of(ctx.grasp_pose[3:]) + np.pi) % (2 * np.pi) - np.pi)
                 ctx.grasp_pose = np.asarray(goal, float).copy()
         return goal
 
@@ -387,14 +387,6 @@ class NominalNode(smach.State):
         rt = self.runtime
         times, poses = _straight_up(rt.robot.current_pose(), height, min(0.25, rt.max_linear_speed))
         return self._trajectory(times, poses, times[-1] + rt.trajectory_timeout_margin)
-
-
-def _yaw_between(qa, qb):
-    """The rotation about the base vertical from orientation ``qa`` to ``qb`` (rad, wrapped)."""
-    from ..geometry import quat_to_matrix
-
-    xa, xb = quat_to_matrix(np.asarray(qa, float))[:, 0], quat_to_matrix(np.asarray(qb, float))[:, 0]
-    return float(np.arctan2(xa[0] * xb[1] - xa[1] * xb[0], xa[0] * xb[0] + xa[1] * xb[1]))
 
 
 def _same_goal(a, b, tol=0.02, angle=0.1):

@@ -74,8 +74,10 @@ def pick(robot, name, lift=0.15, clearance=0.30):
     return (r1, r2, r3), gr
 
 
-def move_over_box_and_release(robot, slot=0, height=0.02):
-    """Carry the held object over box slot ``slot`` (object bottom ``height`` above the floor) and open."""
+def carry_over_slot(robot, slot=0, height=0.02, keep_higher=True):
+    """Carry the held object over box slot ``slot``, its bottom 0.05 m above the wall top (or as
+    high as it is, with ``keep_higher``): returns (TrajectoryResult, the placing pose -- the held
+    object's bottom ``height`` above the floor --, the pose over it)."""
     sim = robot.sim
     held = sim.gripper.held
     box = sim.box_pose()
@@ -84,8 +86,16 @@ def move_over_box_and_release(robot, slot=0, height=0.02):
     bottom_below_ee = ee[2] - (sim.object_poses()[held.name][2] - held.spec.size[2] / 2)
     target = np.concatenate([[xyz[0], xyz[1], box[2] + height + bottom_below_ee], ee[3:]])
     high = above(target, 0.0)
-    high[2] = max(ee[2], box[2] + sim.cfg.world.box.wall_height + bottom_below_ee + 0.05)
-    r1 = robot.execute_trajectory([2.0], [high])
+    high[2] = box[2] + sim.cfg.world.box.wall_height + bottom_below_ee + 0.05
+    if keep_higher:
+        high[2] = max(ee[2], high[2])
+    return robot.execute_trajectory([2.0], [high]), target, high
+
+
+def move_over_box_and_release(robot, slot=0, height=0.02):
+    """Carry the held object over box slot ``slot`` (object bottom ``height`` above the floor) and open."""
+    sim = robot.sim
+    r1, target, _high = carry_over_slot(robot, slot, height)
     r2 = robot.execute_trajectory([1.0], [target])
     gr = robot.set_gripper(sim.cfg.gripper.max_width)
     robot.wait(0.5)

@@ -11,7 +11,7 @@ from smach_recovery.sim import (SCENARIOS, AnomalyPlan, PlannedAnomaly, SensorBa
 from smach_recovery.sim.config import ANOMALY_KINDS, AnomalyConfig
 from smach_recovery.task.interfaces import ABORTED
 
-from sim_scenarios import above, grasp_pose, pick, quiet_config, sim_with_object
+from sim_scenarios import above, carry_over_slot, grasp_pose, pick, quiet_config, sim_with_object
 from smach_recovery.sim.world import quat_yaw, yaw_quat
 
 
@@ -338,27 +338,11 @@ def test_a_nominal_disturbance_moves_the_sensors_but_is_no_anomaly():
         sim.anomalies.disturb("HC")
 
 
-def _carry_over_slot(robot, slot=0, height=0.02):
-    """Above box slot ``slot`` (the held object's bottom 0.05 m over the wall top); returns the
-    placing pose (the held object's bottom ``height`` above the floor)."""
-    sim = robot.sim
-    held = sim.gripper.held
-    box = sim.box_pose()
-    xyz = box[:3] + sim.box_slots()[slot]
-    ee = sim.endpoint_pose()
-    hang = ee[2] - (sim.object_poses()[held.name][2] - held.spec.size[2] / 2)
-    target = np.concatenate([[xyz[0], xyz[1], box[2] + height + hang], ee[3:]])
-    high = above(target, 0.0)
-    high[2] = box[2] + sim.cfg.world.box.wall_height + hang + 0.05
-    robot.execute_trajectory([2.0], [high])
-    return target, high
-
-
 def test_tc_at_place_an_object_stands_in_the_slot_and_stays_for_the_rerun():
     sim, robot = sim_with_object("cracker_box", seed=3, anomalies=AnomalyConfig(tc_transient=False))
     _, gr = pick(robot, "cracker_box")
     assert gr.gripping
-    target, high = _carry_over_slot(robot, slot=0)
+    _, target, high = carry_over_slot(robot, slot=0, keep_higher=False)
     robot.set_active_tag(5)
     sim.inject("TC", delay=0.05)
     result = robot.execute_trajectory([1.5], [target])

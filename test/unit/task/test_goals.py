@@ -155,12 +155,18 @@ def test_a_frame_not_served_is_rescanned_for_then_used():
     assert e.value.frame == "packaging_box" and isinstance(e.value, GoalError)
 
 
-def test_pick_rescans_for_its_object_and_takes_the_next_if_it_stays_gone():
+def _working_on_b():
+    """A provider over ``world()`` whose pre-pick chose object ``b``: (frames, goals, ctx)."""
     frames = world()
     goals = make(frames)
     ctx = TaskContext(objects_total=6)
     goals.goal("pre_pick", ctx)
     assert ctx.current_object == "b"
+    return frames, goals, ctx
+
+
+def test_pick_rescans_for_its_object_and_takes_the_next_if_it_stays_gone():
+    frames, goals, ctx = _working_on_b()
     scans = []
 
     def rescan(why):                        # the object really is gone: a re-scan does not bring it back
@@ -245,11 +251,7 @@ def test_a_reenacted_pick_does_not_use_a_pose_kept_while_the_arm_hid_the_object(
 
 
 def test_a_reenacted_pre_pick_goes_back_to_its_object_while_it_is_in_the_bin():
-    frames = world()
-    goals = make(frames)
-    ctx = TaskContext(objects_total=6)
-    goals.goal("pre_pick", ctx)
-    assert ctx.current_object == "b"
+    frames, goals, ctx = _working_on_b()
     # the robot backed off "b" (a finger hit a neighbour); meanwhile the co-worker put "d" down,
     # first in queue order (smallest y)
     frames.poses["object_d"] = pose(0.62, -0.08, -0.14, [1, 0, 0, 0])
