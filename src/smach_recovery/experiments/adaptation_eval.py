@@ -19,6 +19,22 @@
 * **4b** (paper 4b, "@2TC, @3WC": two adaptations learned incrementally in one run): both of the
   above for each of the two objects -- the first object's pick and move-to-box each need a
   teaching, the second object's are dispatched to the two adaptive nodes by key.
+* **4c** (paper 4c, "@2TC, @3WC, @4TC": three adaptations): 4b and an object standing in the
+  place slot (the co-worker has put it where the held object is to go, and leaves it; for the
+  second object it moves it into that object's slot); the operator teaches moving across to a
+  clear slot of the other row, and the learned displacement is applied to the second object's
+  slot.
+* **5** (paper Exp. 5, "@2TC-RE @3HC-RE @3WC-AD @4TC-AD": both policies in one run): the
+  first object meets an accidental TC at pick (the neighbour is taken away once the robot backs
+  off: re-enacted), an accidental HC at move-to-box (re-enacted) and an object left in its place
+  slot (persistent: taught); the second object meets a raised flap at move-to-box (taught) and an
+  object in its slot (dispatched to the adaptive node).  The paper ran Exp. 5 with the
+  adaptations of Exp. 4 already learned; here they are learned inside the run.
+* **6roa** (paper Exp. 6 ROA, "@3WC-AD1, @HC->OS-RE": a re-enactment over an adaptation): 4a2,
+  and a person pushing the held object (30 N, 0.3 s) while the second object is carried over
+  the flap by the adaptive node -- an anomaly during an adaptive node, often knocking the
+  object out (OS); the adaptive node's inherited policies re-enact (a re-pick after an OS).
+  Exp. 6 AOA (an adaptation over an adaptation) is not here (docs/recovery.md, "Still missing").
 
 The robot starts with the nominal graph (a store of its own per trial), so each trial must: flag
 the collision, re-enact it twice (it persists), pause and learn an adaptive node from the scripted
@@ -32,24 +48,6 @@ demonstrations), how often a later collision went to an adaptive node (``adapt``
 nodes' executions and flags (identification on adaptive nodes: a flag there with no true
 anomaly is a false alarm), and the failures with their reasons.  Trials are cached in
 ``OUT/trials`` (one JSON per trial, keyed by its spec).
-
-* **4c** (paper 4c, "@2TC, @3WC, @4TC": three adaptations): 4b and an object standing in the
-  place slot (the co-worker has put it where the held object is to go, and leaves it; for the
-  second object it moves it into that object's slot); the operator teaches moving across to a
-  clear slot of the other row, and the learned displacement is applied to the second object's
-  slot.
-
-* **5** (paper Exp. 5, "@2TC-RE @3HC-RE @3WC-AD @4TC-AD": both policies in one run): the
-  first object meets an accidental TC at pick (the neighbour is taken away once the robot backs
-  off: re-enacted), an accidental HC at move-to-box (re-enacted) and an object left in its place
-  slot (persistent: taught); the second object meets a raised flap at move-to-box (taught) and an
-  object in its slot (dispatched to the adaptive node).  The paper ran Exp. 5 with the
-  adaptations of Exp. 4 already learned; here they are learned inside the run.
-* **6roa** (paper Exp. 6 ROA, "@3WC-AD1, @HC->OS-RE": a re-enactment over an adaptation): 4a2,
-  and a person pushing the held object (30 N, 0.3 s) while the second object is carried over
-  the flap by the adaptive node -- an anomaly during an adaptive node, often knocking the
-  object out (OS); the adaptive node's inherited policies re-enact (a re-pick after an OS).
-  Exp. 6 AOA (an adaptation over an adaptation) is not here (docs/recovery.md, "Still missing").
 
 Visits count a node's runs (a node going on after its own transit back onto its path is the
 same run).
@@ -170,8 +168,9 @@ def adaptation_metrics(records, exp="average"):
     out = {}
     for m in sorted({r["modality"] for r in records}):
         every = [r for r in records if r["modality"] == m]
-        rs = [r for r in every if planned_anomalies_happened(r)]
-        not_run = [r["name"] for r in every if not planned_anomalies_happened(r)]
+        ran = [planned_anomalies_happened(r) for r in every]
+        rs = [r for r, ok in zip(every, ran) if ok]
+        not_run = [r["name"] for r, ok in zip(every, ran) if not ok]
         ok = sum(1 for r in rs if r["success"])
         taught = [t for r in rs for t in r.get("teachings", [])]
         adaptive_ids = {}
