@@ -8,10 +8,17 @@ max_rounds: 3            # recovery rounds of one (node, anomaly) before the cri
 # node (the grasp is lost: a re-pick re-opens the gripper and descends again); after the others it
 # re-runs the current node from where the arm stopped (the paper's self-transition).
 reenact_from_entry: [OS, "NO"]
+# A (behaviour, anomaly) pair without a policy below: ask the operator which behaviour to re-enact
+# (or to teach); the answer is learned into the policy file. reenact: re-enact its own behaviour
+# without asking; halt: stop, as the paper did (Exp. 5).
+no_policy: ask
+# true: every re-enactment's outcome is recorded and a target that keeps failing loses weight
+# (count x posterior success rate). false: the fixed table, as in the paper.
+learn_outcomes: false
 
 # The paper's table of human re-enactment choices: behaviour (1 move-to-pick, 2 pick, 3 move-to-box,
-# 4 place) x anomaly -> {target behaviour: times chosen}. A pair not listed re-enacts its own
-# behaviour. Quote "NO": YAML 1.1 reads a bare NO as false.
+# 4 place) x anomaly -> {target behaviour: times chosen}. A pair not listed follows no_policy.
+# Quote "NO": YAML 1.1 reads a bare NO as false.
 policies:
   - {behavior: 1, anomaly: HC, targets: {1: 25}}
   - {behavior: 2, anomaly: HC, targets: {2: 30}}
@@ -25,7 +32,7 @@ policies:
 
 # Pairs the paper's table lacks (its Exp. 3 never met them), so that an object lost while being
 # carried or placed is re-picked -- the choice the paper's users made for (3, OS) -- instead of
-# re-running a skill that needs the object. Pairs not listed anywhere re-enact their own behaviour.
+# re-running a skill that needs the object. Pairs not listed anywhere follow no_policy.
 extra_policies:
   - {behavior: 3, anomaly: "NO", targets: {2: 1}}
   - {behavior: 4, anomaly: OS, targets: {2: 1}}

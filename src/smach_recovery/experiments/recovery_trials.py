@@ -113,11 +113,13 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
             oracle=lambda flag: true_label_of(float(flag.stamp), sim.anomaly_log),
             max_rounds_per_object=max_rounds_per_object, hold_timeout=hold_timeout,
             clock=lambda: sim.time, sleep=robot.wait, store_false_alarm=store)
+        from ..sim.operator import ScriptedOperator
+        seed = int(sim_cfg.seed) if operator_seed is None else int(operator_seed)
+        operator = ScriptedOperator(sim, robot, rng=seed)
+        runtime.recovery.asking = operator.answer          # a pair without a policy: the operator names it
         if teach:
-            from ..sim.operator import ScriptedOperator
             from ..task.adaptation import Teaching
-            seed = int(sim_cfg.seed) if operator_seed is None else int(operator_seed)
-            runtime.recovery.teaching = Teaching(graph, ScriptedOperator(sim, robot, rng=seed), store=gstore,
+            runtime.recovery.teaching = Teaching(graph, operator, store=gstore,
                                                  policy=getattr(critic, "policy", None),
                                                  introspection=conservative_watch)
     # adaptive nodes of a stored graph: their root's model, their stored conservative threshold
@@ -151,6 +153,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
         "teachings": (list(runtime.recovery.teaching.log) if runtime.recovery is not None
                       and runtime.recovery.teaching is not None else []),
         "adaptive_nodes": sorted(s.name for s in graph.nodes.values() if s.kind == "adaptive"),
+        "answers": list(operator.answered) if critic is not None else [],
     }
     if keep_windows:
         out["windows"] = [{"stamp": float(f.stamp), "node_id": int(f.node_id),

@@ -11,7 +11,13 @@ For an anomaly of class ``x`` during node ``i`` the critic decides, in this orde
    a row for the same (node, anomaly) pair (``persist_after``): then it is persistent and the
    critic asks for a demonstration of an adaptive skill (``teach``).  "Resolved" means the
    milestone was reached: :meth:`RecoveryCritic.node_succeeded` for that node clears its counts.
-3. **Re-enactment.**  Otherwise the :class:`~.policy.ReenactmentPolicy` of the node's behaviour
+3. **No policy.**  A pair the :class:`~.policy.ReenactmentPolicy` has no counts for (the paper
+   halted there, Exp. 5) is handled by ``no_policy``: ``ask`` (default) -- the critic answers
+   ``ask`` and the operator's choice, given back through :meth:`RecoveryCritic.answer` (a target
+   behaviour to re-enact, or a demonstration), is recorded into the policy (and its file,
+   ``policy_path``) so the pair has a policy from then on; ``reenact`` -- re-enact the node's own
+   behaviour without asking; ``halt`` -- the paper's behaviour.
+4. **Re-enactment.**  Otherwise the :class:`~.policy.ReenactmentPolicy` of the node's behaviour
    picks the behaviour to re-enact, and the critic names the node to go to: the current node when
    the target is the node's own behaviour (re-run it from where the arm stopped), except after a
    label of ``reenact_from_entry`` (default OS, NO: the grasp is lost, so the behaviour is re-run
@@ -23,20 +29,24 @@ Two guards come before these rules:
 * **resume.**  The classifier's ``unknown`` (no class model explains the window) while the node's
   detector statistic is back above its threshold (``signal_returned``) is a false alarm: the node
   goes on from where it is toward the same goal, and nothing is counted.  An ``unknown`` whose
-  signal has *not* returned is an anomaly of no known class: it is re-enacted like any other
-  (a pair without a policy re-enacts its own behaviour).
+  signal has *not* returned is an anomaly of no known class: it re-enacts the node's own
+  behaviour (no operator can be asked about a class nobody named).
 * **halt.**  A pair that already had ``max_rounds`` recovery rounds (any of adapt / teach /
   re-enact) without its node succeeding stops the task: recovery is not converging, a human
-  must look.  ``ask`` is reserved (a decision for a human operator's choice), never produced yet.
+  must look.
 
 With ``state_path`` the counts are written atomically after every change and read back at start
-(:mod:`.state`), so a respawned critic continues where it was.
+(:mod:`.state`), so a respawned critic continues where it was; with ``policy_path`` the policy's
+learned part (the operator's answers, the outcomes) likewise.  ``learn_outcomes`` (off by
+default, so the paper's behaviour is reproducible): every re-enactment's outcome is recorded and
+targets are drawn by count times posterior success rate (:mod:`.policy`).
 
 Pure logic over a :class:`~smach_recovery.task.graph.TaskGraph`: no ROS, no clock.
 """
 
 import logging
 import math
+import os
 from dataclasses import dataclass
 from typing import Optional
 
@@ -48,11 +58,11 @@ from ..task.graph import adaptive_key
 from .policy import ReenactmentPolicy
 from .state import PairCounts, load_state, move_aside, save_state
 
-__all__ = ["RecoveryCritic", "DEFAULT_REENACT_FROM_ENTRY", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
+__all__ = ["RecoveryCritic", "DEFAULT_REENACT_FROM_ENTRY", "NO_POLICY_CHOICES", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
            "ASK", "HALT", "DECISIONS", "FALSE_ALARM", "CRITIC_LABELS"]
 
 REENACT, ADAPT, RESUME, TEACH, ASK, HALT = "reenact", "adapt", "resume", "teach", "ask", "halt"
-#: every decision the critic can name (``ask`` is reserved: not produced yet)
+#: every decision the critic can name
 DECISIONS = (REENACT, ADAPT, RESUME, TEACH, ASK, HALT)
 #: the classifier's label for a window no class model explains: a false alarm
 FALSE_ALARM = UNKNOWN
@@ -60,6 +70,8 @@ FALSE_ALARM = UNKNOWN
 CRITIC_LABELS = tuple(ANOMALY_LABELS) + (FALSE_ALARM,)
 #: labels after which re-enacting the node's own behaviour starts at the behaviour's entry node
 DEFAULT_REENACT_FROM_ENTRY = ("OS", "NO")
+#: what the critic does for a pair its policy has no counts for (see the module docs)
+NO_POLICY_CHOICES = ("ask", "reenact", "halt")
 
 
 def check_label(label):
@@ -84,7 +96,8 @@ class Decision:
     ``action``: one of :data:`DECISIONS` -- ``reenact`` (go to ``target``, a graph node name),
     ``adapt`` (run the adaptive node ``target``), ``resume`` (a false alarm: go on with
     ``target``, the current node), ``teach`` (pause for a demonstration; ``key`` is the name the
-    new adaptive node must get), ``halt`` (stop; ``reason`` says why).  ``failures``:
+    new adaptive node must get), ``ask`` (no policy for the pair: hold and ask the operator, then
+    :meth:`RecoveryCritic.answer`), ``halt`` (stop; ``reason`` says why).  ``failures``:
     consecutive unresolved re-enactments of the pair before this anomaly.  ``target_node_id``:
     the id of ``target`` (0 without one).
     """
@@ -130,11 +143,19 @@ class RecoveryCritic:
     reenact_from_entry : labels
         After these, a re-enactment of the node's own behaviour starts at the behaviour's entry
         node instead of the current node (default OS, NO: the object is no longer held).
+    no_policy : ``"ask"``, ``"reenact"`` or ``"halt"``
+        A pair without a policy (module docs).
+    policy_path : path or None
+        The learned policy's JSON file (:meth:`~.policy.ReenactmentPolicy.save`): read at start
+        over ``policy`` (its pairs and outcomes replace the configured ones), written after every
+        answer and recorded outcome.  A corrupt one is handled like the state file.
+    learn_outcomes : bool
+        Record every re-enactment's outcome and weigh targets by their success (module docs).
     """
 
     def __init__(self, graph, policy=None, persist_after=2, rng=None, max_rounds=3, state_path=None,
                  on_corrupt_state="raise", warn=None, reenact_from_entry=DEFAULT_REENACT_FROM_ENTRY,
-                 resume_false_alarms=True):
+                 resume_false_alarms=True, no_policy="ask", policy_path=None, learn_outcomes=False):
         for name, value in (("persist_after", persist_after), ("max_rounds", max_rounds)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
@@ -146,6 +167,10 @@ class RecoveryCritic:
         for label in reenact_from_entry:
             if label not in CRITIC_LABELS:
                 raise ConfigError(f"reenact_from_entry: unknown label {label!r}; expected some of {list(CRITIC_LABELS)}")
+        if no_policy not in NO_POLICY_CHOICES:
+            raise ConfigError(f"no_policy must be one of {list(NO_POLICY_CHOICES)}, got {no_policy!r}")
+        self.no_policy = no_policy
+        self.learn_outcomes = bool(learn_outcomes)
         self.reenact_from_entry = frozenset(reenact_from_entry)
         self.resume_false_alarms = bool(resume_false_alarms)
         self.graph = graph
@@ -155,8 +180,13 @@ class RecoveryCritic:
         self.state_path = None if state_path is None else str(state_path)
         self.warn = warn or logging.getLogger(__name__).warning
         self._pairs = {}               # (node name, label) -> PairCounts
+        self._asked = set()            # pairs whose last decision was ``ask``, waiting for answer()
+        self._targets = {}             # pair -> behaviour of its pending re-enactment (for outcomes)
         if self.state_path is not None:
             self._pairs = self._load(on_corrupt_state)
+        self.policy_path = None if policy_path is None else str(policy_path)
+        if self.policy_path is not None:
+            self._load_policy(on_corrupt_state)
 
     # state -------------------------------------------------------------------
     def _load(self, on_corrupt):
@@ -169,9 +199,36 @@ class RecoveryCritic:
             self.warn(f"recovery critic: {exc}; moved it to {moved} and starting with no counts")
             return {}
 
+    def _load_policy(self, on_corrupt):
+        if not os.path.exists(self.policy_path):
+            return
+        try:
+            learned = ReenactmentPolicy.load(self.policy_path)
+        except ModelFileError as exc:
+            if on_corrupt == "raise":
+                raise
+            moved = move_aside(self.policy_path)
+            self.warn(f"recovery critic: {exc}; moved it to {moved} and starting with the configured policy")
+            return
+        self.policy.update(learned)
+
     def _save(self):
         if self.state_path is not None:
             save_state(self.state_path, self.graph.name, self._pairs)
+
+    def _save_policy(self):
+        if self.policy_path is not None:
+            self.policy.save(self.policy_path)
+
+    def _learn(self, pair, success):
+        """The pending re-enactment of ``pair`` ended (``learn_outcomes`` only)."""
+        target = self._targets.pop(pair, None)
+        if not self.learn_outcomes or target is None:
+            return
+        behaviour = self.graph.node(pair[0]).behavior
+        if behaviour >= 1:
+            self.policy.record_outcome(behaviour, pair[1], target, bool(success))
+            self._save_policy()
 
     def counts(self):
         """``{(node name, label): PairCounts}`` of the pairs with something to remember (copies)."""
@@ -209,10 +266,18 @@ class RecoveryCritic:
         pair = (spec.name, label)
         before = self._pairs.get(pair)
         c = PairCounts() if before is None else PairCounts(before.failures, before.pending, before.rounds)
+        failed = c.pending
         if c.pending:                              # the last re-enactment did not resolve it
             c.failures += 1
             c.pending = False
         decision = self._decide(spec, label, key, c)   # on an error the counts stay as they were
+        if failed:
+            self._learn(pair, False)
+        if decision.action == REENACT:
+            self._targets[pair] = decision.target_behavior
+        self._asked.discard(pair)
+        if decision.action == ASK:
+            self._asked.add(pair)
         self._pairs[pair] = c
         self._save()
         return decision
@@ -235,14 +300,59 @@ class RecoveryCritic:
         if behaviour < 1:
             raise GraphError(f"node '{spec.name}' has no behaviour number (NodeSpec.behavior), "
                              f"so no re-enactment policy applies to it")
-        target_b = self.policy.choose(behaviour, label, self.rng)
-        own = target_b == behaviour and label not in self.reenact_from_entry
+        if label != FALSE_ALARM and not self.policy.has(behaviour, label) and self.no_policy != "reenact":
+            if self.no_policy == "halt":
+                return Decision(HALT, None, key, spec.name, label, c.failures, reason=(
+                    f"no re-enactment policy for behaviour {behaviour} and {label} (no_policy: halt)"))
+            return Decision(ASK, None, key, spec.name, label, c.failures, behaviour, 0, (
+                f"no re-enactment policy for behaviour {behaviour} and {label}: the operator names the "
+                f"behaviour to re-enact (or asks to teach {key})"))
+        target_b = self.policy.choose(behaviour, label, self.rng, use_outcomes=self.learn_outcomes)
+        return self._reenact(spec, label, key, c, target_b,
+                             f"accidental ({c.failures} unresolved re-enactments so far)")
+
+    def _reenact(self, spec, label, key, c, target_b, why):
+        own = target_b == spec.behavior and label not in self.reenact_from_entry
         target = self.entry_node(target_b, prefer=spec.name if own else None)
         c.pending = True
         return Decision(REENACT, target, key, spec.name, label, c.failures, target_b,
-                        self.graph.node(target).node_id,
-                        f"accidental ({c.failures} unresolved re-enactments so far): re-enact behaviour "
-                        f"{target_b} from {target}")
+                        self.graph.node(target).node_id, f"{why}: re-enact behaviour {target_b} from {target}")
+
+    def answer(self, node, label, target_behavior=None, teach=False):
+        """The operator's answer to an ``ask`` for (``node``, ``label``): re-enact
+        ``target_behavior`` (recorded into the policy, so the pair has one from now on) or, with
+        ``teach``, demonstrate an adaptive node.  Returns the :class:`Decision` to dispatch
+        (``reenact`` or ``teach``).  Raises DataError when nothing was asked for the pair (and
+        it has a policy), or naming a bad answer (the question stays open)."""
+        spec = self.graph.node(node)
+        check_label(label)
+        pair = (spec.name, label)
+        # a pair still without a policy may be answered after a respawn too (the question itself is
+        # not in the state file)
+        if pair not in self._asked and (spec.behavior < 1 or self.policy.has(spec.behavior, label)):
+            asked = ", ".join(f"({n}, {l})" for n, l in sorted(self._asked)) or "none"
+            raise DataError(f"nothing was asked for ({spec.name}, {label}); waiting for an answer: {asked}")
+        if not isinstance(teach, bool):
+            raise DataError(f"teach must be true/false, got {teach!r}")
+        key = adaptive_key(spec.node_id, label)
+        c = self._pairs.setdefault(pair, PairCounts())
+        if teach:
+            decision = Decision(TEACH, None, key, spec.name, label, c.failures, reason=(
+                f"the operator asked to teach an adaptive node named {key}"))
+        else:
+            behaviours = sorted({s.behavior for s in self.graph.nodes.values() if s.kind == "nominal" and s.behavior >= 1})
+            if isinstance(target_behavior, bool) or not isinstance(target_behavior, int) \
+                    or target_behavior not in behaviours:
+                raise DataError(f"the answer must name a behaviour to re-enact, one of {behaviours}, "
+                                f"or ask to teach; got {target_behavior!r}")
+            self.policy.record(spec.behavior, label, target_behavior)
+            self._save_policy()
+            decision = self._reenact(spec, label, key, c, target_behavior,
+                                     f"the operator chose behaviour {target_behavior} (learned into the policy)")
+            self._targets[pair] = target_behavior
+        self._asked.discard(pair)
+        self._save()
+        return decision
 
     def entry_node(self, behaviour, prefer=None):
         """The graph node that starts behaviour ``behaviour``: ``prefer`` if it belongs to it
@@ -275,6 +385,7 @@ class RecoveryCritic:
             if c is not None and c.pending:
                 c.failures += 1
                 c.pending = False
+                self._learn((spec.name, label), False)
                 self._save()
         c = self._pairs.get((spec.name, label))
         return PairCounts(c.failures, c.pending, c.rounds) if c else PairCounts()
@@ -284,6 +395,10 @@ class RecoveryCritic:
         name = self.graph.node(node).name
         gone = [p for p in self._pairs if p[0] == name]
         for pair in gone:
+            if self._pairs[pair].pending:
+                self._learn(pair, True)
+            self._targets.pop(pair, None)
+            self._asked.discard(pair)
             del self._pairs[pair]
         if gone:
             self._save()

@@ -6,9 +6,16 @@ chosen.  Behaviours are the paper's milestones (kitting: 1 move-to-pick, 2 pick,
 4 place; ``NodeSpec.behavior``), so an adaptive node, which keeps its parent's behaviour,
 inherits the parent's policies without retraining (paper, "Inheriting Re-Enactment Policies").
 
-A pair without counts re-enacts the current behaviour: every anomaly is accidental by default
-and the self-transition (re-run the current skill from where the arm is) is the paper's default
-re-enactment.  Policies are plain data: JSON with a schema version, written atomically.
+A pair without counts has no policy: the critic asks the operator, re-enacts the current
+behaviour or halts (:class:`~.critic.RecoveryCritic`'s ``no_policy``), and an operator's answer
+is one more count (:meth:`ReenactmentPolicy.record`).
+
+Outcomes (optional, off by default so the paper's behaviour is reproducible): every finished
+re-enactment of a target can be recorded (:meth:`ReenactmentPolicy.record_outcome`), and with
+``use_outcomes`` a target's weight is its count times its posterior success rate,
+``θ_j ∝ N_j (s_j + 1) / (s_j + f_j + 2)`` (a Beta(1, 1) prior per target) -- a target that keeps
+failing loses weight, one that never ran keeps its human count.  Policies are plain data: JSON
+with a schema version, written atomically.
 """
 
 from typing import Dict, Mapping, Optional, Tuple
@@ -61,6 +68,7 @@ class ReenactmentPolicy:
 
     def __init__(self, counts: Optional[Mapping] = None):
         self._counts: Dict[Tuple[int, str], Dict[int, int]] = {}
+        self._outcomes: Dict[Tuple[int, str], Dict[int, list]] = {}   # pair -> {target: [successes, failures]}
         for key, targets in (PAPER_COUNTS if counts is None else counts).items():
             if not (isinstance(key, tuple) and len(key) == 2):
                 raise ConfigError(f"policy key must be (behaviour, anomaly label), got {key!r}")
@@ -90,19 +98,31 @@ class ReenactmentPolicy:
         """{target: count} of a pair (a copy; empty if the pair has none)."""
         return dict(self._counts.get((int(behaviour), label), {}))
 
-    def probabilities(self, behaviour, label):
-        """θ: {target behaviour: probability}; ``{behaviour: 1.0}`` for a pair without counts."""
+    def outcomes(self, behaviour, label):
+        """{target: (successes, failures)} recorded for a pair (empty without any)."""
+        return {t: tuple(v) for t, v in sorted(self._outcomes.get((int(behaviour), label), {}).items())}
+
+    def probabilities(self, behaviour, label, use_outcomes=False):
+        """θ: {target behaviour: probability}; ``{behaviour: 1.0}`` for a pair without counts.
+        ``use_outcomes``: weigh each count by the target's posterior success rate (module docs)."""
         b = _behaviour(behaviour, "behaviour")
-        c = self._counts.get((b, _label(label, "anomaly label")))
+        label = _label(label, "anomaly label")
+        c = self._counts.get((b, label))
         if not c:
             return {b: 1.0}
-        total = float(sum(c.values()))
-        return {t: n / total for t, n in sorted(c.items()) if n > 0}
+        weights = {t: float(n) for t, n in c.items() if n > 0}
+        if use_outcomes:
+            seen = self._outcomes.get((b, label), {})
+            for t in weights:
+                s, f = seen.get(t, (0, 0))
+                weights[t] *= (s + 1.0) / (s + f + 2.0)
+        total = sum(weights.values())
+        return {t: w / total for t, w in sorted(weights.items())}
 
-    def choose(self, behaviour, label, rng=None):
+    def choose(self, behaviour, label, rng=None, use_outcomes=False):
         """Target behaviour to re-enact: a draw from θ with ``rng`` (a numpy Generator), else
         the most chosen target (ties: the one closest to ``behaviour``, then the lower)."""
-        theta = self.probabilities(behaviour, label)
+        theta = self.probabilities(behaviour, label, use_outcomes)
         targets = list(theta)
         if rng is not None:
             return int(targets[int(rng.choice(len(targets), p=np.array([theta[t] for t in targets])))])
@@ -119,12 +139,34 @@ class ReenactmentPolicy:
         self._counts.setdefault((b, label), {})
         self._counts[(b, label)][t] = self._counts[(b, label)].get(t, 0) + int(count)
 
+    def record_outcome(self, behaviour, label, target, success):
+        """A re-enactment of ``target`` for (behaviour, label) resolved the anomaly or not."""
+        b, t = _behaviour(behaviour, "behaviour"), _behaviour(target, "target")
+        label = _label(label, "anomaly label")
+        if not isinstance(success, bool):
+            raise ConfigError(f"success must be true/false, got {success!r}")
+        row = self._outcomes.setdefault((b, label), {}).setdefault(t, [0, 0])
+        row[0 if success else 1] += 1
+
+    def update(self, other):
+        """Take ``other``'s pairs and outcomes over this policy's (a learned policy file over the
+        configured table)."""
+        for pair in other.pairs():
+            self._counts[pair] = other.counts(*pair)
+        for pair, targets in other._outcomes.items():
+            self._outcomes[pair] = {t: list(v) for t, v in targets.items()}
+
     # persistence ----------------------------------------------------------------
     def to_dict(self):
-        return {"schema_version": POLICY_SCHEMA_VERSION,
-                "policies": [{"behavior": b, "anomaly": label,
-                              "targets": {str(t): n for t, n in sorted(self._counts[(b, label)].items())}}
-                             for b, label in self.pairs()]}
+        out = {"schema_version": POLICY_SCHEMA_VERSION,
+               "policies": [{"behavior": b, "anomaly": label,
+                             "targets": {str(t): n for t, n in sorted(self._counts[(b, label)].items())}}
+                            for b, label in self.pairs()]}
+        if self._outcomes:
+            out["outcomes"] = [{"behavior": b, "anomaly": label,
+                                "targets": {str(t): list(v) for t, v in sorted(targets.items())}}
+                               for (b, label), targets in sorted(self._outcomes.items())]
+        return out
 
     @classmethod
     def from_dict(cls, data, source="re-enactment policy"):
@@ -136,7 +178,16 @@ class ReenactmentPolicy:
                 if key in counts:
                     raise ConfigError(f"entry {i} repeats the pair {key}")
                 counts[key] = {int(t): n for t, n in p["targets"].items()}
-            return cls(counts)
+            policy = cls(counts)
+            for i, p in enumerate(data.get("outcomes") or []):
+                for t, pair in p["targets"].items():
+                    s, f = pair
+                    for n in (s, f):
+                        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+                            raise ConfigError(f"outcomes entry {i}: counts must be integers >= 0, got {pair!r}")
+                    key = (_behaviour(p["behavior"], "outcome source"), _label(p["anomaly"], "outcome anomaly"))
+                    policy._outcomes.setdefault(key, {})[_behaviour(int(t), "outcome target")] = [s, f]
+            return policy
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, ConfigError):
                 raise ModelFileError(f"{source}: {exc}") from None

@@ -11,10 +11,10 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from ..config import Section, check_choice, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
+from ..config import Section, boolean, check_choice, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
 from ..errors import ConfigError
 from ..labels import ANOMALY_LABELS
-from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, RecoveryCritic
+from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, NO_POLICY_CHOICES, RecoveryCritic
 from .policy import PAPER_COUNTS, ReenactmentPolicy
 
 __all__ = ["RecoverySettings", "PolicyEntry", "load_recovery_settings", "POLICY_MODES", "DEFAULT_FILE"]
@@ -77,8 +77,10 @@ class RecoverySettings(Section):
     policies: Tuple[PolicyEntry, ...] = ()      # empty: the paper's table
     extra_policies: Tuple[PolicyEntry, ...] = ()   # pairs the paper's table lacks (must not repeat its pairs)
     reenact_from_entry: Tuple[str, ...] = DEFAULT_REENACT_FROM_ENTRY
+    no_policy: str = "ask"          # a pair without a policy: ask the operator, reenact its own behaviour, halt
+    learn_outcomes: bool = False    # recovery outcomes weigh the targets (off: the paper's fixed table)
 
-    _CHECKS = {"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
+    _CHECKS = {"no_policy": choice(*NO_POLICY_CHOICES), "learn_outcomes": boolean,"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
                "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
                "policies": _entries, "extra_policies": lambda v, k: _entries(v, k) if v else (),
                "reenact_from_entry": _labels}
@@ -102,10 +104,12 @@ class RecoverySettings(Section):
 
     def critic(self, graph, seed=None, **kwargs):
         """A :class:`~.critic.RecoveryCritic` over ``graph`` with these settings; ``seed`` overrides
-        ``self.seed``; ``kwargs`` (state_path, on_corrupt_state, warn) go to the critic."""
+        ``self.seed``; ``kwargs`` (state_path, policy_path, on_corrupt_state, warn, no_policy)
+        go to the critic."""
         rng = np.random.default_rng(self.seed if seed is None else seed) if self.policy_mode == "sample" else None
         return RecoveryCritic(graph, self.policy(), persist_after=self.persist_after, rng=rng,
-                              max_rounds=self.max_rounds, reenact_from_entry=self.reenact_from_entry, **kwargs)
+                              max_rounds=self.max_rounds, reenact_from_entry=self.reenact_from_entry,
+                              **dict(dict(no_policy=self.no_policy, learn_outcomes=self.learn_outcomes), **kwargs))
 
 
 def load_recovery_settings(path=None):

@@ -21,6 +21,9 @@ What the operator knows how to show (paper, Exp. 4):
 The operator chooses by the scene, as a person would, not by the robot's label.  Anything else
 raises :class:`~smach_recovery.task.adaptation.TeachingCancelled` (the operator
 does not know what to show: the task stays paused).  Deterministic from its generator.
+
+The operator also answers the robot's questions for a (behaviour, anomaly) pair without a
+re-enactment policy (the critic's ``ask``): :func:`choose_reenactment` -- by the scene again.
 """
 
 import math
@@ -31,7 +34,26 @@ from ..geometry import quat_from_axis_angle, quat_multiply, quat_to_matrix
 from ..skills.teacher import ScriptedTeacher
 from ..task.adaptation import Demonstration, TeachingCancelled
 
-__all__ = ["ScriptedOperator", "plan_demonstration"]
+__all__ = ["ScriptedOperator", "plan_demonstration", "choose_reenactment", "PICK", "MOVE_TO_PICK"]
+
+#: the kitting behaviours a person names (NodeSpec.behavior)
+MOVE_TO_PICK, PICK = 1, 2
+
+
+def choose_reenactment(question, scene):
+    """What a person answers when the robot asks which behaviour to re-enact (the critic's
+    ``ask``; ``question`` as :class:`~smach_recovery.task.recovery_state.AnomalyHandling` asks
+    it): the object the robot works on is not in the hand any more after the pick (a slip or a
+    removal; ``scene["held_object"]`` is None) -> pick it again; a collision while picking ->
+    back to move-to-pick (the paper's users' choice for TC at pick); else the behaviour where it
+    happened, from where the arm is.  Returns ``{"target_behavior": b}``."""
+    behaviour = int(question["behavior"])
+    label = question.get("label")
+    if behaviour > PICK and scene.get("held_object") is None and question.get("object") is not None:
+        return {"target_behavior": PICK}
+    if behaviour == PICK and label in ("TC", "WC"):
+        return {"target_behavior": MOVE_TO_PICK}
+    return {"target_behavior": behaviour}
 
 
 def plan_demonstration(request, scene, teacher, clearance=0.05):
@@ -136,6 +158,15 @@ class ScriptedOperator:
         self.teacher = ScriptedTeacher(self.rng)
         self.clearance = float(clearance)
         self.shown = []                      # (key, seconds) of every demonstration given
+        self.answered = []                   # (node, label, target behaviour) of every question answered
+
+    def answer(self, question, think=2.0):
+        """The operator's answer to the robot's ``ask`` (:func:`choose_reenactment`), after
+        ``think`` s of walking up and looking (the arm holds meanwhile)."""
+        self.robot.wait(float(think))
+        choice = choose_reenactment(question, self.sim.scene_view())
+        self.answered.append((question["node"], question["label"], choice["target_behavior"]))
+        return choice
 
     def __call__(self, request):
         times, poses = plan_demonstration(request, self.sim.scene_view(), self.teacher, self.clearance)

@@ -17,8 +17,11 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    ``reenact`` / ``adapt`` go to the target node (which then starts from where the arm stopped,
    its goal from the goal rules now; a grasping node re-opens the gripper first), ``resume``
    goes back to the same node toward the same goal (a false alarm; its window is handed to
-   ``store_false_alarm`` as nominal data), ``teach`` / ``ask`` / ``halt`` stop the task with the
-   reason (teaching arrives with adaptive nodes).
+   ``store_false_alarm`` as nominal data), ``teach`` holds for a demonstration (``teaching``),
+   ``ask`` (no policy for the pair) holds and asks the operator (``asking``) which behaviour to
+   re-enact or whether to teach -- the critic learns the answer (``critic.answer``) and its
+   decision is dispatched like any other; ``halt`` (or ``teach`` / ``ask`` with nobody to do it)
+   stops the task with the reason.
 
 Every handled flag is one entry of ``ctx.recoveries`` (and of ``on_event``): the flag, the
 label, its source and confidence, the decision, and later its ``result`` -- ``resolved`` when
@@ -92,6 +95,7 @@ class RecoveryRuntime:
     store_false_alarm: Optional[Callable[[AnomalyFlag, object], None]] = None
     on_event: Optional[Callable[[dict], None]] = None
     teaching: object = None               # task.adaptation.Teaching, or None: ``teach`` halts
+    asking: Optional[Callable[[dict], dict]] = None   # the operator: question -> answer, or None: ``ask`` halts
     logger: logging.Logger = _log
 
     def __post_init__(self):
@@ -276,10 +280,46 @@ class AnomalyHandling(smach.State):
             return target
         if d.action == "teach" and rec.teaching is not None:
             return self._teach(ctx, anomaly, d, label, rec)
-        if d.action in ("teach", "ask"):
+        if d.action == "ask" and rec.asking is not None and not ctx.recoveries[-1].get("asked"):
+            return self._ask(ctx, anomaly, flag, c, d, label, rec)
+        if d.action == "teach":
             ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: no teaching is set up "
                                             f"(RecoveryRuntime.teaching)")
+        if d.action == "ask":
+            ctx.recoveries[-1]["reason"] = (f"{d.reason} -- the robot holds: no operator to ask "
+                                            f"(RecoveryRuntime.asking)")
         return HALT
+
+    def _ask(self, ctx, anomaly, flag, c, d, label, rec):
+        """No policy for the pair: the robot holds and asks the operator; the critic learns the
+        answer and its decision (re-enact the named behaviour, or teach) is dispatched."""
+        event = ctx.recoveries[-1]
+        behaviours = {}
+        for spec in self.graph.nodes.values():
+            if spec.kind == "nominal" and spec.behavior >= 1:
+                behaviours.setdefault(spec.behavior, spec.name)
+        question = {"node": anomaly["node"], "node_id": int(anomaly["node_id"]), "label": label, "key": d.key,
+                    "behavior": d.target_behavior, "object": ctx.current_object, "reason": d.reason,
+                    "behaviors": {str(b): n for b, n in sorted(behaviours.items())}}
+        event["asked"] = True
+        try:
+            answer = rec.asking(question)
+        except SmachRecoveryError as exc:
+            event["reason"] = f"{d.reason}; nobody answered: {exc}"
+            event["result"] = "not_answered"
+            return HALT
+        teach = bool(answer.get("teach", False))
+        target = answer.get("target_behavior")
+        event["answer"] = {"teach": teach, "target_behavior": target}
+        try:
+            d2 = self._retry(rec, lambda: rec.critic.answer(anomaly["node_id"], label, target, teach),
+                             "recovery critic (answer)")
+        except SmachRecoveryError as exc:
+            event["reason"] = f"{d.reason}; the answer was not taken: {exc}"
+            return HALT
+        event.update(decision=d2.action, target=d2.target, reason=f"{d.reason}; {d2.reason}", failures=d2.failures)
+        rec.logger.warning("recovery: asked about (%s, %s): %s", anomaly["node"], label, d2.reason)
+        return self._dispatch(ctx, anomaly, flag, c, d2, label, rec)
 
     def _teach(self, ctx, anomaly, d, label, rec):
         """A persistent anomaly: the robot holds while the operator demonstrates; the learned

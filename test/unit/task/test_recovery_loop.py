@@ -67,7 +67,13 @@ class ScriptedClassifier:
                                  window_rows=800)
 
 
-def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=None, hold_timeout=2.0):
+def own_behaviour(question):
+    """An operator who always names the behaviour the anomaly happened in."""
+    return {"target_behavior": question["behavior"]}
+
+
+def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=None, hold_timeout=2.0,
+            asking=own_behaviour):
     frames, robot, runtime = make_world(1)
     watch = FlagWatch()
     frobot = FlaggingRobot(robot, watch, script)
@@ -81,7 +87,7 @@ def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=No
         watch=watch, classifier=ScriptedClassifier(answers), critic=critic or RecoveryCritic(graph),
         modality=modality, oracle=oracle, max_rounds_per_object=cap, hold_timeout=hold_timeout, retry_period=0.5,
         clock=lambda: clock[0], sleep=lambda s: clock.__setitem__(0, clock[0] + s),
-        store_false_alarm=lambda f, c: stored.append(f))
+        store_false_alarm=lambda f, c: stored.append(f), asking=asking)
     sm = build_state_machine(graph, runtime)
     ctx = TaskContext(objects_total=1)
     ud = smach.UserData()
@@ -247,3 +253,34 @@ def test_a_blocked_trajectory_the_detector_missed_is_handled_as_an_anomaly():
     ud2.context = ctx2
     assert build_state_machine(kitting_graph(), runtime2).execute(ud2) == TASK_FAILED
     assert "aborted" in ctx2.error
+
+
+def test_a_pair_without_a_policy_asks_the_operator_and_the_answer_becomes_its_policy():
+    questions = []
+
+    def operator(question):
+        questions.append(question)
+        return {"target_behavior": 3}
+
+    critic = RecoveryCritic(kitting_graph())          # the paper's table: nothing for (3, WC)
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0), (4, 1)], ["WC", "WC"], critic=critic, asking=operator)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    (q,) = questions                                  # the second WC has a policy now: not asked again
+    assert (q["node"], q["label"], q["behavior"], q["key"]) == ("move_to_box", "WC", 3, "nominal_node_4_anomaly_type_WC")
+    assert q["behaviors"] == {"1": "move_to_pre_pick", "2": "pre_pick_to_pick", "3": "move_to_box", "4": "place"}
+    first, second = ctx.recoveries
+    assert first["asked"] and first["answer"] == {"teach": False, "target_behavior": 3}
+    assert (first["decision"], first["target"]) == ("reenact", "move_to_box")
+    assert "operator chose behaviour 3" in first["reason"]
+    assert not second.get("asked") and second["decision"] == "reenact"
+    assert critic.policy.counts(3, "WC") == {3: 1}
+
+
+def test_ask_without_an_operator_or_with_a_bad_answer_halts_with_the_reason():
+    sm, ud, ctx, *_ = machine([(4, 0)], ["WC"], critic=RecoveryCritic(kitting_graph()), asking=None)
+    assert sm.execute(ud) == TASK_FAILED
+    assert "no operator to ask" in ctx.error
+    sm, ud, ctx, *_ = machine([(4, 0)], ["WC"], critic=RecoveryCritic(kitting_graph()),
+                              asking=lambda q: {"target_behavior": 9})
+    assert sm.execute(ud) == TASK_FAILED
+    assert "the answer was not taken" in ctx.error and "one of [1, 2, 3, 4]" in ctx.error
