@@ -30,6 +30,8 @@ add_service_files(FILES
   InjectAnomaly.srv
   RecoveryDecision.srv
   RecoveryOutcome.srv
+  RecoveryAnswer.srv
+  OperatorAnswer.srv
 )
 
 add_action_files(FILES

@@ -24,6 +24,10 @@
   <arg name="operator" default="$(arg teach)"/>   <!-- the mock world's scripted operator answers it -->
   <arg name="operator_seed" default="11"/>
   <arg name="teach_timeout" default="600"/>   <!-- s the task waits for a demonstration -->
+  <!-- a pair without a re-enactment policy: ask the operator (when one runs), else re-enact its own behaviour -->
+  <arg name="no_policy" default="$(eval 'ask' if arg('operator') else 'reenact')"/>
+  <arg name="policies" default="$(find smach_recovery)/config/recovery.yaml"/>
+  <arg name="ask_timeout" default="600"/>     <!-- s the task waits for the operator's answer -->
   <arg name="vision" default="true"/>   <!-- goals from the hand camera (AprilTag goal node); false: the
                                              mock's ground-truth tf, for experiments that isolate the rest -->
 
@@ -56,6 +60,8 @@
     <include file="$(find smach_recovery)/launch/recovery.launch">
       <arg name="state_path" value="$(arg critic_state_path)"/>
       <arg name="store_dir" value="$(arg store_dir)"/>
+      <arg name="no_policy" value="$(arg no_policy)"/>
+      <arg name="policies" value="$(arg policies)"/>
     </include>
     <node if="$(arg operator)" pkg="smach_recovery" type="scripted_operator" name="scripted_operator" output="log">
       <param name="seed" value="$(arg operator_seed)" type="int"/>
@@ -73,6 +79,7 @@
     <param name="store_dir" value="$(arg store_dir)"/>
     <param name="teach" value="$(arg teach)" type="bool"/>
     <param name="teach_timeout" value="$(arg teach_timeout)" type="double"/>
+    <param name="ask_timeout" value="$(arg ask_timeout)" type="double"/>
     <param name="models_dir" value="$(arg models_dir)"/>
     <param name="vision" value="$(arg vision)" type="bool"/>
   </node>

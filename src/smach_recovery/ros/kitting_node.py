@@ -20,6 +20,8 @@ Parameters
                            services (ros.teaching_service) and the learned adaptive node runs; needs
                            ~store_dir (default false: teach halts, as before)
 ~teach_timeout : float     s to wait for a demonstration (default 600)
+~ask_timeout : float       s to wait for the operator's answer when the critic asks about a pair without a
+                           re-enactment policy (ros.ask_service: /smach_recovery/ask/request, /answer; default 600)
 ~models_dir : str          the introspection bundle, for the new node's conservative detector threshold
                            from its demonstration (default: none)
 ~vision : bool             the object and box frames come from the camera (the AprilTag goal node): frames
@@ -60,7 +62,7 @@ __all__ = ["main", "run_kitting"]
 
 
 def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=None, modality=None,
-                store_dir=None, teach=False, teach_timeout=600.0, models_dir=None, vision=False):
+                store_dir=None, teach=False, teach_timeout=600.0, models_dir=None, vision=False, ask_timeout=600.0):
     r = ConfigReader(cfg, "task config")
     skills = SkillLibrary(skills_dir)
     default = (lambda: TaskGraph.load(graph_path)) if graph_path else kitting_graph
@@ -87,6 +89,8 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
     if opts["enabled"]:
         flags = _attach_recovery(runtime, robot, opts)
         runtime.verify_grasp = False     # the paper's stack: an empty grasp is the introspection's (NO)
+        from .ask_service import RosAskOperator
+        runtime.recovery.asking = RosAskOperator(timeout=ask_timeout)
         if teach:
             if store is None:
                 raise SmachRecoveryError("~teach needs ~store_dir: the learned node must be kept somewhere")
@@ -211,7 +215,8 @@ def main():
                               store_dir=store_dir, teach=bool(rospy.get_param("~teach", False)),
                               teach_timeout=float(rospy.get_param("~teach_timeout", 600.0)),
                               models_dir=rospy.get_param("~models_dir", "") or None,
-                              vision=bool(rospy.get_param("~vision", False)))
+                              vision=bool(rospy.get_param("~vision", False)),
+                              ask_timeout=float(rospy.get_param("~ask_timeout", 600.0)))
     except KeyError as exc:
         rospy.logfatal("kitting_task: missing required parameter %s", exc)
         raise SystemExit(2)

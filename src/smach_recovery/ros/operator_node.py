@@ -8,6 +8,10 @@ the tool), guides the arm along a human-like path
 the real robot the person moves the arm in zero-g mode -- and presses finish; if it sees nothing
 to show it presses cancel.
 
+It also answers the robot's questions on ``/smach_recovery/ask/request`` (a pair without a
+re-enactment policy) through ``/smach_recovery/ask/answer``, by the scene
+(:func:`~smach_recovery.sim.operator.choose_reenactment`).
+
 Parameters
 ----------
 ~seed : int, default 11     the operator's random seed (the human-like variation)
@@ -22,7 +26,7 @@ import rospy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from smach_recovery.srv import GetJson
+from smach_recovery.srv import GetJson, OperatorAnswer
 
 from ..errors import SmachRecoveryError
 from ..skills.teacher import ScriptedTeacher
@@ -43,7 +47,10 @@ class OperatorNode:
         self._pending = None               # the newest waiting request not yet answered
         self._answered = None              # request_id of the last one answered
         self.shown = 0
+        self.answered = 0
+        self._question = None
         rospy.Subscriber(names.TEACHING_REQUEST, String, self._on_request, queue_size=1)
+        rospy.Subscriber(names.ASK_REQUEST, String, self._on_question, queue_size=1)
         threading.Thread(target=self._work, daemon=True).start()
 
     def _button(self, service):
@@ -63,6 +70,29 @@ class OperatorNode:
         with self._cond:
             self._pending = data if data.get("waiting") else None
             self._cond.notify()
+
+    def _on_question(self, msg):
+        try:
+            data = json.loads(msg.data)
+        except ValueError:
+            rospy.logwarn("operator: a question that is not JSON: %r", msg.data[:200])
+            return
+        if data.get("waiting"):
+            threading.Thread(target=self._answer, args=(data,), daemon=True).start()
+
+    def _answer(self, question):
+        from ..sim.operator import choose_reenactment
+        try:
+            rospy.sleep(1.0)                       # a person walks up and looks
+            choice = choose_reenactment(question, self._scene())
+            rospy.wait_for_service(names.ASK_ANSWER, timeout=10.0)
+            reply = rospy.ServiceProxy(names.ASK_ANSWER, OperatorAnswer)(
+                target_behavior=int(choice["target_behavior"]), teach=False)
+            self.answered += 1
+            rospy.loginfo("operator: answered (%s, %s) with behaviour %d: %s", question.get("node"),
+                          question.get("label"), choice["target_behavior"], reply.message)
+        except (SmachRecoveryError, rospy.ROSException, rospy.ServiceException, KeyError, ValueError, TypeError) as exc:
+            rospy.logerr("operator: could not answer the robot's question: %s", exc)
 
     def _work(self):
         """One request at a time; a request published while one is being answered (the robot

@@ -5,7 +5,7 @@
   counted and dropped; the subscriber callback never raises);
 * :class:`ClassificationClient` -- ``/anomaly_classification`` as a
   :class:`~smach_recovery.task.anomaly.Classifier`;
-* :class:`CriticClient` -- ``/recovery_critic/decide`` and ``/outcome`` as a
+* :class:`CriticClient` -- ``/recovery_critic/decide``, ``/outcome`` and ``/answer`` as a
   :class:`~smach_recovery.task.anomaly.Critic`.
 
 A service that is not there, or dies during a call, raises
@@ -19,7 +19,7 @@ import threading
 import rospy
 
 from smach_recovery.msg import AnomalySignal
-from smach_recovery.srv import AnomalyClassification, RecoveryDecision, RecoveryOutcome
+from smach_recovery.srv import AnomalyClassification, RecoveryAnswer, RecoveryDecision, RecoveryOutcome
 
 from ..recovery import Decision
 from ..task.anomaly import AnomalyFlag, ClassificationError, ClassifiedAnomaly
@@ -91,8 +91,9 @@ class ClassificationClient:
 class CriticClient:
     """The recovery critic's services as a :class:`~smach_recovery.task.anomaly.Critic`."""
 
-    def __init__(self, decide=names.RECOVERY_DECIDE, outcome=names.RECOVERY_OUTCOME, timeout=5.0):
-        self.decide_name, self.outcome_name = decide, outcome
+    def __init__(self, decide=names.RECOVERY_DECIDE, outcome=names.RECOVERY_OUTCOME, answer=names.RECOVERY_ANSWER,
+                 timeout=5.0):
+        self.decide_name, self.outcome_name, self.answer_name = decide, outcome, answer
         self.timeout = float(timeout)
 
     def _call(self, name, srv, **kw):
@@ -108,6 +109,12 @@ class CriticClient:
     def decide(self, node_id, label, confidence, stamp, signal_returned):
         r = self._call(self.decide_name, RecoveryDecision, node_id=int(node_id), label=str(label),
                        confidence=float(confidence), stamp=float(stamp), signal_returned=bool(signal_returned))
+        return Decision(r.decision, r.target or None, r.key, "", str(label), int(r.failures),
+                        target_node_id=int(r.target_node_id), reason=r.reason)
+
+    def answer(self, node_id, label, target_behavior=None, teach=False):
+        r = self._call(self.answer_name, RecoveryAnswer, node_id=int(node_id), label=str(label),
+                       target_behavior=int(target_behavior or 0), teach=bool(teach))
         return Decision(r.decision, r.target or None, r.key, "", str(label), int(r.failures),
                         target_node_id=int(r.target_node_id), reason=r.reason)
 

@@ -160,9 +160,12 @@ class ScriptedOperator:
         self.shown = []                      # (key, seconds) of every demonstration given
         self.answered = []                   # (node, label, target behaviour) of every question answered
 
-    def answer(self, question, think=2.0):
+    def answer(self, question, think=0.0):
         """The operator's answer to the robot's ``ask`` (:func:`choose_reenactment`), after
-        ``think`` s of walking up and looking (the arm holds meanwhile)."""
+        ``think`` s of walking up and looking (the arm holds meanwhile; default 0: the batch
+        benchmark does not model a person's pace -- a 2 s hold before the first re-enactment
+        shifted a teaching trial's timing enough to end it in a run of false alarms at place,
+        see docs/recovery.md)."""
         self.robot.wait(float(think))
         choice = choose_reenactment(question, self.sim.scene_view())
         self.answered.append((question["node"], question["label"], choice["target_behavior"]))

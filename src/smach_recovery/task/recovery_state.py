@@ -299,7 +299,7 @@ class AnomalyHandling(smach.State):
             if spec.kind == "nominal" and spec.behavior >= 1:
                 behaviours.setdefault(spec.behavior, spec.name)
         question = {"node": anomaly["node"], "node_id": int(anomaly["node_id"]), "label": label, "key": d.key,
-                    "behavior": d.target_behavior, "object": ctx.current_object, "reason": d.reason,
+                    "behavior": self.graph.nodes[anomaly["node"]].behavior, "object": ctx.current_object, "reason": d.reason,
                     "behaviors": {str(b): n for b, n in sorted(behaviours.items())}}
         event["asked"] = True
         try:

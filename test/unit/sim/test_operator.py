@@ -44,3 +44,16 @@ def test_nothing_standing_in_the_box_means_nothing_to_show_at_place():
     goal = np.r_[0.475, -0.625, -0.08, DOWN_QUAT]
     with pytest.raises(TeachingCancelled, match="nothing to demonstrate"):
         plan_demonstration(_request(goal), _scene([]), ScriptedTeacher(rng=1))
+
+
+def test_the_operator_names_a_re_enactment_by_the_scene():
+    from smach_recovery.sim.operator import choose_reenactment
+    q = {"node": "move_to_box", "node_id": 4, "label": "HC", "behavior": 3, "object": "tea_box"}
+    assert choose_reenactment(q, {"held_object": "tea_box"}) == {"target_behavior": 3}      # still held: go on
+    assert choose_reenactment(q, {"held_object": None}) == {"target_behavior": 2}           # lost: pick it again
+    assert choose_reenactment(dict(q, behavior=4, node="place", label="WC"), {"held_object": None}) == \
+        {"target_behavior": 2}
+    pick = dict(q, node="pre_pick_to_pick", node_id=2, behavior=2, label="WC")
+    assert choose_reenactment(pick, {"held_object": None}) == {"target_behavior": 1}        # back to move-to-pick
+    assert choose_reenactment(dict(q, node="move_to_pre_pick", node_id=1, behavior=1, label="TC"),
+                              {"held_object": None}) == {"target_behavior": 1}
