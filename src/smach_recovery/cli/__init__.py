@@ -20,6 +20,7 @@ COMMANDS = {
     "dataset": "build training datasets (npz + manifest) from recorded rosbags",
     "train": "train per-node anomaly detectors and per-class anomaly models from a dataset",
     "evaluate": "evaluate anomaly identification and classification on seeded simulated trials",
+    "report": "run the paper's recovery benchmark and write an HTML report (local processes or a Dask cluster)",
 }
 
 

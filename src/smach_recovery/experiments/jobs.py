@@ -170,7 +170,7 @@ def _store(cache_dir, job, result, seconds, where):
                                                  "where": where, "result": result})
 
 
-def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jobs"):
+def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jobs", connect_timeout=30.0):
     """The results of ``jobs`` (a list, in its order), from ``cache_dir`` or run (module docs).
 
     Returns ``(results, info)``: ``info`` holds planned / cached / ran counts, the executor and
@@ -204,7 +204,7 @@ def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jo
 
     executor = "local" if scheduler is None else f"dask {scheduler}"
     if todo and scheduler is not None:
-        _run_dask(todo, scheduler, finished)
+        _run_dask(todo, scheduler, finished, connect_timeout)
     elif todo and int(workers) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -223,13 +223,13 @@ def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jo
     return results, info
 
 
-def _run_dask(todo, scheduler, finished):
+def _run_dask(todo, scheduler, finished, connect_timeout):
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
         raise DataError(f"--scheduler needs Dask distributed (Debian python3-distributed): {exc}") from None
     try:
-        client = Client(scheduler, timeout=30)
+        client = Client(scheduler, timeout=float(connect_timeout))
     except (OSError, TimeoutError) as exc:
         raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
     try:

@@ -1,0 +1,407 @@
+"""``python -m smach_recovery report``: the paper's recovery experiments as one report.
+
+Every trial of the benchmark is one :class:`~.jobs.Job` (seeded by its spec, cached by content
+in ``OUT/jobs``, run in local processes or on a Dask cluster: :mod:`.jobs`).  From the finished
+trials the report computes and writes
+
+* ``OUT/metrics.json`` -- every number the page shows;
+* ``OUT/run.json`` -- the exact configuration (sizes, seed, skills and bundle with their content
+  digests), the command, versions, the git commit, the executor and the time each job took;
+* ``OUT/index.html`` with figures as PNG beside it.
+
+What is in it (mock world, the MuJoCo batch simulator; the paper's figures are its real Baxter):
+
+* **Exp. 1 / 2 inside the recovery runs** -- anomaly identification over every node execution of
+  the Exp. 3 runs (per node: accuracy, precision, recall) and classification of every flag that
+  had a true anomaly (accuracy, confusion matrix);
+* **Exp. 3** -- re-enactment success per (behaviour, anomaly) cell and overall, both
+  classification modalities;
+* **Exp. 4-6** -- adaptation success per experiment (4a1, 4a2, 4b, 4c, 5, 6roa) and modality;
+* **overall** -- Exp. 3-6 by counts beside the paper's 96.33 % / 88.33 %.
+
+Every rate carries its Wilson 95 % interval from the trial counts, and each table says in words
+where ours is below the paper's figure.  Not in it yet: the inference-method comparison of
+Exp. 2, Exp. 6 AOA and the reactivity contour of Exp. 7 (docs/report.md).
+
+Sizes: ``quick`` (a smoke run, minutes: one trial per Exp. 3 cell, one Exp. 4a2 trial) and
+``default`` (Exp. 3 at 20 trials per cell as the paper's cells, Exp. 4-6 at 8 per experiment).
+"""
+
+import datetime
+import html
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+from ..io import atomic_write_text, write_json
+from .jobs import Job, digest_path, run_jobs
+from .recovery_eval import PAPER_EXP3, plan_recovery_trials, recovery_metrics, wilson
+
+__all__ = ["SIZES", "plan_report_jobs", "build_report", "report_metrics", "exp3_trial", "adaptation_trial",
+           "PAPER_OVERALL", "PAPER_EXP1", "PAPER_EXP2"]
+
+REPORT_SCHEMA_VERSION = 1
+#: benchmark sizes: Exp. 3 trials per cell / baseline / nominal, and the Exp. 4-6 experiments and trials
+SIZES = {
+    "quick": {"exp3": {"trials_per_cell": 1, "baseline_per_cell": 0, "nominal": 1},
+              "adaptation": {"experiments": ["4a2"], "trials": 1}},
+    "default": {"exp3": {"trials_per_cell": 20, "baseline_per_cell": 2, "nominal": 8},
+                "adaptation": {"experiments": ["4a1", "4a2", "4b", "4c", "5", "6roa"], "trials": 8}},
+}
+#: the paper's overall success over Exp. 3-6 by counts (%), per modality
+PAPER_OVERALL = {"perfect": 96.33, "imperfect": 88.33}
+#: the paper's anomaly identification (Exp. 1, %, overall) and classification (Exp. 2, % accuracy)
+PAPER_EXP1 = {"accuracy": 93.09, "precision": 94.09, "recall": 97.98}
+PAPER_EXP2 = {"accuracy": 96.15}
+
+
+# ---------------------------------------------------------------------- the jobs
+def exp3_trial(spec, skills_dir, skills_digest, bundle_dir, bundle_digest, critic_seed):
+    """Job: one Exp. 3 trial (``recovery_eval``'s spec); the record without its wall time."""
+    from .recovery_eval import run_spec
+    rec = run_spec(spec, skills_dir, bundle_dir, int(critic_seed) + spec["index"], resume_false_alarms=spec["resume"])
+    rec["spec"] = spec
+    rec.pop("wall_seconds", None)          # the job's time is in run.json, not in its result
+    return rec
+
+
+def adaptation_trial(spec, skills_dir, skills_digest, bundle_dir, bundle_digest):
+    """Job: one Exp. 4-6 trial, learning into a store of its own (a directory named by the spec,
+    so the record is the same wherever it runs)."""
+    import hashlib
+    import json
+    import shutil
+
+    from .adaptation_eval import run_adaptation_spec
+    name = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+    store = os.path.join(tempfile.gettempdir(), "smach_recovery_jobs", f"store_{name}")
+    try:
+        rec = run_adaptation_spec(spec, skills_dir, bundle_dir, store, critic_seed=spec["index"])
+    finally:
+        shutil.rmtree(store, ignore_errors=True)
+    rec["spec"] = spec
+    rec.pop("wall_seconds", None)
+    return rec
+
+
+def plan_report_jobs(seed, size, skills_dir, bundle_dir):
+    """``[(group, Job)]`` of the whole benchmark (group: ``exp3`` or ``exp<name>``)."""
+    from .adaptation_eval import plan_adaptation_trials
+
+    sz = SIZES[size]
+    common = {"skills_dir": os.path.abspath(skills_dir), "skills_digest": digest_path(skills_dir),
+              "bundle_dir": os.path.abspath(bundle_dir), "bundle_digest": digest_path(bundle_dir)}
+    out = []
+    for spec in plan_recovery_trials(seed, **sz["exp3"]):
+        out.append(("exp3", Job(f"{__name__}:exp3_trial", dict(common, spec=spec, critic_seed=int(seed)),
+                                label=spec["name"])))
+    for exp in sz["adaptation"]["experiments"]:
+        for spec in plan_adaptation_trials(exp, seed, sz["adaptation"]["trials"]):
+            out.append((f"exp{exp}", Job(f"{__name__}:adaptation_trial", dict(common, spec=spec), label=spec["name"])))
+    return out
+
+
+# ---------------------------------------------------------------------- the numbers
+def _verdict(rate, ci, paper):
+    """In words: where ours stands against the paper's figure (rates in [0, 1], paper in %)."""
+    if rate is None or paper is None:
+        return "no trials"
+    p = paper / 100.0
+    if ci is not None and ci[1] < p:
+        return "worse: the paper's figure is above our 95 % interval"
+    if rate < p:
+        return "below the paper's figure, within our 95 % interval"
+    return "at or above the paper's figure"
+
+
+def _rate(k, n, paper=None):
+    rate = None if n == 0 else round(k / n, 4)
+    ci = wilson(k, n)
+    return {"k": int(k), "n": int(n), "rate": rate, "ci95": ci, "paper": paper, "verdict": _verdict(rate, ci, paper)}
+
+
+def report_metrics(groups):
+    """``metrics.json`` from ``{group: [trial records]}``."""
+    from .adaptation_eval import adaptation_metrics
+
+    m = {"schema_version": REPORT_SCHEMA_VERSION, "world": "mock world (MuJoCo batch simulator)",
+         "exp3": None, "adaptation": {}, "overall": {}, "exp1": None, "exp2": None}
+    totals = {"perfect": [0, 0], "imperfect": [0, 0]}
+    if groups.get("exp3"):
+        e3 = recovery_metrics(groups["exp3"])
+        cells = {}
+        for mod, mm in e3["modalities"].items():
+            if mod not in PAPER_EXP3:
+                continue
+            paper = PAPER_EXP3[mod]
+            rows = {}
+            for key, c in mm["cells"].items():
+                b, lab = key.split("|")
+                rows[key] = _rate(c["success"], c["n"], paper["cells"].get((int(b), lab)))
+            t = mm["total"]
+            cells[mod] = {"cells": rows, "total": _rate(t["success"], t["n"], paper["total"]),
+                          "not_induced": mm["not_induced"], "failures": mm["failures"]}
+            totals[mod][0] += t["success"]
+            totals[mod][1] += t["n"]
+        if "none" in e3["modalities"]:
+            t = e3["modalities"]["none"]["total"]
+            cells["none"] = {"total": _rate(t["success"], t["n"])}
+        m["exp3"] = cells
+        # Exp. 1 / 2 inside the runs (imperfect: the classifier's own labels act)
+        inside = e3["modalities"].get("imperfect") or next(iter(e3["modalities"].values()))
+        ident = inside["identification"]
+        m["exp1"] = {"modality": "imperfect" if "imperfect" in e3["modalities"] else "perfect",
+                     "overall": _ad(ident), "per_node": {n: _ad(c) for n, c in ident["per_node"].items()}}
+        cls = inside["classification"]
+        m["exp2"] = {"accuracy": _rate(cls["correct"], cls["n"], PAPER_EXP2["accuracy"]),
+                     "confusion": cls["confusion"]}
+        m["exp3_nominal"] = {k: e3[k] for k in ("nominal_resume", "nominal_noresume") if k in e3}
+    for group, recs in sorted(groups.items()):
+        if group == "exp3" or not recs:
+            continue
+        exp = group[3:]
+        am = adaptation_metrics(recs, exp)
+        rows = {}
+        for mod, a in am.items():
+            rows[mod] = dict(_rate(a["succeeded"], a["trials"], a["paper_rate"]),
+                             teachings=a["teachings"], adapt_dispatches=a["adapt_dispatches"],
+                             adaptive_flags=a["adaptive_flags"], adaptive_false_alarms=a["adaptive_false_alarms"],
+                             not_run=a["not_run"], failures=a["failures"])
+            if mod in totals:
+                totals[mod][0] += a["succeeded"]
+                totals[mod][1] += a["trials"]
+        m["adaptation"][exp] = rows
+    m["overall"] = {mod: _rate(k, n, PAPER_OVERALL[mod]) for mod, (k, n) in totals.items()}
+    return m
+
+
+def _ad(c):
+    tp, fp, fn, tn = (int(c.get(k, 0)) for k in ("TP", "FP", "FN", "TN"))
+    return {"TP": tp, "FP": fp, "FN": fn, "TN": tn,
+            "accuracy": _rate(tp + tn, tp + fp + fn + tn, PAPER_EXP1["accuracy"]),
+            "precision": _rate(tp, tp + fp, PAPER_EXP1["precision"]),
+            "recall": _rate(tp, tp + fn, PAPER_EXP1["recall"])}
+
+
+# ---------------------------------------------------------------------- figures and page
+def _savefig(fig, path):
+    """PNG written atomically (temp file in the same directory, then rename)."""
+    tmp = f"{path}.tmp-{os.getpid()}.png"
+    fig.savefig(tmp, dpi=100)
+    os.replace(tmp, path)
+
+
+def figures(m, out_dir):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figs = {}
+    # the main figure: success per experiment and modality, ours with intervals, the paper's marks
+    rows = []
+    if m["exp3"]:
+        rows.append(("Exp. 3", {mod: m["exp3"][mod]["total"] for mod in ("perfect", "imperfect") if mod in m["exp3"]}))
+    for exp, r in m["adaptation"].items():
+        rows.append((f"Exp. {exp}", r))
+    rows.append(("Exp. 3-6", m["overall"]))
+    if rows:
+        fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(rows)), 3.8))
+        x = np.arange(len(rows))
+        for j, (mod, color) in enumerate((("perfect", "#3a7"), ("imperfect", "#37a"))):
+            vals, lo, hi, paper = [], [], [], []
+            for _name, r in rows:
+                c = r.get(mod) or {}
+                v = c.get("rate")
+                vals.append(np.nan if v is None else 100 * v)
+                ci = c.get("ci95") or [np.nan, np.nan]
+                lo.append(np.nan if v is None else 100 * (v - ci[0]))
+                hi.append(np.nan if v is None else 100 * (ci[1] - v))
+                paper.append(np.nan if c.get("paper") is None else c["paper"])
+            off = (j - 0.5) * 0.38
+            ax.bar(x + off, vals, 0.36, yerr=[lo, hi], capsize=3, color=color, label=f"ours, {mod}")
+            ax.scatter(x + off, paper, marker="_", s=300, color="k", zorder=3, label="paper (real Baxter)" if j else None)
+        ax.set_xticks(x)
+        ax.set_xticklabels([n for n, _ in rows])
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("success %")
+        ax.set_title("Recovery success, mock world (95 % intervals) vs the paper")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        fig.tight_layout()
+        _savefig(fig, os.path.join(out_dir, "success.png"))
+        plt.close(fig)
+        figs["success"] = "success.png"
+    if m["exp2"] and m["exp2"]["confusion"]:
+        pairs = m["exp2"]["confusion"]
+        labels = sorted({k.split("->")[0] for k in pairs} | {k.split("->")[1] for k in pairs})
+        mat = np.zeros((len(labels), len(labels)))
+        for k, n in pairs.items():
+            t, p = k.split("->")
+            mat[labels.index(t), labels.index(p)] = n
+        fig, ax = plt.subplots(figsize=(4.2, 3.6))
+        ax.imshow(mat, cmap="Blues")
+        for i in range(len(labels)):
+            for j in range(len(labels)):
+                ax.text(j, i, int(mat[i, j]), ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(labels)))
+        ax.set_xticklabels(labels, rotation=45)
+        ax.set_yticks(range(len(labels)))
+        ax.set_yticklabels(labels)
+        ax.set_xlabel("classifier")
+        ax.set_ylabel("true")
+        ax.set_title("Exp. 2 inside the runs")
+        fig.tight_layout()
+        _savefig(fig, os.path.join(out_dir, "confusion.png"))
+        plt.close(fig)
+        figs["confusion"] = "confusion.png"
+    return figs
+
+
+def _pct(c):
+    if not c or c.get("rate") is None:
+        return "–"
+    ci = c.get("ci95")
+    s = f"{100 * c['rate']:.1f} % ({c['k']}/{c['n']})"
+    return s + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if ci else "")
+
+
+def _paper(c):
+    return "–" if not c or c.get("paper") is None else f"{c['paper']:.2f} %"
+
+
+def _table(title, rows, note=""):
+    e = html.escape
+    out = [f"<h3>{e(title)}</h3>"]
+    if note:
+        out.append(f"<p class='note'>{e(note)}</p>")
+    out.append("<table><tr><th>row</th><th>ours (95 % interval)</th><th>paper</th><th>where ours stands</th></tr>")
+    for name, c in rows:
+        cls = "worse" if c and c.get("verdict", "").startswith("worse") else ""
+        out.append(f"<tr class='{cls}'><td>{e(name)}</td><td>{e(_pct(c))}</td><td>{e(_paper(c))}</td>"
+                   f"<td>{e((c or {}).get('verdict', ''))}</td></tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def page(m, run, figs):
+    e = html.escape
+    parts = [f"""<!doctype html><html><head><meta charset="utf-8"><title>smach_recovery report, seed {run['seed']}</title>
+<style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}} table{{border-collapse:collapse;margin:.5em 0 1.5em}}
+td,th{{border:1px solid #ccc;padding:3px 8px;font-size:14px}} tr.worse td{{background:#fde8e8}} .note{{color:#555;font-size:14px}}
+img{{max-width:100%}}</style></head><body>
+<h1>smach_recovery: the paper's recovery experiments</h1>
+<p>Seed {run['seed']}, size <b>{e(run['size'])}</b>, {run['jobs']['planned']} trials ({run['jobs']['cached']} from the cache),
+executor {e(run['jobs']['executor'])}, {run['wall_seconds']:.0f} s, commit {e(str(run['git'].get('commit')))}.
+<b>All our figures are from the mock world</b> (MuJoCo batch simulator, scripted co-worker and operator); the paper's are from its
+real Baxter. Rows where the paper's figure is above our 95 % interval are marked red.</p>"""]
+    if "success" in figs:
+        parts.append(f"<img src='{figs['success']}' alt='recovery success per experiment'>")
+    parts.append(_table("Overall, Exp. 3-6 by counts",
+                        [(mod, m["overall"].get(mod)) for mod in ("perfect", "imperfect")]))
+    if m["exp3"]:
+        for mod in ("perfect", "imperfect"):
+            if mod not in m["exp3"]:
+                continue
+            rows = [(f"behaviour {k.replace('|', ', ')}", c) for k, c in m["exp3"][mod]["cells"].items()]
+            rows.append(("total", m["exp3"][mod]["total"]))
+            parts.append(_table(f"Exp. 3, re-enactment, {mod} classification", rows,
+                                f"{m['exp3'][mod]['not_induced']} trial(s) whose anomaly did not happen are not counted."))
+        if "none" in m["exp3"]:
+            parts.append(_table("Exp. 3 without recovery (baseline)", [("total", m["exp3"]["none"]["total"])]))
+    for exp, r in m["adaptation"].items():
+        parts.append(_table(f"Exp. {exp}, adaptation", [(mod, c) for mod, c in r.items()],
+                            "; ".join(f"{mod}: {c['teachings']} teaching(s), {c['adapt_dispatches']} adapt dispatch(es), "
+                                      f"{c['adaptive_false_alarms']} false alarm(s) on adaptive nodes, "
+                                      f"{len(c['not_run'])} not run" for mod, c in r.items())))
+    if m["exp1"]:
+        o = m["exp1"]["overall"]
+        parts.append(_table(f"Exp. 1 inside the Exp. 3 runs ({m['exp1']['modality']}), anomaly identification",
+                            [("accuracy", o["accuracy"]), ("precision", o["precision"]), ("recall", o["recall"])]
+                            + [(f"node {n} accuracy", c["accuracy"]) for n, c in m["exp1"]["per_node"].items()],
+                            "Every node execution of the runs, re-enactments included; the paper's figure is its overall one."))
+        parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification", [("accuracy", m["exp2"]["accuracy"])]))
+        if "confusion" in figs:
+            parts.append(f"<img src='{figs['confusion']}' alt='confusion matrix'>")
+    parts.append("<h3>Not in this report yet</h3><p class='note'>The inference-method comparison of Exp. 2, Exp. 6 AOA, "
+                 "the reactivity contour of Exp. 7 and the ∇L curves (docs/report.md).</p>")
+    parts.append(f"<p class='note'>Numbers: metrics.json; configuration and versions: run.json. "
+                 f"Written {e(run['finished'])}.</p></body></html>")
+    return "\n".join(parts)
+
+
+# ---------------------------------------------------------------------- the command
+def _versions():
+    out = {"python": platform.python_version()}
+    for mod in ("numpy", "scipy", "mujoco", "smach", "movement_primitives", "matplotlib", "distributed"):
+        try:
+            m = __import__(mod)
+            out[mod] = getattr(m, "__version__", "?")
+        except Exception:                   # noqa: BLE001 -- a version is information, never a failure
+            out[mod] = None
+    return out
+
+
+def _git(root):
+    try:
+        commit = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": dirty}
+
+
+def build_report(seed, out_dir, size="default", workers=2, scheduler=None, skills_dir=None, bundle_dir=None,
+                 say=print, progress_stream=None):
+    """Run (or reuse) every job and write the report; returns ``(metrics, run)``."""
+    from .jobs import Progress
+
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    skills_dir = skills_dir or os.path.join(root, "test", "data", "skills")
+    bundle_dir = bundle_dir or os.path.join(root, "test", "data", "introspection_bundle")
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    t0 = time.perf_counter()
+    planned = plan_report_jobs(seed, size, skills_dir, bundle_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    say(f"report: {len(planned)} trials ({size}), seed {seed}, "
+        f"{'Dask ' + scheduler if scheduler else str(workers) + ' local process(es)'}")
+    jobs = [j for _g, j in planned]
+    from .jobs import _load_cached
+    cache = os.path.join(out_dir, "jobs")
+    cached = sum(_load_cached(cache, j) is not None for j in jobs) if os.path.isdir(cache) else 0
+    prog = Progress(len(jobs), "trials", cached, stream=progress_stream)
+    results, info = run_jobs(jobs, cache, workers=workers, scheduler=scheduler, progress=prog)
+    groups = {}
+    for (group, _job), rec in zip(planned, results):
+        groups.setdefault(group, []).append(rec)
+    metrics = report_metrics(groups)
+    run = {"schema_version": REPORT_SCHEMA_VERSION, "seed": int(seed), "size": size, "sizes": SIZES[size],
+           "command": sys.argv, "scheduler": scheduler, "workers": workers,
+           "skills": {"path": os.path.abspath(skills_dir), "digest": digest_path(skills_dir)},
+           "bundle": {"path": os.path.abspath(bundle_dir), "digest": digest_path(bundle_dir)},
+           "world": metrics["world"], "versions": _versions(), "git": _git(root),
+           "host": {"machine": platform.machine(), "system": platform.platform(), "cpus": os.cpu_count()},
+           "jobs": info, "started": started,
+           "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+           "wall_seconds": round(time.perf_counter() - t0, 1)}
+    figs = figures(metrics, out_dir)
+    write_json(os.path.join(out_dir, "metrics.json"), metrics)
+    write_json(os.path.join(out_dir, "run.json"), run)
+    atomic_write_text(os.path.join(out_dir, "index.html"), page(metrics, run, figs))
+    return metrics, run
+
+
+def summary_line(metrics, run):
+    o = metrics["overall"]
+
+    def f(c):
+        return "–" if c["rate"] is None else f"{100 * c['rate']:.1f} % ({c['k']}/{c['n']})"
+    return (f"report: Exp. 3-6 success {f(o['perfect'])} perfect / {f(o['imperfect'])} imperfect "
+            f"(paper {PAPER_OVERALL['perfect']} / {PAPER_OVERALL['imperfect']} %, real Baxter; ours: mock world), "
+            f"{run['jobs']['planned']} trials ({run['jobs']['cached']} cached) in {run['wall_seconds']:.0f} s")
