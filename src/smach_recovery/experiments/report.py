@@ -36,7 +36,7 @@ import sys
 import tempfile
 import time
 
-from ..io import atomic_write_text, write_json
+from ..io import atomic_write_bytes, atomic_write_text, write_json
 from .jobs import Job, digest_path, run_jobs
 from .recovery_eval import PAPER_EXP3, plan_recovery_trials, recovery_metrics, wilson
 
@@ -188,10 +188,11 @@ def _ad(c):
 
 # ---------------------------------------------------------------------- figures and page
 def _savefig(fig, path):
-    """PNG written atomically (temp file in the same directory, then rename)."""
-    tmp = f"{path}.tmp-{os.getpid()}.png"
-    fig.savefig(tmp, dpi=100)
-    os.replace(tmp, path)
+    """PNG written atomically (``io.atomic_write_bytes``)."""
+    import io as _io
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def figures(m, out_dir):
