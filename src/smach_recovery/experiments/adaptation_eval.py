@@ -126,8 +126,9 @@ def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfec
     return specs
 
 
-def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
-    """One trial of ``spec`` in this process, quietly, learning into ``store_dir`` (emptied first)."""
+def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0, keep_store=False):
+    """One trial of ``spec`` in this process, quietly, learning into ``store_dir`` (emptied first,
+    unless ``keep_store``: a robot that goes on with what it learned in earlier trials)."""
     import logging
 
     from ..introspection.bundle import IntrospectionBundle
@@ -145,7 +146,8 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0):
         # only objects the taught wrist turn can grasp the other way are in the cell
         keep = set(turnable_objects(sim_cfg))
         sim_cfg = dataclasses.replace(sim_cfg, objects=tuple(o for o in sim_cfg.objects if o.name in keep))
-    shutil.rmtree(store_dir, ignore_errors=True)
+    if not keep_store:
+        shutil.rmtree(store_dir, ignore_errors=True)
     return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
                               load_recovery_settings(), spec["name"], objects_total=spec["objects"],
                               critic_seed=critic_seed, sim_limit=150.0 + 60.0 * spec["objects"],

@@ -40,7 +40,8 @@ def _executions(tag_log, t_end):
 def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_settings, name,
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=4,
                        hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
-                       store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5):
+                       store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5,
+                       adaptive_own_detectors=True):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.
 
     ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
@@ -52,7 +53,10 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     (:class:`~smach_recovery.sim.operator.ScriptedOperator`) and the learned adaptive node runs;
     ``store_dir``: the learned graph's :class:`~smach_recovery.task.store.GraphStore` (read at
     start: a robot keeps what it learned; written by teaching).  The dict gains ``teachings``
-    and ``graph_revisions``."""
+    and ``graph_revisions``.  ``adaptive_own_detectors`` (with a store): adaptive nodes collect
+    their nominal executions into the store and get a detector of their own after 7
+    (:mod:`~smach_recovery.introspection.adaptive_detectors`); the dict gains
+    ``adaptive_detectors`` (fits in this run) and ``adaptive_detectors_in_use``."""
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
@@ -125,6 +129,13 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     # adaptive nodes of a stored graph: their root's model, their stored conservative threshold
     # (a node taught in this run gets its detector at teaching, conservative_watch)
     intro.detector.detectors.update(conservative_detectors(graph, bundle.detectors))
+    trainer = None
+    if gstore is not None and adaptive_own_detectors:
+        # an adaptive node gets a detector of its own after 7 nominal executions (kept in the store)
+        from ..introspection.adaptive_detectors import AdaptiveDetectorTrainer
+        trainer = AdaptiveDetectorTrainer(gstore.path, bundle, seed=int(critic_seed or 0))
+        intro.learn_adaptive_detectors(trainer, lambda n: any(
+            s.node_id == n and s.kind == "adaptive" for s in graph.nodes.values()))
     robot.start_up()
     outcome, ctx = run_graph(graph, runtime, total)
     robot.wait(0.5)
@@ -154,6 +165,8 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
                       and runtime.recovery.teaching is not None else []),
         "adaptive_nodes": sorted(s.name for s in graph.nodes.values() if s.kind == "adaptive"),
         "answers": list(operator.answered) if critic is not None else [],
+        "adaptive_detectors": list(trainer.log) if trainer is not None else [],
+        "adaptive_detectors_in_use": sorted(trainer.trained) if trainer is not None else [],
     }
     if keep_windows:
         out["windows"] = [{"stamp": float(f.stamp), "node_id": int(f.node_id),

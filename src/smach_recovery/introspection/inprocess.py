@@ -69,6 +69,7 @@ class InProcessIntrospection:
         self.flags = []                    # every AnomalyFlag raised, in order
         self.classified = []               # (flag, ClassifiedAnomaly) of every classification, in order
         self._tags_len, self._tag_t, self._tag_v = -1, None, None
+        self.collector = None              # an adaptive_detectors.ExecutionCollector, or None
 
     # ------------------------------------------------------------------ the feature node's part
     def on_batch(self, batch, _tag=None):
@@ -87,6 +88,8 @@ class InProcessIntrospection:
         self._n.append(nodes)
         for t, x, n in zip(rows.t, rows.X, nodes):
             f = self.detector.step(float(t), x, int(n))
+            if self.collector is not None:
+                self.collector.push(x, int(n), f is not None)
             if f is not None:
                 flag = AnomalyFlag(f.stamp, f.node, f.score, f.threshold)
                 self.flags.append(flag)
@@ -116,6 +119,20 @@ class InProcessIntrospection:
         det = parent.with_threshold(threshold) if threshold is not None else parent.conservative(factor, demonstration)
         self.detector.detectors[int(node_id)] = det
         return det.threshold
+
+    def learn_adaptive_detectors(self, trainer, is_adaptive):
+        """Give adaptive nodes (``is_adaptive(node_id)``) their own detector once ``trainer``
+        (:class:`~.adaptive_detectors.AdaptiveDetectorTrainer`) has enough nominal executions of
+        them; the ones already in its store are used at once."""
+        from .adaptive_detectors import ExecutionCollector
+
+        self.detector.detectors.update(trainer.load_trained())
+
+        def on_execution(node_id, X):
+            det = trainer.add_execution(node_id, X)
+            if det is not None:
+                self.detector.detectors[int(node_id)] = det
+        self.collector = ExecutionCollector(lambda n: n not in trainer.trained and is_adaptive(n), on_execution)
 
     def rows_of(self, node_id):
         """Feature rows (X) of the last contiguous run of ``node_id`` (e.g. the teaching tag)."""
