@@ -98,6 +98,7 @@ class AdaptiveDetectorTrainer:
         self.warn = warn or _log.warning
         self.trained = {}                      # node id -> ForwardGradientDetector (own)
         self.log = []                          # one dict per fit
+        self._seen = {}                        # marker path -> mtime already loaded
 
     # ------------------------------------------------------------------ paths
     def _runs_dir(self, node_id):
@@ -119,23 +120,34 @@ class AdaptiveDetectorTrainer:
             return []
         return [os.path.join(d, n) for n in names]
 
-    def add_execution(self, node_id, X):
-        """Keep one nominal execution; returns the node's new detector when this one completed
-        its ``n_required`` (else None)."""
+    def store_execution(self, node_id, X):
+        """Keep one nominal execution (``STORE/executions/node_<id>/run_<n>.npz``, atomic); a
+        node that has its own detector keeps nothing more.  Returns True when it was kept."""
         X = np.asarray(X, float)
         if X.ndim != 2 or not len(X) or not np.all(np.isfinite(X)):
             raise DataError(f"an execution of node {node_id} must be finite rows (T, D), got shape {X.shape}")
         node_id = int(node_id)
         if node_id in self.trained or os.path.exists(self._marker(node_id)):
-            return None
+            return False
         runs = self.runs(node_id)
         last = int(_RUN_RE.match(os.path.basename(runs[-1])).group(1)) if runs else -1
         write_npz(os.path.join(self._runs_dir(node_id), f"run_{last + 1:04d}.npz"), {"X": X})
-        if len(runs) + 1 < self.n_required:
+        return True
+
+    def ready(self, node_id):
+        """The node has ``n_required`` executions and no detector of its own yet."""
+        node_id = int(node_id)
+        return (node_id not in self.trained and not os.path.exists(self._marker(node_id))
+                and len(self.runs(node_id)) >= self.n_required)
+
+    def add_execution(self, node_id, X):
+        """:meth:`store_execution`, then :meth:`train` when this one completed the
+        ``n_required``; returns the node's new detector then (else None)."""
+        if not self.store_execution(node_id, X) or not self.ready(node_id):
             return None
         return self.train(node_id)
 
-    def train(self, node_id, parent_id=None):
+    def train(self, node_id):
         """Fit node ``node_id``'s own detector on its stored executions and write it (module docs)."""
         from ..hmm import IntrospectionHMM, fit_algorithm1  # noqa: F401 (IntrospectionHMM: the saved type)
 
@@ -166,13 +178,22 @@ class AdaptiveDetectorTrainer:
         self.log.append(info)
         return det
 
-    def load_trained(self):
+    def load_trained(self, only_changed=False):
         """``{node id: detector}`` of every adaptive node whose own detector is in the store (a
-        broken one is reported through ``warn`` and skipped: the node keeps its conservative one)."""
+        broken one is reported through ``warn`` and skipped: the node keeps its conservative one).
+        ``only_changed``: only the ones written since the last call (what a node that follows
+        the store -- another process trains them -- polls)."""
         from ..hmm import IntrospectionHMM
 
         out = {}
         for marker in sorted(glob.glob(os.path.join(self.store_dir, "detectors", "node_*.json"))):
+            try:
+                mtime = os.stat(marker).st_mtime_ns
+            except OSError:
+                continue
+            if only_changed and self._seen.get(marker) == mtime:
+                continue
+            self._seen[marker] = mtime
             try:
                 info = read_json(marker, "adaptive node detector")
                 model = IntrospectionHMM.load(os.path.join(os.path.dirname(marker), info["dir"]))

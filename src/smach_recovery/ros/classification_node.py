@@ -87,7 +87,9 @@ class ClassificationService:
             bundle.classifier.false_alarm_min_confidence = false_alarm_min_confidence   # validated there
         self.known_nodes = set(int(n) for n in bundle.detectors)
         self.store = store                  # the learned graph's store: adaptive nodes become known
-        self.adaptive = {}                  # adaptive node id -> its conservative detector
+        self.adaptive = {}                  # adaptive node id -> its conservative (or own) detector
+        self._own = {}                      # adaptive node id -> its own detector (adaptive_detectors)
+        self._trainer = None
         self._store_revision = None
         self.pre, self.post, self.rate = float(pre), float(post), float(rate)
         self.max_wait, self.min_coverage = float(max_wait), float(min_coverage)
@@ -106,10 +108,17 @@ class ClassificationService:
         from ..task.adaptation import conservative_detectors
 
         changed = self.store.read_if_changed(self._store_revision)
-        if changed is None:
-            return
-        graph, self._store_revision = changed
-        self.adaptive.update(conservative_detectors(graph, self.bundle.detectors))
+        if changed is not None:
+            graph, self._store_revision = changed
+            fresh = conservative_detectors(graph, self.bundle.detectors)
+            self.adaptive.update({k: v for k, v in fresh.items() if k not in self._own})
+        # an adaptive node's own detector, once the feature node fitted it (7 nominal executions)
+        if self._trainer is None:
+            from ..introspection.adaptive_detectors import AdaptiveDetectorTrainer
+            self._trainer = AdaptiveDetectorTrainer(self.store.path, self.bundle, warn=rospy.logwarn)
+        own = self._trainer.load_trained(only_changed=True)
+        self._own.update(own)
+        self.adaptive.update(own)
         self.known_nodes.update(self.adaptive)
 
     def handle(self, req):

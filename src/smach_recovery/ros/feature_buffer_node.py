@@ -24,7 +24,9 @@ overrides its value.
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
 ~store_dir : str, default ""           the learned task graph's store: adaptive nodes taught into it get
-                                       their conservative detectors (checked once a second)
+                                       their conservative detectors (checked once a second); their nominal
+                                       executions are kept there and after 7 the node's own detector is
+                                       fitted (in a background thread) and used (introspection.adaptive_detectors)
 
 Subscribes
 ----------
@@ -152,6 +154,9 @@ class FeatureBufferNode:
         self.min_flag_gap = float(min_flag_gap)
         self.online = NodeSwitchingDetector(bundle.detectors if bundle is not None else {}, min_flag_gap)
         self.flags = []                      # (stamp, node id, grad)
+        self.collector = None                # adaptive nodes' executions (watch_adaptive_executions)
+        self.trainer = None
+        self.adaptive_ids = set()
         self.filter_times = []
         self.pub_anomaly = rospy.Publisher(names.ANOMALY_SIGNAL, AnomalySignal, queue_size=10)
         rospy.Subscriber(names.WRENCH, WrenchStamped, self._on_wrench, queue_size=2000, tcp_nodelay=True)
@@ -249,6 +254,8 @@ class FeatureBufferNode:
             flag = self.online.step(float(t), x, int(node))
             if self.online.active is not None:
                 self.filter_times.append(time.perf_counter() - t0)
+            if self.collector is not None:
+                self.collector.push(x, int(node), flag is not None)
             if flag is None:
                 continue
             self.flags.append((flag.stamp, flag.node, flag.score))
@@ -273,12 +280,53 @@ class FeatureBufferNode:
         if changed is None:
             return
         graph, self._store_revision = changed
+        self.adaptive_ids = {s.node_id for s in graph.nodes.values() if s.kind == "adaptive"}
         for node_id, det in conservative_detectors(graph, self.bundle.detectors).items():
+            if self.trainer is not None and node_id in self.trainer.trained:
+                continue
             self.online.detectors[node_id] = det
             rospy.loginfo("introspection: adaptive node %d '%s' watched with threshold %.1f (learned graph "
                           "revision %d)", node_id, graph.node(node_id).name, det.threshold, self._store_revision)
 
+    def watch_adaptive_executions(self, store):
+        """Keep the adaptive nodes' nominal executions in ``store`` and give a node its own
+        detector after 7 (the fit runs in a thread of its own: the loop goes on meanwhile)."""
+        from ..introspection.adaptive_detectors import AdaptiveDetectorTrainer, ExecutionCollector
+
+        self.trainer = AdaptiveDetectorTrainer(store.path, self.bundle, warn=rospy.logwarn)
+        for node_id, det in self.trainer.load_trained().items():
+            self.online.detectors[node_id] = det
+            rospy.loginfo("introspection: adaptive node %d watched by its own detector (threshold %.1f)",
+                          node_id, det.threshold)
+        fitting = set()
+
+        def fit(node_id):
+            try:
+                det = self.trainer.train(node_id)
+                self.online.detectors[node_id] = det         # one dict assignment: the loop sees old or new
+                rospy.logwarn("introspection: adaptive node %d has its own detector now (7 nominal "
+                              "executions, threshold %.1f)", node_id, det.threshold)
+            except (SmachRecoveryError, ValueError, OSError) as exc:
+                rospy.logerr("introspection: adaptive node %d: fitting its own detector failed: %s", node_id, exc)
+            finally:
+                fitting.discard(node_id)
+
+        def on_execution(node_id, X):
+            try:
+                self.trainer.store_execution(node_id, X)
+            except (SmachRecoveryError, OSError) as exc:
+                self.log.warn("adaptive_exec", lambda: f"feature_buffer: an execution of node {node_id} was not kept: {exc}")
+                return
+            if self.trainer.ready(node_id) and node_id not in fitting:
+                fitting.add(node_id)
+                threading.Thread(target=fit, args=(node_id,), daemon=True, name=f"fit-node-{node_id}").start()
+
+        self.collector = ExecutionCollector(
+            lambda n: n in self.adaptive_ids and n not in self.trainer.trained and n not in fitting, on_execution)
+
     def spin(self, store=None):
+        if store is not None and self.bundle is not None:
+            self.watch_adaptive_executions(store)
         next_check = 0.0
         while not rospy.is_shutdown():
             t0 = time.perf_counter()

@@ -177,3 +177,35 @@ def test_the_loop_survives_an_exception(make_node, monkeypatch):
     monkeypatch.setattr(rospy, "is_shutdown", lambda: len(calls) >= 3)
     node.spin()
     assert node.loop_errors == 3
+
+
+def test_an_adaptive_nodes_nominal_executions_give_it_its_own_detector(make_node, tmp_path):
+    import os
+    import time
+
+    from smach_recovery.introspection.bundle import IntrospectionBundle
+    from smach_recovery.task.store import GraphStore
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    bundle = IntrospectionBundle.load(os.path.join(root, "test", "data", "introspection_bundle"))
+    node = make_node(Clock(EPOCH))
+    node.bundle = bundle
+    node.online.detectors = dict(bundle.detectors)
+    node.watch_adaptive_executions(GraphStore(tmp_path))
+    node.trainer.n_required = 2
+    node.adaptive_ids = {6}                       # as follow_store sets it from the learned graph
+    rng = np.random.default_rng(0)
+    dim = int(bundle.manifest["dim"])
+    t = EPOCH
+    for _ in range(2):                            # node 6 runs to its end, then place (node 5)
+        X = rng.normal(0.0, 0.05, size=(80, dim)) + np.linspace(0, 1, 80)[:, None]
+        nodes = [6] * 70 + [5] * 10
+        stamps = t + 0.05 * np.arange(80)
+        t = float(stamps[-1]) + 0.05
+        node._detect(stamps, X, nodes)
+    deadline = time.monotonic() + 60
+    while 6 not in node.trainer.trained and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert 6 in node.trainer.trained, "the own detector was not fitted"
+    assert node.online.detectors[6] is node.trainer.trained[6]
+    assert len(node.trainer.runs(6)) == 2 and (tmp_path / "detectors" / "node_6.json").exists()
