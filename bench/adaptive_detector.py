@@ -3,8 +3,8 @@
 
 One robot, one learned-graph store, ``--trials`` Exp. 6 ROA trials in a row (batch world,
 perfect classification): the first trial teaches the lift over the raised flap (adaptive node
-6), every later one dispatches to it; in every trial a person pushes the held object while node 6
-carries the second object.  Node 6 is watched by its nominal root's model with a conservative
+6), in every later one both objects meet the flap on their first move-to-box and go to node 6 at
+once; in every trial a person pushes the held object while node 6 carries the second object.  Node 6 is watched by its nominal root's model with a conservative
 threshold until it has 7 nominal executions (introspection.adaptive_detectors), then by its
 own model.  Per phase (conservative / own detector): node-6 executions, flags there, false
 alarms (no true anomaly), the pushes that happened during node 6 and how many were flagged,
@@ -39,7 +39,12 @@ def main():
     import shutil
     shutil.rmtree(store, ignore_errors=True)
     rows = []
+    push = ("HC", 6, 1, {"link": "held_object", "force": 30.0, "duration": 0.3})
     for spec in plan_adaptation_trials("6roa", a.seed, a.trials, modalities=("perfect",)):
+        if spec["index"] > 0:
+            # the robot knows node 6: both objects meet the flap on their first move-to-box
+            # (visits 0 and 1) and go to node 6 at once; the push comes in node 6's second run
+            spec = dict(spec, entries=[["WC", 4, 0], ["WC", 4, 1], list(push)])
         t0 = time.perf_counter()
         own_before = os.path.exists(os.path.join(store, "detectors", "node_6.json"))
         rec = run_adaptation_spec(spec, skills, bundle, store, critic_seed=spec["index"], keep_store=True)
