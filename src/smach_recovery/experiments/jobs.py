@@ -13,6 +13,11 @@ of both (and :data:`JOB_FORMAT`), so a job is re-run exactly when what it comput
   ``python3-distributed``): each job is one task named by its key; the workers need this package
   importable, not the cache directory -- results come back to the caller, which writes them.
 
+Jobs may share one large read-only input (``run_jobs(..., shared=data)``: e.g. the windows a
+sweep fits models on): it is not part of every job's arguments -- the caller puts its digest into
+them, so the keys still follow the data -- and it reaches each job as the keyword ``shared``:
+once per worker process (the pool's initializer), scattered once to every Dask worker.
+
 Each finished job is written at once (atomically: ``io.write_json``), so a killed run resumes
 from the jobs it finished.  A result goes through one JSON round trip before it is used or
 written, so a job's result is the same object whether it ran here, in a worker process, on the
@@ -94,10 +99,21 @@ def execute(fn, args):
     return json.loads(_canonical(func(**args)))
 
 
-def _execute_star(item):
+_SHARED = None          # the shared input of this worker process (see the module docs)
+
+
+def _set_shared(data):
+    global _SHARED
+    _SHARED = data
+
+
+def _execute_star(item, shared=None):
     fn, args = item
     t0 = time.perf_counter()
-    return execute(fn, args), time.perf_counter() - t0
+    if shared is None:
+        shared = _SHARED
+    kwargs = dict(args, shared=shared) if shared is not None else args
+    return execute(fn, kwargs), time.perf_counter() - t0
 
 
 class Progress:
@@ -170,7 +186,8 @@ def _store(cache_dir, job, result, seconds, where):
                                                  "where": where, "result": result})
 
 
-def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jobs", connect_timeout=30.0):
+def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jobs", connect_timeout=30.0,
+             shared=None):
     """The results of ``jobs`` (a list, in its order), from ``cache_dir`` or run (module docs).
 
     Returns ``(results, info)``: ``info`` holds planned / cached / ran counts, the executor and
@@ -204,26 +221,27 @@ def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jo
 
     executor = "local" if scheduler is None else f"dask {scheduler}"
     if todo and scheduler is not None:
-        _run_dask(todo, scheduler, finished, connect_timeout)
+        _run_dask(todo, scheduler, finished, connect_timeout, shared)
     elif todo and int(workers) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(min(int(workers), len(todo)), mp_context=mp.get_context("spawn"),
+                                 initializer=_set_shared, initargs=(shared,)) as pool:
             futures = {pool.submit(_execute_star, (j.fn, j.args)): j for j in todo}
             for fut in as_completed(futures):
                 result, secs = fut.result()
                 finished(futures[fut], result, secs, "local process")
     else:
         for j in todo:
-            result, secs = _execute_star((j.fn, j.args))
+            result, secs = _execute_star((j.fn, j.args), shared)
             finished(j, result, secs, "this process")
     info = {"planned": len(jobs), "cached": cached, "ran": len(jobs) - cached, "executor": executor,
             "workers": None if scheduler is not None else int(workers), "job_seconds": seconds}
     return results, info
 
 
-def _run_dask(todo, scheduler, finished, connect_timeout):
+def _run_dask(todo, scheduler, finished, connect_timeout, shared=None):
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
@@ -233,7 +251,8 @@ def _run_dask(todo, scheduler, finished, connect_timeout):
     except (OSError, TimeoutError) as exc:
         raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
     try:
-        futures = {client.submit(_execute_star, (j.fn, j.args), key=f"smach_recovery-{j.key}", pure=False): j
+        data = client.scatter([shared], broadcast=True)[0] if shared is not None else None
+        futures = {client.submit(_execute_star, (j.fn, j.args), data, key=f"smach_recovery-{j.key}", pure=False): j
                    for j in todo}
         for fut in as_completed(list(futures)):
             result, secs = fut.result()

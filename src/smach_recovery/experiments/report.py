@@ -17,11 +17,14 @@ What is in it (mock world, the MuJoCo batch simulator; the paper's figures are i
 * **Exp. 3** -- re-enactment success per (behaviour, anomaly) cell and overall, both
   classification modalities;
 * **Exp. 4-6** -- adaptation success per experiment (4a1, 4a2, 4b, 4c, 5, 6roa) and modality;
-* **overall** -- Exp. 3-6 by counts beside the paper's 96.33 % / 88.33 %.
+* **overall** -- Exp. 3-6 by counts beside the paper's 96.33 % / 88.33 %;
+* **Exp. 2's inference methods** (macro F1 against the fraction of training windows, spread over
+  repeats) and **Exp. 7's reactivity contour** (mean per-class accuracy over pre / post windows
+  0.5-2 s), both fitted on windows of anomaly trials without recovery (:mod:`.sweeps`).
 
 Every rate carries its Wilson 95 % interval from the trial counts, and each table says in words
-where ours is below the paper's figure.  Not in it yet: the inference-method comparison of
-Exp. 2, Exp. 6 AOA and the reactivity contour of Exp. 7 (docs/report.md).
+where ours is below the paper's figure.  Not in it yet: Exp. 6 AOA and the ∇L curves
+(docs/report.md).
 
 Sizes: ``quick`` (a smoke run, minutes: one trial per Exp. 3 cell, one Exp. 4a2 trial) and
 ``default`` (Exp. 3 at 20 trials per cell as the paper's cells, Exp. 4-6 at 8 per experiment).
@@ -47,10 +50,16 @@ REPORT_SCHEMA_VERSION = 1
 #: benchmark sizes: Exp. 3 trials per cell / baseline / nominal, and the Exp. 4-6 experiments and trials
 SIZES = {
     "quick": {"exp3": {"trials_per_cell": 1, "baseline_per_cell": 0, "nominal": 1},
-              "adaptation": {"experiments": ["4a2"], "trials": 1}},
+              "adaptation": {"experiments": ["4a2"], "trials": 1},
+              "sweeps": {"window_trials": 10, "step": 4, "exp7_grid": [0.5, 2.0], "exp7_folds": 2,
+                         "exp2_fractions": [0.5, 1.0], "exp2_repeats": 1}},
     "default": {"exp3": {"trials_per_cell": 20, "baseline_per_cell": 2, "nominal": 8},
-                "adaptation": {"experiments": ["4a1", "4a2", "4b", "4c", "5", "6roa"], "trials": 8}},
+                "adaptation": {"experiments": ["4a1", "4a2", "4b", "4c", "5", "6roa"], "trials": 8},
+                "sweeps": {"window_trials": 120, "step": 4, "exp7_grid": [0.5, 1.0, 1.5, 2.0], "exp7_folds": 3,
+                           "exp2_fractions": [0.2, 0.4, 0.6, 0.8, 1.0], "exp2_repeats": 5}},
 }
+#: the paper's Exp. 7 (real Baxter): mean per-class accuracy at +-0.5 s (its 80-85 % band) and +-2 s
+PAPER_EXP7 = {(0.5, 0.5): 82.5, (2.0, 2.0): 96.15}
 #: the paper's overall success over Exp. 3-6 by counts (%), per modality
 PAPER_OVERALL = {"perfect": 96.33, "imperfect": 88.33}
 #: the paper's anomaly identification (Exp. 1, %, overall) and classification (Exp. 2, % accuracy)
@@ -101,6 +110,37 @@ def plan_report_jobs(seed, size, skills_dir, bundle_dir):
     for exp in sz["adaptation"]["experiments"]:
         for spec in plan_adaptation_trials(exp, seed, sz["adaptation"]["trials"]):
             out.append((f"exp{exp}", Job(f"{__name__}:adaptation_trial", dict(common, spec=spec), label=spec["name"])))
+    from .plan import plan_trials
+    sw = sz["sweeps"]
+    for spec in plan_trials(seed, sw["window_trials"], 0):
+        out.append(("windows", Job("smach_recovery.experiments.sweeps:window_trial",
+                                   {"spec": spec, "skills_dir": common["skills_dir"],
+                                    "skills_digest": common["skills_digest"], "step": int(sw["step"])},
+                                   label=spec["name"])))
+    return out
+
+
+def plan_sweep_jobs(seed, size, digest):
+    """``[(group, Job)]`` of the Exp. 7 contour and the Exp. 2 comparison over the shared
+    windows whose digest is ``digest``."""
+    from .sweeps import METHODS
+
+    sw = SIZES[size]["sweeps"]
+    out = []
+    for pre in sw["exp7_grid"]:
+        for post in sw["exp7_grid"]:
+            for fold in range(int(sw["exp7_folds"])):
+                out.append(("exp7", Job("smach_recovery.experiments.sweeps:exp7_cell",
+                                        {"pre": pre, "post": post, "fold": fold, "folds": int(sw["exp7_folds"]),
+                                         "seed": int(seed), "windows_digest": digest},
+                                        label=f"exp7_{pre}_{post}_{fold}")))
+    for method in METHODS:
+        for fraction in sw["exp2_fractions"]:
+            for repeat in range(int(sw["exp2_repeats"])):
+                out.append(("exp2", Job("smach_recovery.experiments.sweeps:exp2_point",
+                                        {"method": method, "fraction": fraction, "repeat": repeat, "seed": int(seed),
+                                         "pre": 2.0, "post": 2.0, "windows_digest": digest},
+                                        label=f"exp2_{method}_{fraction}_{repeat}")))
     return out
 
 
@@ -113,7 +153,7 @@ def _verdict(rate, ci, paper):
     if ci is not None and ci[1] < p:
         return "worse: the paper's figure is above our 95 % interval"
     if rate < p:
-        return "below the paper's figure, within our 95 % interval"
+        return "below the paper's figure, within our 95 % interval" if ci is not None else "below the paper's figure"
     return "at or above the paper's figure"
 
 
@@ -159,8 +199,9 @@ def report_metrics(groups):
         m["exp2"] = {"accuracy": _rate(cls["correct"], cls["n"], PAPER_EXP2["accuracy"]),
                      "confusion": cls["confusion"]}
         m["exp3_nominal"] = {k: e3[k] for k in ("nominal_resume", "nominal_noresume") if k in e3}
+    from .adaptation_eval import ADAPTATION_EXPERIMENTS
     for group, recs in sorted(groups.items()):
-        if group == "exp3" or not recs:
+        if not recs or not group.startswith("exp") or group[3:] not in ADAPTATION_EXPERIMENTS:
             continue
         exp = group[3:]
         am = adaptation_metrics(recs, exp)
@@ -175,7 +216,57 @@ def report_metrics(groups):
                 totals[mod][1] += a["trials"]
         m["adaptation"][exp] = rows
     m["overall"] = {mod: _rate(k, n, PAPER_OVERALL[mod]) for mod, (k, n) in totals.items()}
+    if groups.get("windows") is not None:
+        ws = [w for r in groups["windows"] for w in r["windows"]]
+        counts = {}
+        for w in ws:
+            counts[w["label"]] = counts.get(w["label"], 0) + 1
+        m["windows"] = {"trials": len(groups["windows"]), "windows": len(ws), "per_class": dict(sorted(counts.items()))}
+    if groups.get("exp7"):
+        cells = {}
+        for r in groups["exp7"]:
+            c = cells.setdefault((r["pre"], r["post"]), {})
+            for label, (k, n) in r["per_class"].items():
+                acc = c.setdefault(label, [0, 0])
+                acc[0] += k
+                acc[1] += n
+        rows = []
+        for (pre, post), per in sorted(cells.items()):
+            recalls = [k / n for k, n in per.values() if n]
+            k, n = sum(v[0] for v in per.values()), sum(v[1] for v in per.values())
+            rows.append({"pre": pre, "post": post, "balanced_accuracy": None if not recalls else round(float(
+                sum(recalls) / len(recalls)), 4), "accuracy": _rate(k, n), "per_class": per,
+                "paper": PAPER_EXP7.get((pre, post))})
+        m["exp7"] = {"cells": rows, "measure": "mean per-class accuracy (the paper's: the average of the "
+                                               "confusion matrix's true-positive rates)"}
+    if groups.get("exp2"):
+        curves = {}
+        for r in groups["exp2"]:
+            curves.setdefault(r["method"], {}).setdefault(r["fraction"], []).append(r)
+        out = {}
+        for method, by_f in curves.items():
+            pts = []
+            for f, rs in sorted(by_f.items()):
+                f1 = [x["macro_f1"] for x in rs if x["macro_f1"] is not None]
+                acc = [x["accuracy"] for x in rs if x["accuracy"] is not None]
+                pts.append({"fraction": f, "repeats": len(rs), "macro_f1_mean": _mean(f1), "macro_f1_sd": _sd(f1),
+                            "accuracy_mean": _mean(acc), "accuracy_sd": _sd(acc),
+                            "accuracy_pooled": _rate(sum(x["correct"] for x in rs), sum(x["total"] for x in rs),
+                                                     PAPER_EXP2["accuracy"] if f == 1.0 else None)})
+            out[method] = pts
+        m["exp2_methods"] = out
     return m
+
+
+def _mean(v):
+    return None if not v else round(float(sum(v) / len(v)), 4)
+
+
+def _sd(v):
+    if len(v) < 2:
+        return None
+    mu = sum(v) / len(v)
+    return round(float((sum((x - mu) ** 2 for x in v) / (len(v) - 1)) ** 0.5), 4)
 
 
 def _ad(c):
@@ -235,6 +326,45 @@ def figures(m, out_dir):
         _savefig(fig, os.path.join(out_dir, "success.png"))
         plt.close(fig)
         figs["success"] = "success.png"
+    if m.get("exp7"):
+        cells = m["exp7"]["cells"]
+        pres = sorted({c["pre"] for c in cells})
+        posts = sorted({c["post"] for c in cells})
+        Z = np.full((len(posts), len(pres)), np.nan)
+        for c in cells:
+            if c["balanced_accuracy"] is not None:
+                Z[posts.index(c["post"]), pres.index(c["pre"])] = 100 * c["balanced_accuracy"]
+        fig, ax = plt.subplots(figsize=(4.8, 3.9))
+        if len(pres) > 1 and len(posts) > 1 and np.isfinite(Z).sum() >= 4:
+            cs = ax.contourf(pres, posts, Z, levels=np.arange(0, 105, 5), cmap="viridis")
+            fig.colorbar(cs, ax=ax, label="mean per-class accuracy %")
+        for c in cells:
+            if c["balanced_accuracy"] is not None:
+                ax.text(c["pre"], c["post"], f"{100 * c['balanced_accuracy']:.0f}", ha="center", va="center",
+                        color="w", fontsize=8)
+        ax.set_xlabel("pre-window (s)")
+        ax.set_ylabel("post-window (s)")
+        ax.set_title("Exp. 7: classification reactivity")
+        fig.tight_layout()
+        _savefig(fig, os.path.join(out_dir, "exp7_contour.png"))
+        plt.close(fig)
+        figs["exp7"] = "exp7_contour.png"
+    if m.get("exp2_methods"):
+        fig, ax = plt.subplots(figsize=(5.6, 3.6))
+        for method, pts in m["exp2_methods"].items():
+            f = [p["fraction"] for p in pts]
+            y = [np.nan if p["macro_f1_mean"] is None else 100 * p["macro_f1_mean"] for p in pts]
+            e = [0.0 if p["macro_f1_sd"] is None else 100 * p["macro_f1_sd"] for p in pts]
+            ax.errorbar(f, y, yerr=e, marker="o", capsize=3, label=method)
+        ax.set_xlabel("fraction of the training windows")
+        ax.set_ylabel("macro F1 % (mean, sd over repeats)")
+        ax.set_ylim(0, 105)
+        ax.set_title("Exp. 2: inference methods")
+        ax.legend(fontsize=7, loc="lower right")
+        fig.tight_layout()
+        _savefig(fig, os.path.join(out_dir, "exp2_methods.png"))
+        plt.close(fig)
+        figs["exp2_methods"] = "exp2_methods.png"
     if m["exp2"] and m["exp2"]["confusion"]:
         pairs = m["exp2"]["confusion"]
         labels = sorted({k.split("->")[0] for k in pairs} | {k.split("->")[1] for k in pairs})
@@ -265,6 +395,8 @@ def _pct(c):
     if not c or c.get("rate") is None:
         return "–"
     ci = c.get("ci95")
+    if c.get("k") is None:
+        return f"{100 * c['rate']:.1f} % ({c['n']} windows)"
     s = f"{100 * c['rate']:.1f} % ({c['k']}/{c['n']})"
     return s + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if ci else "")
 
@@ -326,8 +458,37 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
         parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification", [("accuracy", m["exp2"]["accuracy"])]))
         if "confusion" in figs:
             parts.append(f"<img src='{figs['confusion']}' alt='confusion matrix'>")
-    parts.append("<h3>Not in this report yet</h3><p class='note'>The inference-method comparison of Exp. 2, Exp. 6 AOA, "
-                 "the reactivity contour of Exp. 7 and the ∇L curves (docs/report.md).</p>")
+    if m.get("exp2_methods"):
+        w = m.get("windows") or {}
+        parts.append(f"<h3>Exp. 2, inference methods against the training fraction</h3><p class='note'>"
+                     f"{w.get('windows')} windows of ±2 s around the true onsets of {w.get('trials')} anomaly trials "
+                     f"without recovery (per class {e(str(w.get('per_class')))}), thinned to 50 Hz for the sweep; a "
+                     f"seeded stratified 70/30 split per repeat. The paper's 96.15 % is its sHDP-VAR-HMM at ±2 s on its "
+                     f"real data.</p>")
+        if "exp2_methods" in figs:
+            parts.append(f"<img src='{figs['exp2_methods']}' alt='inference methods'>")
+        rows = [(f"{method}, all training windows", pts[-1]["accuracy_pooled"])
+                for method, pts in m["exp2_methods"].items() if pts]
+        parts.append(_table("Exp. 2, accuracy with all training windows (pooled over repeats)", rows))
+    if m.get("exp7"):
+        parts.append("<h3>Exp. 7, classification reactivity</h3><p class='note'>Mean per-class accuracy (the "
+                     "paper's measure) of class models fitted and tested on windows cropped to [-pre, +post] s, "
+                     "stratified folds. The paper: 80-85 % at ±0.5 s, 96.15 % at ±2 s, above 90 % beyond 1 s.</p>")
+        if "exp7" in figs:
+            parts.append(f"<img src='{figs['exp7']}' alt='reactivity contour'>")
+        rows = []
+        for c in m["exp7"]["cells"]:
+            if c["paper"] is None:
+                continue
+            b = c["balanced_accuracy"]
+            ours = {"rate": b, "k": None, "n": c["accuracy"]["n"], "ci95": None,
+                    "paper": c["paper"], "verdict": _verdict(b, None, c["paper"])}
+            rows.append((f"pre {c['pre']} s, post {c['post']} s", ours))
+        if rows:
+            parts.append(_table("Exp. 7 at the paper's marked windows", rows,
+                                "Ours: mean per-class accuracy (no interval: a mean of per-class rates)."))
+    parts.append("<h3>Not in this report yet</h3><p class='note'>Exp. 6 AOA and the ∇L curves "
+                 "(docs/report.md).</p>")
     parts.append(f"<p class='note'>Numbers: metrics.json; configuration and versions: run.json. "
                  f"Written {e(run['finished'])}.</p></body></html>")
     return "\n".join(parts)
@@ -381,6 +542,21 @@ def build_report(seed, out_dir, size="default", workers=2, scheduler=None, skill
     groups = {}
     for (group, _job), rec in zip(planned, results):
         groups.setdefault(group, []).append(rec)
+    # the sweeps: model fits on the windows of the window trials (shared by every sweep job)
+    from .sweeps import shared_windows
+    import hashlib
+    import json as _json
+    shared = shared_windows(groups.get("windows", []))
+    digest = hashlib.sha256(_json.dumps(shared, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    sweep = plan_sweep_jobs(seed, size, digest) if shared["labels"] else []
+    sjobs = [j for _g, j in sweep]
+    s_cached = sum(_load_cached(cache, j) is not None for j in sjobs)
+    say(f"report: {len(sjobs)} model fits of the Exp. 2 / Exp. 7 sweeps on {len(shared['labels'])} windows")
+    s_results, s_info = run_jobs(sjobs, cache, workers=workers, scheduler=scheduler, shared=shared,
+                                 progress=Progress(len(sjobs), "fits", s_cached, stream=progress_stream))
+    for (group, _job), rec in zip(sweep, s_results):
+        groups.setdefault(group, []).append(rec)
+    info = dict(info, sweeps={k: v for k, v in s_info.items()}, windows_digest=digest)
     metrics = report_metrics(groups)
     run = {"schema_version": REPORT_SCHEMA_VERSION, "seed": int(seed), "size": size, "sizes": SIZES[size],
            "command": sys.argv, "scheduler": scheduler, "workers": workers,

@@ -118,6 +118,8 @@ def test_the_cluster_and_the_local_processes_give_the_same_report(on_cluster, lo
     run_l = json.loads((out_l / "run.json").read_text())
     assert run_l["jobs"]["cached"] >= finished_before >= 4         # resumed from the finished trials
     assert run_l["jobs"]["cached"] + run_l["jobs"]["ran"] == run_l["jobs"]["planned"] == run_d["jobs"]["planned"]
+    assert run_d["jobs"]["sweeps"]["executor"].startswith("dask")      # the shared windows scattered to the workers
+    assert run_l["jobs"]["windows_digest"] == run_d["jobs"]["windows_digest"]
     # the one-line summary and the progress with ETA
     assert "report: Exp. 3-6 success" in done.stdout and "mock world" in done.stdout
     assert "ETA" in done.stderr and f"/{run_l['jobs']['planned']} trials" in done.stderr
@@ -138,6 +140,14 @@ def test_the_report_page_and_its_files(local_resumed):
     assert o["paper"] == 96.33 and len(o["ci95"]) == 2 and o["verdict"]
     assert m["exp3"]["perfect"]["total"]["n"] + m["adaptation"]["4a2"]["perfect"]["n"] == o["n"]
     assert set(m["exp1"]["overall"]) >= {"accuracy", "precision", "recall"}
+    # the sweeps: Exp. 7 on the 2 x 2 grid, Exp. 2's four methods at two fractions
+    assert [(c["pre"], c["post"]) for c in m["exp7"]["cells"]] == [(0.5, 0.5), (0.5, 2.0), (2.0, 0.5), (2.0, 2.0)]
+    assert sorted(m["exp2_methods"]) == sorted(["sHDP-VAR-HMM memoVB", "sHDP-HMM-Gauss memoVB", "sHDP-HMM-Gauss VB",
+                                                "HMM-Gauss"])
+    assert m["windows"]["windows"] >= 8 and run["jobs"]["sweeps"]["planned"] == 16
+    for part in ("Exp. 7, classification reactivity", "Exp. 2, inference methods"):
+        assert part in page
+    assert (out / "exp7_contour.png").exists() and (out / "exp2_methods.png").exists()
     # run.json: the exact configuration and versions
     assert run["seed"] == SEED and run["size"] == "quick" and run["sizes"]["exp3"]["trials_per_cell"] == 1
     assert len(run["bundle"]["digest"]) == 64 and run["versions"]["mujoco"] and run["versions"]["numpy"]
