@@ -68,9 +68,28 @@ PAPER_EXP2 = {"accuracy": 96.15}
 
 
 # ---------------------------------------------------------------------- the jobs
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+#: a job argument path inside this checkout is written relative to it: the keys (and so the
+#: cache) do not depend on where the checkout is, and a Dask worker finds the files in its own
+ROOT_PREFIX = "@root/"
+
+
+def portable_path(path):
+    """``@root/<relative>`` for a path inside this checkout, else the absolute path."""
+    path = os.path.abspath(path)
+    rel = os.path.relpath(path, _ROOT)
+    return path if rel.startswith("..") else ROOT_PREFIX + rel
+
+
+def resolve_path(path):
+    """A :func:`portable_path` back to a path on this machine."""
+    return os.path.join(_ROOT, path[len(ROOT_PREFIX):]) if path.startswith(ROOT_PREFIX) else path
+
+
 def exp3_trial(spec, skills_dir, skills_digest, bundle_dir, bundle_digest, critic_seed):
     """Job: one Exp. 3 trial (``recovery_eval``'s spec); the record without its wall time."""
     from .recovery_eval import run_spec
+    skills_dir, bundle_dir = resolve_path(skills_dir), resolve_path(bundle_dir)
     rec = run_spec(spec, skills_dir, bundle_dir, int(critic_seed) + spec["index"], resume_false_alarms=spec["resume"])
     rec["spec"] = spec
     rec.pop("wall_seconds", None)          # the job's time is in run.json, not in its result
@@ -85,6 +104,7 @@ def adaptation_trial(spec, skills_dir, skills_digest, bundle_dir, bundle_digest)
     import shutil
 
     from .adaptation_eval import run_adaptation_spec
+    skills_dir, bundle_dir = resolve_path(skills_dir), resolve_path(bundle_dir)
     name = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
     store = os.path.join(tempfile.gettempdir(), "smach_recovery_jobs", f"store_{name}")
     try:
@@ -101,8 +121,8 @@ def plan_report_jobs(seed, size, skills_dir, bundle_dir):
     from .adaptation_eval import plan_adaptation_trials
 
     sz = SIZES[size]
-    common = {"skills_dir": os.path.abspath(skills_dir), "skills_digest": digest_path(skills_dir),
-              "bundle_dir": os.path.abspath(bundle_dir), "bundle_digest": digest_path(bundle_dir)}
+    common = {"skills_dir": portable_path(skills_dir), "skills_digest": digest_path(skills_dir),
+              "bundle_dir": portable_path(bundle_dir), "bundle_digest": digest_path(bundle_dir)}
     out = []
     for spec in plan_recovery_trials(seed, **sz["exp3"]):
         out.append(("exp3", Job(f"{__name__}:exp3_trial", dict(common, spec=spec, critic_seed=int(seed)),

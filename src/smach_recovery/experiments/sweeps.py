@@ -41,8 +41,10 @@ def window_trial(spec, skills_dir, skills_digest, step=4):
 
     from ..task.runner import quiet_smach
     from .plan import trial_configs
+    from .report import resolve_path
     from .trials import run_trial
 
+    skills_dir = resolve_path(skills_dir)
     logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
     quiet_smach()
     sim_cfg, task_cfg = trial_configs(spec)
