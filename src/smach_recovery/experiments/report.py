@@ -23,8 +23,9 @@ What is in it (mock world, the MuJoCo batch simulator; the paper's figures are i
   0.5-2 s), both fitted on windows of anomaly trials without recovery (:mod:`.sweeps`).
 
 Every rate carries its Wilson 95 % interval from the trial counts, and each table says in words
-where ours is below the paper's figure.  Not in it yet: Exp. 6 AOA and the ∇L curves
-(docs/report.md).
+where ours is below the paper's figure; the page also shows ∇L curves of a nominal and an
+anomalous execution with the threshold and the flag, and the grown task graph of an adaptation
+trial.  Not in it yet: Exp. 6 AOA (docs/report.md).
 
 Sizes: ``quick`` (a smoke run, minutes: one trial per Exp. 3 cell, one Exp. 4a2 trial) and
 ``default`` (Exp. 3 at 20 trials per cell as the paper's cells, Exp. 4-6 at 8 per experiment).
@@ -109,6 +110,9 @@ def adaptation_trial(spec, skills_dir, skills_digest, bundle_dir, bundle_digest)
     store = os.path.join(tempfile.gettempdir(), "smach_recovery_jobs", f"store_{name}")
     try:
         rec = run_adaptation_spec(spec, skills_dir, bundle_dir, store, critic_seed=spec["index"])
+        from ..task.store import GraphStore
+        gs = GraphStore(store)
+        rec["graph"] = gs.load().to_dict() if gs.exists() else None       # the grown graph, for the picture
     finally:
         shutil.rmtree(store, ignore_errors=True)
     rec["spec"] = spec
@@ -130,6 +134,8 @@ def plan_report_jobs(seed, size, skills_dir, bundle_dir):
     for exp in sz["adaptation"]["experiments"]:
         for spec in plan_adaptation_trials(exp, seed, sz["adaptation"]["trials"]):
             out.append((f"exp{exp}", Job(f"{__name__}:adaptation_trial", dict(common, spec=spec), label=spec["name"])))
+    out.append(("curves", Job("smach_recovery.experiments.sweeps:gradient_curves",
+                              dict(common, seed=int(seed), node_id=4), label="gradient_curves")))
     from .plan import plan_trials
     sw = sz["sweeps"]
     for spec in plan_trials(seed, sw["window_trials"], 0):
@@ -236,6 +242,13 @@ def report_metrics(groups):
                 totals[mod][1] += a["trials"]
         m["adaptation"][exp] = rows
     m["overall"] = {mod: _rate(k, n, PAPER_OVERALL[mod]) for mod, (k, n) in totals.items()}
+    if groups.get("curves"):
+        m["gradient_curves"] = groups["curves"][0]
+    grown = [r for g, recs in sorted(groups.items()) if g.startswith("exp") for r in recs
+             if isinstance(r, dict) and r.get("graph") and r.get("success")]
+    if grown:
+        best = max(grown, key=lambda r: (len(r.get("adaptive_nodes") or []), r["name"]))
+        m["grown_graph"] = {"trial": best["name"], "adaptive_nodes": best.get("adaptive_nodes"), "graph": best["graph"]}
     if groups.get("windows") is not None:
         ws = [w for r in groups["windows"] for w in r["windows"]]
         counts = {}
@@ -346,6 +359,36 @@ def figures(m, out_dir):
         _savefig(fig, os.path.join(out_dir, "success.png"))
         plt.close(fig)
         figs["success"] = "success.png"
+    gc = m.get("gradient_curves")
+    if gc and gc.get("nominal") and gc.get("anomalous"):
+        fig, ax = plt.subplots(figsize=(6.4, 3.4))
+        for kind, color in (("nominal", "#3a7"), ("anomalous", "#c33")):
+            c = gc[kind]
+            ax.plot(c["t"], np.maximum(c["grad"], -3 * abs(gc["threshold"])), color=color, lw=1, label=f"{kind} execution")
+            if c.get("flag") is not None:
+                ax.axvline(c["flag"], color=color, ls=":", lw=1)
+                ax.annotate("flag", (c["flag"], gc["threshold"]), color=color, fontsize=8)
+            if c.get("onset") is not None:
+                ax.axvline(c["onset"], color="k", ls="--", lw=0.8)
+                ax.annotate("push", (c["onset"], 0), fontsize=8)
+        ax.axhline(gc["threshold"], color="k", lw=1, label=f"threshold {gc['threshold']:.0f}")
+        ax.set_xlabel(f"s from the start of node {gc['node_id']} (move to box)")
+        ax.set_ylabel("windowed ∇L (clipped)")
+        ax.set_title("Anomaly identification: ∇L, threshold and flag")
+        ax.legend(fontsize=7, loc="lower left")
+        fig.tight_layout()
+        _savefig(fig, os.path.join(out_dir, "gradients.png"))
+        plt.close(fig)
+        figs["gradients"] = "gradients.png"
+    if m.get("grown_graph"):
+        try:
+            from ..task.graph import TaskGraph
+            from ..task.graph_render import render
+            render(TaskGraph.from_dict(m["grown_graph"]["graph"]), os.path.join(out_dir, "graph.png"),
+                   title=f"the grown task graph ({m['grown_graph']['trial']})")
+            figs["graph"] = "graph.png"
+        except Exception as exc:            # noqa: BLE001 -- a missing graphviz costs the picture only
+            figs["graph_error"] = f"{type(exc).__name__}: {exc}"
     if m.get("exp7"):
         cells = m["exp7"]["cells"]
         pres = sorted({c["pre"] for c in cells})
@@ -478,6 +521,18 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
         parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification", [("accuracy", m["exp2"]["accuracy"])]))
         if "confusion" in figs:
             parts.append(f"<img src='{figs['confusion']}' alt='confusion matrix'>")
+    if "gradients" in figs:
+        gc = m["gradient_curves"]
+        parts.append(f"<h3>Anomaly identification: the detector statistic</h3><p class='note'>Node {gc['node_id']}'s "
+                     f"windowed ∇L over a nominal execution and one with a push on the arm (no recovery), its "
+                     f"threshold (the paper's rule, min ∇L − range/2 over the training executions) and the first "
+                     f"flag.</p><img src='{figs['gradients']}' alt='gradient curves'>")
+    if "graph" in figs:
+        g = m["grown_graph"]
+        parts.append(f"<h3>The grown task graph</h3><p class='note'>The learned graph of trial {e(g['trial'])} "
+                     f"(adaptive nodes: {e(', '.join(g['adaptive_nodes'] or []))}): milestones as boxes, nominal "
+                     f"nodes blue, adaptive nodes orange on a dashed edge from their parent.</p>"
+                     f"<img src='{figs['graph']}' alt='task graph'>")
     if m.get("exp2_methods"):
         w = m.get("windows") or {}
         parts.append(f"<h3>Exp. 2, inference methods against the training fraction</h3><p class='note'>"
@@ -507,8 +562,8 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
         if rows:
             parts.append(_table("Exp. 7 at the paper's marked windows", rows,
                                 "Ours: mean per-class accuracy (no interval: a mean of per-class rates)."))
-    parts.append("<h3>Not in this report yet</h3><p class='note'>Exp. 6 AOA and the ∇L curves "
-                 "(docs/report.md).</p>")
+    parts.append("<h3>Not in this report yet</h3><p class='note'>Exp. 6 AOA (an adaptation over an "
+                 "adaptation; docs/recovery.md, \"Still missing\").</p>")
     parts.append(f"<p class='note'>Numbers: metrics.json; configuration and versions: run.json. "
                  f"Written {e(run['finished'])}.</p></body></html>")
     return "\n".join(parts)

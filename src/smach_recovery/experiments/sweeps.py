@@ -21,7 +21,8 @@ arguments; its digest is).
 
 import numpy as np
 
-__all__ = ["METHODS", "MAX_PRE", "MAX_POST", "window_trial", "exp7_cell", "exp2_point", "shared_windows"]
+__all__ = ["METHODS", "MAX_PRE", "MAX_POST", "window_trial", "exp7_cell", "exp2_point", "shared_windows",
+           "gradient_curves"]
 
 MAX_PRE = MAX_POST = 2.0
 #: the paper's comparison of inference methods (Exp. 2): name -> HMM parameters
@@ -160,3 +161,46 @@ def exp2_point(method, fraction, repeat, seed, pre, post, windows_digest, restar
             "accuracy": None if not truth else round(correct / len(truth), 4),
             "macro_f1": None if not f1s else round(float(np.mean(f1s)), 4),
             "train_windows": {k: len(v) for k, v in train.items()}}
+
+
+def gradient_curves(seed, skills_dir, skills_digest, bundle_dir, bundle_digest, node_id=4, points=400):
+    """Job: the detector statistic ∇L of node ``node_id`` over one nominal execution and one with
+    a push (HC) in it, without recovery -- the curves the paper plots with the threshold and the
+    flag.  Returns both curves (time from the node's start, thinned to about ``points`` points),
+    the threshold, the onset and the first flag (s from the node's start, None without one)."""
+    import logging
+
+    from ..introspection.bundle import IntrospectionBundle
+    from ..sim.anomalies import SCENARIOS
+    from ..task.runner import quiet_smach
+    from .plan import trial_configs, trial_seed
+    from .report import resolve_path
+    from .trials import run_trial
+
+    logging.getLogger("smach_recovery").setLevel(logging.CRITICAL)
+    quiet_smach()
+    skills_dir, bundle_dir = resolve_path(skills_dir), resolve_path(bundle_dir)
+    det = IntrospectionBundle.load(bundle_dir).detectors[int(node_id)]
+    cell = SCENARIOS["exp3_wc"].index(("HC", int(node_id)))
+    out = {"node_id": int(node_id), "threshold": float(det.threshold)}
+    for kind, spec in (("nominal", {"kind": "nominal", "scenario_index": -1}),
+                       ("anomalous", {"kind": "anomaly", "scenario_index": cell})):
+        spec = dict(spec, name=f"curve_{kind}", coworker=0, seed=trial_seed(seed, 9, 0), objects=1, index=0,
+                    label=None, node=None, stop_after=3.0 if kind == "anomalous" else None)
+        sim_cfg, task_cfg = trial_configs(spec)
+        rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], 1, stop_after=spec["stop_after"])
+        idx = np.flatnonzero(rec.tags == int(node_id))
+        if not len(idx):
+            out[kind] = None
+            continue
+        gaps = np.flatnonzero(np.diff(idx) > 1)
+        idx = idx[: gaps[0] + 1] if len(gaps) else idx          # the node's first execution
+        grads, flag = det.run(rec.X[idx])
+        t = rec.t[idx] - rec.t[idx[0]]
+        keep = np.unique(np.linspace(0, len(t) - 1, min(points, len(t))).astype(int))
+        onset = next((float(a["onset"]) - float(rec.t[idx[0]]) for a in rec.anomalies
+                      if int(a.get("node_id") or 0) == int(node_id)), None)
+        out[kind] = {"t": np.round(t[keep], 4).tolist(), "grad": np.round(np.nan_to_num(grads[keep], nan=0.0), 3).tolist(),
+                     "flag": None if flag is None else round(float(t[flag]), 4),
+                     "onset": None if onset is None else round(onset, 4)}
+    return out

@@ -148,6 +148,12 @@ def test_the_report_page_and_its_files(local_resumed):
     for part in ("Exp. 7, classification reactivity", "Exp. 2, inference methods"):
         assert part in page
     assert (out / "exp7_contour.png").exists() and (out / "exp2_methods.png").exists()
+    # the ∇L curves: the push is flagged after its onset, the nominal execution is not flagged
+    gc = m["gradient_curves"]
+    assert gc["nominal"]["flag"] is None and gc["anomalous"]["flag"] >= gc["anomalous"]["onset"]
+    assert min(gc["nominal"]["grad"]) > gc["threshold"] > min(gc["anomalous"]["grad"])
+    assert m["grown_graph"]["adaptive_nodes"] == ["nominal_node_4_anomaly_type_WC"]
+    assert (out / "gradients.png").exists() and (out / "graph.png").exists() and "The grown task graph" in page
     # run.json: the exact configuration and versions
     assert run["seed"] == SEED and run["size"] == "quick" and run["sizes"]["exp3"]["trials_per_cell"] == 1
     assert len(run["bundle"]["digest"]) == 64 and run["versions"]["mujoco"] and run["versions"]["numpy"]
