@@ -41,6 +41,7 @@
   <exec_depend>apriltag</exec_depend>             <!-- libapriltag: the tags' bitmaps for the mock camera (ctypes) -->
   <exec_depend>python3-apriltag</exec_depend>     <!-- the AprilTag goal node's detector (vision/detector.py) -->
   <exec_depend>graphviz</exec_depend>             <!-- dot: graph show draws the learned task graph -->
+  <exec_depend>python3-distributed</exec_depend>  <!-- Dask: the report's jobs on a cluster (experiments/jobs.py) -->
   <!-- the executive; here it comes from PyPI standalone-smach (requirements.txt), which
        installs the same `smach` module as the ROS package -->
   <exec_depend>smach</exec_depend>

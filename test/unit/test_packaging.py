@@ -41,6 +41,7 @@ DEPENDENCY_KEYS = {
     "mujoco": None,                 # PyPI; the mock Baxter's physics
     "cv2": "python3-opencv",
     "apriltag": "python3-apriltag",   # the AprilTag goal node's detector
+    "distributed": "python3-distributed",   # the report's Dask scale-out (experiments/jobs.py)
 }
 # requirements.txt names of the PyPI-only modules
 PYPI_NAMES = {"movement_primitives": "movement-primitives", "hmmlearn": "hmmlearn", "mujoco": "mujoco"}
