@@ -8,7 +8,7 @@ import actionlib
 import rospy
 
 from smach_recovery.msg import (EndpointState, FollowCartesianTrajectoryAction,
-                                FollowCartesianTrajectoryGoal, SkillTag)
+                                FollowCartesianTrajectoryGoal, GripperState, SkillTag)
 from smach_recovery.srv import GripperCommand
 
 from ..task.interfaces import ABORTED, PREEMPTED, SUCCEEDED, GripperResult, TrajectoryResult
@@ -37,6 +37,8 @@ class RosRobot:
         self._tag_stamp = rospy.Time(0)
         self._tag_pub = rospy.Publisher(names.SKILL_TAG, SkillTag, queue_size=10, latch=True)
         self._sub = rospy.Subscriber(names.ENDPOINT_STATE, EndpointState, self._on_state, queue_size=1)
+        self._grip = None                      # the newest GripperState: (stamp s, width, gripping)
+        self._grip_sub = rospy.Subscriber(names.GRIPPER_STATE, GripperState, self._on_grip, queue_size=1)
         self._action = actionlib.SimpleActionClient(names.TRAJECTORY_ACTION, FollowCartesianTrajectoryAction)
         if not self._action.wait_for_server(rospy.Duration(connect_timeout)):
             raise RuntimeError(f"trajectory action {names.TRAJECTORY_ACTION} not available after {connect_timeout} s")
@@ -53,6 +55,19 @@ class RosRobot:
         with self._lock:
             self._pose = pose
             self._robot_stamp = max(self._robot_stamp, msg.header.stamp)
+
+    def _on_grip(self, msg):
+        with self._lock:
+            self._grip = (msg.header.stamp.to_sec(), float(msg.width), bool(msg.gripping))
+
+    def gripper_state(self, max_age=1.0):
+        """The newest gripper state as ``GripperResult(width, gripping)``, or None when none
+        arrived within ``max_age`` s of the robot's clock (the empty-hand check then skips)."""
+        with self._lock:
+            grip, now = self._grip, self._robot_stamp.to_sec()
+        if grip is None or (now > 0 and now - grip[0] > max_age):
+            return None
+        return GripperResult(grip[1], grip[2], "")
 
     def current_pose(self):
         with self._lock:

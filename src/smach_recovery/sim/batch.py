@@ -161,6 +161,11 @@ class SimRobot:
         msg = "" if not st.moving else "gripper still moving at timeout"
         return GripperResult(width=st.width, gripping=st.gripping, message=msg)
 
+    def gripper_state(self):
+        """The fingers now: ``GripperResult(width, gripping)`` (gripping: stopped on an object)."""
+        st = self.sim.gripper_state()
+        return GripperResult(width=st.width, gripping=st.gripping, message="")
+
     def set_active_tag(self, tag):
         tag = int(tag)
         if tag != self.active_tag:

@@ -14,6 +14,10 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    rounds without it are a loop that is not converging); a resumed false alarm is not a round, but
    more than ``max_resumes_in_a_row`` of them without any node reaching its milestone halt too;
 3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
+   Before ``reenact`` / ``adapt`` / ``resume`` into a node that carries the object (the lift,
+   move-to-box, place) the gripper is asked (``robot.gripper_state()``, with ``check_grip``):
+   closed on nothing -- a slip or a removal the label missed -- means the object is picked again
+   (the pick node; an object that fell into the box counts as packed).
    ``reenact`` / ``adapt`` go to the target node (which then starts from where the arm stopped,
    its goal from the goal rules now; a grasping node re-opens the gripper first), ``resume``
    goes back to the same node toward the same goal (a false alarm; its window is handed to
@@ -96,6 +100,7 @@ class RecoveryRuntime:
     on_event: Optional[Callable[[dict], None]] = None
     teaching: object = None               # task.adaptation.Teaching, or None: ``teach`` halts
     asking: Optional[Callable[[dict], dict]] = None   # the operator: question -> answer, or None: ``ask`` halts
+    check_grip: bool = True               # re-pick instead of re-running a node that needs the object with an empty hand
     logger: logging.Logger = _log
 
     def __post_init__(self):
@@ -243,8 +248,51 @@ class AnomalyHandling(smach.State):
         ctx.reenacting.add(self.graph.start)
         return self.graph.start
 
+    #: goal rules of the nodes that carry the object (after the grasp, before the release)
+    HOLDING_RULES = ("post_pick", "box", "place")
+
+    def _empty_hand(self, ctx, target, rec):
+        """The node ``target`` needs the object in the hand and the gripper says it closed on
+        nothing (a slip or a removal the labels missed): the name of the node that picks it
+        again, else None."""
+        spec = self.graph.nodes.get(target)
+        robot = self.runtime.robot
+        if (not rec.check_grip or spec is None or spec.goal_rule not in self.HOLDING_RULES
+                or ctx.current_object is None or not hasattr(robot, "gripper_state")):
+            return None
+        try:
+            state = robot.gripper_state()
+        except SmachRecoveryError as exc:
+            rec.logger.warning("recovery: no gripper state (%s): going on without the empty-hand check", exc)
+            return None
+        if state is None or state.gripping:
+            return None
+        picks = [s for s in self.graph.nodes.values() if s.kind == "nominal" and s.goal_rule == "pick"]
+        return min(picks, key=lambda s: s.node_id).name if picks else None
+
     def _dispatch(self, ctx, anomaly, flag, c, d, label, rec):
         node = anomaly["node"]
+        if d.action in ("resume", "reenact", "adapt"):
+            repick = self._empty_hand(ctx, d.target, rec)
+            if repick is not None:
+                event = ctx.recoveries[-1]
+                event["empty_hand"] = True
+                event["reason"] = (f"{event.get('reason') or d.reason}; the gripper holds nothing and '{d.target}' "
+                                   f"needs the object: pick it again from {repick}")
+                event["decision"], event["target"] = "reenact", repick
+                rec.logger.warning("recovery: %s", event["reason"])
+                fell_in = self._fell_into_box(ctx, repick)
+                if fell_in is not None:
+                    return fell_in
+                if d.action == "resume":
+                    ctx.rounds_this_object += 1          # not a false alarm after all: a recovery round
+                    ctx.resumes_in_a_row = 0
+                ctx.unresolved[node] = label
+                ctx.resume.pop(repick, None)
+                ctx.reenacting.add(repick)
+                if ctx.released_by is not None and ctx.released_by != repick:
+                    ctx.released_by = None
+                return repick
         if d.action == "resume":
             # a false alarm is not a recovery round (the cap on those counts recoveries that do
             # not converge); a robot that keeps resuming without a milestone stops all the same

@@ -284,3 +284,29 @@ def test_ask_without_an_operator_or_with_a_bad_answer_halts_with_the_reason():
                               asking=lambda q: {"target_behavior": 9})
     assert sm.execute(ud) == TASK_FAILED
     assert "the answer was not taken" in ctx.error and "one of [1, 2, 3, 4]" in ctx.error
+
+
+def test_an_empty_hand_is_picked_again_instead_of_re_running_a_node_that_carries_the_object():
+    from smach_recovery.task.interfaces import GripperResult
+
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], ["HC"])
+    closes = []                                     # the object slips out unseen after the first pick
+    robot.gripper_state = lambda: GripperResult(0.0, len(closes) != 1, "")
+    real_set = robot.robot.set_gripper
+
+    def set_gripper(width, timeout=None):
+        if width <= 0.01:
+            closes.append(width)
+        return real_set(width, timeout)
+    robot.robot.set_gripper = set_gripper
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    (event,) = ctx.recoveries
+    assert event["empty_hand"] and (event["decision"], event["target"]) == ("reenact", "pre_pick_to_pick")
+    assert "the gripper holds nothing" in event["reason"]
+    assert [h.node_id for h in ctx.history] == [1, 2, 3, 4, 2, 3, 4, 5]
+    # with the check off, the flagged node is re-run as the critic said
+    sm, ud, ctx, robot, runtime, _ = machine([(4, 0)], ["HC"])
+    robot.gripper_state = lambda: GripperResult(0.0, False, "")
+    runtime.recovery.check_grip = False
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert ctx.recoveries[0]["target"] == "move_to_box" and not ctx.recoveries[0].get("empty_hand")
