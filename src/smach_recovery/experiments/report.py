@@ -66,6 +66,8 @@ PAPER_OVERALL = {"perfect": 96.33, "imperfect": 88.33}
 #: the paper's anomaly identification (Exp. 1, %, overall) and classification (Exp. 2, % accuracy)
 PAPER_EXP1 = {"accuracy": 93.09, "precision": 94.09, "recall": 97.98}
 PAPER_EXP2 = {"accuracy": 96.15}
+#: node ids of the nominal kitting graph (1-5); larger ids are adaptive nodes
+NOMINAL_NODES = 5
 
 
 # ---------------------------------------------------------------------- the jobs
@@ -225,12 +227,23 @@ def report_metrics(groups):
         m["exp2"] = {"accuracy": _rate(cls["correct"], cls["n"], PAPER_EXP2["accuracy"]),
                      "confusion": cls["confusion"]}
         m["exp3_nominal"] = {k: e3[k] for k in ("nominal_resume", "nominal_noresume") if k in e3}
-    from .adaptation_eval import ADAPTATION_EXPERIMENTS
+    from .adaptation_eval import ADAPTATION_EXPERIMENTS, planned_anomalies_happened
+    from .recovery_eval import _inside_metrics
     for group, recs in sorted(groups.items()):
         if not recs or not group.startswith("exp") or group[3:] not in ADAPTATION_EXPERIMENTS:
             continue
         exp = group[3:]
         am = adaptation_metrics(recs, exp)
+        # Exp. 1 on the adaptive nodes (ids past the nominal graph's) of the trials that ran, per
+        # modality: every execution of them scored like a nominal node's
+        for mod in sorted({r["modality"] for r in recs}):
+            ran = [r for r in recs if r["modality"] == mod and planned_anomalies_happened(r)]
+            if not ran:
+                continue
+            per_node = _inside_metrics(ran)["identification"]["per_node"]
+            c = {k: sum(v.get(k, 0) for n, v in per_node.items() if int(n) > NOMINAL_NODES) for k in ("TP", "FP", "FN", "TN")}
+            if sum(c.values()) and m["exp1"] is not None:
+                m["exp1"].setdefault("adaptive", {})[f"{exp} {mod}"] = _ad(c)
         rows = {}
         for mod, a in am.items():
             rows[mod] = dict(_rate(a["succeeded"], a["trials"], a["paper_rate"]),
@@ -518,6 +531,12 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
                             [("accuracy", o["accuracy"]), ("precision", o["precision"]), ("recall", o["recall"])]
                             + [(f"node {n} accuracy", c["accuracy"]) for n, c in m["exp1"]["per_node"].items()],
                             "Every node execution of the runs, re-enactments included; the paper's figure is its overall one."))
+        if m["exp1"].get("adaptive"):
+            parts.append(_table("Exp. 1 on adaptive nodes (the Exp. 4-6 runs; 6roa: the paper's ROA)",
+                                [(f"{k}: accuracy", v["accuracy"]) for k, v in m["exp1"]["adaptive"].items()]
+                                + [(f"{k}: precision", v["precision"]) for k, v in m["exp1"]["adaptive"].items()],
+                                "Every execution of an adaptive node: flagged with a true anomaly in it (TP), "
+                                "flagged without (FP), not flagged with one (FN), neither (TN)."))
         parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification", [("accuracy", m["exp2"]["accuracy"])]))
         if "confusion" in figs:
             parts.append(f"<img src='{figs['confusion']}' alt='confusion matrix'>")
