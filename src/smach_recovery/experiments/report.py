@@ -332,6 +332,14 @@ def _savefig(fig, path):
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _finish(fig, plt, out_dir, name, figs, key):
+    """Lay out, write (atomically) and close ``fig``; note it in ``figs[key]``."""
+    fig.tight_layout()
+    _savefig(fig, os.path.join(out_dir, name))
+    plt.close(fig)
+    figs[key] = name
+
+
 def figures(m, out_dir):
     import matplotlib
     matplotlib.use("Agg")
@@ -368,10 +376,7 @@ def figures(m, out_dir):
         ax.set_ylabel("success %")
         ax.set_title("Recovery success, mock world (95 % intervals) vs the paper")
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        fig.tight_layout()
-        _savefig(fig, os.path.join(out_dir, "success.png"))
-        plt.close(fig)
-        figs["success"] = "success.png"
+        _finish(fig, plt, out_dir, "success.png", figs, "success")
     gc = m.get("gradient_curves")
     if gc and gc.get("nominal") and gc.get("anomalous"):
         fig, ax = plt.subplots(figsize=(6.4, 3.4))
@@ -389,10 +394,7 @@ def figures(m, out_dir):
         ax.set_ylabel("windowed ∇L (clipped)")
         ax.set_title("Anomaly identification: ∇L, threshold and flag")
         ax.legend(fontsize=7, loc="lower left")
-        fig.tight_layout()
-        _savefig(fig, os.path.join(out_dir, "gradients.png"))
-        plt.close(fig)
-        figs["gradients"] = "gradients.png"
+        _finish(fig, plt, out_dir, "gradients.png", figs, "gradients")
     if m.get("grown_graph"):
         try:
             from ..task.graph import TaskGraph
@@ -421,10 +423,7 @@ def figures(m, out_dir):
         ax.set_xlabel("pre-window (s)")
         ax.set_ylabel("post-window (s)")
         ax.set_title("Exp. 7: classification reactivity")
-        fig.tight_layout()
-        _savefig(fig, os.path.join(out_dir, "exp7_contour.png"))
-        plt.close(fig)
-        figs["exp7"] = "exp7_contour.png"
+        _finish(fig, plt, out_dir, "exp7_contour.png", figs, "exp7")
     if m.get("exp2_methods"):
         fig, ax = plt.subplots(figsize=(5.6, 3.6))
         for method, pts in m["exp2_methods"].items():
@@ -437,10 +436,7 @@ def figures(m, out_dir):
         ax.set_ylim(0, 105)
         ax.set_title("Exp. 2: inference methods")
         ax.legend(fontsize=7, loc="lower right")
-        fig.tight_layout()
-        _savefig(fig, os.path.join(out_dir, "exp2_methods.png"))
-        plt.close(fig)
-        figs["exp2_methods"] = "exp2_methods.png"
+        _finish(fig, plt, out_dir, "exp2_methods.png", figs, "exp2_methods")
     if m["exp2"] and m["exp2"]["confusion"]:
         pairs = m["exp2"]["confusion"]
         labels = sorted({k.split("->")[0] for k in pairs} | {k.split("->")[1] for k in pairs})
@@ -460,10 +456,7 @@ def figures(m, out_dir):
         ax.set_xlabel("classifier")
         ax.set_ylabel("true")
         ax.set_title("Exp. 2 inside the runs")
-        fig.tight_layout()
-        _savefig(fig, os.path.join(out_dir, "confusion.png"))
-        plt.close(fig)
-        figs["confusion"] = "confusion.png"
+        _finish(fig, plt, out_dir, "confusion.png", figs, "confusion")
     return figs
 
 
