@@ -224,7 +224,18 @@ def report_metrics(groups):
         m["exp1"] = {"modality": "imperfect" if "imperfect" in e3["modalities"] else "perfect",
                      "overall": _ad(ident), "per_node": {n: _ad(c) for n, c in ident["per_node"].items()}}
         cls = inside["classification"]
+        mod = m["exp1"]["modality"]
+        per_node = {}
+        for r in groups["exp3"]:
+            if r["modality"] != mod:
+                continue
+            for e in r["recoveries"]:
+                if e.get("true_label") and e.get("classifier_label"):
+                    c = per_node.setdefault(str(e["node_id"]), [0, 0])
+                    c[0] += int(e["classifier_label"] == e["true_label"])
+                    c[1] += 1
         m["exp2"] = {"accuracy": _rate(cls["correct"], cls["n"], PAPER_EXP2["accuracy"]),
+                     "per_node": {n: _rate(k, t, PAPER_EXP2["accuracy"]) for n, (k, t) in sorted(per_node.items())},
                      "confusion": cls["confusion"]}
         m["exp3_nominal"] = {k: e3[k] for k in ("nominal_resume", "nominal_noresume") if k in e3}
     from .adaptation_eval import ADAPTATION_EXPERIMENTS, planned_anomalies_happened
@@ -530,7 +541,10 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
                                 + [(f"{k}: precision", v["precision"]) for k, v in m["exp1"]["adaptive"].items()],
                                 "Every execution of an adaptive node: flagged with a true anomaly in it (TP), "
                                 "flagged without (FP), not flagged with one (FN), neither (TN)."))
-        parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification", [("accuracy", m["exp2"]["accuracy"])]))
+        parts.append(_table("Exp. 2 inside the Exp. 3 runs, anomaly classification",
+                            [("accuracy", m["exp2"]["accuracy"])]
+                            + [(f"node {n}", c) for n, c in m["exp2"].get("per_node", {}).items()],
+                            "Every flag with a true anomaly behind it, the classifier's label against the truth."))
         if "confusion" in figs:
             parts.append(f"<img src='{figs['confusion']}' alt='confusion matrix'>")
     if "gradients" in figs:

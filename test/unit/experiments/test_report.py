@@ -141,6 +141,7 @@ def test_the_report_page_and_its_files(local_resumed):
     assert m["exp3"]["perfect"]["total"]["n"] + m["adaptation"]["4a2"]["perfect"]["n"] == o["n"]
     assert set(m["exp1"]["overall"]) >= {"accuracy", "precision", "recall"}
     assert sorted(m["exp1"]["adaptive"]) == ["4a2 imperfect", "4a2 perfect"]     # Exp. 1 on the adaptive node
+    assert sum(c["n"] for c in m["exp2"]["per_node"].values()) == m["exp2"]["accuracy"]["n"]
     # the sweeps: Exp. 7 on the 2 x 2 grid, Exp. 2's four methods at two fractions
     assert [(c["pre"], c["post"]) for c in m["exp7"]["cells"]] == [(0.5, 0.5), (0.5, 2.0), (2.0, 0.5), (2.0, 2.0)]
     assert sorted(m["exp2_methods"]) == sorted(["sHDP-VAR-HMM memoVB", "sHDP-HMM-Gauss memoVB", "sHDP-HMM-Gauss VB",
