@@ -51,7 +51,11 @@ def window_trial(spec, skills_dir, skills_digest, step=4):
     sim_cfg, task_cfg = trial_configs(spec)
     rec = run_trial(sim_cfg, task_cfg, skills_dir, spec["name"], spec["objects"], stop_after=spec["stop_after"],
                     feature_rate=spec.get("feature_rate"))
-    rate = float(rec.summary.get("feature_rate") or spec.get("feature_rate") or 200.0)
+    rate = rec.summary.get("feature_rate") or spec.get("feature_rate")
+    if not rate:
+        from ..introspection.settings import load_settings
+        rate = load_settings().features.rate
+    rate = float(rate)
     out = []
     for a in rec.anomalies:
         t0 = float(a["onset"])
