@@ -47,7 +47,8 @@ def main():
             spec = dict(spec, entries=[["WC", 4, 0], ["WC", 4, 1], list(push)])
         t0 = time.perf_counter()
         own_before = os.path.exists(os.path.join(store, "detectors", "node_6.json"))
-        rec = run_adaptation_spec(spec, skills, bundle, store, critic_seed=spec["index"], keep_store=True)
+        rec = run_adaptation_spec(spec, skills, bundle, store, critic_seed=spec["index"], keep_store=True,
+                                  adaptive_own_detectors=True)
         adaptive = {6}
         execs = sum(1 for e in rec["executions"] if e[0] in adaptive)
         flags = [f for f in rec["flags"] if int(f["node_id"]) in adaptive]

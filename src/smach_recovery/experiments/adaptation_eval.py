@@ -126,7 +126,8 @@ def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfec
     return specs
 
 
-def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0, keep_store=False):
+def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0, keep_store=False,
+                        adaptive_own_detectors=False):
     """One trial of ``spec`` in this process, quietly, learning into ``store_dir`` (emptied first,
     unless ``keep_store``: a robot that goes on with what it learned in earlier trials)."""
     import logging
@@ -151,7 +152,7 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0, 
     return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],
                               load_recovery_settings(), spec["name"], objects_total=spec["objects"],
                               critic_seed=critic_seed, sim_limit=150.0 + 60.0 * spec["objects"],
-                              store_dir=store_dir, teach=True)
+                              store_dir=store_dir, teach=True, adaptive_own_detectors=adaptive_own_detectors)
 
 
 def planned_anomalies_happened(record):

@@ -41,7 +41,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=4,
                        hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
                        store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5,
-                       adaptive_own_detectors=True):
+                       adaptive_own_detectors=False):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.
 
     ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
@@ -53,7 +53,8 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     (:class:`~smach_recovery.sim.operator.ScriptedOperator`) and the learned adaptive node runs;
     ``store_dir``: the learned graph's :class:`~smach_recovery.task.store.GraphStore` (read at
     start: a robot keeps what it learned; written by teaching).  The dict gains ``teachings``
-    and ``graph_revisions``.  ``adaptive_own_detectors`` (with a store): adaptive nodes collect
+    and ``graph_revisions``.  ``adaptive_own_detectors`` (with a store; off by default -- measured
+    worse, docs/recovery.md): adaptive nodes collect
     their nominal executions into the store and get a detector of their own after 7
     (:mod:`~smach_recovery.introspection.adaptive_detectors`); the dict gains
     ``adaptive_detectors`` (fits in this run) and ``adaptive_detectors_in_use``."""

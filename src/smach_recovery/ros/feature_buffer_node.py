@@ -24,9 +24,11 @@ overrides its value.
 ~models_dir : str, default ""          an introspection bundle: run each node's forward-gradient
                                        detector on the rows and publish flags (none: buffer only)
 ~store_dir : str, default ""           the learned task graph's store: adaptive nodes taught into it get
-                                       their conservative detectors (checked once a second); their nominal
-                                       executions are kept there and after 7 the node's own detector is
-                                       fitted (in a background thread) and used (introspection.adaptive_detectors)
+                                       their conservative detectors (checked once a second)
+~own_adaptive_detectors : bool, default false   with ~store_dir: keep adaptive nodes' nominal executions
+                                       there and after 7 fit and use the node's own detector (in a
+                                       background thread; introspection.adaptive_detectors) -- off: measured
+                                       worse than the conservative detector (docs/recovery.md)
 
 Subscribes
 ----------
@@ -324,8 +326,8 @@ class FeatureBufferNode:
         self.collector = ExecutionCollector(
             lambda n: n in self.adaptive_ids and n not in self.trainer.trained and n not in fitting, on_execution)
 
-    def spin(self, store=None):
-        if store is not None and self.bundle is not None:
+    def spin(self, store=None, own_adaptive_detectors=False):
+        if store is not None and self.bundle is not None and own_adaptive_detectors:
             self.watch_adaptive_executions(store)
         next_check = 0.0
         while not rospy.is_shutdown():
@@ -381,4 +383,4 @@ def main():
     except (SmachRecoveryError, ValueError) as exc:
         rospy.logfatal("feature_buffer: bad configuration: %s", exc)
         raise SystemExit(2)
-    node.spin(store)
+    node.spin(store, own_adaptive_detectors=bool(rospy.get_param("~own_adaptive_detectors", False)))
