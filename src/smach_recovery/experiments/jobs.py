@@ -187,7 +187,7 @@ def _store(cache_dir, job, result, seconds, where):
 
 
 def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jobs", connect_timeout=30.0,
-             shared=None):
+             shared=None, stream=None):
     """The results of ``jobs`` (a list, in its order), from ``cache_dir`` or run (module docs).
 
     Returns ``(results, info)``: ``info`` holds planned / cached / ran counts, the executor and
@@ -209,7 +209,7 @@ def run_jobs(jobs, cache_dir, workers=2, scheduler=None, progress=None, what="jo
             by_key[job.key] = [i]
             todo.append(job)
     cached = sum(r is not None for r in results)
-    prog = progress if progress is not None else Progress(len(jobs), what, cached)
+    prog = progress if progress is not None else Progress(len(jobs), what, cached, stream=stream)
     prog.start()
 
     def finished(job, result, secs, where):

@@ -621,8 +621,6 @@ def _git(root):
 def build_report(seed, out_dir, size="default", workers=2, scheduler=None, skills_dir=None, bundle_dir=None,
                  say=print, progress_stream=None):
     """Run (or reuse) every job and write the report; returns ``(metrics, run)``."""
-    from .jobs import Progress
-
     if size not in SIZES:
         raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
@@ -635,11 +633,8 @@ def build_report(seed, out_dir, size="default", workers=2, scheduler=None, skill
     say(f"report: {len(planned)} trials ({size}), seed {seed}, "
         f"{'Dask ' + scheduler if scheduler else str(workers) + ' local process(es)'}")
     jobs = [j for _g, j in planned]
-    from .jobs import _load_cached
     cache = os.path.join(out_dir, "jobs")
-    cached = sum(_load_cached(cache, j) is not None for j in jobs) if os.path.isdir(cache) else 0
-    prog = Progress(len(jobs), "trials", cached, stream=progress_stream)
-    results, info = run_jobs(jobs, cache, workers=workers, scheduler=scheduler, progress=prog)
+    results, info = run_jobs(jobs, cache, workers=workers, scheduler=scheduler, what="trials", stream=progress_stream)
     groups = {}
     for (group, _job), rec in zip(planned, results):
         groups.setdefault(group, []).append(rec)
@@ -651,10 +646,9 @@ def build_report(seed, out_dir, size="default", workers=2, scheduler=None, skill
     digest = hashlib.sha256(_json.dumps(shared, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     sweep = plan_sweep_jobs(seed, size, digest) if shared["labels"] else []
     sjobs = [j for _g, j in sweep]
-    s_cached = sum(_load_cached(cache, j) is not None for j in sjobs)
     say(f"report: {len(sjobs)} model fits of the Exp. 2 / Exp. 7 sweeps on {len(shared['labels'])} windows")
     s_results, s_info = run_jobs(sjobs, cache, workers=workers, scheduler=scheduler, shared=shared,
-                                 progress=Progress(len(sjobs), "fits", s_cached, stream=progress_stream))
+                                 what="fits", stream=progress_stream)
     for (group, _job), rec in zip(sweep, s_results):
         groups.setdefault(group, []).append(rec)
     info = dict(info, sweeps={k: v for k, v in s_info.items()}, windows_digest=digest)
