@@ -39,14 +39,15 @@ def add_parser(sub):
     q.add_argument("--world-config", default=None)
     q.add_argument("--task-config", default=None)
     r = s.add_parser("recovery", help="re-enactment success with the recovery loop (paper Exp. 3) on batch trials")
-    r.add_argument("--exp", choices=["3", "4a1", "4a2", "4b", "4c", "5", "6roa", "all"], required=True,
+    r.add_argument("--exp", choices=["3", "4a1", "4a2", "4b", "4c", "5", "6roa", "6aoa", "all"], required=True,
                    help="the paper's experiment: 3 re-enactment of accidental anomalies; adaptation to persistent "
                         "anomalies, the scripted operator teaching inside each trial: 4a1 a tool collision at pick "
                         "(a neighbour too close), 4a2 a wall collision at move-to-box (a raised flap), 4b both, 4c "
                         "both and a tool collision at place (the slot taken); 5 re-enactments and adaptations "
-                        "in one run; 6roa a push during an adaptive node; all: each of them into OUT/exp<name>, and "
+                        "in one run; 6roa a push during an adaptive node; 6aoa a second neighbour where the adaptive pick's "
+                        "turned fingers descend (an adaptation over an adaptation, taught as a sideways slide); all: each of them into OUT/exp<name>, and "
                         "the success by counts over Exp. 3-6 beside the paper's (OUT/summary.json)")
-    r.add_argument("--trials", type=int, default=8, help="--exp 4a1 ... 6roa: trials per modality (default 8)")
+    r.add_argument("--trials", type=int, default=8, help="--exp 4a1 ... 6aoa: trials per modality (default 8)")
     r.add_argument("--seed", type=int, required=True, help="root seed (world seeds, the critic's draws)")
     r.add_argument("--out", required=True, help="output directory (metrics.json; trials cached in OUT/trials)")
     r.add_argument("--trials-per-cell", type=int, default=8,

@@ -70,10 +70,24 @@ __all__ = ["plan_adaptation_trials", "evaluate_adaptation", "adaptation_metrics"
 PAPER_EXP4 = {"4a1": {"perfect": 90.0, "imperfect": 95.0}, "average": {"perfect": 85.0, "imperfect": 77.5},
               # Exp. 5 (re-enactment and adaptation in one run) and Exp. 6 ROA (re-enactment over an
               # adaptation), as the paper's text gives them
-              "5": {"perfect": 90.0, "imperfect": 80.0}, "6roa": {"perfect": 100.0, "imperfect": 70.0}}
+              "5": {"perfect": 90.0, "imperfect": 80.0}, "6roa": {"perfect": 100.0, "imperfect": 70.0},
+              "6aoa": {"perfect": 80.0, "imperfect": 90.0}}
 _TC_AT_PICK = (("TC", 2, 0), ("TC", 2, 3), ("TC", 2, 4))
 _WC_AT_BOX = (("WC", 4, 0), ("WC", 4, 3), ("WC", 4, 4))
 _TC_AT_PLACE = (("TC", 5, 0), ("TC", 5, 3), ("TC", 5, 4))
+# Exp. 6 AOA: the first object's pick runs visits 0-2 (taught: node 6), then 3-4 (each time on to
+# node 6, whose TC is re-enacted twice and taught: node 7); the second object's pick is visit 5
+# (6 after a misread label).  The neighbours stand on the same side of the grasp both times (the
+# taught slide comes in from the free side: the paper's Exp. 6 spatial relations, kept); the
+# second stands where the turned open finger descends, its edge on the finger's centre line at
+# the grasp (so fingers held just open enough pass it) and lower than the palm at the grasp.  Once the robot
+# holds the object the co-worker takes both back (they are not the robot's to pack).
+_TC_AT_PICK_AOA = tuple(("TC", 2, v, {"side": 1, "cleared_after_pick": True}) for v in (0, 5, 6))
+_TC_AT_TURNED_PICK = tuple(("TC", 6, v, {"side": 1, "overlap": 0.0, "below_palm": True, "at": 0.45,
+                                         "at_grasp": True, "cleared_after_pick": True}) for v in (0, 3, 4))
+#: Exp. 6 AOA's objects: the slim bottles, whose width leaves the narrowed fingers room beside
+#: the second neighbour (the co-worker puts these two in the bin and keeps the others at hand)
+AOA_OBJECTS = ("water_bottle", "spray_bottle")
 #: experiments this module runs: name -> (anomaly entries (kind, node, visit), objects, anomaly settings)
 ADAPTATION_EXPERIMENTS = {
     # a neighbour so close that a finger lands on it, left standing: every pick descent meets it
@@ -92,6 +106,10 @@ ADAPTATION_EXPERIMENTS = {
     # second object is carried over the flap by the adaptive node (node 6 run 1; a push this
     # hard often knocks it out of the fingers: an OS), which the inherited policies re-enact
     "6roa": (_WC_AT_BOX + (("HC", 6, 1, {"link": "held_object", "force": 30.0, "duration": 0.3}),), 2, {}),
+    # paper Exp. 6 AOA, "@2TC-AD1, @2TC-AD2": 4a1's neighbour, and a second one where the turned
+    # fingers of the adaptive pick (node 6) descend, both left standing: node 6's TC persists
+    # and is taught as node 7 (a sideways slide); the second object meets both again
+    "6aoa": (_TC_AT_PICK_AOA + _TC_AT_TURNED_PICK, 2, {"tc_transient": False}),
 }
 SCHEMA_VERSION = 1
 
@@ -118,7 +136,9 @@ def plan_adaptation_trials(exp, seed, trials=8, modalities=("perfect", "imperfec
         if settings:
             base["anomalies"] = dict(settings)
         transient = settings.get("tc_transient", True)
-        if any(e[0] == "TC" and e[1] == 2 and (e[3] if len(e) > 3 else {}).get("stays", not transient)
+        if exp == "6aoa":
+            base["world_objects"] = "aoa"           # the slim bottles; the rest stand in the way
+        elif any(e[0] == "TC" and e[1] == 2 and (e[3] if len(e) > 3 else {}).get("stays", not transient)
                for e in entries):
             base["world_objects"] = "turnable"      # a persistent TC at pick: see turnable_objects
         for m in modalities:
@@ -147,6 +167,8 @@ def run_adaptation_spec(spec, skills_dir, bundle_dir, store_dir, critic_seed=0, 
         # only objects the taught wrist turn can grasp the other way are in the cell
         keep = set(turnable_objects(sim_cfg))
         sim_cfg = dataclasses.replace(sim_cfg, objects=tuple(o for o in sim_cfg.objects if o.name in keep))
+    elif spec.get("world_objects") == "aoa":
+        sim_cfg = dataclasses.replace(sim_cfg, coworker=dataclasses.replace(sim_cfg.coworker, places=AOA_OBJECTS))
     if not keep_store:
         shutil.rmtree(store_dir, ignore_errors=True)
     return run_recovery_trial(sim_cfg, task_cfg, skills_dir, IntrospectionBundle.load(bundle_dir), spec["modality"],

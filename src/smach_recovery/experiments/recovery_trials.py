@@ -126,7 +126,8 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
             from ..task.adaptation import Teaching
             runtime.recovery.teaching = Teaching(graph, operator, store=gstore,
                                                  policy=getattr(critic, "policy", None),
-                                                 introspection=conservative_watch)
+                                                 introspection=conservative_watch,
+                                                 open_width=runtime.gripper_open_width)
     # adaptive nodes of a stored graph: their root's model, their stored conservative threshold
     # (a node taught in this run gets its detector at teaching, conservative_watch)
     intro.detector.detectors.update(conservative_detectors(graph, bundle.detectors))

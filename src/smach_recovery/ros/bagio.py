@@ -1,12 +1,14 @@
 """Reading recordings (real rosbags) into arrays; needs the rosbag library, not a roscore."""
 
+import math
+
 import numpy as np
 import rosbag
 
 from ..errors import DataError, ModelFileError
 from . import names
 
-__all__ = ["read_endpoint_and_tags", "read_endpoint"]
+__all__ = ["read_endpoint_and_tags", "read_endpoint", "read_gripper_width"]
 
 
 def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=names.SKILL_TAG):
@@ -51,3 +53,22 @@ def read_endpoint(path, endpoint_topic=names.ENDPOINT_STATE):
             poses.append((p.x, p.y, p.z, q.w, q.x, q.y, q.z))
     order = np.argsort(stamps, kind="stable")
     return np.asarray(stamps)[order], np.asarray(poses, dtype=float).reshape(-1, 7)[order]
+
+
+def read_gripper_width(path, topic=names.GRIPPER_STATE):
+    """The gripper opening (m) of the last gripper state in a bag by header stamp (a
+    demonstration: how far the operator held the fingers open at its end), or None when the bag
+    has no gripper state."""
+    try:
+        bag = rosbag.Bag(path, "r")
+    except (OSError, rosbag.ROSBagException) as exc:
+        raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+    last = None
+    with bag:
+        if topic not in bag.get_type_and_topic_info().topics:
+            return None
+        for _topic, msg, _t in bag.read_messages(topics=[topic]):
+            stamp = msg.header.stamp.to_sec()
+            if math.isfinite(msg.width) and (last is None or stamp >= last[0]):
+                last = (stamp, float(msg.width))
+    return None if last is None else last[1]

@@ -98,7 +98,8 @@ def run_kitting(cfg, skills_dir, graph_path=None, objects_total=None, recovery=N
             from .teaching_service import RosTeachingOperator
             operator = RosTeachingOperator(os.path.join(store.path, "demonstrations"), timeout=teach_timeout)
             runtime.recovery.teaching = Teaching(graph, operator, store=store,
-                                                 introspection=_conservative_hook(graph, models_dir))
+                                                 introspection=_conservative_hook(graph, models_dir),
+                                                 open_width=runtime.gripper_open_width)
     wall0 = time.monotonic()
     outcome, ctx = run_graph(graph, runtime, objects_total or total)
     wall = time.monotonic() - wall0

@@ -115,7 +115,7 @@ class OperatorNode:
                                    np.asarray(data["parent_goal"], float), np.asarray(self.robot.current_pose(), float),
                                    data["skill"], data["goal_rule"], data.get("reason", ""))
             try:
-                times, poses = plan_demonstration(request, self._scene(), self.teacher, self.clearance)
+                (times, poses), width = plan_demonstration(request, self._scene(), self.teacher, self.clearance)
             except TeachingCancelled as exc:
                 rospy.logwarn("operator: %s: cancelling", exc)
                 self._button(names.TEACHING_CANCEL)
@@ -124,6 +124,8 @@ class OperatorNode:
             if not answer.success:
                 rospy.logwarn("operator: start refused: %s", answer.message)
                 return
+            if width is not None:              # the cuff's grip buttons, recorded with the rest
+                self.robot.set_gripper(float(width), timeout=3.0)
             rospy.loginfo("operator: demonstrating '%s' (%.1f s)", request.key, float(times[-1]))
             self.robot.execute_trajectory(times[1:] - times[0], poses[1:], timeout=float(times[-1]) + 10.0)
             rospy.sleep(0.3)                       # lets go

@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 from ..errors import DataError, SmachRecoveryError
 from ..task.adaptation import Demonstration, TeachingCancelled
 from . import names
-from .bagio import read_endpoint
+from .bagio import read_endpoint, read_gripper_width
 from .launching import interrupt
 from .trial_recorder import _interrupt_with_parent
 
@@ -134,6 +134,7 @@ class RosTeachingOperator:
             self._stop_recording()
             try:
                 stamps, poses = read_endpoint(bag)
+                width = read_gripper_width(bag)
             except SmachRecoveryError as exc:                  # a bag that cannot be read: say so
                 self._result = DataError(f"demonstration bag {bag}: {exc}")
                 self._done.set()
@@ -141,7 +142,7 @@ class RosTeachingOperator:
             # everything the bag holds was published between start and finish (the stamps follow
             # the robot's clock -- a simulation behind the wall clock stamps earlier -- so they are
             # not compared with this node's time)
-            self._result = Demonstration(stamps, poses, source=bag)
+            self._result = Demonstration(stamps, poses, source=bag, gripper_width=width)
             self._done.set()
         return TriggerResponse(True, f"{len(stamps)} poses recorded in {bag}")
 

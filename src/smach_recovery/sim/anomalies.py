@@ -221,7 +221,7 @@ class AnomalyInjector:
         self.next_time = math.inf
         self._flap_node = None
         self._flap_params = None           # the standing flap's WC parameters (re-recorded on re-runs)
-        self._tc_standing = None           # (node, neighbour, params) of a TC neighbour left standing
+        self._tc_standing = {}             # node -> (neighbour, params) of a TC neighbour left standing
         self._slot_standing = None         # (node, obstacle, params) of an object left in a place slot
         self._last_tag = 0                 # the last skill tag > 0
         self.slot_obstacles: List[str] = []   # objects put into place slots (in the held one's way)
@@ -247,8 +247,8 @@ class AnomalyInjector:
                 self.sim.world.set_box_flap(side, 0.0)
             self._flap_node = None
             self._flap_params = None
-        if self._tc_standing is not None and tag == self._tc_standing[0] and not rejoined:
-            node, name, params = self._tc_standing
+        if tag in self._tc_standing and not rejoined:
+            name, params = self._tc_standing[tag]
             obj = self.sim.world.objects[name]
             target = params.get("target")
             if obj.status in (IN_BIN, ON_TABLE) and target in self.sim.world.objects and \
@@ -257,7 +257,7 @@ class AnomalyInjector:
                 # the neighbour still stands where a finger lands on it: a persistent tool collision
                 self._persisting("TC", tag, params, t, tool_only=True)
             else:
-                self._tc_standing = None
+                del self._tc_standing[tag]
         if self._slot_standing is not None and tag == self._slot_standing[0] and not rejoined:
             node, name, params = self._slot_standing
             obj = self.sim.world.objects[name]
@@ -350,6 +350,8 @@ class AnomalyInjector:
         lo, hi = {"HC": self.cfg.hc_delay, "TC": self.cfg.tc_delay, "OS": self.cfg.os_delay,
                   "NO": self.cfg.no_delay, "WC": (0.0, 0.0)}[kind]
         frac = float(self.rng.uniform(lo, hi))
+        if "at" in params:                         # the entry says when (fraction of the skill)
+            frac = float(params["at"])
 
         def seen(t):
             if self.tag == RECOVERY_TAG_BASE + node:
@@ -485,12 +487,15 @@ class AnomalyInjector:
         final_z = float(traj.p[-1][2]) if traj is not None else float(w.objects[target].pose[2])
         tip_final = final_z - tip
         tip_now = pose[2] - tip
+        if p.get("at_grasp") and traj is not None:
+            R = quat_matrix(np.asarray(traj.q[-1], float))     # the grasp the descent ends in
         ydir = R[:2, 1] / max(np.linalg.norm(R[:2, 1]), 1e-9)
         xdir = np.array([-ydir[1], ydir[0]])
         tool_yaw = math.atan2(ydir[1], ydir[0]) - math.pi / 2
         tpos = w.objects[target].pose
         probe_line = sim.gripper.width / 2 + g.finger_thickness / 2
-        names = self._neighbours(p, target)
+        standing = {name for name, _ in self._tc_standing.values()}
+        names = [n for n in self._neighbours(p, target) if n not in standing]   # not one already in the way
         sides = [int(p["side"])] if "side" in p else list(rng.permutation([-1, 1]))
         stays = self._stays(p)
         for name in names:
@@ -498,6 +503,8 @@ class AnomalyInjector:
             top = w.table_z + spec.size[2]
             if not (top > tip_final + 0.01 and tip_now > top + 0.01):
                 continue
+            if p.get("below_palm") and top > final_z + g.pad_length / 2 + g.palm_offset - 0.008:
+                continue          # the entry wants one the palm clears at the grasp (Exp. 6 AOA)
             for side in sides:
                 for _ in range(12):
                     turn = float(rng.integers(2)) * math.pi / 2 if spec.shape == "box" else 0.0
@@ -519,7 +526,9 @@ class AnomalyInjector:
                         if not stays:
                             self._clear_when_backed_off(name, top)
                         else:                    # it stays: every re-run of the descent meets it
-                            self._tc_standing = (node, name, _without_cause(params))
+                            self._tc_standing[node] = (name, _without_cause(params))
+                            if p.get("cleared_after_pick"):
+                                self._clear_when_picked(name, target, top)
                         return None
         return self._miss("TC", node, "no neighbour fits next to the target", {"target": target})
 
@@ -582,6 +591,30 @@ class AnomalyInjector:
                 self._slot_standing = (node, name, _without_cause(params))
             return None
         return self._miss("TC", node, "no object fits under the held one in the slot", {"object": held.name})
+
+    def _clear_when_picked(self, name, target, top, clearance=0.03):
+        """A neighbour left standing until the robot has ``target``: once the target is in the
+        hand and lifted ``clearance`` above the neighbour's top, the co-worker takes the
+        neighbour back (into its hands: with ``coworker.places`` it is not put in the bin again)."""
+        sim = self.sim
+
+        def check(t):
+            obj = sim.world.objects[name]
+            if obj.status not in (IN_BIN, ON_TABLE):
+                return True                          # already gone (moved, picked)
+            held = sim.gripper.held
+            if held is None or held.name != target:
+                return False
+            tgt = sim.world.objects[target]
+            if tgt.pose is None or float(tgt.pose[2]) - float(tgt.spec.size[2]) / 2 < top + clearance:
+                return False
+            sim.remove_object(name, requeue=True)
+            self.cleared.append({"time": round(t, 6), "object": name})
+            for node in [n for n, (nb, _) in self._tc_standing.items() if nb == name]:
+                del self._tc_standing[node]
+            return True
+
+        self._watch(check, timeout=1e9)             # as long as the robot takes to get it
 
     def _clear_when_backed_off(self, name, top, clearance=0.03, reach=None):
         """An accidental tool collision: once the fingertips (or what is ``reach`` m below the

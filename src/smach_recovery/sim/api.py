@@ -275,7 +275,11 @@ class SimulatorAPI:
                 "held_object": None if held is None else held.name, "held_hang": hang,
                 "held_half": None if held is None else float(np.max(held.spec.size[:2]) / 2),
                 "box_slots": [[float(v) for v in q[:2]] for q in slots], "box_yaw": float(w.box_yaw),
-                "box_objects": in_box}
+                "box_objects": in_box,
+                # what stands in the bin and on the table: name, centre xy, yaw (rad), half
+                # extents along the object's own x and y, top z, shape
+                "table_objects": [_table_object(n, w.objects[n]) for n in w.placed((IN_BIN, ON_TABLE))
+                                  if held is None or n != held.name]}
 
     def _object(self, name):
         if name not in self.world.objects:
@@ -355,3 +359,12 @@ class SimulatorAPI:
         return dict(tactile_t=tt, tactile=tactile, dynamic_t=td, dynamic=dynamic,
                     gripper_t=tg, gripper_width=np.maximum(width, 0.0), gripper_force=r[:, GFORCE],
                     gripper_moving=r[:, MOVING] > 0.5, gripper_gripping=r[:, GRIPPING] > 0.5)
+
+
+def _table_object(name, obj):
+    """One entry of :meth:`SimulatorAPI.scene_view`'s ``table_objects``."""
+    q = obj.pose[3:]
+    yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] ** 2 + q[3] ** 2))
+    return {"name": name, "xy": [float(v) for v in obj.pose[:2]], "yaw": float(yaw),
+            "half": [float(obj.spec.size[0]) / 2, float(obj.spec.size[1]) / 2],
+            "top": float(obj.pose[2] + obj.spec.size[2] / 2), "shape": obj.spec.shape}

@@ -45,6 +45,10 @@ _INF = float("inf")
 # names keep the tables below readable
 _number, _vector, _interval = check_number, check_vector, check_interval
 _choice, _boolean, _identifier, _mapping = check_choice, check_boolean, check_identifier, check_mapping
+
+
+def _not_a_list(value, key):
+    raise ConfigError(f"{key}: expected a list of object names, got {value!r}")
 _Section = Section
 _nonneg = nonneg
 
@@ -408,8 +412,13 @@ class CoworkerConfig(_Section):
     margin: float = 0.04
     yaw_range: Tuple[float, float] = (-math.pi, math.pi)
     max_attempts: int = 500
+    #: the objects the co-worker puts in the bin (empty: all); the others it keeps at hand, to
+    #: put in the robot's way (a TC's neighbour)
+    places: Tuple[str, ...] = ()
 
     _CHECKS = {
+        "places": lambda v, k: tuple(_identifier(n, f"{k}[{i}]") for i, n in enumerate(
+            v if isinstance(v, (list, tuple)) else _not_a_list(v, k))),
         "enabled": _boolean,
         "first_delay": lambda v, k: _interval(v, k, 0.0),
         "delay": lambda v, k: _interval(v, k, 0.0),
@@ -424,7 +433,13 @@ ANOMALY_KINDS = ANOMALY_LABELS      # the labels an injected anomaly can have
 
 #: per-entry anomaly parameters a config may give (the injectors' keyword parameters)
 _ENTRY_PARAMS = {"stays": _boolean, "link": lambda v, k: _choice(v, k, {"arm", "tool", "held_object"}),
-                 "force": lambda v, k: _number(v, k, 0.0, 500.0), "duration": lambda v, k: _number(v, k, 0.0, 5.0)}
+                 "force": lambda v, k: _number(v, k, 0.0, 500.0), "duration": lambda v, k: _number(v, k, 0.0, 5.0),
+                 # TC: the side of the tool's closing axis the neighbour stands on, how far it
+                 # reaches past the open finger's centre line, only neighbours the palm clears
+                 "side": lambda v, k: _choice(v, k, {-1, 1}), "overlap": lambda v, k: _number(v, k, 0.0, 0.012),
+                 "below_palm": _boolean, "cleared_after_pick": _boolean, "at_grasp": _boolean,
+                 # when in the node's skill (fraction of its duration) the anomaly is made
+                 "at": lambda v, k: _number(v, k, 0.0, 1.0)}
 
 
 def _entries(value, key):
@@ -788,3 +803,7 @@ class SimConfig(_Section):
                 raise ConfigError(f"{path}.rates.{name}={rate} Hz is faster than the {fastest:g} Hz "
                                   f"the engine interpolates")
         self.camera.check_tags(self.objects, f"{path}.camera")
+        unknown = sorted(set(self.coworker.places) - {o.name for o in self.objects})
+        if unknown:
+            raise ConfigError(f"{path}.coworker.places: {unknown} are not objects of the world "
+                              f"({sorted(o.name for o in self.objects)})")

@@ -57,7 +57,7 @@ class Coworker:
         self.cfg = cfg
         self.world = world
         self.rng = rng
-        names = list(world.objects)
+        names = [n for n in world.objects if not cfg.places or n in cfg.places]
         self.order = [names[i] for i in rng.permutation(len(names))] if cfg.enabled else []
         self.placed = []
         self.next_time = float(rng.uniform(*cfg.first_delay)) if self.order else math.inf
@@ -85,7 +85,10 @@ class Coworker:
         return None
 
     def requeue(self, name, t):
-        """``name`` goes back to the end of the queue (placed after the usual delay from ``t``)."""
+        """``name`` goes back to the end of the queue (placed after the usual delay from ``t``);
+        one the co-worker does not put in the bin (``places``) stays at hand."""
+        if self.cfg.places and name not in self.cfg.places:
+            return
         if name not in self.order:
             self.order.append(name)
         if not math.isfinite(self.next_time):

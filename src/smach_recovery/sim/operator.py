@@ -27,6 +27,7 @@ re-enactment policy (the critic's ``ask``): :func:`choose_reenactment` -- by the
 """
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,7 +35,7 @@ from ..geometry import quat_from_axis_angle, quat_multiply, quat_to_matrix
 from ..skills.teacher import ScriptedTeacher
 from ..task.adaptation import Demonstration, TeachingCancelled
 
-__all__ = ["ScriptedOperator", "plan_demonstration", "choose_reenactment", "PICK", "MOVE_TO_PICK"]
+__all__ = ["ScriptedOperator", "plan_demonstration", "choose_reenactment", "HandGeometry", "PICK", "MOVE_TO_PICK"]
 
 #: the kitting behaviours a person names (NodeSpec.behavior)
 MOVE_TO_PICK, PICK = 1, 2
@@ -56,11 +57,13 @@ def choose_reenactment(question, scene):
     return {"target_behavior": behaviour}
 
 
-def plan_demonstration(request, scene, teacher, clearance=0.05):
-    """The operator's hand path ``(times, poses)`` for ``request`` in ``scene`` (a
-    :meth:`~smach_recovery.sim.api.SimulatorAPI.scene_view` dict): chosen by what the person
-    sees, not by the robot's label -- a standing flap at move-to-box, the pick descent blocked.
-    Raises TeachingCancelled when the operator sees nothing to show."""
+def plan_demonstration(request, scene, teacher, clearance=0.05, hand=None):
+    """The operator's hand path ``((times, poses), gripper width or None)`` for ``request`` in
+    ``scene`` (a :meth:`~smach_recovery.sim.api.SimulatorAPI.scene_view` dict): chosen by what
+    the person sees, not by the robot's label -- a standing flap at move-to-box, the pick descent
+    blocked (turned fingers free: the turn; blocked too: the sideways slide).  The width is the
+    opening the person sets the fingers to first (None: as they are).  Raises TeachingCancelled
+    when the operator sees nothing to show."""
     start = np.asarray(request.start_pose, float)
     goal = np.asarray(request.parent_goal, float)
     if request.goal_rule == "box" and scene.get("flaps"):
@@ -70,18 +73,34 @@ def plan_demonstration(request, scene, teacher, clearance=0.05):
         up, above = start.copy(), goal.copy()
         up[2] = above[2] = z
         return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
-                                   ("pre_pick_to_pick", above, goal)])
-    if request.goal_rule == "pick" and request.label in ("TC", "HC"):
-        # back off the neighbour, turn the wrist by pi/2 about the approach axis, descend again
-        goal = goal.copy()
+                                   ("pre_pick_to_pick", above, goal)]), None
+    if request.goal_rule == "pick" and request.label in ("TC", "HC", "WC", "unknown"):
+        turned = goal.copy()
         approach = quat_to_matrix(goal[3:])[:, 2]
-        goal[3:] = quat_multiply(quat_from_axis_angle(approach, math.pi / 2), goal[3:])
+        turned[3:] = quat_multiply(quat_from_axis_angle(approach, math.pi / 2), goal[3:])
+        hand = hand or HandGeometry()
+        if _fingers_blocked(turned, scene, hand):
+            slide = _slide_plan(goal, scene, hand)
+            if slide is not None:
+                # the turned fingers would land on something too (paper Exp. 6 AOA): come in
+                # sideways at the grasp height, the fingers held just open enough (the cuff's
+                # grip buttons), from the side where nothing stands, and slide onto the object
+                width, side_pose = slide
+                up = start.copy()
+                up[2] = max(start[2], goal[2]) + 0.06
+                over = side_pose.copy()
+                over[2] = up[2]
+                return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, over),
+                                           ("pre_pick_to_pick", over, side_pose),
+                                           ("pre_pick_to_pick", side_pose, goal)]), width
+        # back off the neighbour, turn the wrist by pi/2 about the approach axis, descend again
+        goal = turned
         up = start.copy()
         up[2] = max(start[2], goal[2]) + 0.06
         above = goal.copy()
         above[2] = up[2]
         return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
-                                   ("pre_pick_to_pick", above, goal)])
+                                   ("pre_pick_to_pick", above, goal)]), None
     if request.goal_rule == "place" and scene.get("box_objects"):
         target = _clear_slot(goal[:2], scene)
         if target is not None:
@@ -95,9 +114,143 @@ def plan_demonstration(request, scene, teacher, clearance=0.05):
             above[:2] = down[:2] = target
             above[2] = z
             return _segments(teacher, [("pick_to_pre_pick", start, up), ("move_to_pre_pick", up, above),
-                                       ("pre_pick_to_pick", above, down)])
+                                       ("pre_pick_to_pick", above, down)]), None
     raise TeachingCancelled(f"the scripted operator sees nothing to demonstrate for {request.label} at "
                             f"'{request.node}' (goal rule {request.goal_rule}, scene {scene})")
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """What the person knows of Baxter's gripper (m; the mock world's ``gripper`` section): the
+    fully open width, the fingers' thickness along the closing axis and width along the pad,
+    how far the pads' centre sits above the fingertips and below the palm, the palm's half
+    extents (tool x, y)."""
+
+    max_width: float = 0.10
+    finger_thickness: float = 0.014
+    pad_width: float = 0.020
+    tip_below_centre: float = 0.0255      # pad_length / 2 + tip_extension
+    palm_above_centre: float = 0.0775     # pad_length / 2 + palm_offset
+    palm_half: tuple = (0.035, 0.07)
+
+    @classmethod
+    def from_config(cls, g):
+        # the finger behind the pad stands 2 mm further out than the pad (mj_scene)
+        return cls(float(g.max_width), float(g.finger_thickness) + 0.002, float(g.pad_width),
+                   float(g.pad_length) / 2 + float(g.tip_extension), float(g.pad_length) / 2 + float(g.palm_offset),
+                   tuple(float(v) for v in g.palm_half_size))
+
+
+def _axes(pose):
+    """Tool x and y axes of ``pose`` projected on the table (unit 2-vectors)."""
+    R = quat_to_matrix(np.asarray(pose[3:], float))
+    x, y = R[:2, 0], R[:2, 1]
+    return x / max(np.linalg.norm(x), 1e-9), y / max(np.linalg.norm(y), 1e-9)
+
+
+def _rects_overlap(c1, axes1, h1, c2, axes2, h2, margin=0.0):
+    """Do two rectangles on the table overlap (separating axes; the first grown by ``margin`` m)?"""
+    d = np.asarray(c2, float) - np.asarray(c1, float)
+    for axis in list(axes1) + list(axes2):
+        r1 = sum((h + margin) * abs(float(axis @ a)) for h, a in zip(h1, axes1))
+        r2 = sum(h * abs(float(axis @ a)) for h, a in zip(h2, axes2))
+        if abs(float(axis @ d)) > r1 + r2:
+            return False
+    return True
+
+
+def _object_rect(o):
+    c, s = math.cos(o["yaw"]), math.sin(o["yaw"])
+    return np.asarray(o["xy"], float), (np.array([c, s]), np.array([-s, c])), o["half"]
+
+
+def _target(goal, scene, radius=0.05):
+    """The table object the grasp ``goal`` is on (nearest centre within ``radius``), or None."""
+    best, dist = None, radius
+    for o in scene.get("table_objects") or []:
+        d = float(np.linalg.norm(np.asarray(o["xy"], float) - np.asarray(goal[:2], float)))
+        if d < dist:
+            best, dist = o, d
+    return best
+
+
+def _half_along(o, u):
+    """Half extent of table object ``o`` along the table direction ``u``."""
+    _, axes, half = _object_rect(o)
+    if o.get("shape") == "bottle":
+        return float(max(half))
+    return float(sum(h * abs(float(u @ a)) for h, a in zip(half, axes)))
+
+
+def _hits(rect, scene, above_z, skip, margin):
+    """Does the tool rectangle ``(centre, axes, half)`` overlap a table object (but ``skip``)
+    standing higher than ``above_z``?"""
+    c, axes, half = rect
+    for o in scene.get("table_objects") or []:
+        if skip is not None and o["name"] == skip["name"]:
+            continue
+        if o["top"] <= above_z:
+            continue
+        if o.get("shape") == "bottle":          # a circle: its distance from the rectangle
+            d = np.asarray(o["xy"], float) - np.asarray(c, float)
+            local = np.array([float(d @ axes[0]), float(d @ axes[1])])
+            out = np.maximum(np.abs(local) - (np.asarray(half, float) + margin), 0.0)
+            if float(np.linalg.norm(out)) < max(o["half"]):
+                return True
+        elif _rects_overlap(c, axes, half, *_object_rect(o), margin=margin):
+            return True
+    return False
+
+
+def _fingers_blocked(grasp, scene, hand, width=None, margin=0.002):
+    """Would the fingers, open to ``width`` (default fully), land on an object standing beside
+    the target when descending to ``grasp``?"""
+    x, y = _axes(grasp)
+    target = _target(grasp, scene)
+    tip = float(grasp[2]) - hand.tip_below_centre + 0.005
+    w = hand.max_width if width is None else float(width)
+    for k in (1.0, -1.0):
+        c = np.asarray(grasp[:2], float) + k * y * (w / 2 + hand.finger_thickness / 2)
+        if _hits((c, (x, y), (hand.pad_width / 2, hand.finger_thickness / 2)), scene, tip, target, margin):
+            return True
+    return False
+
+
+def _slide_plan(grasp, scene, hand, gap=0.004, margin=0.003):
+    """A sideways approach to ``grasp`` (its tool orientation kept): the fingers opened to the
+    target's width plus ``gap`` each side, lowered beside the target along the tool x axis and
+    slid in at the grasp height.  ``(width, pose beside the target)`` for the side where the
+    narrowed fingers and the palm pass clear of everything, or None."""
+    target = _target(grasp, scene)
+    if target is None:
+        return None
+    x, y = _axes(grasp)
+    width = 2 * (_half_along(target, y) + gap)
+    if width > hand.max_width - 0.004:
+        return None
+    tip = float(grasp[2]) - hand.tip_below_centre + 0.005
+    palm = float(grasp[2]) + hand.palm_above_centre - 0.005
+    reach = _half_along(target, x) + hand.pad_width / 2 + 0.015
+    at = np.asarray(grasp[:2], float)
+    choices = []
+    for side in (1.0, -1.0):
+        # the fingers' sweep from beside the target to the grasp, and the palm's
+        centre = at + side * x * reach / 2
+        fingers = [(centre + k * y * (width / 2 + hand.finger_thickness / 2), (x, y),
+                    (reach / 2 + hand.pad_width / 2, hand.finger_thickness / 2)) for k in (1.0, -1.0)]
+        palm_rect = (centre, (x, y), (reach / 2 + hand.palm_half[0], hand.palm_half[1]))
+        if any(_hits(f, scene, tip, target, margin) for f in fingers) or _hits(palm_rect, scene, palm, None, margin):
+            continue
+        start = at + side * x * reach
+        nearest = min((float(np.linalg.norm(np.asarray(o["xy"], float) - start))
+                       for o in scene.get("table_objects") or [] if o["name"] != target["name"]), default=1.0)
+        choices.append((-nearest, side))
+    if not choices:
+        return None
+    side = min(choices)[1]
+    pose = np.asarray(grasp, float).copy()
+    pose[:2] = at + side * x * reach
+    return width, pose
 
 
 def _clear_slot(xy, scene, gap=0.02):
@@ -154,6 +307,7 @@ class ScriptedOperator:
     def __init__(self, sim, robot, rng=0, clearance=0.05):
         self.sim = sim
         self.robot = robot
+        self.hand = HandGeometry.from_config(sim.cfg.gripper)
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self.teacher = ScriptedTeacher(self.rng)
         self.clearance = float(clearance)
@@ -172,7 +326,10 @@ class ScriptedOperator:
         return choice
 
     def __call__(self, request):
-        times, poses = plan_demonstration(request, self.sim.scene_view(), self.teacher, self.clearance)
+        (times, poses), width = plan_demonstration(request, self.sim.scene_view(), self.teacher, self.clearance,
+                                                   hand=self.hand)
+        if width is not None:
+            self.robot.set_gripper(float(width), timeout=3.0)     # the cuff's grip buttons
         demo = self._guide(times, poses)
         self.shown.append((request.key, round(float(demo.times[-1] - demo.times[0]), 3)))
         return demo
@@ -198,4 +355,5 @@ class ScriptedOperator:
             robot.on_batch = previous
         t = np.concatenate(stamps) if stamps else np.zeros(0)
         p = np.vstack(recorded) if recorded else np.zeros((0, 7))
-        return Demonstration(t, p, source="scripted operator", metadata={"operator_seconds": float(times[-1])})
+        return Demonstration(t, p, source="scripted operator", metadata={"operator_seconds": float(times[-1])},
+                             gripper_width=float(robot.gripper_state().width))

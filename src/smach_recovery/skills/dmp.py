@@ -48,7 +48,29 @@ from ._quat import make_continuous, quat_angles, quat_exp, quat_log
 from .adaptive import AdaptiveGoal
 from .demonstration import resample, smooth, validate_demonstration
 
-__all__ = ["CartesianSkill", "FORMAT_VERSION"]
+__all__ = ["CartesianSkill", "FORMAT_VERSION", "FRAMES", "yaw_of"]
+
+#: frames a skill's shape may be learned in (:meth:`CartesianSkill.learn`)
+FRAMES = ("base", "goal_yaw")
+
+
+def yaw_of(quat):
+    """Yaw (rad) of orientation ``quat`` [qw qx qy qz]: its x axis projected on the base xy plane."""
+    w, x, y, z = (float(v) for v in quat)
+    return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _turn(poses, yaw):
+    """``poses`` ((N, 7) or (7,)) turned by ``yaw`` about the base z axis (through the origin)."""
+    poses = np.asarray(poses, float)
+    out = np.array(poses, dtype=float, copy=True)
+    c, s = math.cos(yaw), math.sin(yaw)
+    p = poses[..., :3]
+    out[..., 0] = c * p[..., 0] - s * p[..., 1]
+    out[..., 1] = s * p[..., 0] + c * p[..., 1]
+    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    out[..., 3:] = quat_multiply(np.broadcast_to(qz, poses[..., 3:].shape), poses[..., 3:])
+    return out
 
 #: Version of the array layout written by :meth:`CartesianSkill.to_arrays`.
 FORMAT_VERSION = 1
@@ -120,7 +142,10 @@ class CartesianSkill:
     """
 
     def __init__(self, name, weights, duration, start, goal, alpha_y=25.0, beta_y=None,
-                 goal_phase=1e-3, int_dt=1e-3, n_samples=0, fit=None, adaptive_goal=None):
+                 goal_phase=1e-3, int_dt=1e-3, n_samples=0, fit=None, adaptive_goal=None, frame="base"):
+        if frame not in FRAMES:
+            raise DataError(f"skill {name!r}: frame must be one of {FRAMES}, got {frame!r}")
+        self.frame = frame
         if not isinstance(name, str) or not name:
             raise DataError(f"skill name must be a non-empty string, got {name!r}")
         self.name = name
@@ -163,7 +188,7 @@ class CartesianSkill:
     @classmethod
     def learn(cls, name, times, poses, n_weights_per_dim=30, alpha_y=25.0, beta_y=None,
               goal_phase=1e-3, int_dt=1e-3, regularization=0.0, resample_dt=0.01,
-              smoothing=0.02, min_samples=20, max_gap=0.1, adaptive_goal=None):
+              smoothing=0.02, min_samples=20, max_gap=0.1, adaptive_goal=None, frame="base"):
         """Learn a skill from ONE demonstration.
 
         Parameters
@@ -195,6 +220,14 @@ class CartesianSkill:
             5 * sigma_n of reproduction RMSE; 0.02-0.03 s removes most of it.
         min_samples, max_gap :
             Validation: fewer samples or a larger gap (s) raise :class:`DataError`.
+        frame : ``"base"`` (default) or ``"goal_yaw"``
+            The frame the motion's shape is learned in.  The DMP's forcing term is not scaled
+            by the start-goal offset, so in the base frame a taught sideways move stays the same
+            base-frame move for any goal; with ``goal_yaw`` the demonstration is expressed in
+            the frame turned by its goal's yaw (the tool x axis about the base z) and each
+            rollout in the frame of the goal it is given: the shape turns with the goal (an
+            adaptive skill taught at one object, e.g. a sliding approach from the side of the
+            grasp, works at an object that lies turned).
         """
         what = f"demonstration of skill {name}"
         times, poses = validate_demonstration(times, poses, min_samples=min_samples,
@@ -215,9 +248,9 @@ class CartesianSkill:
             raise DataError(f"{what}: regularization must be >= 0, got {regularization}")
         skill = cls(name, np.zeros((6, n_weights_per_dim)), times[-1], poses[0], poses[-1],
                     alpha_y=alpha_y, beta_y=beta_y, goal_phase=goal_phase, int_dt=int_dt,
-                    n_samples=len(times), adaptive_goal=adaptive_goal)
+                    n_samples=len(times), adaptive_goal=adaptive_goal, frame=frame)
         dmp = skill._make_dmp(skill.duration, resample_dt or 0.01)
-        dmp.imitate(times, poses, regularization_coefficient=regularization)
+        dmp.imitate(times, skill._to_frame(poses, poses[-1]), regularization_coefficient=regularization)
         skill.weights = np.vstack([dmp.forcing_term_pos.weights_, dmp.forcing_term_rot.weights_])
         if not np.all(np.isfinite(skill.weights)):
             raise DataError(f"{what}: the weight regression produced NaN/inf "
@@ -244,6 +277,17 @@ class CartesianSkill:
             "final_pos": float(dpos[-1]),
             "final_rot": float(drot[-1]),
         }
+
+    # ---------------------------------------------------------------- frames
+    def _frame_yaw(self, goal):
+        """The rotation (rad about base z) of the frame a rollout toward ``goal`` runs in."""
+        if self.frame == "base":
+            return 0.0
+        return yaw_of(goal[3:])
+
+    def _to_frame(self, poses, goal):
+        """``poses`` (N, 7) or (7,) in the skill's frame for ``goal`` (base frame in)."""
+        return _turn(poses, -self._frame_yaw(np.asarray(goal, float)))
 
     # ---------------------------------------------------------------- generation
     def _make_dmp(self, duration, dt):
@@ -285,9 +329,19 @@ class CartesianSkill:
         goal = goal.copy()
         if np.dot(goal[3:], start[3:]) < 0.0:
             goal[3:] = -goal[3:]
+        yaw = self._frame_yaw(goal)
+        base_start, base_goal = start, goal
+        if yaw:
+            start, goal = _turn(start, -yaw), _turn(goal, -yaw)
         dmp = self._make_dmp(duration, step)
         dmp.configure(start_y=start, goal_y=goal)
         _, y = dmp.open_loop(run_t=duration, step_function=_POSITION_STEP)
+        if yaw:
+            y = _turn(np.asarray(y, float), yaw)
+            start, goal = base_start, base_goal
+            if np.dot(goal[3:], start[3:]) < 0.0:
+                goal = goal.copy()
+                goal[3:] = -goal[3:]
         if len(y) < n_steps + 1:  # np.arange rounding in the library
             raise DataError(f"skill {self.name}: rollout returned {len(y)} samples, expected {n_steps + 1}")
         y = y[:n_steps + 1].copy()
@@ -321,6 +375,8 @@ class CartesianSkill:
             arrays["fit_" + key] = np.array(float(value))
         if self.adaptive_goal is not None:
             arrays["adaptive_goal_relative"] = self.adaptive_goal.relative.copy()
+        if self.frame != "base":
+            arrays["frame"] = np.array(FRAMES.index(self.frame), dtype=np.int64)
         return arrays
 
     @classmethod
@@ -341,7 +397,14 @@ class CartesianSkill:
         adaptive = None
         if "adaptive_goal_relative" in arrays:
             adaptive = AdaptiveGoal(arrays["adaptive_goal_relative"])
+        frame = "base"
+        if "frame" in arrays:                    # absent in files written before frames existed
+            code = np.asarray(arrays["frame"])
+            if code.shape != () or int(code) not in range(len(FRAMES)):
+                raise DataError(f"skill {name}: frame code must be one of {list(range(len(FRAMES)))} "
+                                f"({', '.join(FRAMES)}), got {code.tolist()!r}")
+            frame = FRAMES[int(code)]
         return cls(name, arrays["weights"], float(arrays["duration"]), arrays["start"], arrays["goal"],
                    alpha_y=arrays["alpha_y"], beta_y=arrays["beta_y"],
                    goal_phase=float(arrays["goal_phase"]), int_dt=float(arrays["int_dt"]),
-                   n_samples=int(arrays["n_samples"]), fit=fit, adaptive_goal=adaptive)
+                   n_samples=int(arrays["n_samples"]), fit=fit, adaptive_goal=adaptive, frame=frame)

@@ -28,7 +28,7 @@ classified with the shared class models; the reference is kept in the graph
 
 import logging
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -37,7 +37,7 @@ from .graph import adaptive_key
 
 __all__ = ["TeachRequest", "Demonstration", "TeachingCancelled", "Teaching", "check_demonstration",
            "conservative_reference", "parse_conservative_reference", "conservative_detectors", "TEACHING_TAG", "MIN_DEMO_SECONDS",
-           "MAX_DEMO_ACCELERATION", "without_release", "RELEASE_DISTANCE"]
+           "MAX_DEMO_ACCELERATION", "without_release", "RELEASE_DISTANCE", "GRIPPER_TOLERANCE"]
 
 #: skill tag while a demonstration is being recorded (not a node: no detector watches it)
 TEACHING_TAG = -2
@@ -108,12 +108,14 @@ class TeachRequest:
 @dataclass
 class Demonstration:
     """A recorded demonstration: end-effector ``times`` (T,) and ``poses`` (T, 7), base frame;
-    ``source``: where it came from (a bag path, "scripted operator")."""
+    ``source``: where it came from (a bag path, "scripted operator"); ``gripper_width``: m the
+    fingers were open at the end of it (the gripper state recorded with it; None: not recorded)."""
 
     times: np.ndarray
     poses: np.ndarray
     source: str = ""
     metadata: dict = field(default_factory=dict)
+    gripper_width: Optional[float] = None
 
 
 def check_demonstration(demo, what="demonstration", min_seconds=MIN_DEMO_SECONDS,
@@ -141,6 +143,10 @@ def check_demonstration(demo, what="demonstration", min_seconds=MIN_DEMO_SECONDS
     return times, poses
 
 
+#: goal rules whose goal turns with an object: an adaptive skill under them is learned in its goal's yaw frame
+OBJECT_RULES = ("pre_pick", "pick", "post_pick")
+#: m a demonstrated gripper opening must differ from the parent's to be the node's own
+GRIPPER_TOLERANCE = 0.005
 #: m the operator pulls the arm before the learned skill starts (see :func:`without_release`)
 RELEASE_DISTANCE = 0.02
 
@@ -183,10 +189,20 @@ class Teaching:
     introspection : callable(TeachRequest, Demonstration, NodeSpec) -> str or None
         Sets up the new node's introspection (e.g. its conservative detector) and returns the
         reference stored as ``NodeSpec.introspection_model`` (:func:`conservative_reference`).
+    open_width : float
+        m the task opens the gripper to: a grasp demonstrated with the fingers held open
+        otherwise (by more than ``GRIPPER_TOLERANCE``) gives the node that opening
+        (``NodeSpec.gripper_width``).
+
+    An adaptive skill of a node whose goal follows an object (``OBJECT_RULES``: the pick) is
+    learned in its goal's yaw frame (``CartesianSkill.learn(frame="goal_yaw")``): a sideways part
+    of the demonstration turns with the next object's grasp.  The others (move-to-box, place)
+    keep the base frame: their goals are the box's, which stands still, while their yaw follows
+    how the object was grasped.
     """
 
     def __init__(self, graph, operator: Callable, store=None, skills=None, on_announce=None, policy=None,
-                 attempts=3, logger=None, introspection=None):
+                 attempts=3, logger=None, introspection=None, open_width=0.1):
         from ..skills import SkillLibrary
 
         self.graph = graph
@@ -199,8 +215,23 @@ class Teaching:
         self.policy = policy
         self.attempts = int(attempts)
         self.introspection = introspection
+        self.open_width = float(open_width)
         self.logger = logger or _log
         self.log = []                      # one entry per teaching: request, result, refusals
+
+    def demonstrated_opening(self, request, demo):
+        """The opening (m) the new node approaches its grasp with, when the demonstration held
+        the fingers otherwise than its parent does; else None (the parent's).  Only for a grasp
+        (the parent closes the gripper at its end): while an object is held the width is the
+        object's."""
+        parent = self.graph.node(request.node)
+        if parent.on_exit_gripper != "close" or demo.gripper_width is None:
+            return None
+        width = float(demo.gripper_width)
+        if not 0.0 <= width <= 0.3:
+            raise DataError(f"demonstration for '{request.key}': gripper width {width!r} m is not an opening")
+        current = self.open_width if parent.gripper_width is None else float(parent.gripper_width)
+        return round(width, 4) if abs(width - current) > GRIPPER_TOLERANCE else None
 
     def request(self, node, label, parent_goal, start_pose, reason=""):
         spec = self.graph.node(node)
@@ -233,7 +264,9 @@ class Teaching:
                     raise DataError(f"{what}: too short to learn from after the first {RELEASE_DISTANCE:.2f} m "
                                     f"({times[-1]:.2f} s left, need {MIN_DEMO_SECONDS:.2f} s)")
                 goal = AdaptiveGoal.from_demonstration(request.parent_goal, poses[-1])
-                skill = CartesianSkill.learn(request.key, times, poses, adaptive_goal=goal)
+                frame = "goal_yaw" if request.goal_rule in OBJECT_RULES else "base"
+                skill = CartesianSkill.learn(request.key, times, poses, adaptive_goal=goal, frame=frame)
+                width = self.demonstrated_opening(request, demo)
             except DataError as exc:
                 entry["refused"].append(str(exc))
                 self.logger.warning("teaching: %s", exc)
@@ -243,7 +276,8 @@ class Teaching:
                 self.skills.save(skill, source_bag=demo.source or None,
                                  metadata={"parent": request.node, "label": request.label,
                                            "request": request.to_dict(), **demo.metadata})
-            spec = self.graph.add_adaptive(request.node, request.label, request.key, goal.to_list())
+            spec = self.graph.add_adaptive(request.node, request.label, request.key, goal.to_list(),
+                                           gripper_width=width)
             if self.introspection is not None:
                 spec.introspection_model = self.introspection(request, demo, spec)
             if self.store is not None:
@@ -253,6 +287,7 @@ class Teaching:
             entry["node"] = spec.name
             entry["node_id"] = spec.node_id
             entry["fit"] = {k: round(float(v), 5) for k, v in skill.fit.items()}
+            entry["gripper_width"] = spec.gripper_width
             entry["release_trimmed_s"] = round(trimmed, 3)
             self.logger.warning("teaching: learned adaptive node %d '%s' (parent '%s', behaviour %d)",
                                 spec.node_id, spec.name, spec.parent, spec.behavior)

@@ -59,6 +59,8 @@ class NodeSpec:
     goal_transform: Optional[List[float]] = None  # adaptive nodes: pose of own goal in parent's goal frame
     introspection_model: Optional[str] = None
     retreat: float = 0.0                # m to withdraw straight up after the exit gripper action
+    gripper_width: Optional[float] = None  # m the "open" action opens to (None: the task's open width;
+                                           # adaptive nodes: the opening their demonstration held)
 
     def check(self):
         where = f"node '{self.name}' (id {self.node_id})"
@@ -74,6 +76,11 @@ class NodeSpec:
                              f"got {self.successors}")
         if not isinstance(self.retreat, (int, float)) or isinstance(self.retreat, bool) or not 0 <= self.retreat <= 0.5:
             raise GraphError(f"{where}: retreat must be a distance in [0, 0.5] m, got {self.retreat!r}")
+        if self.gripper_width is not None and (isinstance(self.gripper_width, bool)
+                                               or not isinstance(self.gripper_width, (int, float))
+                                               or not 0.0 <= self.gripper_width <= 0.3):
+            raise GraphError(f"{where}: gripper_width must be an opening in [0, 0.3] m or null, "
+                             f"got {self.gripper_width!r}")
         if self.kind not in ("nominal", "adaptive"):
             raise GraphError(f"{where}: kind must be 'nominal' or 'adaptive', got {self.kind!r}")
 
@@ -120,7 +127,8 @@ class TaskGraph:
     def next_node_id(self):
         return max((s.node_id for s in self.nodes.values()), default=0) + 1
 
-    def add_adaptive(self, parent, label, skill, goal_transform, introspection_model=None, node_id=None):
+    def add_adaptive(self, parent, label, skill, goal_transform, introspection_model=None, node_id=None,
+                     gripper_width=None):
         """Insert the adaptive node for anomaly ``label`` during ``parent`` (name or id) and return
         its :class:`NodeSpec` (paper, Appendix A, "Graph Integration").
 
@@ -129,7 +137,9 @@ class TaskGraph:
         ends (the parent's successors and successor rule: the next milestone), keeps the
         parent's behaviour (so it inherits the parent's re-enactment policies), goal rule and
         gripper actions, and carries ``goal_transform`` (its goal in the frame of the parent's
-        goal, :class:`~smach_recovery.skills.adaptive.AdaptiveGoal`).  An anomaly during an
+        goal, :class:`~smach_recovery.skills.adaptive.AdaptiveGoal`).  ``gripper_width``: a
+        grasp approached with the fingers opened to a width of the operator's (Baxter's cuff
+        buttons during the demonstration) -- the node opens them to it on entry.  An anomaly during an
         adaptive node that becomes persistent nests a further layer (its parent is then the
         adaptive node).  Raises GraphError when the key exists already or the input is bad."""
         spec = self.node(parent)
@@ -140,12 +150,16 @@ class TaskGraph:
         if len(transform) != 7 or not all(v == v and abs(v) < 1e6 for v in transform):
             raise GraphError(f"adaptive node '{key}': goal_transform must be 7 finite numbers "
                              f"[x y z qw qx qy qz], got {goal_transform!r}")
+        if gripper_width is None:
+            gripper_width = spec.gripper_width          # the parent's own opening, if it has one
         new = NodeSpec(node_id=self.next_node_id() if node_id is None else node_id, name=key, skill=str(skill),
                        goal_rule=spec.goal_rule, successors=list(spec.successors), behavior=spec.behavior,
-                       kind="adaptive", on_enter_gripper=spec.on_enter_gripper,
+                       kind="adaptive",
+                       on_enter_gripper="open" if gripper_width is not None else spec.on_enter_gripper,
                        on_exit_gripper=spec.on_exit_gripper, successor_rule=spec.successor_rule,
                        parent=spec.name, goal_transform=transform, introspection_model=introspection_model,
-                       retreat=spec.retreat)
+                       retreat=spec.retreat,
+                       gripper_width=None if gripper_width is None else float(gripper_width))
         self.add(new)
         return new
 

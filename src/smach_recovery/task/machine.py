@@ -95,6 +95,9 @@ class NominalNode(smach.State):
         self.runtime = runtime
         self._skill = None
         self.lineage = [(spec.name, spec.node_id)]     # build_state_machine adds an adaptive node's parents
+        # the goal transforms from the outermost adaptive ancestor down to this node (an N_ijk's
+        # parent's live goal is N_ij's: the rule's goal turned by N_ij's transform, then its own)
+        self.goal_chain = [] if spec.goal_transform is None else [spec.goal_transform]
 
     # the paper's three members --------------------------------------------------
     def get_dmp_model(self):
@@ -104,11 +107,13 @@ class NominalNode(smach.State):
 
     def get_pose_goal(self, ctx):
         """The goal of this run: the goal rule's pose now; an adaptive node's is its taught
-        transform applied to that pose, its parent's live goal (Appendix A)."""
+        transform applied to its parent's live goal (Appendix A) -- for N_ijk the rule's pose
+        turned by N_ij's transform, then by its own."""
         goal = self.runtime.goals.goal(self.spec.goal_rule, ctx, what=f"node {self.node_id} '{self.name}'")
         if self.spec.goal_transform is not None:
             from ..skills.adaptive import AdaptiveGoal
-            goal = AdaptiveGoal(self.spec.goal_transform).apply(goal)
+            for transform in self.goal_chain or [self.spec.goal_transform]:
+                goal = AdaptiveGoal(transform).apply(goal)
             if self.spec.goal_rule == "pick":
                 # the grasp the arm makes is the adapted one (a wrist turned by pi/2): the lift
                 # after it goes back up above it as it is, not turning the wrist back, and the box
@@ -137,7 +142,9 @@ class NominalNode(smach.State):
 
     def _gripper(self, action):
         rt = self.runtime
-        width = rt.gripper_open_width if action == "open" else rt.gripper_close_width
+        width = rt.gripper_close_width
+        if action == "open":
+            width = rt.gripper_open_width if self.spec.gripper_width is None else float(self.spec.gripper_width)
         return rt.robot.set_gripper(width, timeout=5.0)
 
     def execute(self, userdata):
@@ -299,7 +306,13 @@ class NominalNode(smach.State):
         goal's), applied to ``goal``."""
         skill = self.get_dmp_model()
         start = np.empty(7)
-        start[:3] = np.asarray(goal[:3], float) + (skill.start[:3] - skill.goal[:3])
+        offset = skill.start[:3] - skill.goal[:3]
+        if getattr(skill, "frame", "base") == "goal_yaw":      # the offset turns with the goal
+            from ..skills.dmp import yaw_of
+            a = yaw_of(goal[3:]) - yaw_of(skill.goal[3:])
+            c, s_ = np.cos(a), np.sin(a)
+            offset = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
+        start[:3] = np.asarray(goal[:3], float) + offset
         start[3:] = quat_multiply(goal[3:], quat_multiply(quat_conjugate(skill.goal[3:]), skill.start[3:]))
         return start
 
@@ -500,6 +513,7 @@ def build_state_machine(graph: TaskGraph, runtime: NodeRuntime, validate=True, i
                 transitions[ANOMALY] = ANOMALY_HANDLING
             node = NominalNode(spec, runtime)
             node.lineage = [(s.name, s.node_id) for s in graph.lineage(name)]   # itself, then its parents
+            node.goal_chain = [s.goal_transform for s in reversed(graph.lineage(name)) if s.goal_transform is not None]
             if validate:
                 node.get_dmp_model()     # a missing/corrupt skill file fails here, before the robot moves
             smach.StateMachine.add(name, node, transitions=transitions)

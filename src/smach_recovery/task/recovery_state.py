@@ -10,9 +10,12 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    holds (a restarted service), and after ``hold_timeout`` the task halts with the reason: a
    failed recovery, never a default label;
 2. halts when the current object already had ``max_rounds_per_object`` recovery rounds since
-   its last resolved one (a flagged node reaching its milestone is progress and resets the count;
-   rounds without it are a loop that is not converging); a resumed false alarm is not a round, but
-   more than ``max_resumes_in_a_row`` of them without any node reaching its milestone halt too;
+   its last resolved one (a flagged node reaching its milestone is progress and resets the count,
+   and so does a node learned from a demonstration: the graph grew; rounds without either are a
+   loop that is not converging); a resumed false alarm is not a round, nor is a dispatch to an
+   adaptive node already learned for the pair (the graph's own path, bounded by the critic's
+   per-pair ``max_rounds``), but more than ``max_resumes_in_a_row`` false alarms without any
+   node reaching its milestone halt too;
 3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
    Before ``reenact`` / ``adapt`` / ``resume`` into a node that carries the object (the lift,
    move-to-box, place) the gripper is asked (``robot.gripper_state()``, with ``check_grip``):
@@ -41,7 +44,8 @@ import smach
 
 from ..errors import SmachRecoveryError
 from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
-from .graph import TASK_DONE
+from ..labels import ANOMALY_LABELS
+from .graph import TASK_DONE, adaptive_key
 
 __all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "GRAPH_GROWN", "MODALITIES",
            "timeline_line"]
@@ -210,8 +214,13 @@ class AnomalyHandling(smach.State):
             return HALT
         event.update(label=label, confidence=round(confidence, 4), source=source)
         signal_returned = bool(c.signal_returned) if c is not None and source == "classifier" else False
+        if getattr(flag, "source", None) == "blocked_trajectory":
+            # the arm could not finish: the statistic is back only because the arm stands still
+            # against what stopped it -- never a false alarm to resume into
+            signal_returned = False
         # 2. the per-object cap ----------------------------------------------------
-        if ctx.rounds_this_object > rec.max_rounds_per_object:
+        learned = label in ANOMALY_LABELS and adaptive_key(int(anomaly["node_id"]), label) in self.graph.nodes
+        if ctx.rounds_this_object > rec.max_rounds_per_object and not learned:   # (a dispatch to a learned node is not a round)
             event["decision"] = HALT
             event["reason"] = (f"{ctx.rounds_this_object - 1} recovery rounds for the current object already "
                                f"(max_rounds_per_object {rec.max_rounds_per_object}): recovery is not converging")
@@ -323,6 +332,9 @@ class AnomalyHandling(smach.State):
             ctx.reenacting.add(target)
             if d.action == "adapt":
                 ctx.adapting.add(target)         # from where its anomaly stopped the arm
+                # the graph's own branch for this anomaly, not a retry: not a round of the cap
+                # (the critic's max_rounds still bounds the pair)
+                ctx.rounds_this_object -= 1
             if ctx.released_by is not None and ctx.released_by != target:
                 ctx.released_by = None
             return target
@@ -406,4 +418,5 @@ class AnomalyHandling(smach.State):
         ctx.reenacting.add(spec.name)
         ctx.resume.pop(spec.name, None)
         ctx.restart_at = spec.name
+        ctx.rounds_this_object = 0           # progress: the graph grew (the cap counts from here)
         return GRAPH_GROWN

@@ -89,3 +89,27 @@ def test_the_turned_grasp_holds_round_objects_and_boxes_short_enough_for_the_ope
 
     names = turnable_objects(SimConfig())
     assert "soap_box" not in names and {"tea_box", "cracker_box", "juice_bottle"} <= set(names)
+
+
+def test_the_aoa_plan_puts_a_second_neighbour_where_the_turned_fingers_descend():
+    aoa = plan_adaptation_trials("6aoa", seed=2, trials=1)[0]
+    assert aoa["world_objects"] == "aoa" and aoa["anomalies"] == {"tc_transient": False}
+    at_pick = [e for e in aoa["entries"] if e[1] == 2]
+    at_turned = [e for e in aoa["entries"] if e[1] == 6]
+    assert [e[2] for e in at_pick] == [0, 5, 6] and [e[2] for e in at_turned] == [0, 3, 4]
+    assert all(e[3]["side"] == 1 and e[3]["cleared_after_pick"] for e in aoa["entries"])
+    assert all(e[3]["below_palm"] and e[3]["at_grasp"] and e[3]["overlap"] == 0.0 for e in at_turned)
+
+
+def test_the_new_tc_entry_params_are_checked_in_a_config():
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.sim.config import SimConfig
+
+    e = {"kind": "TC", "node": 6, "params": {"side": -1, "overlap": 0.0, "below_palm": True, "at": 0.45,
+                                             "at_grasp": True, "cleared_after_pick": True}}
+    (entry,) = SimConfig.from_dict({"anomalies": {"entries": [e]}}).anomalies.entries
+    assert dict(entry[3]) == e["params"]
+    for bad, what in (({"side": 2}, "side"), ({"overlap": 0.05}, "overlap"), ({"at": 1.5}, "at"),
+                      ({"below_palm": "yes"}, "below_palm")):
+        with pytest.raises(ConfigError, match=what):
+            SimConfig.from_dict({"anomalies": {"entries": [{"kind": "TC", "node": 6, "params": bad}]}})

@@ -113,3 +113,30 @@ def test_an_object_left_in_the_place_slot_is_taught_around_and_the_next_slot_tak
     graph = GraphStore(tmp_path / "store").load()
     shift = graph.node(key).goal_transform
     assert abs(shift[0]) > 0.1 or abs(shift[1]) > 0.1              # moved to another slot, not on top
+
+
+def test_an_adaptation_over_an_adaptation_grows_a_second_layer_that_the_next_object_runs(tmp_path):
+    """Exp. 6 AOA: the turned pick (node 6) meets a second neighbour where its fingers descend;
+    its TC persists, the operator teaches a sideways slide with the fingers held just open
+    enough (node 7, a child of node 6), and the second object goes pick -> 6 -> 7 by key."""
+    from smach_recovery.task.store import GraphStore
+
+    r = _spec_trial(tmp_path / "store", "6aoa")
+    assert r["success"], r["error"]
+    turned, slid = "nominal_node_2_anomaly_type_TC", "nominal_node_6_anomaly_type_TC"
+    assert [t["node"] for t in r["teachings"]] == [turned, slid]
+    assert r["teachings"][0]["gripper_width"] is None                     # the turn: fingers fully open
+    assert 0.07 < r["teachings"][1]["gripper_width"] < 0.08               # the slide: just open enough
+    at6 = [a for a in r["anomalies"] if a["label"] == "TC" and a["node_id"] == 6]
+    assert [a["params"].get("persisting") for a in at6[:3]] == [None, True, True]
+    decisions = [(e["node_id"], e["decision"], e.get("target")) for e in r["recoveries"]]
+    assert (6, "teach", slid) in decisions
+    # the second object: both adaptive nodes by their keys, no teaching
+    after = decisions[decisions.index((6, "teach", slid)) + 1:]
+    assert (2, "adapt", turned) in after and (6, "adapt", slid) in after
+    assert not [d for d in after if d[1] == "teach"]
+    graph = GraphStore(tmp_path / "store").load()
+    assert graph.node(slid).parent == turned and graph.depth(slid) == 2 and graph.node(slid).node_id == 7
+    assert graph.node(slid).on_enter_gripper == "open" and graph.node(slid).gripper_width == \
+        pytest.approx(r["teachings"][1]["gripper_width"])
+    assert r["objects_in_box"] == 2 and r["nodes"].count(7) >= 2

@@ -81,3 +81,27 @@ def test_nothing_is_put_under_the_working_gripper():
     xy, _, half = sim._hand_footprint()
     np.testing.assert_allclose(xy, sim.endpoint_pose()[:2], atol=0.01)
     assert half[0] >= 0.07
+
+
+def test_the_coworker_puts_only_its_places_in_the_bin_and_keeps_the_others_at_hand():
+    import dataclasses
+
+    from smach_recovery.errors import ConfigError
+
+    cfg = SimConfig(seed=1)
+    cfg = dataclasses.replace(cfg, coworker=dataclasses.replace(cfg.coworker, places=("water_bottle", "tea_box")))
+    sim = Simulator(cfg)
+    while sim.time < 40.0:
+        sim.advance(0.1)
+    s = sim.world_summary()
+    assert sorted(s["objects_in_bin"]) == ["tea_box", "water_bottle"] and s["objects_placed_by_coworker"] == 2
+    # one of the others put in the robot's way and taken back stays at hand; a placed one returns
+    sim.place_object("juice_bottle", np.r_[0.7, 0.3, sim.world.table_z + 0.102, 1.0, 0.0, 0.0, 0.0])
+    sim.remove_object("juice_bottle", requeue=True)
+    sim.remove_object("tea_box", requeue=True)
+    while sim.time < 60.0:
+        sim.advance(0.1)
+    assert sorted(sim.world_summary()["objects_in_bin"]) == ["tea_box", "water_bottle"]
+    assert SimConfig.from_dict({"coworker": {"places": ["tea_box"]}}).coworker.places == ("tea_box",)
+    with pytest.raises(ConfigError, match="coworker.places: \\['mug'\\] are not objects"):
+        SimConfig.from_dict({"coworker": {"places": ["tea_box", "mug"]}})

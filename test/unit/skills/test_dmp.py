@@ -175,3 +175,36 @@ def test_learns_a_non_uniformly_sampled_demo(demo):
     skill = CartesianSkill.learn("jittered", jitter + 100.0, poses)
     assert skill.fit["pos_rmse"] < 0.003
     assert skill.duration == pytest.approx(times[-1] - times[0], abs=0.011)
+
+
+def test_a_goal_yaw_skill_turns_its_shape_with_the_goal_and_a_base_one_does_not():
+    """A sideways approach taught at one grasp works at a grasp turned about the base z: the
+    rollout toward a goal turned by a yaw is the taught rollout turned by it."""
+    from smach_recovery.geometry import quat_from_axis_angle, quat_multiply
+    from smach_recovery.skills.dmp import _turn, yaw_of
+
+    t = np.linspace(0.0, 2.0, 201)
+    down = quat_multiply(quat_from_axis_angle([0, 0, 1], 0.3), [0.0, 1.0, 0.0, 0.0])
+    p = np.zeros((201, 7))
+    p[:, 0] = 0.6 + 0.06 * np.sin(1.5 * t)                # out to the side and back in
+    p[:, 1] = 0.05 * t
+    p[:, 2] = 0.1 - 0.05 * t
+    p[:, 3:] = down
+    turned = _turn(p, 1.0)
+    assert yaw_of(turned[-1, 3:]) == pytest.approx(yaw_of(p[-1, 3:]) + 1.0)
+    for frame, equal in (("goal_yaw", True), ("base", False)):
+        skill = CartesianSkill.learn("side", t, p, frame=frame)
+        _, y0 = skill.generate(p[0], p[-1])
+        _, y1 = skill.generate(turned[0], turned[-1])
+        err = float(np.abs(_turn(y0, 1.0)[:, :3] - y1[:, :3]).max())
+        assert (err < 1e-9) == equal, (frame, err)
+        assert skill.fit["pos_rmse"] < 0.005
+        back = CartesianSkill.from_arrays("side", skill.to_arrays())
+        assert back.frame == frame
+        np.testing.assert_allclose(back.generate(turned[0], turned[-1])[1], y1)
+    with pytest.raises(DataError, match="frame must be one of"):
+        CartesianSkill.learn("side", t, p, frame="tool")
+    arrays = CartesianSkill.learn("side", t, p, frame="goal_yaw").to_arrays()
+    arrays["frame"] = np.array(7)
+    with pytest.raises(DataError, match="frame code"):
+        CartesianSkill.from_arrays("side", arrays)

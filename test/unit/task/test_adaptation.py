@@ -285,3 +285,67 @@ def test_the_skill_starts_where_the_operator_has_pulled_the_arm_off_what_it_pres
     small[:, 2] = poses[0, 2] + 0.001 * times
     t2, p2, trimmed2 = without_release(times, small)
     assert trimmed2 == 0.0 and t2 is times and p2 is small
+
+
+# ----------------------------------------------------------------------------- Exp. 6 AOA parts
+def test_a_nested_adaptive_node_turns_its_parents_live_goal_not_the_rules():
+    """N_ijk's parent's live goal is N_ij's goal (the rule's pose turned by N_ij's transform):
+    its own transform applies to that (paper Appendix A)."""
+    from smach_recovery.task.machine import build_state_machine
+
+    g = kitting_graph()
+    turn = np.r_[0.0, 0.0, 0.0, quat_from_axis_angle([0.0, 0.0, 1.0], np.pi / 2)]
+    first = g.add_adaptive("pre_pick_to_pick", "TC", "turned_pick", turn)
+    shift = np.r_[0.0, 0.01, 0.0, 1.0, 0.0, 0.0, 0.0]
+    second = g.add_adaptive(first.name, "TC", "slid_pick", shift)
+    goals = _Goals(_pose(0.7, 0.1, 0.05))
+    sm = build_state_machine(g, NodeRuntime(robot=None, goals=goals, skills=None), validate=False)
+    node = sm.get_children()[second.name]
+    got = node.get_pose_goal(TaskContext(objects_total=1))
+    assert np.allclose(got, pose_compose(pose_compose(goals.value, turn), shift))
+    assert not np.allclose(got, pose_compose(goals.value, shift))
+
+
+def _descent(width, start=(0.6, 0.1, 0.12), goal=(0.62, 0.1, 0.05)):
+    t, p = ScriptedTeacher(0).demonstrate("pre_pick_to_pick", _pose(*start), _pose(*goal))
+    return Demonstration(t, p, source="test", gripper_width=width)
+
+
+def test_a_grasp_demonstrated_with_the_fingers_held_narrower_gives_the_node_that_opening(tmp_path):
+    g = kitting_graph()
+    narrow = _descent(0.072)
+    teaching = Teaching(g, operator=lambda req: narrow, store=GraphStore(tmp_path / "learned"), open_width=0.1)
+    spec = teaching.teach(teaching.request("pre_pick_to_pick", "TC", _pose(0.62, 0.1, 0.05), _pose(0.6, 0.1, 0.12)))
+    assert spec.gripper_width == pytest.approx(0.072) and spec.on_enter_gripper == "open"
+    assert teaching.log[0]["gripper_width"] == pytest.approx(0.072)
+    assert GraphStore(tmp_path / "learned").load().node(spec.name).gripper_width == pytest.approx(0.072)
+    # learned in its goal's yaw frame: the sideways part turns with the next object's grasp
+    assert SkillLibrary(GraphStore(tmp_path / "learned").skills_path).load(spec.name).frame == "goal_yaw"
+    # a nested node inherits the opening unless its own demonstration changes it
+    nested = g.add_adaptive(spec.name, "HC", "again", IDENTITY)
+    assert nested.gripper_width == pytest.approx(0.072) and nested.on_enter_gripper == "open"
+    # the fingers as they were (within 5 mm), or a node that carries the object: no opening of its own
+    same = _descent(0.097)
+    t2 = Teaching(kitting_graph(), operator=lambda req: same, open_width=0.1)
+    assert t2.demonstrated_opening(t2.request("pre_pick_to_pick", "TC", _pose(0.6, 0.1, 0.05), _pose(0.6, 0.1, 0.1)),
+                                   same) is None
+    held = _smooth_demo()
+    held.gripper_width = 0.06
+    assert t2.demonstrated_opening(_request(t2), held) is None          # move-to-box: the object's width
+    bad = _descent(-0.2)
+    with pytest.raises(DataError, match="not an opening"):
+        t2.demonstrated_opening(t2.request("pre_pick_to_pick", "TC", _pose(0.6, 0.1, 0.05), _pose(0.6, 0.1, 0.1)), bad)
+
+
+def test_gripper_width_is_checked_in_a_graph_file():
+    g = kitting_graph()
+    data = g.to_dict()
+    data["nodes"][1]["gripper_width"] = 0.9
+    with pytest.raises(ModelFileError, match="gripper_width must be an opening"):
+        type(g).from_dict(data)
+    data["nodes"][1]["gripper_width"] = 0.07
+    assert type(g).from_dict(data).node(2).gripper_width == 0.07
+    old = g.to_dict()
+    for n in old["nodes"]:
+        n.pop("gripper_width")                                  # a graph written before the field existed
+    assert type(g).from_dict(old).node(2).gripper_width is None

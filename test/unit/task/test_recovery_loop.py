@@ -310,3 +310,59 @@ def test_an_empty_hand_is_picked_again_instead_of_re_running_a_node_that_carries
     runtime.recovery.check_grip = False
     assert sm.execute(ud) == TASK_DONE, ctx.error
     assert ctx.recoveries[0]["target"] == "move_to_box" and not ctx.recoveries[0].get("empty_hand")
+
+
+def test_a_blocked_trajectory_is_never_resumed_as_a_false_alarm():
+    """The arm stood still against what stopped it: the classifier's window looks quiet at its
+    end, but resuming would only push again -- it is re-enacted."""
+    sm, ud, ctx, robot, runtime, stored = machine([], [("unknown", True)])
+    blocked = BlockedRobot(robot.robot, runtime.recovery.watch, [(4, 0)])
+    runtime.recovery.watch.on_trip(lambda f: blocked.hold())
+    runtime.robot = blocked
+    sm = build_state_machine(kitting_graph(), runtime)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    (event,) = ctx.recoveries
+    assert event["flag"]["source"] == "blocked_trajectory" and event["classifier_label"] == "unknown"
+    assert event["decision"] == "reenact" and stored == []
+
+
+def test_dispatches_to_a_learned_adaptive_node_and_a_teaching_do_not_use_up_the_per_object_cap():
+    """Exp. 6 AOA's first object: pick's TC goes to its adaptive node every time (the graph's own
+    path), and learning a node is progress; only the re-enactments in between count."""
+    from smach_recovery.task.recovery_state import AnomalyHandling
+
+    graph = kitting_graph()
+    node6 = graph.add_adaptive("pre_pick_to_pick", "TC", "pre_pick_to_pick", [0, 0, 0, 1, 0, 0, 0])
+    critic = RecoveryCritic(graph)
+    ctx = TaskContext(objects_total=1)
+    rec = RecoveryRuntime(watch=FlagWatch(), classifier=ScriptedClassifier(["TC"] * 9), critic=critic,
+                          modality="imperfect", max_rounds_per_object=3, clock=lambda: 0.0, sleep=lambda s: None)
+
+    class _Runtime:
+        recovery = rec
+        goals = None
+        robot = type("R", (), {"set_active_tag": lambda self, t: None})()
+
+        def shutdown_requested(self):
+            return False
+
+    handling = AnomalyHandling(graph, _Runtime())
+    ud = smach.UserData()
+    ud.context = ctx
+    outcomes = []
+    for _ in range(4):          # pick -> adapt, node 6 -> re-enact, pick -> adapt, node 6 -> re-enact
+        for node in ("pre_pick_to_pick", node6.name):
+            spec = graph.nodes[node]
+            ctx.anomaly = {"flag": AnomalyFlag(1.0, spec.node_id, -50.0, -10.0), "node": node,
+                           "node_id": spec.node_id, "goal": None, "time": 1.0}
+            outcomes.append((handling.execute(ud), ctx.recoveries[-1]["decision"], ctx.rounds_this_object))
+            if outcomes[-1][0] == "halt":
+                break
+        if outcomes[-1][0] == "halt":
+            break
+    assert outcomes[:2] == [(node6.name, "adapt", 0), ("move_to_pre_pick", "reenact", 1)]
+    assert outcomes[2] == (node6.name, "adapt", 1)
+    # three rounds allowed, two re-enactments used: the pair's own bound decides -- (node 6, TC)
+    # re-enacted, re-enacted, then persistent -> teach
+    # (nobody to teach here: the robot holds)
+    assert [o[1] for o in outcomes] == ["adapt", "reenact", "adapt", "reenact", "adapt", "teach"]
