@@ -16,7 +16,7 @@ What is in it (mock world, the MuJoCo batch simulator; the paper's figures are i
   had a true anomaly (accuracy, confusion matrix);
 * **Exp. 3** -- re-enactment success per (behaviour, anomaly) cell and overall, both
   classification modalities;
-* **Exp. 4-6** -- adaptation success per experiment (4a1, 4a2, 4b, 4c, 5, 6roa) and modality;
+* **Exp. 4-6** -- adaptation success per experiment (4a1, 4a2, 4b, 4c, 5, 6roa, 6aoa) and modality;
 * **overall** -- Exp. 3-6 by counts beside the paper's 96.33 % / 88.33 %;
 * **Exp. 2's inference methods** (macro F1 against the fraction of training windows, spread over
   repeats) and **Exp. 7's reactivity contour** (mean per-class accuracy over pre / post windows
@@ -25,7 +25,7 @@ What is in it (mock world, the MuJoCo batch simulator; the paper's figures are i
 Every rate carries its Wilson 95 % interval from the trial counts, and each table says in words
 where ours is below the paper's figure; the page also shows ∇L curves of a nominal and an
 anomalous execution with the threshold and the flag, and the grown task graph of an adaptation
-trial.  Not in it yet: Exp. 6 AOA (docs/report.md).
+trial.
 
 Sizes: ``quick`` (a smoke run, minutes: one trial per Exp. 3 cell, one Exp. 4a2 trial) and
 ``default`` (Exp. 3 at 20 trials per cell as the paper's cells, Exp. 4-6 at 8 per experiment).
@@ -55,7 +55,7 @@ SIZES = {
               "sweeps": {"window_trials": 10, "step": 4, "exp7_grid": [0.5, 2.0], "exp7_folds": 2,
                          "exp2_fractions": [0.5, 1.0], "exp2_repeats": 1}},
     "default": {"exp3": {"trials_per_cell": 20, "baseline_per_cell": 2, "nominal": 8},
-                "adaptation": {"experiments": ["4a1", "4a2", "4b", "4c", "5", "6roa"], "trials": 8},
+                "adaptation": {"experiments": ["4a1", "4a2", "4b", "4c", "5", "6roa", "6aoa"], "trials": 8},
                 "sweeps": {"window_trials": 120, "step": 4, "exp7_grid": [0.5, 1.0, 1.5, 2.0], "exp7_folds": 3,
                            "exp2_fractions": [0.2, 0.4, 0.6, 0.8, 1.0], "exp2_repeats": 5}},
 }
@@ -536,7 +536,7 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
                             + [(f"node {n} accuracy", c["accuracy"]) for n, c in m["exp1"]["per_node"].items()],
                             "Every node execution of the runs, re-enactments included; the paper's figure is its overall one."))
         if m["exp1"].get("adaptive"):
-            parts.append(_table("Exp. 1 on adaptive nodes (the Exp. 4-6 runs; 6roa: the paper's ROA)",
+            parts.append(_table("Exp. 1 on adaptive nodes (the Exp. 4-6 runs; 6roa, 6aoa: the paper's ROA, AOA)",
                                 [(f"{k}: accuracy", v["accuracy"]) for k, v in m["exp1"]["adaptive"].items()]
                                 + [(f"{k}: precision", v["precision"]) for k, v in m["exp1"]["adaptive"].items()],
                                 "Every execution of an adaptive node: flagged with a true anomaly in it (TP), "
@@ -588,8 +588,6 @@ real Baxter. Rows where the paper's figure is above our 95 % interval are marked
         if rows:
             parts.append(_table("Exp. 7 at the paper's marked windows", rows,
                                 "Ours: mean per-class accuracy (no interval: a mean of per-class rates)."))
-    parts.append("<h3>Not in this report yet</h3><p class='note'>Exp. 6 AOA (an adaptation over an "
-                 "adaptation; docs/recovery.md, \"Still missing\").</p>")
     parts.append(f"<p class='note'>Numbers: metrics.json; configuration and versions: run.json. "
                  f"Written {e(run['finished'])}.</p></body></html>")
     return "\n".join(parts)
