@@ -58,3 +58,25 @@ def test_a_recording_missing_a_skill_saves_nothing(tmp_path):
     with pytest.raises(DataError, match=r"no demonstration for \['place'\]"):
         learn_skills_from_recording(stamps, poses, tag_stamps[keep], tags[keep], kitting_graph(), lib)
     assert not lib.exists()
+
+
+def test_the_gripper_opening_at_the_end_of_a_demonstration_bag(tmp_path):
+    """A teaching bag records the gripper state with the poses: the last opening by header stamp
+    is what the operator held (Exp. 6 AOA's narrowed slide); a bag without one says None."""
+    import rosbag
+    import rospy
+
+    from smach_recovery.msg import GripperState
+    from smach_recovery.ros import names
+    from smach_recovery.ros.bagio import read_gripper_width
+
+    path = str(tmp_path / "teach.bag")
+    with rosbag.Bag(path, "w") as bag:
+        for k, (stamp, width) in enumerate([(10.0, 0.1), (10.5, 0.086), (11.0, 0.073), (10.8, 0.08)]):
+            msg = GripperState(width=width, max_width=0.1)
+            msg.header.stamp = rospy.Time.from_sec(stamp)
+            bag.write(names.GRIPPER_STATE, msg, rospy.Time.from_sec(20.0 + k))   # received out of order
+    assert read_gripper_width(path) == pytest.approx(0.073)
+    assert read_gripper_width(BAG) is None                    # the nominal teaching bag has none
+    with pytest.raises(ModelFileError, match="cannot open bag"):
+        read_gripper_width(str(tmp_path / "missing.bag"))
