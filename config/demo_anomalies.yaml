@@ -4,8 +4,10 @@
 # - a box flap left standing where the first object crosses the wall (move-to-box, visit 0): the
 #   re-enactments meet it again, so it is persistent -- the task pauses, the scripted operator
 #   demonstrates lifting over it, and the learned adaptive node carries the object in;
-# - the flap left standing again for the second object (visit 3: the first object's two
-#   re-enactments were visits 1 and 2): the critic dispatches to the adaptive node by its key;
+# - the flap left standing again for the next objects (visit 3: the first object's two
+#   re-enactments were visits 1 and 2; and visit 4 -- the third object's, or the second's when a
+#   misread label made the first object take one more re-enactment): the critic dispatches to
+#   the adaptive node by its key;
 # - a push while carrying the fourth object to the box (visit 5), re-enacted.
 # Left out for now: OS -- on the MuJoCo world a slipped tall bottle can topple and roll off the
 # collection bin (a flat area of the table), a light box's slip is taken for a false alarm, and the
@@ -19,4 +21,5 @@ anomalies:
     - {kind: HC, node: 1, visit: 1}
     - {kind: WC, node: 4, visit: 0}
     - {kind: WC, node: 4, visit: 3}
+    - {kind: WC, node: 4, visit: 4}
     - {kind: HC, node: 4, visit: 5}
