@@ -234,12 +234,17 @@ class BlockedRobot(FlaggingRobot):
         return self.robot.execute_trajectory(times, poses, timeout)
 
 
+def blocked_machine(answers, blocked):
+    """``machine`` whose robot cannot finish the trajectories of ``blocked`` ([(node, visit)])."""
+    _sm, ud, ctx, robot, runtime, stored = machine([], answers)
+    robot = BlockedRobot(robot.robot, runtime.recovery.watch, blocked)
+    runtime.recovery.watch.on_trip(lambda f: robot.hold())
+    runtime.robot = robot
+    return build_state_machine(kitting_graph(), runtime), ud, ctx, runtime, stored
+
+
 def test_a_blocked_trajectory_the_detector_missed_is_handled_as_an_anomaly():
-    sm, ud, ctx, robot, runtime, _ = machine([], ["WC"])
-    blocked = BlockedRobot(robot.robot, runtime.recovery.watch, [(4, 0)])
-    runtime.recovery.watch.on_trip(lambda f: blocked.hold())
-    runtime.robot = blocked
-    sm = build_state_machine(kitting_graph(), runtime)
+    sm, ud, ctx, runtime, _ = blocked_machine(["WC"], [(4, 0)])
     assert sm.execute(ud) == TASK_DONE, ctx.error
     (event,) = ctx.recoveries
     assert event["flag"]["source"] == "blocked_trajectory" and event["flag"]["score"] is None
@@ -315,11 +320,7 @@ def test_an_empty_hand_is_picked_again_instead_of_re_running_a_node_that_carries
 def test_a_blocked_trajectory_is_never_resumed_as_a_false_alarm():
     """The arm stood still against what stopped it: the classifier's window looks quiet at its
     end, but resuming would only push again -- it is re-enacted."""
-    sm, ud, ctx, robot, runtime, stored = machine([], [("unknown", True)])
-    blocked = BlockedRobot(robot.robot, runtime.recovery.watch, [(4, 0)])
-    runtime.recovery.watch.on_trip(lambda f: blocked.hold())
-    runtime.robot = blocked
-    sm = build_state_machine(kitting_graph(), runtime)
+    sm, ud, ctx, runtime, stored = blocked_machine([("unknown", True)], [(4, 0)])
     assert sm.execute(ud) == TASK_DONE, ctx.error
     (event,) = ctx.recoveries
     assert event["flag"]["source"] == "blocked_trajectory" and event["classifier_label"] == "unknown"
