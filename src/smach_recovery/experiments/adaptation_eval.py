@@ -1,4 +1,4 @@
-"""``evaluate recovery --exp 4a1|4a2|4b|4c|5|6roa``: adaptation to persistent anomalies in the batch world
+"""``evaluate recovery --exp 4a1|4a2|4b|4c|5|6roa|6aoa``: adaptation to persistent anomalies in the batch world
 (paper, Exp. 4; its sub-experiment names).
 
 * **4a1** (paper 4a.1, "@2TC": two objects placed so close that a finger keeps hitting the
@@ -34,7 +34,12 @@
   and a person pushing the held object (30 N, 0.3 s) while the second object is carried over
   the flap by the adaptive node -- an anomaly during an adaptive node, often knocking the
   object out (OS); the adaptive node's inherited policies re-enact (a re-pick after an OS).
-  Exp. 6 AOA (an adaptation over an adaptation) is not here (docs/recovery.md, "Still missing").
+* **6aoa** (paper Exp. 6 AOA, "@2TC-AD1, @2TC-AD2": an adaptation over an adaptation): 4a1, and
+  a second neighbour where the adaptive pick's turned, fully open fingers land; node 6's TC
+  persists and the operator teaches a sideways slide with the fingers held just open enough
+  (node 7, a child of node 6); the second object runs pick -> 6 -> 7 by key.  Only the slim
+  bottles are picked (``AOA_OBJECTS``: the narrowed fingers need room beside the second
+  neighbour); docs/recovery.md, "Exp. 6 AOA".
 
 The robot starts with the nominal graph (a store of its own per trial), so each trial must: flag
 the collision, re-enact it twice (it persists), pause and learn an adaptive node from the scripted
