@@ -4,6 +4,8 @@ A pose is ``[x, y, z, qw, qx, qy, qz]`` (scalar-first unit quaternion).  All
 functions accept array-likes and return new float arrays.
 """
 
+import math
+
 import numpy as np
 
 from .errors import DataError
@@ -11,6 +13,8 @@ from .errors import DataError
 __all__ = [
     "as_pose",
     "quat_normalize",
+    "quat_yaw",
+    "yaw_quat",
     "quat_multiply",
     "quat_conjugate",
     "quat_rotate",
@@ -46,6 +50,17 @@ def as_pose(pose, name="pose"):
     out = arr.copy()
     out[3:] /= norm
     return out
+
+
+def yaw_quat(yaw):
+    """Quaternion [qw qx qy qz] of a rotation by ``yaw`` about z."""
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def quat_yaw(q):
+    """Yaw (rad) of the x axis of rotation ``q`` [qw qx qy qz] projected on the xy plane."""
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def quat_normalize(q):

@@ -11,12 +11,17 @@ from . import names
 __all__ = ["read_endpoint_and_tags", "read_endpoint", "read_gripper_width"]
 
 
-def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=names.SKILL_TAG):
-    """(stamps (N,), poses (N,7), tag_stamps (M,), tags (M,)) from a bag, by header stamp."""
+def _open(path):
+    """The bag at ``path`` for reading; ModelFileError naming it when it cannot be opened."""
     try:
-        bag = rosbag.Bag(path, "r")
+        return rosbag.Bag(path, "r")
     except (OSError, rosbag.ROSBagException) as exc:
         raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+
+
+def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=names.SKILL_TAG):
+    """(stamps (N,), poses (N,7), tag_stamps (M,), tags (M,)) from a bag, by header stamp."""
+    bag = _open(path)
     stamps, poses, tag_stamps, tags = [], [], [], []
     with bag:
         info = bag.get_type_and_topic_info().topics
@@ -39,10 +44,7 @@ def read_endpoint_and_tags(path, endpoint_topic=names.ENDPOINT_STATE, tag_topic=
 def read_endpoint(path, endpoint_topic=names.ENDPOINT_STATE):
     """(stamps (N,), poses (N,7)) of the endpoint state in a bag, by header stamp (a
     demonstration bag: no skill tags needed)."""
-    try:
-        bag = rosbag.Bag(path, "r")
-    except (OSError, rosbag.ROSBagException) as exc:
-        raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+    bag = _open(path)
     stamps, poses = [], []
     with bag:
         if endpoint_topic not in bag.get_type_and_topic_info().topics:
@@ -59,10 +61,7 @@ def read_gripper_width(path, topic=names.GRIPPER_STATE):
     """The gripper opening (m) of the last gripper state in a bag by header stamp (a
     demonstration: how far the operator held the fingers open at its end), or None when the bag
     has no gripper state."""
-    try:
-        bag = rosbag.Bag(path, "r")
-    except (OSError, rosbag.ROSBagException) as exc:
-        raise ModelFileError(f"cannot open bag {path}: {exc}") from None
+    bag = _open(path)
     last = None
     with bag:
         if topic not in bag.get_type_and_topic_info().topics:

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..errors import DataError
-from ..geometry import as_pose, quat_to_matrix
+from ..geometry import as_pose, quat_to_matrix, quat_yaw
 from .anomalies import DISTURBANCE_KINDS
 from .arm import Trajectory, validate_trajectory
 from .forces import ExternalForce
@@ -363,8 +363,6 @@ class SimulatorAPI:
 
 def _table_object(name, obj):
     """One entry of :meth:`SimulatorAPI.scene_view`'s ``table_objects``."""
-    q = obj.pose[3:]
-    yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] ** 2 + q[3] ** 2))
-    return {"name": name, "xy": [float(v) for v in obj.pose[:2]], "yaw": float(yaw),
+    return {"name": name, "xy": [float(v) for v in obj.pose[:2]], "yaw": quat_yaw(obj.pose[3:]),
             "half": [float(obj.spec.size[0]) / 2, float(obj.spec.size[1]) / 2],
             "top": float(obj.pose[2] + obj.spec.size[2] / 2), "shape": obj.spec.shape}

@@ -34,6 +34,7 @@ import numpy as np
 from ..geometry import quat_from_axis_angle, quat_multiply, quat_to_matrix
 from ..skills.teacher import ScriptedTeacher
 from ..task.adaptation import Demonstration, TeachingCancelled
+from .coworker import footprints_overlap
 
 __all__ = ["ScriptedOperator", "plan_demonstration", "choose_reenactment", "HandGeometry", "PICK", "MOVE_TO_PICK"]
 
@@ -141,27 +142,13 @@ class HandGeometry:
                    tuple(float(v) for v in g.palm_half_size))
 
 
-def _axes(pose):
-    """Tool x and y axes of ``pose`` projected on the table (unit 2-vectors)."""
+def _frame(pose):
+    """Yaw of ``pose``'s tool x axis on the table, and its tool x and y axes there (unit 2-vectors;
+    a rectangle along them is the same whichever sign the y axis has)."""
     R = quat_to_matrix(np.asarray(pose[3:], float))
-    x, y = R[:2, 0], R[:2, 1]
-    return x / max(np.linalg.norm(x), 1e-9), y / max(np.linalg.norm(y), 1e-9)
-
-
-def _rects_overlap(c1, axes1, h1, c2, axes2, h2, margin=0.0):
-    """Do two rectangles on the table overlap (separating axes; the first grown by ``margin`` m)?"""
-    d = np.asarray(c2, float) - np.asarray(c1, float)
-    for axis in list(axes1) + list(axes2):
-        r1 = sum((h + margin) * abs(float(axis @ a)) for h, a in zip(h1, axes1))
-        r2 = sum(h * abs(float(axis @ a)) for h, a in zip(h2, axes2))
-        if abs(float(axis @ d)) > r1 + r2:
-            return False
-    return True
-
-
-def _object_rect(o):
-    c, s = math.cos(o["yaw"]), math.sin(o["yaw"])
-    return np.asarray(o["xy"], float), (np.array([c, s]), np.array([-s, c])), o["half"]
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    x = np.array([math.cos(yaw), math.sin(yaw)])
+    return yaw, x, np.array([-x[1], x[0]])
 
 
 def _target(goal, scene, radius=0.05):
@@ -176,42 +163,39 @@ def _target(goal, scene, radius=0.05):
 
 def _half_along(o, u):
     """Half extent of table object ``o`` along the table direction ``u``."""
-    _, axes, half = _object_rect(o)
     if o.get("shape") == "bottle":
-        return float(max(half))
-    return float(sum(h * abs(float(u @ a)) for h, a in zip(half, axes)))
+        return float(max(o["half"]))
+    c, s = math.cos(o["yaw"]), math.sin(o["yaw"])
+    return float(o["half"][0] * abs(u[0] * c + u[1] * s) + o["half"][1] * abs(-u[0] * s + u[1] * c))
 
 
 def _hits(rect, scene, above_z, skip, margin):
-    """Does the tool rectangle ``(centre, axes, half)`` overlap a table object (but ``skip``)
-    standing higher than ``above_z``?"""
-    c, axes, half = rect
+    """Does the tool rectangle ``(centre, yaw, half)``, grown by ``margin``, overlap a table
+    object (but ``skip``) standing higher than ``above_z``?"""
+    c, yaw, half = rect
+    grown = np.asarray(half, float) + margin
     for o in scene.get("table_objects") or []:
-        if skip is not None and o["name"] == skip["name"]:
-            continue
-        if o["top"] <= above_z:
+        if (skip is not None and o["name"] == skip["name"]) or o["top"] <= above_z:
             continue
         if o.get("shape") == "bottle":          # a circle: its distance from the rectangle
             d = np.asarray(o["xy"], float) - np.asarray(c, float)
-            local = np.array([float(d @ axes[0]), float(d @ axes[1])])
-            out = np.maximum(np.abs(local) - (np.asarray(half, float) + margin), 0.0)
-            if float(np.linalg.norm(out)) < max(o["half"]):
+            local = np.array([d[0] * math.cos(yaw) + d[1] * math.sin(yaw), -d[0] * math.sin(yaw) + d[1] * math.cos(yaw)])
+            if float(np.linalg.norm(np.maximum(np.abs(local) - grown, 0.0))) < max(o["half"]):
                 return True
-        elif _rects_overlap(c, axes, half, *_object_rect(o), margin=margin):
+        elif footprints_overlap((c, yaw, grown), (o["xy"], o["yaw"], o["half"])):
             return True
     return False
 
 
-def _fingers_blocked(grasp, scene, hand, width=None, margin=0.002):
-    """Would the fingers, open to ``width`` (default fully), land on an object standing beside
-    the target when descending to ``grasp``?"""
-    x, y = _axes(grasp)
+def _fingers_blocked(grasp, scene, hand, margin=0.002):
+    """Would the fingers, fully open, land on an object standing beside the target when
+    descending to ``grasp``?"""
+    yaw, _, y = _frame(grasp)
     target = _target(grasp, scene)
     tip = float(grasp[2]) - hand.tip_below_centre + 0.005
-    w = hand.max_width if width is None else float(width)
     for k in (1.0, -1.0):
-        c = np.asarray(grasp[:2], float) + k * y * (w / 2 + hand.finger_thickness / 2)
-        if _hits((c, (x, y), (hand.pad_width / 2, hand.finger_thickness / 2)), scene, tip, target, margin):
+        c = np.asarray(grasp[:2], float) + k * y * (hand.max_width / 2 + hand.finger_thickness / 2)
+        if _hits((c, yaw, (hand.pad_width / 2, hand.finger_thickness / 2)), scene, tip, target, margin):
             return True
     return False
 
@@ -224,7 +208,7 @@ def _slide_plan(grasp, scene, hand, gap=0.004, margin=0.003):
     target = _target(grasp, scene)
     if target is None:
         return None
-    x, y = _axes(grasp)
+    yaw, x, y = _frame(grasp)
     width = 2 * (_half_along(target, y) + gap)
     if width > hand.max_width - 0.004:
         return None
@@ -236,9 +220,9 @@ def _slide_plan(grasp, scene, hand, gap=0.004, margin=0.003):
     for side in (1.0, -1.0):
         # the fingers' sweep from beside the target to the grasp, and the palm's
         centre = at + side * x * reach / 2
-        fingers = [(centre + k * y * (width / 2 + hand.finger_thickness / 2), (x, y),
+        fingers = [(centre + k * y * (width / 2 + hand.finger_thickness / 2), yaw,
                     (reach / 2 + hand.pad_width / 2, hand.finger_thickness / 2)) for k in (1.0, -1.0)]
-        palm_rect = (centre, (x, y), (reach / 2 + hand.palm_half[0], hand.palm_half[1]))
+        palm_rect = (centre, yaw, (reach / 2 + hand.palm_half[0], hand.palm_half[1]))
         if any(_hits(f, scene, tip, target, margin) for f in fingers) or _hits(palm_rect, scene, palm, None, margin):
             continue
         start = at + side * x * reach

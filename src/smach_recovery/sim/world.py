@@ -23,6 +23,7 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from ..geometry import quat_yaw, yaw_quat  # noqa: F401  (re-exported: the sim's callers import them from here)
 from .config import ObjectSpec
 
 __all__ = [
@@ -35,17 +36,6 @@ __all__ = [
 
 PENDING, IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE, REMOVED = (
     "pending", "bin", "held", "falling", "box", "table", "removed")
-
-
-def yaw_quat(yaw):
-    """Quaternion [qw qx qy qz] of a rotation by ``yaw`` about z."""
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
-def quat_yaw(q):
-    """Yaw (rad) of the x axis of rotation ``q`` projected on the xy plane."""
-    w, x, y, z = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def _rotz(yaw):

@@ -43,7 +43,8 @@ from movement_primitives.dmp._dmp import DMP_STEP_FUNCTIONS
 from movement_primitives.dmp._forcing_term import ForcingTerm
 
 from ..errors import DataError
-from ..geometry import as_pose, quat_conjugate, quat_multiply
+from ..geometry import as_pose, quat_conjugate, quat_multiply, yaw_quat
+from ..geometry import quat_yaw as yaw_of
 from ._quat import make_continuous, quat_angles, quat_exp, quat_log
 from .adaptive import AdaptiveGoal
 from .demonstration import resample, smooth, validate_demonstration
@@ -54,22 +55,17 @@ __all__ = ["CartesianSkill", "FORMAT_VERSION", "FRAMES", "yaw_of"]
 FRAMES = ("base", "goal_yaw")
 
 
-def yaw_of(quat):
-    """Yaw (rad) of orientation ``quat`` [qw qx qy qz]: its x axis projected on the base xy plane."""
-    w, x, y, z = (float(v) for v in quat)
-    return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-
-
 def _turn(poses, yaw):
     """``poses`` ((N, 7) or (7,)) turned by ``yaw`` about the base z axis (through the origin)."""
     poses = np.asarray(poses, float)
     out = np.array(poses, dtype=float, copy=True)
+    if not yaw:                                  # the base frame: nothing to turn
+        return out
     c, s = math.cos(yaw), math.sin(yaw)
     p = poses[..., :3]
     out[..., 0] = c * p[..., 0] - s * p[..., 1]
     out[..., 1] = s * p[..., 0] + c * p[..., 1]
-    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    out[..., 3:] = quat_multiply(np.broadcast_to(qz, poses[..., 3:].shape), poses[..., 3:])
+    out[..., 3:] = quat_multiply(np.broadcast_to(yaw_quat(yaw), poses[..., 3:].shape), poses[..., 3:])
     return out
 
 #: Version of the array layout written by :meth:`CartesianSkill.to_arrays`.
@@ -329,19 +325,12 @@ class CartesianSkill:
         goal = goal.copy()
         if np.dot(goal[3:], start[3:]) < 0.0:
             goal[3:] = -goal[3:]
+        # in the skill's frame (turning both keeps their quaternions' hemisphere)
         yaw = self._frame_yaw(goal)
-        base_start, base_goal = start, goal
-        if yaw:
-            start, goal = _turn(start, -yaw), _turn(goal, -yaw)
         dmp = self._make_dmp(duration, step)
-        dmp.configure(start_y=start, goal_y=goal)
+        dmp.configure(start_y=_turn(start, -yaw), goal_y=_turn(goal, -yaw))
         _, y = dmp.open_loop(run_t=duration, step_function=_POSITION_STEP)
-        if yaw:
-            y = _turn(np.asarray(y, float), yaw)
-            start, goal = base_start, base_goal
-            if np.dot(goal[3:], start[3:]) < 0.0:
-                goal = goal.copy()
-                goal[3:] = -goal[3:]
+        y = _turn(y, yaw)
         if len(y) < n_steps + 1:  # np.arange rounding in the library
             raise DataError(f"skill {self.name}: rollout returned {len(y)} samples, expected {n_steps + 1}")
         y = y[:n_steps + 1].copy()

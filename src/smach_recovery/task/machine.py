@@ -29,7 +29,7 @@ from .interfaces import ABORTED, PREEMPTED, SUCCEEDED
 from .context import NodeRecord
 from .anomaly import ANOMALY_TAG, RECOVERY_TAG_BASE
 from .goals import _yaw_of
-from ..geometry import quat_angle, quat_conjugate, quat_multiply, quat_slerp
+from ..geometry import quat_angle, quat_conjugate, quat_multiply, quat_slerp, quat_yaw
 
 
 __all__ = ["NodeRuntime", "NominalNode", "build_state_machine", "FAILED", "ANOMALY", "ANOMALY_HANDLING"]
@@ -112,7 +112,7 @@ class NominalNode(smach.State):
         goal = self.runtime.goals.goal(self.spec.goal_rule, ctx, what=f"node {self.node_id} '{self.name}'")
         if self.spec.goal_transform is not None:
             from ..skills.adaptive import AdaptiveGoal
-            for transform in self.goal_chain or [self.spec.goal_transform]:
+            for transform in self.goal_chain:
                 goal = AdaptiveGoal(transform).apply(goal)
             if self.spec.goal_rule == "pick":
                 # the grasp the arm makes is the adapted one (a wrist turned by pi/2): the lift
@@ -308,8 +308,7 @@ class NominalNode(smach.State):
         start = np.empty(7)
         offset = skill.start[:3] - skill.goal[:3]
         if getattr(skill, "frame", "base") == "goal_yaw":      # the offset turns with the goal
-            from ..skills.dmp import yaw_of
-            a = yaw_of(goal[3:]) - yaw_of(skill.goal[3:])
+            a = quat_yaw(goal[3:]) - quat_yaw(skill.goal[3:])
             c, s_ = np.cos(a), np.sin(a)
             offset = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
         start[:3] = np.asarray(goal[:3], float) + offset
