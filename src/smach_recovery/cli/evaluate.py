@@ -81,6 +81,11 @@ def add_parser(sub):
     e.add_argument("--no-robust", action="store_true", help="no dead-sensor handling (stuck channels)")
     e.add_argument("--prior-cov", choices=("covdata", "firstdiff"), default=None,
                    help="the prior's scatter (default: ar1 firstdiff, gauss covdata; docs/realdata.md)")
+    e.add_argument("--score-lead", type=float, default=None, metavar="S",
+                   help="ac: score a window from S s before its alarm on, given the rows before (default 0.5: "
+                        "docs/realdata.md)")
+    e.add_argument("--whole-window", action="store_true",
+                   help="ac: score the whole window (the log-likelihood of all its rows)")
     e.add_argument("--folds", type=int, default=3, help="cross-validation folds (default 3)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--seeds", type=int, nargs="+", default=None,
@@ -310,7 +315,9 @@ def _run_real(args):
     import json
 
     from ..errors import SmachRecoveryError
-    from ..experiments.realdata import classify_cv, identify, load_realdata, pool_runs
+    import numpy as np
+
+    from ..experiments.realdata import SCORE_LEAD_S, classify_cv, identify, load_realdata, pool_runs
     from ..io import write_json
 
     if args.K is None:
@@ -320,6 +327,13 @@ def _run_real(args):
         return 2
     if args.protocol == "ad" and (args.train_runs < 2 or args.warmup < 0):
         print("error: --train-runs must be >= 2 and --warmup >= 0", file=sys.stderr)
+        return 2
+    if args.whole_window and args.score_lead is not None:
+        print("error: --whole-window and --score-lead exclude each other", file=sys.stderr)
+        return 2
+    lead = None if args.whole_window else (SCORE_LEAD_S if args.score_lead is None else args.score_lead)
+    if lead is not None and not (np.isfinite(lead) and lead >= 0):
+        print(f"error: --score-lead must be a number of seconds >= 0, got {lead}", file=sys.stderr)
         return 2
     seeds = list(args.seeds) if args.seeds else [args.seed]
     if len(set(seeds)) != len(seeds):
@@ -342,7 +356,7 @@ def _run_real(args):
                 res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
                                warmup=args.warmup, seed=seed, say=lambda m: print(m, flush=True))
             else:
-                res = classify_cv(data.ac, fit, k=args.folds, seed=seed, say=lambda m: print(m, flush=True))
+                res = classify_cv(data.ac, fit, k=args.folds, seed=seed, lead=lead, say=lambda m: print(m, flush=True))
             _print_real(args, res, seed)
             runs.append(res)
     except SmachRecoveryError as exc:
@@ -350,6 +364,8 @@ def _run_real(args):
         return 2
     out = runs[0] if len(runs) == 1 else {"seeds": seeds, "runs": runs, "pooled": pool_runs(args.protocol, runs)}
     out.update(model=params, restarts=args.restarts, data=data.root, wall_seconds=round(time.monotonic() - t0, 1))
+    if args.protocol == "ac":
+        out["score_lead_s"] = lead
     if len(runs) > 1:
         p = out["pooled"]
         if args.protocol == "ad":
@@ -392,8 +408,10 @@ def _print_real(args, res, seed):
                   f"(TP {v['TP']} FP {v['FP']} FN {v['FN']} TN {v['TN']}), fit {v['fit_seconds']} s")
     else:
         labels = res["labels"]
+        lead = res.get("score_lead_s")
+        scored = "the whole window" if lead is None else f"scored from {lead:g} s before the alarm"
         print(f"seed {seed}: AC accuracy {100 * res['accuracy']:.1f} % over {res['n']} windows ({args.folds}-fold by "
-              f"recording; left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
+              f"recording; {scored}; left out {res['left_out'] or 'none'}); class fits {res['fit_seconds']:.1f} s")
         print("recall: " + ", ".join(f"{l} {100 * res['recall'][l]:.0f} %" for l in labels))
         print("confusion (rows true, columns predicted): " + " ".join(labels))
         for t in labels:

@@ -28,11 +28,20 @@ from ..io import read_json, read_npz
 from .metrics import ratios
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
+           "window_score_start", "window_score", "SCORE_LEAD_S", "RATE_HZ",
            "identify", "pool_runs", "MaxAbsScaler", "HmmlearnPeer"]
 
 #: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
 LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
                "object_slip": "OS", "no_object": "NO", "wall_collision": "WC", "false_positive": "FP"}
+
+
+#: the exports' row rate (Hz)
+RATE_HZ = 20.0
+#: classification scores a window from this many seconds before its alarm on, given the rows
+#: before (docs/realdata.md, "Scoring the anomaly, not the skill"): the alarm follows the onset,
+#: 0.5 s is the protocol's own "early" margin
+SCORE_LEAD_S = 0.5
 
 
 @dataclass
@@ -160,9 +169,36 @@ def folds_by_recording(windows, k=3, seed=0):
     return fold
 
 
-def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
+def window_score_start(w, lead=SCORE_LEAD_S, rate=RATE_HZ):
+    """The first scored row of a classification window: ``lead`` seconds before its alarm row
+    (the README's row 40 of a ±2 s window when the entry names none); ``lead=None``: row 0, the
+    whole window."""
+    if lead is None:
+        return 0
+    lead = float(lead)
+    if not np.isfinite(lead) or lead < 0:
+        raise DataError(f"the score lead must be a finite number of seconds >= 0, got {lead!r}")
+    alarm = w.anomaly_row if w.anomaly_row is not None else (len(w.X) - 1) // 2
+    if not 0 <= alarm < len(w.X):
+        raise DataError(f"window {w.key!r}: its alarm row {alarm} is outside its {len(w.X)} rows")
+    return int(max(0, alarm - int(round(lead * float(rate)))))
+
+
+def window_score(model, X, start):
+    """A class model's score of a window: ``log p(x_{start:} | x_{:start})`` (the forward filter
+    runs over the whole window; the rows before ``start`` are context)."""
+    if start <= 0:
+        return float(model.score(X))
+    if hasattr(model, "score_after"):
+        return float(model.score_after(X, start))
+    return float(model.score(X)) - float(model.score(X[:start]))     # a forward filter: exact
+
+
+def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SCORE_LEAD_S, rate=RATE_HZ):
     """``fit(seqs, label, fold) -> model with score(X)``.  Classes with fewer than ``min_per_class``
-    windows (default ``k``) are left out (listed in the result).  Returns a dict: accuracy,
+    windows (default ``k``) are left out (listed in the result).  A window's score under a class
+    is the log-likelihood of its rows from ``lead`` s before its alarm on, given the rows before
+    (:func:`window_score_start`; ``lead=None``: the whole window).  Returns a dict: accuracy,
     per-class recall, confusion (true -> predicted counts), per-window predictions, fit seconds."""
     min_per_class = k if min_per_class is None else int(min_per_class)
     counts = Counter(w.label for w in windows)
@@ -189,7 +225,8 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
             if a != f:
                 continue
             X = scale(w.X)
-            ll = [float(models[l].score(X)) for l in labels]
+            start = window_score_start(w, lead, rate)
+            ll = [window_score(models[l], X, start) for l in labels]
             preds[i] = labels[int(np.argmax([v if np.isfinite(v) else -np.inf for v in ll]))]
         if say:
             say(f"  fold {f}: {sum(1 for a in fold if a == f)} test windows")
@@ -198,6 +235,7 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None):
         conf[w.label][p] += 1
     correct = sum(conf[l][l] for l in labels)
     return {"n": len(use), "k": k, "seed": int(seed), "labels": labels, "left_out": left_out,
+            "score_lead_s": lead,
             "accuracy": round(correct / len(use), 4),
             "recall": {l: round(conf[l][l] / max(1, sum(conf[l].values())), 4) for l in labels},
             "confusion": conf, "fit_seconds": round(fit_s, 2),

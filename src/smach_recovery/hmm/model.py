@@ -405,6 +405,20 @@ class IntrospectionHMM:
         """Total log-likelihood ``sum_n log p(x^(n))``."""
         return float(np.sum(self.score_sequences(X, lengths)))
 
+    def score_after(self, X, start, lengths=None):
+        """Conditional log-likelihood ``log p(x_{start:T} | x_{0:start})`` summed over the
+        sequences: the forward filter runs over every row, the first ``start`` rows are its
+        context and are not scored (``start = 0``: :meth:`score`)."""
+        start = int(start)
+        if start < 0:
+            raise DataError(f"score_after: start must be >= 0, got {start}")
+        total = 0.0
+        for L in self.loglik_curve(X, lengths):
+            if start >= len(L):
+                raise DataError(f"score_after: start {start} leaves no row of a {len(L)}-row sequence to score")
+            total += float(L[-1] - (L[start - 1] if start > 0 else 0.0))
+        return total
+
     def score_samples(self, X, lengths=None):
         """hmmlearn-style: (total log-likelihood, posteriors (sum T, K))."""
         lpi, lP = self._log_params()

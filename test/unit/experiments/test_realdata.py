@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from smach_recovery.errors import DataError
-from smach_recovery.experiments.realdata import (MaxAbsScaler, RealWindow, classify_cv, folds_by_recording,
-                                                 load_realdata)
+from smach_recovery.experiments.realdata import (SCORE_LEAD_S, MaxAbsScaler, RealWindow, classify_cv,
+                                                 folds_by_recording, load_realdata, window_score,
+                                                 window_score_start)
 
 LABELS = ["human_collision", "object_slip", "tool_collision", "false_positive"]
 
@@ -76,6 +77,61 @@ def test_classification_cv_separates_separable_classes_and_leaves_out_rare_ones(
     assert const["accuracy"] < 0.5
 
 
+class ProfileModel:
+    """A stand-in class model with a time profile: the training windows' mean row by row (unit
+    variance, rows independent), so ``score(X[:s])`` is the score of the first ``s`` rows."""
+
+    def __init__(self, seqs):
+        self.mu = np.mean(np.stack(seqs), axis=0)
+
+    def score(self, X):
+        X = np.asarray(X, float)
+        return float(-0.5 * np.sum((X - self.mu[:len(X)]) ** 2))
+
+
+def _context_windows(seed=0):
+    """Two classes that differ only in the skill before the alarm (rows 0-19: a level of 0 or 3)
+    and two that differ only after it (rows 45-80): scoring from 0.5 s before the alarm (row 30)
+    sees only the second difference."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(24):
+        anomaly, skill = i % 2, (i // 2) % 2
+        X = rng.normal(0, 0.3, (81, 6))
+        X[:20] += 3.0 * skill
+        X[45:] += 2.0 * anomaly
+        out.append(RealWindow(f"w{i:02d}", X, ["HC", "OS"][anomaly], "x", f"rec{i}", 7, 40))
+    return out
+
+
+def test_scoring_from_the_lead_ignores_the_skill_before_the_alarm():
+    ws = _context_windows()
+    assert [window_score_start(w) for w in ws[:1]] == [40 - int(round(SCORE_LEAD_S * 20))] == [30]
+    fit = lambda seqs, label, fold: ProfileModel(seqs)
+    res = classify_cv(ws, fit, k=3, seed=0)
+    assert res["accuracy"] == 1.0 and res["score_lead_s"] == SCORE_LEAD_S
+    # labelled by the skill instead, the classes differ only in the context: the lead scoring
+    # cannot tell them apart, the whole window can
+    by_skill = [RealWindow(w.key, w.X, ["HC", "OS"][int(w.X[:20].mean() > 1.5)], "x", w.experiment, 7, 40) for w in ws]
+    assert classify_cv(by_skill, fit, k=3, seed=0, lead=None)["accuracy"] == 1.0
+    assert classify_cv(by_skill, fit, k=3, seed=0)["accuracy"] <= 0.75
+
+
+def test_the_scored_rows_follow_the_alarm_row_and_bad_leads_are_refused():
+    X = np.zeros((81, 6))
+    w = RealWindow("w", X, "HC", "x", "r", 7, 50)
+    assert window_score_start(w, 0.5) == 40 and window_score_start(w, None) == 0
+    assert window_score_start(w, 10.0) == 0                      # a lead longer than the context: all rows
+    assert window_score_start(RealWindow("w", X, "HC", "x", "r", 7, None), 0.5) == 30   # the README's row 40
+    with pytest.raises(DataError, match="score lead"):
+        window_score_start(w, -0.1)
+    with pytest.raises(DataError, match="outside its 81 rows"):
+        window_score_start(RealWindow("w", X, "HC", "x", "r", 7, 90), 0.5)
+    m = ProfileModel([np.ones((81, 6))])
+    assert window_score(m, X, 30) == pytest.approx(m.score(X) - m.score(X[:30]))
+    assert window_score(m, X, 0) == m.score(X)
+
+
 def test_the_scaler_uses_the_training_data_only_and_keeps_dead_channels():
     s = MaxAbsScaler([np.array([[2.0, 0.0, -4.0]]), np.array([[1.0, 0.0, 1.0]])])
     np.testing.assert_allclose(s(np.array([[2.0, 5.0, 2.0]])), [[1.0, 5.0, 0.5]])
@@ -112,8 +168,12 @@ def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_pat
     assert rc == 0
     res = json.loads(out.read_text())
     assert res["labels"] == ["HC", "OS", "TC"] and res["accuracy"] >= 0.9     # well separated classes
+    assert res["score_lead_s"] == SCORE_LEAD_S
     assert "AC accuracy" in capsys.readouterr().out
     assert main(["evaluate", "real", "--data", str(tmp_path / "nope")]) == 2
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--whole-window", "--score-lead", "1"]) == 2
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--score-lead", "-1"]) == 2
+    assert "--score-lead" in capsys.readouterr().err
 
 
 def _with_ad(tmp_path, seed=0):

@@ -3,8 +3,10 @@
 import itertools
 
 import numpy as np
+import pytest
 from scipy.special import logsumexp
 
+from smach_recovery.errors import DataError
 from smach_recovery.hmm.forward import OnlineFilter, forward_backward, log_forward, viterbi
 
 
@@ -169,3 +171,16 @@ def test_scaled_forward_curve_equals_the_log_space_pass():
         lP, lpi = np.log(P), np.log(rng.dirichlet(np.ones(K)))
     lb = rng.normal(-20.0, 30.0, size=(T, K))      # wildly different emission scales
     np.testing.assert_allclose(forward_curve(lpi, lP, lb), log_forward(lpi, lP, lb)[1], rtol=1e-10, atol=1e-8)
+
+
+def test_score_after_is_the_curve_from_the_start_row_on(fitted, switching_var):
+    X = switching_var["test"][0]
+    L = fitted.loglik_curve(X)[0]
+    assert np.isclose(fitted.score_after(X, 0), fitted.score(X))
+    assert np.isclose(fitted.score_after(X, 30), L[-1] - L[29])
+    # the context conditions the filter: not the score of the rows alone
+    assert not np.isclose(fitted.score_after(X, 30), fitted.score(X[30:]))
+    with pytest.raises(DataError, match="leaves no row"):
+        fitted.score_after(X, len(X))
+    with pytest.raises(DataError, match=">= 0"):
+        fitted.score_after(X, -1)
