@@ -6,9 +6,10 @@
   fold model with the best held-out log-likelihood -- trained on (k-1)/k of the data); writes the model
   (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
   iterations, active states, per-fold report).
-* ``hmm score --model MODEL_DIR --data TEST.npz [--per-step]`` — one JSON object
-  per line and sequence: ``key``, ``T``, ``loglik`` (and ``L``, the list of
-  ``L_t = log p(x_1:t)``, with ``--per-step``).
+* ``hmm score --model MODEL_DIR --data TEST.npz [--per-step] [--context ROWS]`` — one JSON
+  object per line and sequence: ``key``, ``T``, ``loglik`` (and ``L``, the list of
+  ``L_t = log p(x_1:t)``, with ``--per-step``; ``loglik_given_context``, the rows after the
+  first ``ROWS`` given them, with ``--context``).
 
 An .npz holds one 2-D float array (T_i × D) per key; sequences are taken in
 sorted key order.  Bad input (wrong shapes, NaN, mismatched D, corrupt model)
@@ -50,6 +51,9 @@ def add_parser(sub):
     c.add_argument("--model", required=True, help="model directory written by `hmm fit`")
     c.add_argument("--data", required=True)
     c.add_argument("--per-step", action="store_true", help="also output L_t for t = 1..T")
+    c.add_argument("--context", type=int, default=None, metavar="ROWS",
+                   help="also output loglik_given_context = log p(x_ROWS: | x_:ROWS), the rows after the "
+                        "first ROWS given them (a classification window scored from its onset: docs/realdata.md)")
     return p
 
 
@@ -156,10 +160,18 @@ def _score(args):
         from ..errors import DataError
         raise DataError(f"data file {args.data}: {seqs[0].shape[1]} features per step, "
                         f"model {args.model} expects {model.n_features_in_}")
+    if args.context is not None:
+        from ..errors import DataError
+        short = [k for k, s in zip(keys, seqs) if not 0 <= args.context < len(s)]
+        if short:
+            raise DataError(f"--context {args.context} must be >= 0 and leave a row to score; "
+                            f"{short[0]!r} has {len(seqs[keys.index(short[0])])} rows")
     curves = model.loglik_curve(seqs)
     out = sys.stdout
     for k, s, L in zip(keys, seqs, curves):
         rec = {"key": k, "T": int(s.shape[0]), "loglik": float(L[-1])}
+        if args.context is not None:
+            rec["loglik_given_context"] = float(L[-1] - (L[args.context - 1] if args.context > 0 else 0.0))
         if args.per_step:
             rec["L"] = [float(v) for v in L]
         out.write(json.dumps(rec) + "\n")

@@ -38,6 +38,11 @@ def test_fit_and_score(npz, tmp_path, capsys):
     assert [r["key"] for r in recs] == ["b0", "b1"]
     for r in recs:
         assert len(r["L"]) == r["T"] and np.isclose(r["L"][-1], r["loglik"])
+    assert main(["hmm", "score", "--model", str(out), "--data", str(te), "--per-step", "--context", "20"]) == 0
+    for r in [json.loads(x) for x in capsys.readouterr().out.strip().splitlines()]:
+        assert np.isclose(r["loglik_given_context"], r["L"][-1] - r["L"][19])
+    assert main(["hmm", "score", "--model", str(out), "--data", str(te), "--context", "100000"]) == 2
+    assert "--context 100000" in capsys.readouterr().err
 
 
 def test_bad_inputs_exit_2(npz, tmp_path, capsys):
