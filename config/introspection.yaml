@@ -12,6 +12,11 @@ features:
 window:                       # the anomaly window: class models are trained on, and classify, [t - pre, t + post]
   pre: 2.0                    # s before the anomaly stamp (the paper's ±2 s)
   post: 2.0                   # s after it: the classification answer waits for it
+  score_lead: null            # s or null: the class models score the window from t - score_lead on, given
+                              # the rows before (the anomaly, not the skill before it). On the real
+                              # recordings 0.5 s lifts the VAR(1) classes from 83.6 % to 90.7 % (docs/realdata.md);
+                              # in the mock world's bundle (Gaussian classes) not measured in the recovery
+                              # loop yet: null keeps the whole window there
 
 detector:                     # the per-node forward-gradient detectors (introspection/detector.py)
   rule: paper                 # threshold: paper = grad_min - range/2 over the nominal runs; quantile = q 1e-3 - IQR

@@ -125,6 +125,14 @@ class ChunkScorer:
         self._a = None               # filtered state after the last row
         self.L = 0.0
         self.rows = 0
+        self._curve = [0.0]          # L after 0, 1, ..., rows rows
+
+    def L_after(self, rows):
+        """``L`` after the first ``rows`` rows fed (0 <= rows <= :attr:`rows`)."""
+        rows = int(rows)
+        if not 0 <= rows <= self.rows:
+            raise IndexError(f"L_after({rows}): {self.rows} rows fed")
+        return self._curve[rows]
 
     def feed(self, X):
         X = np.asarray(X, dtype=float)
@@ -136,14 +144,15 @@ class ChunkScorer:
         m = log_b.max(axis=1)
         B = np.exp(log_b - m[:, None])
         P, a = self._P, self._a
-        total = 0.0
+        L, curve = self.L, self._curve
         for t in range(n):
             a = self._pi0 * B[t] if a is None else np.dot(a, P) * B[t]
             s = a.sum()
             a /= s
-            total += np.log(s)
+            L += float(np.log(s)) + float(m[t])
+            curve.append(L)
         self._a = a
-        self.L += total + float(m.sum())
+        self.L = L
         self.rows += n
         self._tail = full[-self.context:].copy()
         return self.L

@@ -83,13 +83,14 @@ class IntrospectionBundle:
                 cal = None
             try:
                 classifier = AnomalyClassifier(models, {k: v["floor"] for k, v in manifest["classes"].items()
-                                                        if v.get("floor") is not None}, cal)
+                                                        if v.get("floor") is not None}, cal,
+                                               scored_rows=(manifest.get("window") or {}).get("scored_rows"))
             except DataError as e:
                 raise ModelFileError(f"{path}/manifest.json: {e}") from e
         return cls(detectors, classifier, manifest)
 
 
-def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say):
+def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say, scored_rows=None):
     """Cross-fitted calibration and held-out floors (updates ``classes_manifest`` floors)."""
     from ..hmm import fit_algorithm1
     from .classifier import FALSE_POSITIVE, cross_fit_scores, fit_calibration, fit_false_alarm_confidence
@@ -103,7 +104,7 @@ def _calibrate(class_windows, class_params, classes_manifest, folds, seed, say):
         return fit_algorithm1(seqs, class_params, k_splits=1, n_restarts=1,
                               seed=int(np.random.SeedSequence(int(seed), spawn_key=(8, fold)).generate_state(1)[0]))[0]
 
-    S, y, labels, _ = cross_fit_scores(class_windows, fit, folds=k, seed=seed)
+    S, y, labels, _ = cross_fit_scores(class_windows, fit, folds=k, seed=seed, scored_rows=scored_rows)
     cal = fit_calibration(S, y, labels)
     if FALSE_POSITIVE in labels and len(labels) > 1:         # how sure FP must be before the robot resumes
         tau, fa_info = fit_false_alarm_confidence(S, y, labels, cal)
@@ -146,7 +147,7 @@ def _dataset_record(dataset_dir, paths):
 
 def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, folds=None, restarts=None, seed=0,
                  min_nominal_runs=None, window=None, progress=None, gradient_window=None, class_hmm_params=None,
-                 calibrate=True, class_fit_splits=None, detector_fit_splits=None, settings=None):
+                 calibrate=True, class_fit_splits=None, detector_fit_splits=None, settings=None, score_lead=None):
     """Train per-node nominal detectors and per-class models from a DatasetWriter directory.
 
     Every argument left ``None`` comes from ``settings`` (an
@@ -157,6 +158,9 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, 
     Nodes with fewer than ``min_nominal_runs`` nominal sequences are skipped (and listed in
     the manifest's ``skipped``); at least one node or class must be trainable.
     ``gradient_window`` (s) is converted to steps with the dataset's feature rate.
+    ``score_lead`` (s; default ``window.score_lead``, None = the whole window): the class models
+    score a window's last ``post + score_lead`` seconds given the rows before (its floors and
+    calibration are fitted on the same scores; the manifest's ``window.scored_rows``).
     ``class_hmm_params`` overrides ``hmm_params`` for the class models (default
     ``model.class_overrides``).  ``calibrate``: cross-fit the class models (``folds`` folds)
     and fit the classifier's :class:`~.classifier.Calibration` and open-set floors on the
@@ -177,6 +181,10 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, 
     warmup = s.detector.warmup if warmup is None else warmup
     gradient_window = s.detector.gradient_window if gradient_window is None else gradient_window
     window = (s.window.pre, s.window.post) if window is None else window
+    score_lead = s.window.score_lead if score_lead is None else score_lead
+    if score_lead is not None and not (isinstance(score_lead, (int, float)) and not isinstance(score_lead, bool)
+                                       and 0 <= score_lead <= float(window[0])):
+        raise DataError(f"score_lead must be a number of seconds in [0, window pre = {window[0]}], got {score_lead!r}")
     folds = m.folds if folds is None else folds
     restarts = m.restarts if restarts is None else restarts
     min_nominal_runs = m.min_nominal_runs if min_nominal_runs is None else min_nominal_runs
@@ -210,6 +218,8 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, 
         raise DataError(f"gradient_window must be in [0, 2] s, got {gradient_window!r}")
     win_steps = max(1, int(round(float(gradient_window) * rate)))
     manifest["gradient_window"] = {"seconds": float(gradient_window), "steps": win_steps, "rate": rate}
+    scored_rows = None if score_lead is None else int(round((float(window[1]) + float(score_lead)) * rate)) + 1
+    manifest["window"].update(score_lead=None if score_lead is None else float(score_lead), scored_rows=scored_rows)
     with atomic_directory(out_dir, marker="manifest.json") as tmp:
         for node_id, path in nominal:
             seqs = _sequences(path)
@@ -241,11 +251,11 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, 
             rel = os.path.join("classes", label)
             model.save(os.path.join(tmp, rel), atomic=False)
             manifest["classes"][label] = {"dir": rel, "windows": len(seqs), "states": int(model.n_states_),
-                                          "floor": AnomalyClassifier.floor_from_training(model, seqs),
+                                          "floor": AnomalyClassifier.floor_from_training(model, seqs, scored_rows),
                                           "floor_from": "training windows"}
         if calibrate and len(class_windows) >= 2:
             manifest["calibration"] = _calibrate(class_windows, class_params, manifest["classes"], folds, seed,
-                                                 say)
+                                                 say, scored_rows)
         elif class_windows:
             manifest["calibration"] = {"skipped": "calibration off" if not calibrate else "fewer than 2 classes"}
         if not manifest["nodes"] and not manifest["classes"]:

@@ -18,6 +18,12 @@ class's ``floor`` (the lowest score of the class's own held-out windows minus a
 scale-free slack, :meth:`AnomalyClassifier.floor_from_scores`).  The label is the best
 class among those that explain the window; a window no class explains is ``unknown``.
 
+Scored rows: with ``scored_rows`` a window's score is ``log p(x_{s:T} | x_{0:s})`` of its last
+``scored_rows`` rows given the rows before them (the post-window and ``window.score_lead`` s
+before the stamp; the forward filter still runs over the whole window), per step over the scored
+rows: the classes are told apart by the anomaly, not by the skill that ran before it
+(docs/realdata.md, "Scoring the anomaly, not the skill").  ``None``: the whole window.
+
 False alarms: a bundle may hold the class ``FP`` (:data:`FALSE_POSITIVE`, the real recordings'
 ``false_positive``): windows of flags raised in nominal executions, where nothing happened.
 When it wins with at least :data:`FALSE_ALARM_MIN_CONFIDENCE` of the posterior, the answer is
@@ -37,7 +43,7 @@ from ..errors import DataError
 
 __all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN", "FALSE_POSITIVE",
            "cross_fit_scores", "fit_calibration", "fit_false_alarm_confidence", "CALIBRATION_PRIOR_SD",
-           "MAX_FALSE_RESUME_RATE"]
+           "MAX_FALSE_RESUME_RATE", "window_loglik", "scored_start"]
 
 UNKNOWN = "unknown"
 #: the class of windows of flags in nominal executions (a false alarm): its win answers UNKNOWN
@@ -100,9 +106,14 @@ class AnomalyClassifier:
     floor; ``calibration``: a :class:`Calibration` (or its dict) or None."""
 
     def __init__(self, models: Dict[str, object], floors: Dict[str, float] = None,
-                 calibration: Optional[Calibration] = None, false_alarm_min_confidence=None):
+                 calibration: Optional[Calibration] = None, false_alarm_min_confidence=None,
+                 scored_rows: Optional[int] = None):
         if not models:
             raise DataError("AnomalyClassifier needs at least one class model")
+        if scored_rows is not None and (isinstance(scored_rows, bool) or int(scored_rows) != scored_rows
+                                        or int(scored_rows) < 2):
+            raise DataError(f"scored_rows must be an integer >= 2 or None (the whole window), got {scored_rows!r}")
+        self.scored_rows = None if scored_rows is None else int(scored_rows)
         self.labels = sorted(models)
         self.models = dict(models)
         self.floors = {k: float(v) for k, v in (floors or {}).items()}
@@ -144,19 +155,19 @@ class AnomalyClassifier:
         return float(np.quantile(per_step, quantile) - slack)
 
     @classmethod
-    def floor_from_training(cls, model, windows, **kw):
+    def floor_from_training(cls, model, windows, scored_rows=None, **kw):
         """:meth:`floor_from_scores` of the windows scored by ``model`` (scores of windows the
         model was fitted on are optimistic; prefer held-out scores, :func:`cross_fit_scores`)."""
         windows = [np.asarray(w, float) for w in windows]
-        per_step = np.array([model.score(w) / len(w) for w in windows])
+        per_step = np.array([ll / n for ll, n in (window_loglik(model, w, scored_rows) for w in windows)])
         return cls.floor_from_scores(per_step, windows[0].shape[1], **kw)
 
     def classify(self, X):
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or len(X) < 2:
             raise DataError(f"classification window must be (T >= 2, D), got shape {X.shape}")
-        ll = np.array([float(self.models[k].score(X)) for k in self.labels])
-        return self._decide(ll, len(X))
+        scored = [window_loglik(self.models[k], X, self.scored_rows) for k in self.labels]
+        return self._decide(np.array([ll for ll, _ in scored]), scored[0][1])
 
     def session(self):
         """An incremental scoring of one window: feed its rows as they arrive, then ask
@@ -226,12 +237,28 @@ class ClassificationSession:
     def result(self):
         if self.rows < 2:
             raise DataError(f"classification window must have >= 2 rows, got {self.rows}")
-        ll = np.array([float(s.L) for s in self._scorers])
-        return self.classifier._decide(ll, self.rows)
+        start = scored_start(self.rows, self.classifier.scored_rows)
+        ll = np.array([float(s.L) - float(s.L_after(start)) for s in self._scorers])
+        return self.classifier._decide(ll, self.rows - start)
 
 
 # ---------------------------------------------------------------------------- calibration
-def cross_fit_scores(windows, fit, folds=3, seed=0):
+def scored_start(T, scored_rows):
+    """The first scored row of a ``T``-row window that scores its last ``scored_rows`` rows
+    (``None``: row 0)."""
+    return 0 if scored_rows is None else max(0, int(T) - int(scored_rows))
+
+
+def window_loglik(model, X, scored_rows=None):
+    """``(log p(x_{s:T} | x_{0:s}), T - s)``: a class model's score of a window and the number of
+    rows it scores (:func:`scored_start`)."""
+    start = scored_start(len(X), scored_rows)
+    if start == 0:
+        return float(model.score(X)), len(X)
+    return float(model.score_after(X, start)), len(X) - start
+
+
+def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None):
     """Held-out per-step scores of every window under every class.
 
     ``windows``: label -> list of (T, D); ``fit(seqs, label, fold)`` -> a model with
@@ -240,7 +267,8 @@ def cross_fit_scores(windows, fit, folds=3, seed=0):
     outside it and scores the fold's windows of all classes.  Returns ``(S, y, labels,
     fold_of)``: ``S[i, k]`` the per-step log-likelihood of window ``i`` under class
     ``k``'s model that did not see it, ``y[i]`` its class index, ``fold_of[i]`` its fold.
-    Needs every class to have at least ``folds`` windows (``folds >= 2``).
+    Needs every class to have at least ``folds`` windows (``folds >= 2``).  ``scored_rows``: as
+    the classifier scores (:func:`window_loglik`).
     """
     labels = sorted(windows)
     folds = int(folds)
@@ -258,7 +286,11 @@ def cross_fit_scores(windows, fit, folds=3, seed=0):
             for w, a in zip(windows[k], assign[k]):
                 if a == f:
                     w = np.asarray(w, float)
-                    rows.append([float(models[m].score(w)) / len(w) for m in labels])
+                    row = []
+                    for m in labels:
+                        ll, n = window_loglik(models[m], w, scored_rows)
+                        row.append(ll / n)
+                    rows.append(row)
                     y.append(yi)
                     fold_of.append(f)
     S = np.array(rows, float)

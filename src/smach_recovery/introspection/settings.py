@@ -67,10 +67,13 @@ class FeatureSettings(Section):
 
 @dataclass(frozen=True)
 class WindowSettings(Section):
-    """The anomaly window ``[t - pre, t + post]`` (s) of the class models."""
+    """The anomaly window ``[t - pre, t + post]`` (s) of the class models; ``score_lead`` (s or
+    None): the class models score the window from ``t - score_lead`` on, given the rows before
+    (None: the whole window)."""
     pre: float
     post: float
-    _CHECKS = {"pre": nonneg(60.0), "post": nonneg(60.0)}
+    score_lead: Optional[float] = None
+    _CHECKS = {"pre": nonneg(60.0), "post": nonneg(60.0), "score_lead": optional(nonneg(60.0))}
 
 
 @dataclass(frozen=True)

@@ -344,3 +344,49 @@ def test_a_bundle_learns_how_sure_a_false_alarm_must_be_to_resume():
         fit_false_alarm_confidence(S, y, ["HC", "OS"], Calibration(1.0, {"HC": 0.0, "OS": 0.0}))
     with pytest.raises(DataError, match="held-out windows of FP and of an anomaly"):
         fit_false_alarm_confidence(S[:100], y[:100], labels, cal)
+
+
+def test_scored_rows_classify_the_anomaly_given_the_skill_before_it(tmp_path):
+    """Two classes that differ after row 50 of an 80-row window, under a first part that differs
+    by the skill (not by the class): the last 30 rows scored given the rest tell the classes apart,
+    the scores are the curves' tails, the session equals the batch answer, and a bundle records
+    and reloads the rule."""
+    rng = np.random.default_rng(5)
+    A, S = random_var_params(1, D, rng, radius=0.7, noise=(0.05, 0.1))
+
+    def window(label, skill):
+        x = sample_switching_var(A, S, 80, rng)[0]
+        x[:30] += 3.0 * skill
+        x[50:] += 3.0 * (label == "TC")
+        return x
+    # training: HC mostly in skill 1, TC mostly in skill 0; tested in both skills
+    data = {"HC": [window("HC", int(i < 7)) for i in range(8)], "TC": [window("TC", int(i >= 7)) for i in range(8)]}
+    models = {k: IntrospectionHMM(random_state=0, **dict(FAST, obs="gauss")).fit(np.concatenate(v),
+                                                                                 [len(s) for s in v])
+              for k, v in data.items()}
+    test = [(k, window(k, skill)) for k in ("HC", "TC") for skill in (0, 1) for _ in range(3)]
+    tail = AnomalyClassifier(models, scored_rows=30)
+    assert all(tail.classify(x).best_label == k for k, x in test)
+    # the scores are the tails' given the context, per scored row
+    x = test[0][1]
+    L = models["HC"].loglik_curve(x)[0]
+    assert tail.classify(x).logliks[0] == pytest.approx(L[-1] - L[49])
+    assert tail.classify(x).per_step[0] == pytest.approx((L[-1] - L[49]) / 30)
+    sess = tail.session()
+    for chunk in np.array_split(x, 6):
+        sess.feed(chunk)
+    np.testing.assert_allclose(sess.result().logliks, tail.classify(x).logliks, rtol=1e-9)
+    with pytest.raises(DataError, match="scored_rows"):
+        AnomalyClassifier(models, scored_rows=1)
+    # a bundle trained with a lead stores the scored rows (post + lead at the dataset's rate)
+    ds = tmp_path / "dataset"
+    for label, seqs in data.items():
+        write_npz(ds / f"anomaly_{label}.npz", {f"w{i:02d}": s for i, s in enumerate(seqs)})
+    from smach_recovery.io import write_json
+    write_json(ds / "manifest.json", {"rate": 10.0})
+    manifest = train_bundle(str(ds), str(tmp_path / "b"), hmm_params=FAST, folds=2, window=(5.0, 2.5),
+                            score_lead=0.5)
+    assert manifest["window"] == {"pre": 5.0, "post": 2.5, "score_lead": 0.5, "scored_rows": 31}
+    assert IntrospectionBundle.load(str(tmp_path / "b")).classifier.scored_rows == 31
+    with pytest.raises(DataError, match="score_lead"):
+        train_bundle(str(ds), str(tmp_path / "c"), hmm_params=FAST, window=(1.0, 1.0), score_lead=2.0)
