@@ -12,11 +12,11 @@ features:
 window:                       # the anomaly window: class models are trained on, and classify, [t - pre, t + post]
   pre: 2.0                    # s before the anomaly stamp (the paper's ±2 s)
   post: 2.0                   # s after it: the classification answer waits for it
-  score_lead: null            # s or null: the class models score the window from t - score_lead on, given
-                              # the rows before (the anomaly, not the skill before it). On the real
-                              # recordings 0.5 s lifts the VAR(1) classes from 83.6 % to 90.7 % (docs/realdata.md);
-                              # in the mock world's bundle (Gaussian classes) not measured in the recovery
-                              # loop yet: null keeps the whole window there
+  score_lead: 0.5             # s or null: the class models score the window from t - score_lead on, given
+                              # the rows before -- the anomaly, not the skill that ran before it (null: the
+                              # whole window). Real recordings: 83.6 -> 90.7 % (VAR(1) classes,
+                              # docs/realdata.md); the MuJoCo world's training windows, cross-fitted: 86.8 ->
+                              # 95.7 % (Gaussian K = 20 classes; docs/introspection.md, "Scored rows")
 
 detector:                     # the per-node forward-gradient detectors (introspection/detector.py)
   rule: paper                 # threshold: paper = grad_min - range/2 over the nominal runs; quantile = q 1e-3 - IQR

@@ -74,6 +74,7 @@ def main():
             manifest = dict(old)
             for key in ("classes", "calibration", "class_hmm", "class_fit"):
                 manifest[key] = man[key]
+            manifest["window"] = man["window"]               # the scored rows the classes were fitted for
             manifest["classes_from"] = {
                 "tool": "tools/retrain_fixture_classes.py", "seeds": list(args.seeds), "per_cell": args.per_cell,
                 "nominal_trials": args.nominal, "bait": args.bait, "max_per_class": args.max_per_class,
