@@ -1,7 +1,7 @@
 """Which class models classify held-out anomaly windows best -- measured on training data only.
 
     PYTHONPATH=src .venv/bin/python bench/class_model_crossfit.py DATASET_DIR [DATASET_DIR ...] \
-        [--fold-seeds 11 12] [--models shdp10 shdp20 hmm5]
+        [--fold-seeds 11 12] [--models shdp10 shdp20 hmm5] [--score-leads none 0.5]
 
 For every dataset directory (``anomaly_<LABEL>.npz`` files as ``DatasetWriter`` writes
 them, e.g. ``OUT/work/shdp-gauss/dataset`` of ``evaluate introspection``) and every fold
@@ -11,7 +11,9 @@ the calibration is fitted on those scores (``classifier.fit_calibration``).  Pri
 held-out accuracy, plain arg-max and calibrated (the calibration's own training accuracy
 on the held-out scores), per run and averaged, with the wall time.  Nothing from any
 evaluation's *test* trials is used: the choice of the class models' truncation
-(``bundle.CLASS_OVERRIDES``) rests on this.
+(``bundle.CLASS_OVERRIDES``) rests on this.  ``--score-leads``: the windows scored whole
+(``none``) and/or from LEAD s before the stamp on, given the rows before (``window.score_lead``:
+the last ``(post + LEAD) * rate + 1`` rows, the rate from the dataset's manifest).
 """
 
 import argparse
@@ -29,6 +31,8 @@ sys.path.insert(0, os.path.join(ROOT, "src"))
 from smach_recovery.hmm import fit_algorithm1  # noqa: E402
 from smach_recovery.introspection.bundle import _sequences  # noqa: E402
 from smach_recovery.introspection.classifier import cross_fit_scores, fit_calibration  # noqa: E402
+from smach_recovery.introspection.settings import IntrospectionSettings  # noqa: E402
+from smach_recovery.io import read_json  # noqa: E402
 
 CANDIDATES = {
     "shdp10": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10},
@@ -49,36 +53,49 @@ def main(argv=None):
     ap.add_argument("--k-splits", type=int, nargs="+", default=[1],
                     help="Algorithm 1 splits inside each fold fit (1: one fit on the fold's windows; 3: the "
                          "best of 3 inner splits by held-out likelihood, as train_bundle fits class models)")
+    ap.add_argument("--score-leads", nargs="+", default=["none"],
+                    help="none (the whole window) and/or LEAD seconds (default: none)")
     args = ap.parse_args(argv)
-    runs = [(m, k) for m in args.models for k in args.k_splits]
+    try:
+        leads = [None if v.lower() in ("none", "null") else float(v) for v in args.score_leads]
+    except ValueError:
+        ap.error(f"--score-leads: 'none' or seconds, got {args.score_leads}")
+    post = IntrospectionSettings.load_default().window.post
+    runs = [(m, k, lead) for m in args.models for k in args.k_splits for lead in leads]
     rows = {r: [] for r in runs}
-    print("| dataset | model | k_splits | fold seed | held-out plain | held-out calibrated | s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| dataset | model | k_splits | score lead | fold seed | held-out plain | held-out calibrated | s |")
+    print("|---|---|---|---|---|---|---|---|")
     for ds in args.datasets:
         paths = sorted(glob.glob(os.path.join(ds, "anomaly_*.npz")))
         if not paths:
             print(f"error: {ds}: no anomaly_*.npz", file=sys.stderr)
             return 2
         windows = {re.search(r"anomaly_(.+)\.npz$", p).group(1): _sequences(p) for p in paths}
-        for m, ks in runs:
+        man = os.path.join(ds, "manifest.json")
+        rate = float(read_json(man, "dataset manifest").get("rate", 0.0)) if os.path.exists(man) else 0.0
+        if rate <= 0 and any(lead is not None for lead in leads):
+            print(f"error: {ds}: a score lead needs the dataset's rate (manifest.json)", file=sys.stderr)
+            return 2
+        for m, ks, lead in runs:
+            scored = None if lead is None else int(round((post + lead) * rate)) + 1
             for fs in args.fold_seeds:
                 t0 = time.perf_counter()
 
                 def fit(seqs, label, fold, p=CANDIDATES[m], fs=fs, ks=ks):
                     return fit_algorithm1(seqs, p, k_splits=min(ks, len(seqs)), n_restarts=1, seed=fs * 10 + fold)[0]
 
-                S, y, labels, _ = cross_fit_scores(windows, fit, folds=3, seed=fs)
+                S, y, labels, _ = cross_fit_scores(windows, fit, folds=3, seed=fs, scored_rows=scored)
                 cal = fit_calibration(S, y, labels)
                 raw, acc = cal.info["heldout_accuracy_raw"], cal.info["heldout_accuracy"]
-                rows[(m, ks)].append((raw, acc))
-                print(f"| {ds} | {m} | {ks} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
+                rows[(m, ks, lead)].append((raw, acc))
+                print(f"| {ds} | {m} | {ks} | {lead} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
                       f"{time.perf_counter() - t0:.0f} |", flush=True)
     print()
-    print("| model | k_splits | runs | mean held-out plain | mean held-out calibrated |")
-    print("|---|---|---|---|---|")
-    for (m, ks), r in rows.items():
+    print("| model | k_splits | score lead | runs | mean held-out plain | mean held-out calibrated |")
+    print("|---|---|---|---|---|---|")
+    for (m, ks, lead), r in rows.items():
         a = np.array(r)
-        print(f"| {m} | {ks} | {len(a)} | {100 * a[:, 0].mean():.1f} % | {100 * a[:, 1].mean():.1f} % |")
+        print(f"| {m} | {ks} | {lead} | {len(a)} | {100 * a[:, 0].mean():.1f} % | {100 * a[:, 1].mean():.1f} % |")
     return 0
 
 
