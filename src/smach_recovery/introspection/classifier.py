@@ -238,7 +238,7 @@ class ClassificationSession:
         if self.rows < 2:
             raise DataError(f"classification window must have >= 2 rows, got {self.rows}")
         start = scored_start(self.rows, self.classifier.scored_rows)
-        ll = np.array([float(s.L) - float(s.L_after(start)) for s in self._scorers])
+        ll = np.array([float(s.L) - (float(s.L_after(start)) if start else 0.0) for s in self._scorers])
         return self.classifier._decide(ll, self.rows - start)
 
 
