@@ -12,11 +12,12 @@ features:
 window:                       # the anomaly window: class models are trained on, and classify, [t - pre, t + post]
   pre: 2.0                    # s before the anomaly stamp (the paper's ±2 s)
   post: 2.0                   # s after it: the classification answer waits for it
-  score_lead: 0.5             # s or null: the class models score the window from t - score_lead on, given
-                              # the rows before -- the anomaly, not the skill that ran before it (null: the
-                              # whole window). Real recordings: 83.6 -> 90.7 % (VAR(1) classes,
-                              # docs/realdata.md); the MuJoCo world's training windows, cross-fitted: 86.8 ->
-                              # 95.7 % (Gaussian K = 20 classes; docs/introspection.md, "Scored rows")
+  score_lead: null            # s or null (the whole window): the class models score the window from
+                              # t - score_lead on, given the rows before -- the anomaly, not the skill that
+                              # ran before it. Measured (docs/introspection.md, "Scored rows"): 0.5 s gains
+                              # offline (loop-recorded windows, cross-fitted: 76.0 -> 82.7 %; real
+                              # recordings 83.6 -> 90.7 %, where `evaluate real` uses it) but loses inside
+                              # the recovery loop on held-out seeds 2-3 (AC 67/69 -> 62/69), so null here
 
 detector:                     # the per-node forward-gradient detectors (introspection/detector.py)
   rule: paper                 # threshold: paper = grad_min - range/2 over the nominal runs; quantile = q 1e-3 - IQR

@@ -43,6 +43,9 @@ def main():
     ap.add_argument("--bait", type=float, default=DEFAULT_BAIT)
     ap.add_argument("--max-per-class", type=int, default=60)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--keep-dataset", default=None, metavar="DIR",
+                    help="also write the class dataset here (anomaly_<LABEL>.npz + manifest.json, e.g. for "
+                         "bench/class_model_crossfit.py)")
     args = ap.parse_args()
     bundle = os.path.abspath(args.bundle)
     out = os.path.abspath(args.out or args.bundle)
@@ -64,6 +67,9 @@ def main():
         ds = write_loop_dataset(dirs, ds_dir, max_per_class=args.max_per_class, seed=args.seeds[0])
         say("dataset: " + ", ".join(f"{v['label']} {v['sequences']}" for _, v in sorted(ds["files"].items()))
             + f" (recorded {ds['recorded']}, left out {ds['left_out']})")
+        if args.keep_dataset:
+            with atomic_directory(os.path.abspath(args.keep_dataset), marker="manifest.json") as kept:
+                shutil.copytree(ds_dir, kept, dirs_exist_ok=True)
         new_dir = os.path.join(work, "classes")
         man = train_bundle(ds_dir, new_dir, seed=args.seeds[0], progress=say, window=(old["window"]["pre"],
                                                                                       old["window"]["post"]))
