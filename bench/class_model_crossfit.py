@@ -1,7 +1,7 @@
 """Which class models classify held-out anomaly windows best -- measured on training data only.
 
     PYTHONPATH=src .venv/bin/python bench/class_model_crossfit.py DATASET_DIR [DATASET_DIR ...] \
-        [--fold-seeds 11 12] [--models shdp10 shdp20 hmm5] [--score-leads none 0.5]
+        [--fold-seeds 11 12] [--models shdp10 shdp20 hmm5] [--score-leads none 0.5] [--group REGEX]
 
 For every dataset directory (``anomaly_<LABEL>.npz`` files as ``DatasetWriter`` writes
 them, e.g. ``OUT/work/shdp-gauss/dataset`` of ``evaluate introspection``) and every fold
@@ -32,7 +32,7 @@ from smach_recovery.hmm import fit_algorithm1  # noqa: E402
 from smach_recovery.introspection.bundle import _sequences  # noqa: E402
 from smach_recovery.introspection.classifier import cross_fit_scores, fit_calibration  # noqa: E402
 from smach_recovery.introspection.settings import IntrospectionSettings  # noqa: E402
-from smach_recovery.io import read_json  # noqa: E402
+from smach_recovery.io import read_json, read_npz  # noqa: E402
 
 CANDIDATES = {
     "shdp10": {"alloc": "shdp", "obs": "gauss", "algo": "memovb", "n_states": 10},
@@ -55,7 +55,15 @@ def main(argv=None):
                          "best of 3 inner splits by held-out likelihood, as train_bundle fits class models)")
     ap.add_argument("--score-leads", nargs="+", default=["none"],
                     help="none (the whole window) and/or LEAD seconds (default: none)")
+    ap.add_argument("--group", default=None, metavar="REGEX",
+                    help="folds by recording: the first group of REGEX in a window's key names its recording "
+                         "(e.g. '^(seed_[0-9]+)_' for the loop datasets: one fold per world seed); the "
+                         "recordings are dealt to the folds in sorted order, --fold-seeds then unused")
     args = ap.parse_args(argv)
+    try:
+        group = re.compile(args.group) if args.group else None
+    except re.error as exc:
+        ap.error(f"--group: not a regular expression: {exc}")
     try:
         leads = [None if v.lower() in ("none", "null") else float(v) for v in args.score_leads]
     except ValueError:
@@ -71,6 +79,24 @@ def main(argv=None):
             print(f"error: {ds}: no anomaly_*.npz", file=sys.stderr)
             return 2
         windows = {re.search(r"anomaly_(.+)\.npz$", p).group(1): _sequences(p) for p in paths}
+        assign, n_folds, fold_seeds = None, 3, args.fold_seeds
+        if group is not None:
+            keys = {re.search(r"anomaly_(.+)\.npz$", p).group(1): sorted(read_npz(p, "dataset file")) for p in paths}
+            rec = {}
+            for label, ks in keys.items():
+                for k in ks:
+                    m = group.search(k)
+                    if not m or not m.groups():
+                        print(f"error: {ds}: --group {args.group!r} names no recording in key {k!r}", file=sys.stderr)
+                        return 2
+                    rec[(label, k)] = m.group(1)
+            names = sorted(set(rec.values()))
+            n_folds = min(3, len(names))
+            if n_folds < 2:
+                print(f"error: {ds}: --group finds one recording ({names}); folds need >= 2", file=sys.stderr)
+                return 2
+            assign = {label: [names.index(rec[(label, k)]) % n_folds for k in ks] for label, ks in keys.items()}
+            fold_seeds = [0]
         man = os.path.join(ds, "manifest.json")
         rate = float(read_json(man, "dataset manifest").get("rate", 0.0)) if os.path.exists(man) else 0.0
         if rate <= 0 and any(lead is not None for lead in leads):
@@ -78,17 +104,19 @@ def main(argv=None):
             return 2
         for m, ks, lead in runs:
             scored = None if lead is None else int(round((post + lead) * rate)) + 1
-            for fs in args.fold_seeds:
+            for fs in fold_seeds:
                 t0 = time.perf_counter()
 
                 def fit(seqs, label, fold, p=CANDIDATES[m], fs=fs, ks=ks):
                     return fit_algorithm1(seqs, p, k_splits=min(ks, len(seqs)), n_restarts=1, seed=fs * 10 + fold)[0]
 
-                S, y, labels, _ = cross_fit_scores(windows, fit, folds=3, seed=fs, scored_rows=scored)
+                S, y, labels, _ = cross_fit_scores(windows, fit, folds=n_folds, seed=fs, scored_rows=scored,
+                                                   assign=assign)
                 cal = fit_calibration(S, y, labels)
                 raw, acc = cal.info["heldout_accuracy_raw"], cal.info["heldout_accuracy"]
                 rows[(m, ks, lead)].append((raw, acc))
-                print(f"| {ds} | {m} | {ks} | {lead} | {fs} | {100 * raw:.1f} % | {100 * acc:.1f} % | "
+                print(f"| {ds} | {m} | {ks} | {lead} | {fs if assign is None else 'by recording'} | "
+                      f"{100 * raw:.1f} % | {100 * acc:.1f} % | "
                       f"{time.perf_counter() - t0:.0f} |", flush=True)
     print()
     print("| model | k_splits | score lead | runs | mean held-out plain | mean held-out calibrated |")

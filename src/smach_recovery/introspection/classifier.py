@@ -258,7 +258,7 @@ def window_loglik(model, X, scored_rows=None):
     return float(model.score_after(X, start)), len(X) - start
 
 
-def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None):
+def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None, assign=None):
     """Held-out per-step scores of every window under every class.
 
     ``windows``: label -> list of (T, D); ``fit(seqs, label, fold)`` -> a model with
@@ -268,7 +268,10 @@ def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None):
     fold_of)``: ``S[i, k]`` the per-step log-likelihood of window ``i`` under class
     ``k``'s model that did not see it, ``y[i]`` its class index, ``fold_of[i]`` its fold.
     Needs every class to have at least ``folds`` windows (``folds >= 2``).  ``scored_rows``: as
-    the classifier scores (:func:`window_loglik`).
+    the classifier scores (:func:`window_loglik`).  ``assign``: label -> fold index (0 ..
+    ``folds - 1``) of each of its windows, the folds chosen by the caller (e.g. by recording, so
+    that windows of one world never fall on both sides); ``seed`` is then unused, and a fold
+    without training windows of a class is an error naming it.
     """
     labels = sorted(windows)
     folds = int(folds)
@@ -277,8 +280,18 @@ def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None):
     few = {k: len(v) for k, v in windows.items() if len(v) < max(folds, 2)}
     if few:
         raise DataError(f"cross-fitting with {folds} folds needs >= {folds} windows per class, got {few}")
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(7,)))
-    assign = {k: rng.permutation(len(windows[k])) % folds for k in labels}
+    if assign is None:
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(7,)))
+        assign = {k: rng.permutation(len(windows[k])) % folds for k in labels}
+    else:
+        assign = {k: np.asarray(assign.get(k, ()), dtype=int) for k in labels}
+        for k in labels:
+            if assign[k].shape != (len(windows[k]),) or np.any((assign[k] < 0) | (assign[k] >= folds)):
+                raise DataError(f"cross-fitting: class {k!r} needs one fold index in 0..{folds - 1} per window "
+                                f"({len(windows[k])}), got {assign[k].tolist()}")
+            empty = [f for f in range(folds) if np.all(assign[k] == f)]
+            if empty:
+                raise DataError(f"cross-fitting: class {k!r} has no training window outside fold {empty[0]}")
     rows, y, fold_of = [], [], []
     for f in range(folds):
         models = {k: fit([w for w, a in zip(windows[k], assign[k]) if a != f], k, f) for k in labels}

@@ -255,6 +255,26 @@ def test_cross_fit_scores_never_scores_a_window_with_a_model_that_saw_it():
         cross_fit_scores({"A": windows["A"], "B": windows["B"][:2]}, fit, folds=3)
 
 
+def test_cross_fit_scores_with_folds_given_by_the_caller():
+    from smach_recovery.introspection.classifier import cross_fit_scores
+    windows = {k: [np.full((3, 1), 100 * j + i, float) for i in range(4)] for j, k in enumerate("AB")}
+    fitted = {}
+
+    def fit(seqs, label, fold):
+        fitted[(label, fold)] = sorted(float(s[0, 0]) for s in seqs)
+        return _Const(lambda X: 0.0)
+
+    assign = {"A": [0, 0, 1, 1], "B": [1, 0, 1, 0]}            # e.g. the recording each window came from
+    S, y, labels, fold_of = cross_fit_scores(windows, fit, folds=2, assign=assign)
+    assert fitted[("A", 0)] == [2.0, 3.0] and fitted[("A", 1)] == [0.0, 1.0]
+    assert fitted[("B", 0)] == [100.0, 102.0] and fitted[("B", 1)] == [101.0, 103.0]
+    assert sorted(fold_of.tolist()) == [0, 0, 0, 0, 1, 1, 1, 1]
+    with pytest.raises(DataError, match="no training window outside fold 0"):
+        cross_fit_scores(windows, fit, folds=2, assign={"A": [0, 0, 0, 0], "B": [0, 1, 0, 1]})
+    with pytest.raises(DataError, match="class 'B' needs one fold index"):
+        cross_fit_scores(windows, fit, folds=2, assign={"A": [0, 0, 1, 1], "B": [0, 1, 2, 1]})
+
+
 def test_class_models_are_fitted_on_all_their_windows_by_default(tmp_path):
     from smach_recovery.hmm import fit_algorithm1
     from smach_recovery.introspection.bundle import DEFAULT_HMM_PARAMS
