@@ -29,7 +29,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
 from smach_recovery.hmm import fit_algorithm1  # noqa: E402
-from smach_recovery.introspection.bundle import _sequences  # noqa: E402
 from smach_recovery.introspection.classifier import cross_fit_scores, fit_calibration  # noqa: E402
 from smach_recovery.introspection.settings import IntrospectionSettings  # noqa: E402
 from smach_recovery.io import read_json, read_npz  # noqa: E402
@@ -78,10 +77,11 @@ def main(argv=None):
         if not paths:
             print(f"error: {ds}: no anomaly_*.npz", file=sys.stderr)
             return 2
-        windows = {re.search(r"anomaly_(.+)\.npz$", p).group(1): _sequences(p) for p in paths}
+        arrays = {re.search(r"anomaly_(.+)\.npz$", p).group(1): read_npz(p, "dataset file") for p in paths}
+        keys = {label: sorted(a) for label, a in arrays.items()}           # sequences in sorted key order
+        windows = {label: [np.asarray(arrays[label][k], dtype=float) for k in ks] for label, ks in keys.items()}
         assign, n_folds, fold_seeds = None, 3, args.fold_seeds
         if group is not None:
-            keys = {re.search(r"anomaly_(.+)\.npz$", p).group(1): sorted(read_npz(p, "dataset file")) for p in paths}
             rec = {}
             for label, ks in keys.items():
                 for k in ks:

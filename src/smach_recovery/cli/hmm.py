@@ -152,6 +152,7 @@ def _fit(args):
 
 
 def _score(args):
+    from ..hmm.forward import loglik_after
     from ..hmm.model import IntrospectionHMM
 
     model = IntrospectionHMM.load(args.model)
@@ -171,7 +172,7 @@ def _score(args):
     for k, s, L in zip(keys, seqs, curves):
         rec = {"key": k, "T": int(s.shape[0]), "loglik": float(L[-1])}
         if args.context is not None:
-            rec["loglik_given_context"] = float(L[-1] - (L[args.context - 1] if args.context > 0 else 0.0))
+            rec["loglik_given_context"] = loglik_after(L, args.context)
         if args.per_step:
             rec["L"] = [float(v) for v in L]
         out.write(json.dumps(rec) + "\n")

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..io import read_json, read_npz
+from ..introspection.classifier import score_from
 from .metrics import ratios
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
@@ -184,14 +185,9 @@ def window_score_start(w, lead=SCORE_LEAD_S, rate=RATE_HZ):
     return int(max(0, alarm - int(round(lead * float(rate)))))
 
 
-def window_score(model, X, start):
-    """A class model's score of a window: ``log p(x_{start:} | x_{:start})`` (the forward filter
-    runs over the whole window; the rows before ``start`` are context)."""
-    if start <= 0:
-        return float(model.score(X))
-    if hasattr(model, "score_after"):
-        return float(model.score_after(X, start))
-    return float(model.score(X)) - float(model.score(X[:start]))     # a forward filter: exact
+#: a class model's score of a window from row ``start`` on, given the rows before (the
+#: classifier's own helper: one rule for the mock-world bundle and the real-data protocol)
+window_score = score_from
 
 
 def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SCORE_LEAD_S, rate=RATE_HZ):

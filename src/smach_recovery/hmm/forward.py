@@ -28,6 +28,7 @@ import numpy as np
 
 __all__ = [
     "ChunkScorer",
+    "loglik_after",
     "LOG_FLOOR",
     "log_forward",
     "forward_curve",
@@ -106,6 +107,12 @@ def forward_curve(log_startprob, log_transmat, log_b):
     return np.cumsum(g + m)
 
 
+def loglik_after(L, start):
+    """``log p(x_{start:T} | x_{0:start})`` from a curve ``L_t = log p(x_{0:t})`` (``L[-1] -
+    L[start - 1]``; ``start = 0``: ``L[-1]``)."""
+    return float(L[-1] - (L[start - 1] if start > 0 else 0.0))
+
+
 class ChunkScorer:
     """``L = log p(x_{1:t})`` of a sequence that arrives in chunks, at the batch speed.
 
@@ -144,15 +151,15 @@ class ChunkScorer:
         m = log_b.max(axis=1)
         B = np.exp(log_b - m[:, None])
         P, a = self._P, self._a
-        L, curve = self.L, self._curve
+        g = np.empty(n)
         for t in range(n):
             a = self._pi0 * B[t] if a is None else np.dot(a, P) * B[t]
             s = a.sum()
             a /= s
-            L += float(np.log(s)) + float(m[t])
-            curve.append(L)
+            g[t] = s
         self._a = a
-        self.L = L
+        self._curve.extend((self.L + np.cumsum(np.log(g) + m)).tolist())
+        self.L = self._curve[-1]
         self.rows += n
         self._tail = full[-self.context:].copy()
         return self.L

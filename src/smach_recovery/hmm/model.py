@@ -28,7 +28,7 @@ from ._blas import single_threaded_blas
 from .alloc import AllocGlobal, FiniteHMM, StickyHDPHMM
 from .ar1_obs import AR1Obs
 from .files import JSON_NAME, read_model_files, save_model
-from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, viterbi
+from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, loglik_after, viterbi
 from .gauss_obs import GaussObs
 from .memovb import MemoVB
 from .mniw import MNIW
@@ -416,7 +416,7 @@ class IntrospectionHMM:
         for L in self.loglik_curve(X, lengths):
             if start >= len(L):
                 raise DataError(f"score_after: start {start} leaves no row of a {len(L)}-row sequence to score")
-            total += float(L[-1] - (L[start - 1] if start > 0 else 0.0))
+            total += loglik_after(L, start)
         return total
 
     def score_samples(self, X, lengths=None):

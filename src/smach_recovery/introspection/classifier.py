@@ -43,7 +43,7 @@ from ..errors import DataError
 
 __all__ = ["Classification", "Calibration", "AnomalyClassifier", "ClassificationSession", "UNKNOWN", "FALSE_POSITIVE",
            "cross_fit_scores", "fit_calibration", "fit_false_alarm_confidence", "CALIBRATION_PRIOR_SD",
-           "MAX_FALSE_RESUME_RATE", "window_loglik", "scored_start"]
+           "MAX_FALSE_RESUME_RATE", "window_loglik", "scored_start", "score_from"]
 
 UNKNOWN = "unknown"
 #: the class of windows of flags in nominal executions (a false alarm): its win answers UNKNOWN
@@ -249,13 +249,23 @@ def scored_start(T, scored_rows):
     return 0 if scored_rows is None else max(0, int(T) - int(scored_rows))
 
 
+def score_from(model, X, start):
+    """A model's ``log p(x_{start:} | x_{:start})`` of a window: its forward filter runs over all
+    rows, the rows before ``start`` are context (``start = 0``: ``score(X)``).  A model without
+    ``score_after`` (a peer's) is scored as ``score(X) - score(X[:start])``, exact for a forward
+    filter."""
+    if start <= 0:
+        return float(model.score(X))
+    if hasattr(model, "score_after"):
+        return float(model.score_after(X, start))
+    return float(model.score(X)) - float(model.score(X[:start]))
+
+
 def window_loglik(model, X, scored_rows=None):
     """``(log p(x_{s:T} | x_{0:s}), T - s)``: a class model's score of a window and the number of
     rows it scores (:func:`scored_start`)."""
     start = scored_start(len(X), scored_rows)
-    if start == 0:
-        return float(model.score(X)), len(X)
-    return float(model.score_after(X, start)), len(X) - start
+    return score_from(model, X, start), len(X) - start
 
 
 def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None, assign=None):
@@ -299,11 +309,7 @@ def cross_fit_scores(windows, fit, folds=3, seed=0, scored_rows=None, assign=Non
             for w, a in zip(windows[k], assign[k]):
                 if a == f:
                     w = np.asarray(w, float)
-                    row = []
-                    for m in labels:
-                        ll, n = window_loglik(models[m], w, scored_rows)
-                        row.append(ll / n)
-                    rows.append(row)
+                    rows.append([ll / n for ll, n in (window_loglik(models[m], w, scored_rows) for m in labels)])
                     y.append(yi)
                     fold_of.append(f)
     S = np.array(rows, float)
