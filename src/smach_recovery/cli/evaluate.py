@@ -81,6 +81,8 @@ def add_parser(sub):
     e.add_argument("--no-robust", action="store_true", help="no dead-sensor handling (stuck channels)")
     e.add_argument("--prior-cov", choices=("covdata", "firstdiff"), default=None,
                    help="the prior's scatter (default: ar1 firstdiff, gauss covdata; docs/realdata.md)")
+    e.add_argument("--var-floor", type=float, default=None, metavar="V",
+                   help="the scoring variance floor in standardised units (default: the model's, 1e-6; docs/realdata.md)")
     e.add_argument("--score-lead", type=float, default=None, metavar="S",
                    help="ac: score a window from S s before its alarm on, given the rows before (default 0.5: "
                         "docs/realdata.md)")
@@ -344,6 +346,11 @@ def _run_real(args):
     else:
         params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
                   "robust": not args.no_robust, "prior_cov": args.prior_cov}
+        if args.var_floor is not None:
+            if not (np.isfinite(args.var_floor) and args.var_floor > 0):
+                print(f"error: --var-floor must be a number > 0, got {args.var_floor}", file=sys.stderr)
+                return 2
+            params["var_floor"] = args.var_floor
 
     t0 = time.monotonic()
     runs = []

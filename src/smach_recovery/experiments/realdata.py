@@ -195,7 +195,8 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
     windows (default ``k``) are left out (listed in the result).  A window's score under a class
     is the log-likelihood of its rows from ``lead`` s before its alarm on, given the rows before
     (:func:`window_score_start`; ``lead=None``: the whole window).  Returns a dict: accuracy,
-    per-class recall, confusion (true -> predicted counts), per-window predictions, fit seconds."""
+    per-class recall, confusion (true -> predicted counts), per-window predictions (with every
+    class's score, in ``labels`` order), fit seconds."""
     min_per_class = k if min_per_class is None else int(min_per_class)
     counts = Counter(w.label for w in windows)
     left_out = {l: n for l, n in counts.items() if n < min_per_class}
@@ -204,7 +205,7 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
     if len(labels) < 2:
         raise DataError(f"classification needs >= 2 classes with >= {min_per_class} windows, got {dict(counts)}")
     fold = folds_by_recording(use, k, seed)
-    preds = [None] * len(use)
+    preds, scores = [None] * len(use), [None] * len(use)
     fit_s = 0.0
     for f in range(k):
         train = [w for w, a in zip(use, fold) if a != f]
@@ -224,6 +225,7 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
             start = window_score_start(w, lead, rate)
             ll = [window_score(models[l], X, start) for l in labels]
             preds[i] = labels[int(np.argmax([v if np.isfinite(v) else -np.inf for v in ll]))]
+            scores[i] = [round(v, 4) if np.isfinite(v) else None for v in ll]
         if say:
             say(f"  fold {f}: {sum(1 for a in fold if a == f)} test windows")
     conf = {t: {p: 0 for p in labels} for t in labels}
@@ -235,8 +237,9 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
             "accuracy": round(correct / len(use), 4),
             "recall": {l: round(conf[l][l] / max(1, sum(conf[l].values())), 4) for l in labels},
             "confusion": conf, "fit_seconds": round(fit_s, 2),
-            "predictions": [{"key": w.key, "experiment": w.experiment, "true": w.label, "pred": p, "fold": int(a)}
-                            for w, p, a in zip(use, preds, fold)]}
+            "predictions": [{"key": w.key, "experiment": w.experiment, "skill_tag": w.skill_tag, "true": w.label,
+                             "pred": p, "fold": int(a), "scores": sc}
+                            for w, p, a, sc in zip(use, preds, fold, scores)]}
 
 
 def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None):

@@ -174,6 +174,13 @@ def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_pat
     assert main(["evaluate", "real", "--data", str(tmp_path), "--whole-window", "--score-lead", "1"]) == 2
     assert main(["evaluate", "real", "--data", str(tmp_path), "--score-lead", "-1"]) == 2
     assert "--score-lead" in capsys.readouterr().err
+    for p in res["predictions"]:                              # every class's score, the best one predicted
+        assert len(p["scores"]) == 3 and p["pred"] == res["labels"][int(np.argmax(p["scores"]))]
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--var-floor", "0"]) == 2
+    assert "--var-floor" in capsys.readouterr().err
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--K", "2", "--restarts", "1",
+                 "--var-floor", "1e-3", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["model"]["var_floor"] == 1e-3
 
 
 def _with_ad(tmp_path, seed=0):
