@@ -70,6 +70,11 @@ def add_parser(sub):
                         "ad: a nominal model per skill from --train-runs executions, the paper's threshold")
     e.add_argument("--train-runs", type=int, default=7, help="ad: nominal executions per skill model (default 7)")
     e.add_argument("--warmup", type=int, default=5, help="ad: steps not flagged at an execution's start")
+    e.add_argument("--gradient-window", type=int, default=1, metavar="W",
+                   help="ad: rows of the log-likelihood gradient window (default 1: the paper's one-step gradient)")
+    e.add_argument("--threshold-curves", choices=("train", "loo"), default="train",
+                   help="ad: the threshold's nominal curves: the training executions under their own model "
+                        "(train, the paper) or each under a model fitted on the others (loo)")
     e.add_argument("--peer", choices=["ours", "hmmlearn"], default="ours",
                    help="ours: the project's HMM (the flags below); hmmlearn: GaussianHMM, full covariance, "
                         "--K states (default 5 for it), --restarts seeded restarts")
@@ -327,8 +332,8 @@ def _run_real(args):
     if args.K < 1 or args.restarts < 1 or args.folds < 2:
         print("error: --K and --restarts must be >= 1 and --folds >= 2", file=sys.stderr)
         return 2
-    if args.protocol == "ad" and (args.train_runs < 2 or args.warmup < 0):
-        print("error: --train-runs must be >= 2 and --warmup >= 0", file=sys.stderr)
+    if args.protocol == "ad" and (args.train_runs < 2 or args.warmup < 0 or args.gradient_window < 1):
+        print("error: --train-runs must be >= 2, --warmup >= 0 and --gradient-window >= 1", file=sys.stderr)
         return 2
     if args.whole_window and args.score_lead is not None:
         print("error: --whole-window and --score-lead exclude each other", file=sys.stderr)
@@ -361,7 +366,8 @@ def _run_real(args):
             fit = _class_fitter(params, args.restarts, seed, peer_states=args.K if args.peer == "hmmlearn" else None)
             if args.protocol == "ad":
                 res = identify(data, lambda seqs, tag: fit(seqs, tag, 0), train_runs=args.train_runs,
-                               warmup=args.warmup, seed=seed, say=lambda m: print(m, flush=True))
+                               warmup=args.warmup, window=args.gradient_window, curves=args.threshold_curves,
+                               seed=seed, say=lambda m: print(m, flush=True))
             else:
                 res = classify_cv(data.ac, fit, k=args.folds, seed=seed, lead=lead, say=lambda m: print(m, flush=True))
             _print_real(args, res, seed)

@@ -23,7 +23,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..io import read_json, read_npz
 from ..introspection.classifier import score_from
 from .metrics import ratios
@@ -242,7 +242,11 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
                             for w, p, a, sc in zip(use, preds, fold, scores)]}
 
 
-def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None):
+#: where the identification threshold's nominal ∇L curves come from
+THRESHOLD_CURVES = ("train", "loo")
+
+
+def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None, curves="train"):
     """Anomaly identification per skill (the paper's protocol): a nominal model per skill tag
     from ``train_runs`` of its successful executions (seeded choice; fewer when the skill has
     fewer, down to ``min_runs``, said in the result), the paper's threshold (min ∇L − range/2 over
@@ -250,8 +254,16 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
     unsuccessful one (``data.ad``) run through the detector.  Execution level: an unsuccessful
     execution flagged anywhere is TP (``early`` counts those flagged before its alarm row), not
     flagged FN; a held-out nominal one flagged is FP, else TN.  ``fit(seqs, tag) -> model``.
-    Executions of skills without enough nominal runs are counted in ``skipped``."""
-    from ..introspection.detector import ForwardGradientDetector, PaperRule
+    Executions of skills without enough nominal runs are counted in ``skipped``.
+
+    ``window``: rows of the gradient window (1: the paper's one-step gradient).  ``curves``:
+    ``"train"`` (the paper) takes the threshold's ∇L curves of the training executions under the
+    model fitted on them; ``"loo"`` takes each training execution's curve under a model fitted on
+    the others (leave-one-out: held-out curves, ``n_train`` more fits per skill)."""
+    from ..introspection.detector import ForwardGradientDetector, PaperRule, nominal_gradients
+
+    if curves not in THRESHOLD_CURVES:
+        raise ConfigError(f"identify: curves must be one of {THRESHOLD_CURVES}, got {curves!r}")
 
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(13,)))
     tags = sorted(set(data.nominal) | {w.skill_tag for w in data.ad})
@@ -271,7 +283,14 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
         t0 = time.perf_counter()
         model = fit(train, tag)
         fit_s = time.perf_counter() - t0
-        det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup, min_runs=n_train, window=window)
+        if curves == "loo":
+            grads = []
+            for j in range(n_train):
+                others = fit([x for i, x in enumerate(train) if i != j], tag)
+                grads += nominal_gradients(others, [train[j]], warmup, window)
+            det = ForwardGradientDetector(model, PaperRule().threshold(grads), warmup, window)
+        else:
+            det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup, min_runs=n_train, window=window)
         c = Counter()
         for w in anomalous:
             _g, at = det.run(scale(w.X))
@@ -290,7 +309,7 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
         for k in ("TP", "FP", "FN", "TN", "early"):
             total[k] += v[k]
     return {"per_skill": per, "total": _ad_ratios(total), "skipped": skipped, "train_runs": int(train_runs),
-            "seed": int(seed), "warmup": int(warmup), "window": int(window)}
+            "seed": int(seed), "warmup": int(warmup), "window": int(window), "threshold_curves": curves}
 
 
 def pool_runs(protocol, runs):

@@ -223,6 +223,31 @@ def test_identification_flags_the_unsuccessful_executions_and_not_the_held_out_n
     assert res["total"]["recall"] == 1.0
 
 
+def test_leave_one_out_threshold_curves_fit_once_per_training_execution_and_sit_lower(tmp_path):
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.experiments.realdata import identify
+    from smach_recovery.hmm.train import fit_algorithm1
+    data = load_realdata(_with_ad(tmp_path))
+    sizes = []
+
+    def fit(seqs, tag):
+        sizes.append(len(seqs))
+        return fit_algorithm1(seqs, {"alloc": "hmm", "obs": "gauss", "n_states": 3, "robust": False},
+                              k_splits=1, n_restarts=1, seed=0)[0]
+
+    paper = identify(data, fit, train_runs=7, seed=0)
+    assert sizes == [7]
+    sizes.clear()
+    loo = identify(data, fit, train_runs=7, seed=0, curves="loo")
+    assert sizes == [7] + [6] * 7                            # the model, then one fit per left-out run
+    assert loo["threshold_curves"] == "loo" and paper["threshold_curves"] == "train"
+    # held-out curves dip deeper than the training executions' own: a looser threshold
+    assert loo["per_skill"]["3"]["threshold"] < paper["per_skill"]["3"]["threshold"]
+    assert loo["per_skill"]["3"]["TP"] == 4                  # the force step still flags
+    with pytest.raises(ConfigError, match="curves must be one of"):
+        identify(data, fit, curves="held-out")
+
+
 def test_the_hmmlearn_peer_filters_online_to_its_own_likelihood_and_classifies(tmp_path, capsys):
     from smach_recovery.cli import main
     from smach_recovery.experiments.realdata import HmmlearnPeer
