@@ -46,6 +46,7 @@ Subscribes
 import json
 import threading
 import time
+import warnings
 
 import actionlib
 import numpy as np
@@ -62,6 +63,7 @@ from smach_recovery.srv import (GetJson, GetJsonResponse, GripperCommand, Grippe
 from ..errors import SmachRecoveryError
 from ..sim import SimConfig, Simulator, WorkspaceError
 from . import names
+from .batch_publisher import BatchPublisher
 from .convert import msg_to_pose, pose_to_msg, stamped_transforms, twist_to_msg, wrench_to_msg
 from .params import load_node_config
 
@@ -86,12 +88,18 @@ class MockBaxterNode:
         self.base_frame = base_frame
         self.t0 = None                      # ROS time of sim time 0
         self.dropped_goals = 0
-        q = 200
-        self.pub_state = rospy.Publisher(names.ENDPOINT_STATE, EndpointState, queue_size=q)
-        self.pub_wrench = rospy.Publisher(names.WRENCH, WrenchStamped, queue_size=q * 5)
-        self.pub_static = rospy.Publisher(names.TACTILE_STATIC, StaticData, queue_size=q * 5)
-        self.pub_dynamic = rospy.Publisher(names.TACTILE_DYNAMIC, Dynamic, queue_size=q * 5)
-        self.pub_gripper = rospy.Publisher(names.GRIPPER_STATE, GripperState, queue_size=q)
+        # synchronous publishers, written from the BatchPublisher's thread only (ros/batch_publisher.py:
+        # a queued rospy publisher costs ~80 us of CPU per message, a synchronous one ~7)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The publisher should be created with an explicit",
+                                    category=SyntaxWarning)
+            self.pub_state = rospy.Publisher(names.ENDPOINT_STATE, EndpointState, queue_size=None)
+            self.pub_wrench = rospy.Publisher(names.WRENCH, WrenchStamped, queue_size=None)
+            self.pub_static = rospy.Publisher(names.TACTILE_STATIC, StaticData, queue_size=None)
+            self.pub_dynamic = rospy.Publisher(names.TACTILE_DYNAMIC, Dynamic, queue_size=None)
+            self.pub_gripper = rospy.Publisher(names.GRIPPER_STATE, GripperState, queue_size=None)
+        self.publisher = BatchPublisher(self._publish, max_batches=max(1, int(round(0.5 * float(loop_rate)))),
+                                        on_error=self._on_publish_error, name="mock_baxter_sensors")
         self.tf = tf2_ros.TransformBroadcaster()
         self.srv_gripper = rospy.Service(names.GRIPPER_COMMAND, GripperCommand, self._on_gripper)
         self.srv_summary = rospy.Service(names.WORLD_SUMMARY, GetJson, self._on_summary)
@@ -115,6 +123,7 @@ class MockBaxterNode:
 
     # ------------------------------------------------------------------ loop
     def spin(self):
+        self.publisher.start()
         self.action.start()
         self.t0 = rospy.Time.now().to_sec()
         if self.camera is not None:
@@ -131,7 +140,10 @@ class MockBaxterNode:
                 else:
                     batch = None
             if batch is not None:
-                self._publish(batch)
+                self.publisher.offer(batch)
+                if self.publisher.dropped:
+                    rospy.logwarn_throttle(10.0, "mock_baxter: %d sensor batches dropped (a subscriber is not "
+                                           "reading)" % self.publisher.dropped)
                 if self.camera is not None:
                     self.camera.offer(self.sim)
             if lag > 1.0:
@@ -143,6 +155,10 @@ class MockBaxterNode:
             sleep = self.loop_period - ((time.monotonic() - wall0) - target)
             if sleep > 0:
                 time.sleep(sleep)
+
+    def _on_publish_error(self, exc):
+        if not rospy.is_shutdown():
+            rospy.logwarn_throttle(10.0, "mock_baxter: publishing a sensor batch failed: %s" % exc)
 
     def _stamp(self, t):
         return rospy.Time.from_sec(self.t0 + float(t))
@@ -341,5 +357,6 @@ def main():
     try:
         node.spin()
     finally:
+        node.publisher.stop()
         if node.camera is not None:
             node.camera.stop()
