@@ -343,7 +343,7 @@ class SimulatorAPI:
         if len(te):
             pose[:, 3:] /= np.sqrt((pose[:, 3:] ** 2).sum(axis=1))[:, None]
             pose[:, :3] += self.rngs["endpoint"].standard_normal((len(te), 3)) * self.cfg.endpoint_noise.position_std
-        return pose, np.hstack([r[:, VEL], r[:, ANG]])
+        return pose, r[:, VEL.start:ANG.stop].copy()           # [v w]: adjacent columns
 
     def _pad_and_gripper_readouts(self, at, span, resp_col):
         """The tactile, dynamic and gripper-state fields of a :class:`SensorBatch` (a dict);

@@ -266,15 +266,20 @@ class MjSimulator(SimulatorAPI):
             done += m
             if self._steps % self.K == 0:
                 self._sync_arm(sd[done - 1], None)
-        rows = np.empty((n + 1, N_COLS))
+        # the record table: N_COLS columns of records and the dynamic channel's response (2)
+        table = np.empty((max(n, 1) + 1, N_COLS + 2))
+        rows = table[:, :N_COLS]
         rows[0] = self._last_row
         if n:
-            rows[1:] = self._rows(sd, grip_cols, gate)
-            rows[1:, ACC] = np.diff(rows[:, VEL], axis=0) / self.dt
+            self._rows(sd, grip_cols, gate, out=rows[1:])
+            np.subtract(rows[1:, VEL], rows[:-1, VEL], out=rows[1:, ACC])
+            rows[1:, ACC] /= self.dt
             self._last_row = rows[n].copy()
             self._sync_arm(eng.data.sensordata, rows[n, ACC])
             self._sync_objects()
-        return self._sensors(t0, rows)
+        else:
+            rows[1] = rows[0]
+        return self._sensors(t0, table, n)
 
     # ------------------------------------------------------------------ the control period
     def _control_period(self):
@@ -463,45 +468,47 @@ class MjSimulator(SimulatorAPI):
             out[CX - MOVING:] = held_patch(held, self.cfg.tactile.line_width)
         return out, float(held is not None or grip.blocked)
 
-    def _rows(self, sd, grip_cols, gate):
-        """Record rows (n, N_COLS) of sensor rows ``sd`` (n, n_sensor) and the gripper's columns."""
+    def _rows(self, sd, grip_cols, gate, out=None):
+        """Record rows (n, N_COLS) of sensor rows ``sd`` (n, n_sensor) and the gripper's columns
+        (written into ``out`` if given; every column but ACC, which needs the previous row)."""
         s = self.engine.sensor
         n = len(sd)
-        rows = np.zeros((n, N_COLS))
+        rows = np.zeros((n, N_COLS)) if out is None else out
         rows[:, POS] = sd[:, s["tool_pos"]]
         rows[:, QUAT] = sd[:, s["tool_quat"]]
         rows[:, VEL] = sd[:, s["tool_linvel"]]
         rows[:, ANG] = sd[:, s["tool_angvel"]]
         # MuJoCo's force sensor: what the parent exerts on the gripper; the FT reports the load
         # the gripper puts on the sensor (tool weight along +tool z when pointing down)
-        rows[:, FT.start:FT.start + 3] = -sd[:, s["ft_force"]]
-        rows[:, FT.start + 3:FT.stop] = -sd[:, s["ft_torque"]]
-        rows[:, EPW] = self._endpoint_true(sd)
-        rows[:, WIDTH] = sd[:, s["finger_pos"]].sum(axis=1)
-        rows[:, GFORCE] = sd[:, s["pad_touch"]].mean(axis=1) * gate
+        np.negative(sd[:, s["ft_force"]], out=rows[:, FT.start:FT.start + 3])
+        np.negative(sd[:, s["ft_torque"]], out=rows[:, FT.start + 3:FT.stop])
+        self._endpoint_true(sd, rows[:, FT], out=rows[:, EPW])
+        np.add(sd[:, s["finger_pos"].start], sd[:, s["finger_pos"].start + 1], out=rows[:, WIDTH])
+        pads = s["pad_touch"].start
+        np.add(sd[:, pads], sd[:, pads + 1], out=rows[:, GFORCE])
+        rows[:, GFORCE] /= 2.0                                   # the pads' mean
+        rows[:, GFORCE] *= gate
         rows[:, MOVING:GRASP + 1] = grip_cols
         return rows
 
-    def _endpoint_true(self, sd):
-        """Baxter's joint-torque view of the load (n, 6), base frame, torque about the tool: minus
-        the impedance actuators' effort.  Gravity compensation carries the gripper (Baxter knows
-        its mass), so an empty, still hand reads ~0 and a held object its weight."""
+    def _endpoint_true(self, sd, ft, out):
+        """Baxter's joint-torque view of the load (n, 6) into ``out``, base frame, torque about the
+        tool: minus the impedance actuators' effort.  Gravity compensation carries the gripper
+        (Baxter knows its mass), so an empty, still hand reads ~0 and a held object its weight.
+        ``ft``: the FT sensor's rows (n, 6), the load on it in the sensor frame."""
         eng = self.engine
         frc = sd[:, eng.sensor["arm_force"]]
-        f = -frc[:, :3]
-        f[:, 2] -= eng.payload                       # the payload feed-forward is effort too
+        np.negative(frc[:, :3], out=out[:, :3])
+        out[:, 2] -= eng.payload                     # the payload feed-forward is effort too
         # torques: the hinge efforts are generalised forces of the z-y-x chain; use the FT torque
         # seen in the base frame about the tool as the hand's share (what the wrist carries)
-        q = sd[:, eng.sensor["tool_quat"]]
-        R = quats_to_matrices(q)
-        tau_sensor = -sd[:, eng.sensor["ft_torque"]]
-        f_sensor = -sd[:, eng.sensor["ft_force"]]
-        off = np.array([0.0, 0.0, self.cfg.gripper.sensor_offset])     # sensor -> tool, tool frame
-        tau_tool = tau_sensor.copy()                  # - off x f, off = (0, 0, sensor_offset)
-        tau_tool[:, 0] += off[2] * f_sensor[:, 1]
-        tau_tool[:, 1] -= off[2] * f_sensor[:, 0]
-        tau = np.einsum("mij,mj->mi", R, tau_tool)
-        return np.hstack([f, tau])
+        R = quats_to_matrices(sd[:, eng.sensor["tool_quat"]])
+        off = self.cfg.gripper.sensor_offset          # sensor -> tool (0, 0, offset), tool frame
+        tau_tool = ft[:, 3:6].copy()                  # - off x f
+        tau_tool[:, 0] += off * ft[:, 1]
+        tau_tool[:, 1] -= off * ft[:, 0]
+        np.einsum("mij,mj->mi", R, tau_tool, out=out[:, 3:6])
+        return out
 
     # ------------------------------------------------------------------ queries
     def object_poses(self):
@@ -509,22 +516,22 @@ class MjSimulator(SimulatorAPI):
         return {n: self.world.objects[n].pose.copy() for n in self.world.placed()}
 
     # ------------------------------------------------------------------ sensors
-    def _sensors(self, t0, rows):
+    def _sensors(self, t0, table, n_steps):
+        """The SensorBatch of ``[t0, now)`` from the record ``table`` (n_steps + 1 rows, or 2 for no
+        step; its last two columns are filled here with the dynamic channel's response)."""
         t1 = self.time
-        n_steps = len(rows) - 1
-        if n_steps == 0:
-            rows = np.vstack([rows, rows])
-        previous = self.dynamic.last_output()
+        rows = table[:, :N_COLS]
+        resp = table[:, N_COLS:]
+        resp[0] = self.dynamic.last_output()
         if n_steps:
             q = rows[1:, QUAT]
             w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
             a = rows[1:, ACC]                                # acceleration along the tool's y (closing) axis
             acc_y = (a[:, 0] * 2 * (x * y - w * z) + a[:, 1] * (1 - 2 * (x * x + z * z))
                      + a[:, 2] * 2 * (y * z + w * x))
-            resp = np.vstack([previous, self.dynamic.filter(rows[1:, GFORCE], acc_y)])
+            resp[1:] = self.dynamic.filter(rows[1:, GFORCE], acc_y)
         else:
-            resp = np.vstack([previous, previous])
-        table = np.hstack([rows, resp])
+            resp[1] = resp[0]
         at = self._stream_sampler(t0, t1, table)
         ts, r = at("wrench")
         wrench = self.ft.corrupt(ts, r[:, FT])

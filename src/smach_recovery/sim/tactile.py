@@ -154,8 +154,9 @@ class TactileModel:
             if end > ts[-1]:
                 keep.append(burst)
         self._bursts = keep
-        np.round(out, out=out)
-        np.clip(out, 0.0, c.saturation, out=out)
+        np.rint(out, out=out)                                      # np.round(out), without its wrapper
+        np.maximum(out, 0.0, out=out)                              # np.clip(out, 0, saturation)
+        np.minimum(out, c.saturation, out=out)
         if self.dead.any():
             out[:, self.dead, :] = 0.0
         return out
@@ -201,20 +202,19 @@ class DynamicModel:
         """High-passed response (n, 2) to physics-step records ``pad_force`` (n,), ``accel_y`` (n,)."""
         c = self.cfg
         n = len(pad_force)
-        inputs = [c.force_gain * pad_force + c.vibration_gain * accel_y,
-                  c.force_gain * pad_force - c.vibration_gain * accel_y]
-        out = np.empty((n, 2))
+        x = np.empty((n, 2))
+        f, v = c.force_gain * pad_force, c.vibration_gain * accel_y
+        np.add(f, v, out=x[:, 0])
+        np.subtract(f, v, out=x[:, 1])
         if self._x is None:
-            self._x = [float(inputs[0][0]), float(inputs[1][0])]
+            self._x = [float(x[0, 0]), float(x[0, 1])]
         a = self.alpha
-        for f in (0, 1):
-            x = inputs[f]
-            x_prev, y = self._x[f], self._y[f]
-            # y[i] = a (y[i-1] + x[i] - x[i-1]) as a linear filter (in C), from the carried state
-            zi = np.array([a * y - a * x_prev])
-            res, _ = lfilter([a, -a], [1.0, -a], x, zi=zi)
-            out[:, f] = res
-            self._x[f], self._y[f] = float(x[-1]), float(res[-1])
+        # y[i] = a (y[i-1] + x[i] - x[i-1]) as a linear filter (in C), from the carried state,
+        # both fingers in one call (column by column, as two calls would)
+        zi = np.array([[a * self._y[0] - a * self._x[0], a * self._y[1] - a * self._x[1]]])
+        out, _ = lfilter([a, -a], [1.0, -a], x, axis=0, zi=zi)
+        self._x = [float(x[-1, 0]), float(x[-1, 1])]
+        self._y = [float(out[-1, 0]), float(out[-1, 1])]
         return out
 
     def last_output(self):

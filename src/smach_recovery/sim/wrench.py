@@ -58,6 +58,9 @@ class FTSensor:
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.drift = np.zeros(6)
         self._last_t = 0.0
+        self._step_std = np.array([noise.drift_force] * 3 + [noise.drift_torque] * 3)
+        self._white_std = np.array([noise.force_std] * 3 + [noise.torque_std] * 3)
+        self._spike_std = np.array([noise.spike_force] * 3 + [noise.spike_torque] * 3)
         self.glitches = []                   # (t_start, t_end, force std, torque std): noise bursts
 
     def true_wrench(self, R, acc, force_ee, torque_ee):
@@ -87,18 +90,22 @@ class FTSensor:
         if m == 0:
             return np.zeros((0, 6))
         nz, rng = self.noise, self.rng
-        dt = np.diff(np.concatenate([[self._last_t], ts]))
-        step_std = np.array([nz.drift_force] * 3 + [nz.drift_torque] * 3)
-        walk = np.cumsum(rng.standard_normal((m, 6)) * step_std * np.sqrt(dt)[:, None], axis=0) + self.drift
+        dt = np.empty(m)                                  # gaps since the previous sample
+        dt[0] = ts[0] - self._last_t
+        np.subtract(ts[1:], ts[:-1], out=dt[1:])
+        walk = (rng.standard_normal((m, 6)) * self._step_std * np.sqrt(dt)[:, None]).cumsum(axis=0)
+        walk += self.drift
         self.drift = walk[-1].copy()
         self._last_t = float(ts[-1])
-        white = rng.standard_normal((m, 6)) * np.array([nz.force_std] * 3 + [nz.torque_std] * 3)
-        out = true + self.bias + walk + white
-        span = float(ts[-1] - ts[0]) + (float(dt[-1]) if m else 0.0)
+        white = rng.standard_normal((m, 6)) * self._white_std
+        out = true + self.bias
+        out += walk
+        out += white
+        span = float(ts[-1] - ts[0]) + float(dt[-1])
         n_spikes = rng.poisson(nz.spike_rate * span)
         if n_spikes:
             where = rng.integers(0, m, n_spikes)
-            amp = rng.standard_normal((n_spikes, 6)) * np.array([nz.spike_force] * 3 + [nz.spike_torque] * 3)
+            amp = rng.standard_normal((n_spikes, 6)) * self._spike_std
             np.add.at(out, where, amp)
         if self.glitches:
             self.glitches = [g for g in self.glitches if g[1] > ts[0]]
@@ -126,6 +133,7 @@ class EndpointWrenchModel:
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.state = None
         self._last_t = 0.0
+        self._std = np.array([noise.force_std] * 3 + [noise.torque_std] * 3)
 
     def sample(self, ts, wrench_distal, wrench_proximal=None):
         """Estimated wrench (n, 6) at stamps ``ts`` from base-frame true wrenches (n, 6)
@@ -135,7 +143,7 @@ class EndpointWrenchModel:
             return np.zeros((0, 6))
         nz = self.noise
         x = wrench_distal if wrench_proximal is None else wrench_distal + nz.proximal_gain * wrench_proximal
-        x = x + self.rng.standard_normal((n, 6)) * np.array([nz.force_std] * 3 + [nz.torque_std] * 3)
+        x = x + self.rng.standard_normal((n, 6)) * self._std
         y0 = x[0].copy() if self.state is None else self.state
         tau = nz.filter_time_constant
         ts = np.asarray(ts, dtype=float)
@@ -143,7 +151,10 @@ class EndpointWrenchModel:
             out = x.copy()
         else:
             # first-order low-pass y_i = y_(i-1) + alpha_i (x_i - y_(i-1)), alpha_i = 1 - exp(-gap_i / tau)
-            alpha = 1.0 - np.exp(-np.diff(ts, prepend=self._last_t) / tau)
+            gap = np.empty(n)
+            gap[0] = ts[0] - self._last_t
+            np.subtract(ts[1:], ts[:-1], out=gap[1:])
+            alpha = 1.0 - np.exp(-gap / tau)
             if float(alpha.max() - alpha.min()) < 1e-12:            # evenly spaced stamps: one C filter
                 a = float(alpha[0])
                 out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=((1.0 - a) * y0)[None])
