@@ -40,7 +40,24 @@ N_TAXELS = N_ROWS * N_COLS
 
 def _overlap(lo, hi, a, b):
     """Length of the overlap of intervals [lo, hi] (taxels) and [a, b] (patch), broadcast."""
-    return np.clip(np.minimum(hi, b) - np.maximum(lo, a), 0.0, None)
+    return np.maximum(np.minimum(hi, b) - np.maximum(lo, a), 0.0)
+
+
+_GRIDS = {}
+
+
+def _taxel_grid(pad_width, pad_length):
+    """(px, pz, x lo, x hi, z lo, z hi) of the taxels of a pad (each (28,)), cached per pad size."""
+    key = (float(pad_width), float(pad_length))
+    grid = _GRIDS.get(key)
+    if grid is None:
+        px, pz = pad_width / N_COLS, pad_length / N_ROWS
+        col_x = (np.arange(N_COLS) - (N_COLS - 1) / 2) * px
+        row_z = ((N_ROWS - 1) / 2 - np.arange(N_ROWS)) * pz          # row 0 at the tip (+z)
+        X = np.tile(col_x, N_ROWS)
+        Z = np.repeat(row_z, N_COLS)
+        grid = _GRIDS[key] = (px, pz, X - px / 2, X + px / 2, Z - pz / 2, Z + pz / 2)
+    return grid
 
 
 def contact_coverage(cx, cz, hx, hz, pad_width, pad_length):
@@ -48,13 +65,9 @@ def contact_coverage(cx, cz, hx, hz, pad_width, pad_length):
 
     ``cx, cz`` (m,) patch centres and ``hx, hz`` (m,) half sizes, pad coordinates (tool x, z).
     """
-    px, pz = pad_width / N_COLS, pad_length / N_ROWS
-    col_x = (np.arange(N_COLS) - (N_COLS - 1) / 2) * px
-    row_z = ((N_ROWS - 1) / 2 - np.arange(N_ROWS)) * pz          # row 0 at the tip (+z)
-    X = np.tile(col_x, N_ROWS)
-    Z = np.repeat(row_z, N_COLS)
-    cov_x = _overlap(X - px / 2, X + px / 2, (cx - hx)[:, None], (cx + hx)[:, None]) / px
-    cov_z = _overlap(Z - pz / 2, Z + pz / 2, (cz - hz)[:, None], (cz + hz)[:, None]) / pz
+    px, pz, x_lo, x_hi, z_lo, z_hi = _taxel_grid(pad_width, pad_length)
+    cov_x = _overlap(x_lo, x_hi, (cx - hx)[:, None], (cx + hx)[:, None]) / px
+    cov_z = _overlap(z_lo, z_hi, (cz - hz)[:, None], (cz + hz)[:, None]) / pz
     return cov_x * cov_z
 
 
@@ -98,19 +111,26 @@ class TactileModel:
         on = force > 1e-6
         if not on.any():
             return out
-        # the patch changes far more slowly than the samples come (once per control period at
-        # most): its pressure shape once per distinct patch, kept while it stays the same
-        patch = np.stack([cx[on], cz[on], hx[on], hz[on]], axis=1)
-        # runs of equal patches (a patch that comes back is a cache hit in _shape)
-        change = np.any(patch[1:] != patch[:-1], axis=1)
-        if not change.any():
-            uniq, inverse = patch[:1], np.zeros(len(patch), dtype=int)
+        every = bool(on.all())                    # the usual case while holding: no masking
+        if every:
+            f, px, pz, qx, qz = force, cx, cz, hx, hz
         else:
-            starts = np.concatenate([[0], np.flatnonzero(change) + 1])
-            uniq = patch[starts]
-            inverse = np.concatenate([[0], np.cumsum(change)])
-        shapes = np.stack([self._shape(tuple(u), grasp_id) for u in uniq.tolist()])    # (u, 2, 28)
-        out[on] = (c.pressure_gain * force[on])[:, None, None] * shapes[inverse]
+            f, px, pz, qx, qz = force[on], cx[on], cz[on], hx[on], hz[on]
+        # the patch changes far more slowly than the samples come (once per control period at
+        # most): its pressure shape once per distinct patch, kept while it stays the same;
+        # runs of equal patches (a patch that comes back is a cache hit in _shape)
+        change = (px[1:] != px[:-1]) | (pz[1:] != pz[:-1]) | (qx[1:] != qx[:-1]) | (qz[1:] != qz[:-1])
+        cols = (px.tolist(), pz.tolist(), qx.tolist(), qz.tolist())
+        starts = [0] + (np.flatnonzero(change) + 1).tolist()
+        shapes = [self._shape((cols[0][i], cols[1][i], cols[2][i], cols[3][i]), grasp_id) for i in starts]
+        load = (c.pressure_gain * f)[:, None, None]
+        if len(shapes) == 1:
+            pressure = load * shapes[0][None]
+        else:
+            pressure = load * np.stack(shapes)[np.concatenate([[0], np.cumsum(change)])]   # (u, 2, 28)
+        if every:
+            return pressure
+        out[on] = pressure
         return out
 
     def _shape(self, patch, grasp_id):
@@ -120,12 +140,15 @@ class TactileModel:
         if hit is not None:
             return hit
         c = self.cfg
-        cx, cz, hx, hz = (np.array([v]) for v in patch)
+        cx, cz, hx, hz = patch
+        # both pads at once: finger 1 faces finger 0, its x axis mirrored
+        cov = contact_coverage(np.array([cx, -1.0 * cx]), np.array([cz, cz]), np.array([hx, hx]),
+                               np.array([hz, hz]), self.g.pad_width, self.g.pad_length)
+        tex = self.texture(grasp_id)
         out = np.empty((2, N_TAXELS))
-        for finger, mirror in ((0, 1.0), (1, -1.0)):
-            cov = contact_coverage(mirror * cx, cz, hx, hz, self.g.pad_width, self.g.pad_length)[0]
-            area = max(float(cov.sum()), 0.5)
-            out[finger] = cov * self.deflection * self.texture(grasp_id)[finger] / area ** c.area_exponent
+        for finger in (0, 1):
+            area = max(float(cov[finger].sum()), 0.5)
+            out[finger] = cov[finger] * self.deflection * tex[finger] / area ** c.area_exponent
         if len(self._shapes) > 64:
             self._shapes.clear()
         self._shapes[key] = out
