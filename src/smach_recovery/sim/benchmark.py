@@ -139,14 +139,28 @@ def main(argv=None):
     parser.add_argument("--task-config", default=None, help="task YAML for --kitting")
     parser.add_argument("--physics-dt", type=float, default=None, help="override the world's physics_dt (s)")
     parser.add_argument("--control-period", type=float, default=None, help="override arm.control_period (s)")
+    parser.add_argument("--repeat", type=int, default=1, metavar="N",
+                        help="--kitting: run every trial N times and keep its least CPU (the trials are "
+                             "deterministic; the minimum filters out other load on the machine, as timeit does)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(argv)
     if args.kitting:
         import os
         skills = args.skills or os.path.join(os.path.dirname(__file__), "..", "..", "..", "test", "data", "skills")
-        runs = [measure_kitting(s, skills, world_config=args.world_config,
-                                task_config=args.task_config, physics_dt=args.physics_dt,
-                                control_period=args.control_period) for s in range(args.kitting)]
+        if args.repeat < 1:
+            parser.error(f"--repeat must be >= 1, got {args.repeat}")
+        runs = []
+        for s in range(args.kitting):
+            tries = [measure_kitting(s, skills, world_config=args.world_config, task_config=args.task_config,
+                                     physics_dt=args.physics_dt, control_period=args.control_period)
+                     for _ in range(args.repeat)]
+            if any((t["sim_s"], t["outcome"], t["anomalies"]) != (tries[0]["sim_s"], tries[0]["outcome"],
+                                                                 tries[0]["anomalies"]) for t in tries):
+                raise RuntimeError(f"seed {s}: repeated trials differ: {tries}")    # a determinism bug
+            best = dict(tries[0])
+            best["world_cpu_s"] = min(t["world_cpu_s"] for t in tries)
+            best["trial_cpu_s"] = min(t["trial_cpu_s"] for t in tries)
+            runs.append(best)
         sim_s = sum(r["sim_s"] for r in runs)
         world = sim_s / max(sum(r["world_cpu_s"] for r in runs), 1e-9)
         trial = sim_s / max(sum(r["trial_cpu_s"] for r in runs), 1e-9)
@@ -156,7 +170,8 @@ def main(argv=None):
             for r in runs:
                 print(f"seed {r['seed']}: {r['outcome']}, {r['packed']} packed, {r['sim_s']:.1f} sim s, world "
                       f"{r['world_cpu_s']:.1f} CPU s, trial {r['trial_cpu_s']:.1f} CPU s, anomalies {r['anomalies']}")
-            print(f"world: {world:.1f}x real time (sim s / CPU s in advance); whole trial {trial:.1f}x")
+            best = f", least CPU of {args.repeat} runs per trial" if args.repeat > 1 else ""
+            print(f"world: {world:.1f}x real time (sim s / CPU s in advance); whole trial {trial:.1f}x{best}")
         return 0
     rows = [(s, c, measure(s, c, args.duration)) for s in SCENARIOS for c in (1.0, 0.01)]
     if args.json:
