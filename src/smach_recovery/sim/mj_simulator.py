@@ -151,10 +151,13 @@ class MjGripper:
         self.blocked = bool(pad_objects[0] and pad_objects[1])
         held = self.held
 
-        def relative(name):
+        def relative(name, rotation=True):
+            """Object ``name``'s position (and rotation, or the tool-to-base inverse to make it
+            with) in the tool frame."""
             Rt = quat_matrix(tool_pose[3:7]).T      # tool -> base, inverted
             pose = poses[name]
-            return Rt @ (pose[:3] - tool_pose[:3]), Rt @ quat_matrix(pose[3:7])
+            p_rel = Rt @ (pose[:3] - tool_pose[:3])
+            return (p_rel, Rt @ quat_matrix(pose[3:7])) if rotation else (p_rel, Rt)
 
         if held is None and both and self.target < self.width:
             name = min(both)
@@ -178,7 +181,7 @@ class MjGripper:
                 self.drop_held()
                 event = "release"
             else:
-                p_rel, R_rel = relative(held.name)
+                p_rel, Rt = relative(held.name, rotation=False)      # the rotation only if it moved
                 last = self._p_meas if self._p_meas is not None else held.p_rel
                 v = (p_rel - last) / period
                 self._p_meas = p_rel
@@ -193,7 +196,7 @@ class MjGripper:
                 # where it sits on the pads (tactile patch, extents) at 0.2 mm resolution: the
                 # rubber's sub-millimetre give under the arm's vibration is not a move
                 if float(np.abs(p_rel - held.p_rel).max()) > 2e-4:
-                    held.p_rel, held.R_rel = p_rel, R_rel
+                    held.p_rel, held.R_rel = p_rel, Rt @ quat_matrix(poses[held.name][3:7])
                     held.extents = tool_extents(held.spec, held.R_rel)
                     held.moves += 1
         self.force = (pad_force[0] + pad_force[1]) / 2 if (self.held is not None or self.blocked) else 0.0
@@ -328,8 +331,8 @@ class MjSimulator(SimulatorAPI):
         held_name = held.name if held is not None else None
         pads = eng.pad_geom
         touching = (set(), set())
-        f_tool = np.zeros(3)
-        f_sup = np.zeros(3)
+        # the sums in Python floats, in contact order (the same doubles as numpy's in-place adds)
+        t0 = t1 = t2 = s0 = s1 = s2 = 0.0
         robot = eng.robot_geoms
         owner = eng.geom_object
         for g1, g2, f in zip(*contacts):
@@ -345,14 +348,20 @@ class MjSimulator(SimulatorAPI):
                 if name is not None and rg in pads and fr[0] * fr[0] + fr[1] * fr[1] + fr[2] * fr[2] > TOUCH_FORCE ** 2:
                     touching[pads.index(rg)].add(name)
                 if name is None or name != held_name:
-                    f_tool += fr
+                    t0 += fr[0]
+                    t1 += fr[1]
+                    t2 += fr[2]
             elif held_name is not None:
                 n1, n2 = owner.get(g1), owner.get(g2)
                 if n2 == held_name and n1 != held_name:
-                    f_sup += f
+                    s0 += f[0]
+                    s1 += f[1]
+                    s2 += f[2]
                 elif n1 == held_name and n2 != held_name:
-                    f_sup -= f
-        return touching, f_tool, f_sup
+                    s0 -= f[0]
+                    s1 -= f[1]
+                    s2 -= f[2]
+        return touching, np.array([t0, t1, t2]), np.array([s0, s1, s2])
 
     def _sync_arm(self, sd, acc):
         s = self.engine.sensor
