@@ -1,9 +1,13 @@
 #!/usr/bin/env python3
 """rostest: the mock Baxter speaks the real robot's interface and survives bad input."""
 
+import io
 import json
+import socket
 import threading
+import time
 import unittest
+import xmlrpc.client
 
 import actionlib
 import numpy as np
@@ -30,6 +34,34 @@ class Counter:
         with self.lock:
             self.n += 1
             self.last = msg
+
+
+class Arrivals:
+    """Receive times (monotonic) of a topic's messages."""
+
+    def __init__(self, topic, cls):
+        self.times = []
+        self.sub = rospy.Subscriber(topic, cls, lambda _m: self.times.append(time.monotonic()), queue_size=5000)
+
+
+def stalled_subscriber(topic, cls, caller_id="/stalled_probe"):
+    """A TCPROS subscriber that connects to ``topic``'s publisher with a 4 kB receive buffer and
+    then never reads (a stopped process): the publisher's socket fills within a fraction of a
+    second.  Returns the socket."""
+    from rosgraph.masterapi import Master
+    from rospy.impl.tcpros_base import read_ros_handshake_header, write_ros_handshake_header
+    master = Master(caller_id)
+    pubs = [nodes for t, nodes in master.getSystemState()[0] if t == topic][0]
+    uri = master.lookupNode(pubs[0])
+    code, msg, proto = xmlrpc.client.ServerProxy(uri).requestTopic(caller_id, topic, [["TCPROS"]])
+    assert code == 1 and proto[0] == "TCPROS", msg
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock.connect((proto[1], proto[2]))
+    write_ros_handshake_header(sock, {"callerid": caller_id, "topic": topic, "md5sum": cls._md5sum,
+                                      "type": cls._type, "tcp_nodelay": "1"})
+    read_ros_handshake_header(sock, io.BytesIO(), 65536)
+    return sock
 
 
 class MockBaxterTest(unittest.TestCase):
@@ -143,6 +175,38 @@ class MockBaxterTest(unittest.TestCase):
         self.assertEqual([r["label"] for r in log], ["HC"])
         self.assertAlmostEqual(log[0]["stamp"], t_req + 0.2, delta=0.5)
 
+    def test_8_a_subscriber_that_stops_reading_holds_up_no_other(self):
+        # the sensor topics are published synchronously from one thread (ros/batch_publisher.py):
+        # a subscriber whose socket buffers are full must be dropped, not waited for
+        from rosgraph.masterapi import Master
+        node_api = xmlrpc.client.ServerProxy(Master("/stalled_probe").lookupNode("/mock_baxter"))
+
+        def probe_connected():
+            code, _msg, info = node_api.getBusInfo("/stalled_probe")
+            return code == 1 and any(c[1] == "/stalled_probe" and c[4] == names.TACTILE_STATIC for c in info)
+
+        wrench = Arrivals(names.WRENCH, WrenchStamped)
+        rospy.sleep(1.0)
+        probe = stalled_subscriber(names.TACTILE_STATIC, StaticData)
+        try:
+            t0 = time.monotonic()
+            self.assertTrue(probe_connected(), "the probe subscriber is not connected")
+            # ~0.5 MB/s of taxels fill the publisher's send buffer (at most 4 MB here) within seconds
+            while probe_connected() and time.monotonic() - t0 < 40.0:
+                rospy.sleep(0.5)
+            dropped = time.monotonic() - t0
+            self.assertFalse(probe_connected(), "the stalled subscriber was never dropped")
+            rospy.sleep(1.0)
+            arrived = [t for t in wrench.times if t >= t0]
+            span = time.monotonic() - t0
+            self.assertGreater(len(arrived), 0.6 * 1000 * span,
+                               f"wrench: {len(arrived)} msgs in {span:.1f} s beside a stalled subscriber")
+            gaps = np.diff([t0] + arrived)
+            self.assertLess(float(gaps.max()), 1.0, f"the wrench stream stopped for {gaps.max():.2f} s while a "
+                                                    f"subscriber was stalled (dropped after {dropped:.1f} s)")
+        finally:
+            probe.close()
+            wrench.sub.unregister()
 
 if __name__ == "__main__":
     rostest.rosrun("smach_recovery", "mock_baxter_interfaces", MockBaxterTest)

@@ -6,7 +6,9 @@ this machine against ~7 µs for a synchronous publish (``queue_size=None``).  At
 Baxter's 3 kHz of sensor messages that is most of its CPU.  :class:`BatchPublisher` keeps the
 simulation loop free of socket writes the other way: the loop hands over a whole batch (one
 switch per loop period, not per message) and this thread publishes its messages synchronously.
-A subscriber that stops reading blocks this thread only; the loop goes on, at most
+A subscriber that stops reading blocks this thread only (and, with synchronous publishers, the
+other subscribers behind it: the node gives each subscriber socket a send timeout, so rospy drops
+a connection that stays blocked -- mock_baxter_node.SEND_TIMEOUT); the loop goes on, at most
 ``max_batches`` batches wait and older ones are dropped (counted in :attr:`dropped`), as a
 queued publisher drops its oldest messages.
 """

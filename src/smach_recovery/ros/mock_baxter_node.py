@@ -69,6 +69,9 @@ from .params import load_node_config
 
 __all__ = ["MockBaxterNode", "main"]
 
+#: s a sensor subscriber may block the (synchronous) publication before rospy drops its connection
+SEND_TIMEOUT = 0.25
+
 
 class MockBaxterNode:
     def __init__(self, cfg: SimConfig, loop_rate=100.0, tf_rate=30.0, base_frame="base", settle_timeout=2.0,
@@ -98,6 +101,8 @@ class MockBaxterNode:
             self.pub_static = rospy.Publisher(names.TACTILE_STATIC, StaticData, queue_size=None)
             self.pub_dynamic = rospy.Publisher(names.TACTILE_DYNAMIC, Dynamic, queue_size=None)
             self.pub_gripper = rospy.Publisher(names.GRIPPER_STATE, GripperState, queue_size=None)
+        self._sensor_pubs = (self.pub_wrench, self.pub_static, self.pub_dynamic, self.pub_state, self.pub_gripper)
+        self._seen_connections = [None] * len(self._sensor_pubs)   # the connection lists guarded last
         self.publisher = BatchPublisher(self._publish, max_batches=max(1, int(round(0.5 * float(loop_rate)))),
                                         on_error=self._on_publish_error, name="mock_baxter_sensors")
         self.tf = tf2_ros.TransformBroadcaster()
@@ -163,7 +168,29 @@ class MockBaxterNode:
     def _stamp(self, t):
         return rospy.Time.from_sec(self.t0 + float(t))
 
+    def _guard_connections(self):
+        """Give every subscriber connection of the sensor publishers a send timeout: a synchronous
+        publisher writes to one subscriber after the other, so a subscriber that stops reading (a
+        stopped process, its socket buffers full) would hold up every other one.  After
+        ``SEND_TIMEOUT`` s rospy drops that connection (any error in a connection's write closes
+        it) and the others go on.  Uses rospy's publisher internals (``impl.connections``, a list
+        rospy replaces whenever a subscriber comes or goes, of TCPROS transports with a
+        ``socket``); where they are missing nothing is done."""
+        for k, pub in enumerate(self._sensor_pubs):
+            conns = getattr(getattr(pub, "impl", None), "connections", None)
+            if conns is None or conns is self._seen_connections[k]:
+                continue
+            self._seen_connections[k] = conns
+            for conn in list(conns):
+                sock = getattr(conn, "socket", None)
+                if sock is not None:
+                    try:
+                        sock.settimeout(SEND_TIMEOUT)
+                    except OSError:
+                        pass                                # closed meanwhile
+
     def _publish(self, b):
+        self._guard_connections()
         m = self._msg_wrench
         for t, w in zip(b.wrench_t, b.wrench):
             m.header.stamp = self._stamp(t)
