@@ -85,13 +85,16 @@ class RecoveryFalseAlarmTest(unittest.TestCase):
         rounds = s["recoveries"]
         self.assertEqual(len(rounds), 1, rounds)
         r = rounds[0]
-        if r["best_label"] != "FP":
+        if r["label"] != "unknown":
             # the class models are ~73 % accurate on held-out loop windows: a burst they take for an
-            # anomaly must then be handled as one -- re-enacted, resolved, no false alarm recorded
-            print(f"[false alarm test] the burst was classified {r['best_label']} ({r['confidence']:.2f}): "
-                  f"re-enactment path", flush=True)
+            # anomaly -- an anomaly class best, or FP best below the launch file's 0.5 posterior,
+            # when the best anomaly class answers (classifier.py, "False alarms") -- must then be
+            # handled as one: re-enacted, resolved, no false alarm recorded
+            print(f"[false alarm test] the burst was classified {r['label']} ({r['confidence']:.2f}, best label "
+                  f"{r['best_label']}): re-enactment path", flush=True)
+            self.assertIn(r["label"], ("HC", "TC", "OS", "NO", "WC"), r)
+            self.assertIn(r["best_label"], (r["label"], "FP"), r)
             self.assertEqual((r["node_id"], r["decision"], r["result"]), (2, "reenact", "resolved"), r)
-            self.assertEqual(r["label"], r["best_label"], r)
             self.assertEqual(s["false_alarms"], [], s["false_alarms"])
             return
         # FP best with >= the launch file's 0.5 posterior: a false alarm, resumed
