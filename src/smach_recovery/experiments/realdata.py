@@ -284,13 +284,12 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
         model = fit(train, tag)
         fit_s = time.perf_counter() - t0
         if curves == "loo":
-            grads = []
-            for j in range(n_train):
-                others = fit([x for i, x in enumerate(train) if i != j], tag)
-                grads += nominal_gradients(others, [train[j]], warmup, window)
-            det = ForwardGradientDetector(model, PaperRule().threshold(grads), warmup, window)
+            grads = [g for j in range(n_train)
+                     for g in nominal_gradients(fit([x for i, x in enumerate(train) if i != j], tag), [train[j]],
+                                                warmup, window)]
         else:
-            det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup, min_runs=n_train, window=window)
+            grads = nominal_gradients(model, train, warmup, window)
+        det = ForwardGradientDetector(model, PaperRule().threshold(grads), warmup, window)
         c = Counter()
         for w in anomalous:
             _g, at = det.run(scale(w.X))

@@ -135,6 +135,7 @@ class MockBaxterNode:
             self.camera.start()
         wall0 = time.monotonic()
         next_tf = 0.0
+        dropped_seen = 0
         while not rospy.is_shutdown():
             target = time.monotonic() - wall0
             with self.lock:
@@ -146,9 +147,10 @@ class MockBaxterNode:
                     batch = None
             if batch is not None:
                 self.publisher.offer(batch)
-                if self.publisher.dropped:
+                if self.publisher.dropped > dropped_seen:
+                    dropped_seen = self.publisher.dropped
                     rospy.logwarn_throttle(10.0, "mock_baxter: %d sensor batches dropped (a subscriber is not "
-                                           "reading)" % self.publisher.dropped)
+                                           "reading)" % dropped_seen)
                 if self.camera is not None:
                     self.camera.offer(self.sim)
             if lag > 1.0:

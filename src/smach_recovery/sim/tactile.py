@@ -106,11 +106,9 @@ class TactileModel:
     def pressure(self, force, cx, cz, hx, hz, grasp_id):
         """Contact pressure (m, 2, 28) for a grip ``force`` (m,) on patches (pad coords)."""
         c = self.cfg
-        m = len(force)
-        out = np.zeros((m, 2, N_TAXELS))
         on = force > 1e-6
         if not on.any():
-            return out
+            return np.zeros((len(force), 2, N_TAXELS))
         every = bool(on.all())                    # the usual case while holding: no masking
         if every:
             f, px, pz, qx, qz = force, cx, cz, hx, hz
@@ -130,6 +128,7 @@ class TactileModel:
             pressure = load * np.stack(shapes)[np.concatenate([[0], np.cumsum(change)])]   # (u, 2, 28)
         if every:
             return pressure
+        out = np.zeros((len(force), 2, N_TAXELS))
         out[on] = pressure
         return out
 

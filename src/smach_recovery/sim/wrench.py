@@ -29,6 +29,19 @@ __all__ = ["FTSensor", "EndpointWrenchModel", "GRAVITY_VEC"]
 GRAVITY_VEC = np.array([0.0, 0.0, -9.81])
 
 
+def _per_axis(force, torque):
+    """(6,) array of a force value on the three force axes and a torque value on the torque axes."""
+    return np.array([force] * 3 + [torque] * 3)
+
+
+def _gaps(ts, last_t):
+    """(m,) time since the previous sample of each stamp in ``ts`` (m >= 1), the first from ``last_t``."""
+    gaps = np.empty(len(ts))
+    gaps[0] = ts[0] - last_t
+    np.subtract(ts[1:], ts[:-1], out=gaps[1:])
+    return gaps
+
+
 def _cross_const(a, b):
     """Cross products (m, 3) of a constant vector ``a`` (3,) with the rows of ``b`` (m, 3)."""
     out = np.empty_like(b)
@@ -58,9 +71,9 @@ class FTSensor:
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.drift = np.zeros(6)
         self._last_t = 0.0
-        self._step_std = np.array([noise.drift_force] * 3 + [noise.drift_torque] * 3)
-        self._white_std = np.array([noise.force_std] * 3 + [noise.torque_std] * 3)
-        self._spike_std = np.array([noise.spike_force] * 3 + [noise.spike_torque] * 3)
+        self._step_std = _per_axis(noise.drift_force, noise.drift_torque)
+        self._white_std = _per_axis(noise.force_std, noise.torque_std)
+        self._spike_std = _per_axis(noise.spike_force, noise.spike_torque)
         self.glitches = []                   # (t_start, t_end, force std, torque std): noise bursts
 
     def true_wrench(self, R, acc, force_ee, torque_ee):
@@ -90,9 +103,7 @@ class FTSensor:
         if m == 0:
             return np.zeros((0, 6))
         nz, rng = self.noise, self.rng
-        dt = np.empty(m)                                  # gaps since the previous sample
-        dt[0] = ts[0] - self._last_t
-        np.subtract(ts[1:], ts[:-1], out=dt[1:])
+        dt = _gaps(ts, self._last_t)
         walk = (rng.standard_normal((m, 6)) * self._step_std * np.sqrt(dt)[:, None]).cumsum(axis=0)
         walk += self.drift
         self.drift = walk[-1].copy()
@@ -113,7 +124,7 @@ class FTSensor:
                 sel = (ts >= g0) & (ts < g1)
                 k = int(sel.sum())
                 if k:
-                    out[sel] += rng.standard_normal((k, 6)) * np.array([fs] * 3 + [tq] * 3)
+                    out[sel] += rng.standard_normal((k, 6)) * _per_axis(fs, tq)
         return out
 
 
@@ -133,7 +144,7 @@ class EndpointWrenchModel:
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.state = None
         self._last_t = 0.0
-        self._std = np.array([noise.force_std] * 3 + [noise.torque_std] * 3)
+        self._std = _per_axis(noise.force_std, noise.torque_std)
 
     def sample(self, ts, wrench_distal, wrench_proximal=None):
         """Estimated wrench (n, 6) at stamps ``ts`` from base-frame true wrenches (n, 6)
@@ -151,10 +162,7 @@ class EndpointWrenchModel:
             out = x.copy()
         else:
             # first-order low-pass y_i = y_(i-1) + alpha_i (x_i - y_(i-1)), alpha_i = 1 - exp(-gap_i / tau)
-            gap = np.empty(n)
-            gap[0] = ts[0] - self._last_t
-            np.subtract(ts[1:], ts[:-1], out=gap[1:])
-            alpha = 1.0 - np.exp(-gap / tau)
+            alpha = 1.0 - np.exp(-_gaps(ts, self._last_t) / tau)
             if float(alpha.max() - alpha.min()) < 1e-12:            # evenly spaced stamps: one C filter
                 a = float(alpha[0])
                 out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=((1.0 - a) * y0)[None])
