@@ -190,7 +190,9 @@ class MockBaxterTest(unittest.TestCase):
         probe = stalled_subscriber(names.TACTILE_STATIC, StaticData)
         try:
             t0 = time.monotonic()
-            self.assertTrue(probe_connected(), "the probe subscriber is not connected")
+            while not probe_connected() and time.monotonic() - t0 < 10.0:   # rospy adds it after the handshake
+                rospy.sleep(0.05)
+            self.assertTrue(probe_connected(), "the probe subscriber never connected")
             # ~0.5 MB/s of taxels fill the publisher's send buffer (at most 4 MB here) within seconds
             while probe_connected() and time.monotonic() - t0 < 40.0:
                 rospy.sleep(0.5)
