@@ -59,4 +59,7 @@ if [ ! -f "$WS/devel/setup.bash" ] || [ "$(cat "$WS/.build.sha256" 2>/dev/null)"
     || { tail -40 "$WS/build.log"; echo "[setup] catkin_make failed, full log: $WS/build.log" >&2; exit 1; }
   echo "$SRC_HASH" > "$WS/.build.sha256"
 fi
+# 4. the physics' compiled step loop (src/smach_recovery/sim/mj_loop.py): built once into the
+# user cache; without a compiler the simulator steps in Python (same numbers, slower)
+log "$(PYTHONPATH="$ROOT/src" "$VENV/bin/python" -c 'from smach_recovery.sim import mj_loop; mj_loop.load(); print(mj_loop.status())' 2>&1 | tail -1)"
 log "ready (venv: $VENV, workspace: $WS)"

@@ -25,6 +25,7 @@ if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY"):
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import mj_loop
 from .arm import quat_matrix
 from .mj_scene import (ARM_JOINTS, FINGER_JOINTS, FLAP_HEIGHT_MAX, FLAP_SIDES, SENSOR_LAYOUT,
                        build_mjcf, object_body_name, object_geom_name, wrist_from_tool)
@@ -41,9 +42,12 @@ class MjEngine:
     Parameters
     ----------
     cfg : SimConfig
+    use_c : bool
+        Step through the compiled loop of :mod:`.mj_loop` when it is available (the same
+        numbers as the Python loop, faster); False: always the Python loop.
     """
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, use_c=True):
         self.cfg = cfg
         self.xml = build_mjcf(cfg)
         m = self.model = mujoco.MjModel.from_xml_string(self.xml)
@@ -101,6 +105,9 @@ class MjEngine:
         self._ctrl_view, self._sensordata, self._xfrc_view = d.ctrl, d.sensordata, d.xfrc_applied
         self._qfrc_arm = d.qfrc_applied[a0:a0 + len(self.arm_dadr)]
         self._elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        # the compiled step loop (same numbers; None: the Python loop below)
+        self._c_loop = mj_loop.load() if use_c else None
+        self._model_ptr, self._data_ptr, self._arm_dof0 = m._address, d._address, a0
         self.ctrl = np.zeros(m.nu)
         self.ctrl[self.finger_act] = cfg.gripper.max_width / 2
         self.data.qpos[self.finger_qadr] = cfg.gripper.max_width / 2
@@ -190,6 +197,8 @@ class MjEngine:
         (into ``out`` if given)."""
         m, d = self.model, self.data
         rows = np.empty((n, self.n_sensor)) if out is None else out
+        if self._c_loop is not None and n:
+            return self._step_c(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
         C = c_from + np.outer(np.arange(k0 + 1, k0 + n + 1) / K, c_to - c_from)
         # the arrays are views into MjData made once per call (each attribute access builds one)
         ctrl, qfrc, sens, xf = self._ctrl_view, self._qfrc_arm, self._sensordata, self._xfrc_view
@@ -223,6 +232,38 @@ class MjEngine:
             qfrc[:] = 0.0
             qfrc[2] = self.payload
         self.ctrl[:] = ctrl
+        return rows
+
+    def _step_c(self, n, c_from, c_to, k0, K, xfrc, rows, arm_force):
+        """:meth:`step` through the compiled loop (:mod:`.mj_loop`; the same numbers)."""
+        d = self.data
+        f64 = np.float64
+        c_from = np.ascontiguousarray(c_from, dtype=f64)
+        c_to = np.ascontiguousarray(c_to, dtype=f64)
+        if not (rows.flags.c_contiguous and rows.dtype == f64 and rows.shape == (n, self.n_sensor)):
+            raise ValueError(f"step: out must be a C-contiguous float64 ({n}, {self.n_sensor}) array")
+        if arm_force is not None:
+            qf = np.array(arm_force, dtype=f64)                     # a contiguous copy
+            qf[:, 2] += self.payload
+            qptr = qf.ctypes.data
+        else:
+            qptr = None
+        if xfrc:
+            ids = np.array([b for b, _ in xfrc], dtype=np.intc)
+            wr = np.ascontiguousarray(np.stack([np.asarray(w, dtype=f64)[:n] for _, w in xfrc]))
+            xptr, iptr, nb = wr.ctypes.data, ids.ctypes.data, len(ids)
+        else:
+            xptr = iptr = None
+            nb = 0
+        self._c_loop(self._model_ptr, self._data_ptr, n, k0, K, c_from.ctypes.data, c_to.ctypes.data,
+                     qptr, self._arm_dof0, len(self.arm_dadr), iptr, nb, xptr, rows.ctypes.data)
+        if xfrc:
+            for b, _ in xfrc:
+                self._xfrc_view[b] = 0.0
+        if arm_force is not None:
+            self._qfrc_arm[:] = 0.0
+            self._qfrc_arm[2] = self.payload
+        self.ctrl[:] = d.ctrl
         return rows
 
     # ------------------------------------------------------------------ objects
