@@ -61,7 +61,7 @@ from smach_recovery.srv import (GetJson, GetJsonResponse, GripperCommand, Grippe
                                 InjectAnomalyResponse)
 
 from ..errors import SmachRecoveryError
-from ..sim import SimConfig, Simulator, WorkspaceError
+from ..sim import SimConfig, Simulator, WorkspaceError, mj_loop
 from . import names
 from .batch_publisher import BatchPublisher
 from .convert import msg_to_pose, pose_to_msg, stamped_transforms, twist_to_msg, wrench_to_msg
@@ -383,6 +383,7 @@ def main():
     rospy.loginfo("mock_baxter: config %s, seed %s", path, cfg.seed)
     node = MockBaxterNode(cfg, loop_rate=loop_rate, tf_rate=tf_rate, settle_timeout=settle_timeout,
                           ground_truth_tf=ground_truth_tf, camera=camera, truth_prefix=truth_prefix)
+    rospy.loginfo("mock_baxter: physics step %g s, %s", cfg.physics_dt, mj_loop.status())
     try:
         node.spin()
     finally:
