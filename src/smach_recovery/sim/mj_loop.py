@@ -70,8 +70,12 @@ def _cache_dir():
     return os.path.join(base, "smach_recovery")
 
 
+_CFLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+
+
 def _library_path(mujoco_dir, version):
-    digest = hashlib.sha256((C_SOURCE + version).encode()).hexdigest()[:16]
+    # the source, the flags and the MuJoCo install it links to (its path is the library's rpath)
+    digest = hashlib.sha256("\0".join((C_SOURCE, version, mujoco_dir) + _CFLAGS).encode()).hexdigest()[:16]
     return os.path.join(_cache_dir(), f"mj_loop-{version}-{digest}.so")
 
 
@@ -85,7 +89,7 @@ def _build(target, mujoco_dir, libname):
         with open(src, "w") as f:
             f.write(C_SOURCE)
         out = os.path.join(tmp, "mj_loop.so")
-        cmd = [cc, "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-I", os.path.join(mujoco_dir, "include"),
+        cmd = [cc, *_CFLAGS, "-I", os.path.join(mujoco_dir, "include"),
                src, "-o", out, "-L", mujoco_dir, f"-l:{libname}", f"-Wl,-rpath,{mujoco_dir}"]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if res.returncode != 0:
