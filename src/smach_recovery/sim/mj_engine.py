@@ -195,17 +195,29 @@ class MjEngine:
         frame)]``; ``arm_force``: None or (n, 6) generalised forces on the arm's joints (the
         vibration), added to the payload feed-forward.  Returns the sensor rows (n, n_sensor)
         (into ``out`` if given)."""
-        m, d = self.model, self.data
         rows = np.empty((n, self.n_sensor)) if out is None else out
+        if arm_force is not None:                   # the vibration on top of the payload feed-forward
+            arm_force = np.array(arm_force, dtype=np.float64)
+            arm_force[:, 2] += self.payload
         if self._c_loop is not None and n:
-            return self._step_c(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
+            self._loop_c(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
+        else:
+            self._loop_py(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
+        for b, _ in xfrc or ():
+            self._xfrc_view[b] = 0.0
+        if arm_force is not None:
+            self._qfrc_arm[:] = 0.0
+            self._qfrc_arm[2] = self.payload
+        self.ctrl[:] = self._ctrl_view
+        return rows
+
+    def _loop_py(self, n, c_from, c_to, k0, K, xfrc, rows, arm_force):
+        """The steps of :meth:`step` in Python (``arm_force`` with the payload added)."""
+        m, d = self.model, self.data
         C = c_from + np.outer(np.arange(k0 + 1, k0 + n + 1) / K, c_to - c_from)
         # the arrays are views into MjData made once per call (each attribute access builds one)
         ctrl, qfrc, sens, xf = self._ctrl_view, self._qfrc_arm, self._sensordata, self._xfrc_view
         step = mujoco.mj_step
-        if arm_force is not None:
-            arm_force = arm_force.copy()
-            arm_force[:, 2] += self.payload
         if xfrc:
             for k in range(n):
                 ctrl[:] = C[k]
@@ -215,8 +227,6 @@ class MjEngine:
                     xf[b] = wr[k]
                 step(m, d)
                 rows[k] = sens
-            for b, _ in xfrc:
-                xf[b] = 0.0
         elif arm_force is not None:
             for k in range(n):
                 ctrl[:] = C[k]
@@ -228,26 +238,15 @@ class MjEngine:
                 ctrl[:] = C[k]
                 step(m, d)
                 rows[k] = sens
-        if arm_force is not None:
-            qfrc[:] = 0.0
-            qfrc[2] = self.payload
-        self.ctrl[:] = ctrl
-        return rows
 
-    def _step_c(self, n, c_from, c_to, k0, K, xfrc, rows, arm_force):
-        """:meth:`step` through the compiled loop (:mod:`.mj_loop`; the same numbers)."""
-        d = self.data
+    def _loop_c(self, n, c_from, c_to, k0, K, xfrc, rows, arm_force):
+        """The steps of :meth:`step` through the compiled loop (:mod:`.mj_loop`; the same numbers)."""
         f64 = np.float64
         c_from = np.ascontiguousarray(c_from, dtype=f64)
         c_to = np.ascontiguousarray(c_to, dtype=f64)
         if not (rows.flags.c_contiguous and rows.dtype == f64 and rows.shape == (n, self.n_sensor)):
             raise ValueError(f"step: out must be a C-contiguous float64 ({n}, {self.n_sensor}) array")
-        if arm_force is not None:
-            qf = np.array(arm_force, dtype=f64)                     # a contiguous copy
-            qf[:, 2] += self.payload
-            qptr = qf.ctypes.data
-        else:
-            qptr = None
+        qptr = None if arm_force is None else arm_force.ctypes.data      # a fresh contiguous copy
         if xfrc:
             ids = np.array([b for b, _ in xfrc], dtype=np.intc)
             wr = np.ascontiguousarray(np.stack([np.asarray(w, dtype=f64)[:n] for _, w in xfrc]))
@@ -257,14 +256,6 @@ class MjEngine:
             nb = 0
         self._c_loop(self._model_ptr, self._data_ptr, n, k0, K, c_from.ctypes.data, c_to.ctypes.data,
                      qptr, self._arm_dof0, len(self.arm_dadr), iptr, nb, xptr, rows.ctypes.data)
-        if xfrc:
-            for b, _ in xfrc:
-                self._xfrc_view[b] = 0.0
-        if arm_force is not None:
-            self._qfrc_arm[:] = 0.0
-            self._qfrc_arm[2] = self.payload
-        self.ctrl[:] = d.ctrl
-        return rows
 
     # ------------------------------------------------------------------ objects
     def object_pose(self, name):
