@@ -122,6 +122,7 @@ def test_the_learned_graph_persists_and_a_later_run_adapts_at_once(taught):
         s.check(r["teachings"] == [] and r["graph_revisions"] == 0, "taught again")
         stories.append((seed, s))
     held = [i for i, s in stories if not s.failed]
+    print(f"the stored graph: adapted at once in the later runs of seeds {held} of {[i for i, _ in stories]}")
     assert len(held) >= (len(stories) + 1) // 2, "; ".join(f"seed {i}: {s.failed}" for i, s in stories if s.failed)
 
 
