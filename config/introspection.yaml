@@ -23,6 +23,11 @@ detector:                     # the per-node forward-gradient detectors (introsp
   rule: paper                 # threshold: paper = grad_min - range/2 over the nominal runs; quantile = q 1e-3 - IQR
   warmup: 5                   # steps ignored at the start of a node (the filter is still settling)
   gradient_window: 0.1        # s over which the forward gradient is averaged (0 = one step, the paper's)
+  # true: a flag the critic resumed as a false alarm (the classifier's FP class) re-applies the
+  # paper's rule with that execution as one more nominal run -- the node's grad_min becomes the
+  # flag's score -- until another node runs, so the same dip does not halt the task by repetition
+  # (docs/recovery.md, "False alarms that repeat"); needs the bundle's gradient_range (paper rule)
+  relax_on_false_alarm: true
 
 model:                        # the sHDP-HMMs (hmm/params.py lists every key and its range)
   # The introspection default: sticky HDP-HMMs with Gaussian emissions for the detectors and the

@@ -111,6 +111,15 @@ class RecoveryFalseAlarmTest(unittest.TestCase):
         self.assertTrue(set(after[:after.index(3)]) <= {2, 1002}, self.tags)
         stats = json.loads(rospy.ServiceProxy(CRITIC + "/stats", GetJson)().json)
         self.assertEqual(stats["counts"], [], "a false alarm is no unresolved anomaly")
+        # the feature buffer got the resumed false alarm: node 2 was watched with the paper's rule
+        # re-applied (a lower threshold) while it ran on, and with its own again once node 3 ran
+        rospy.wait_for_service("/feature_buffer/stats", timeout=10)
+        fb = json.loads(rospy.ServiceProxy("/feature_buffer/stats", GetJson)().json)
+        relaxed = [x for x in fb["false_alarm_relaxations"] if x["node_id"] == 2]
+        self.assertEqual(len(relaxed), 1, fb["false_alarm_relaxations"])
+        old, new = relaxed[0]["threshold"]
+        self.assertLess(new, old, relaxed)
+        self.assertNotEqual(fb["relaxed_node"], 2, fb)
 
 
 if __name__ == "__main__":

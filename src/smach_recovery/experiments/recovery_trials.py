@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from ..task.anomaly import EARLY, LATE, true_label_of
+from ..task.anomaly import EARLY, LATE, true_label_of, true_label_of_flag
 
 __all__ = ["run_recovery_trial", "true_label_of", "RECOVERY_MODALITIES", "EARLY", "LATE"]
 
@@ -41,7 +41,7 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
                        objects_total=None, critic_seed=0, resume_false_alarms=True, max_rounds_per_object=4,
                        hold_timeout=30.0, sim_limit=None, keep_false_alarm_windows=False, keep_windows=False,
                        store_dir=None, teach=False, operator_seed=None, adaptive_detector_factor=0.5,
-                       adaptive_own_detectors=False):
+                       adaptive_own_detectors=False, relax_on_false_alarm=None):
     """Run the kitting machine once with recovery (see the module docs); returns a dict.
 
     ``keep_windows``: the dict gains ``windows``, one entry per classified flag -- its stamp,
@@ -57,7 +57,12 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
     worse, docs/recovery.md): adaptive nodes collect
     their nominal executions into the store and get a detector of their own after 7
     (:mod:`~smach_recovery.introspection.adaptive_detectors`); the dict gains
-    ``adaptive_detectors`` (fits in this run) and ``adaptive_detectors_in_use``."""
+    ``adaptive_detectors`` (fits in this run) and ``adaptive_detectors_in_use``.
+
+    ``relax_on_false_alarm`` (None: ``detector.relax_on_false_alarm`` of config/introspection.yaml):
+    a resumed false alarm relaxes its node's detector by the paper's rule
+    (:meth:`~smach_recovery.introspection.inprocess.InProcessIntrospection.accept_false_alarm`);
+    each entry of ``false_alarms`` then says ``threshold`` [old, new] (None: not relaxed)."""
     from ..introspection.inprocess import InProcessIntrospection
     from ..sim import SimFrames, SimRobot, Simulator
     from ..skills import SkillLibrary
@@ -107,15 +112,22 @@ def run_recovery_trial(sim_cfg, task_cfg, skills_dir, bundle, modality, critic_s
         critic = critic_settings.critic(graph, seed=critic_seed)
         critic.resume_false_alarms = bool(resume_false_alarms)
 
+        if relax_on_false_alarm is None:
+            from ..introspection.settings import IntrospectionSettings
+            relax_on_false_alarm = IntrospectionSettings.load_default().detector.relax_on_false_alarm
+
         def store(flag, c):
             entry = {"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id), "rows": c.window_rows}
+            if relax_on_false_alarm:
+                change = intro.accept_false_alarm(flag)
+                entry["threshold"] = None if change is None else [round(v, 6) for v in change]
             if keep_false_alarm_windows and c.window is not None:
                 entry["window"] = c.window
             false_alarms.append(entry)
 
         runtime.recovery = RecoveryRuntime(
             watch=watch, classifier=intro, critic=critic, modality="perfect" if modality == "perfect" else "imperfect",
-            oracle=lambda flag: true_label_of(float(flag.stamp), sim.anomaly_log),
+            oracle=lambda flag: true_label_of_flag(flag, sim.anomaly_log),
             max_rounds_per_object=max_rounds_per_object, hold_timeout=hold_timeout,
             clock=lambda: sim.time, sleep=robot.wait, store_false_alarm=store)
         from ..sim.operator import ScriptedOperator

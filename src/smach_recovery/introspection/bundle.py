@@ -19,7 +19,7 @@ import re
 
 import numpy as np
 
-from ..errors import DataError, ModelFileError
+from ..errors import ConfigError, DataError, ModelFileError
 from ..io import atomic_directory, check_schema_version, read_json, restore_missing, sha256_bytes, write_json
 from .classifier import AnomalyClassifier
 from .detector import ForwardGradientDetector, rule_from_dict
@@ -72,8 +72,12 @@ class IntrospectionBundle:
         detectors = {}
         for key, info in manifest.get("nodes", {}).items():
             model = IntrospectionHMM.load(os.path.join(path, info["dir"]))
-            detectors[int(key)] = ForwardGradientDetector(model, info["threshold"], info.get("warmup", 5),
-                                                          info.get("gradient_window_steps", 1))
+            try:
+                detectors[int(key)] = ForwardGradientDetector(model, info["threshold"], info.get("warmup", 5),
+                                                              info.get("gradient_window_steps", 1),
+                                                              nominal_range=info.get("gradient_range"))
+            except (ConfigError, TypeError, ValueError) as e:
+                raise ModelFileError(f"{path}/manifest.json: node {key}: {e}") from e
         classifier = None
         if manifest.get("classes"):
             models = {label: IntrospectionHMM.load(os.path.join(path, info["dir"]))
@@ -237,6 +241,8 @@ def train_bundle(dataset_dir, out_dir, hmm_params=None, rule=None, warmup=None, 
             manifest["nodes"][str(node_id)] = {"dir": rel, "threshold": det.threshold, "warmup": warmup,
                                                "gradient_window_steps": win_steps,
                                                "runs": len(seqs), "states": int(model.n_states_)}
+            if det.nominal_range is not None:       # the paper's rule's inputs: relaxed() re-applies it
+                manifest["nodes"][str(node_id)]["gradient_range"] = list(det.nominal_range)
         class_windows = {}
         for label, path in anomaly:
             seqs = _sequences(path)

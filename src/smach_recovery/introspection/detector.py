@@ -132,11 +132,20 @@ class ForwardGradientDetector:
         ``warmup + window`` steps (:func:`blind_steps`).
     window : int
         Steps ``w`` of the gradient window (1 = the paper's one-step gradient).
+    nominal_range : (float, float) or None
+        ``(∇L_min, ∇L_max)`` of the nominal runs the paper's rule set ``threshold`` from (None:
+        unknown, e.g. another rule or an old bundle): what :meth:`relaxed` needs.
     """
 
-    def __init__(self, model, threshold, warmup=5, window=1):
+    def __init__(self, model, threshold, warmup=5, window=1, nominal_range=None):
         if int(window) < 1:
             raise ConfigError(f"gradient window must be >= 1 step, got {window!r}")
+        if nominal_range is not None:
+            lo, hi = (float(v) for v in nominal_range)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+                raise ConfigError(f"nominal gradient range must be two finite numbers lo <= hi, got {nominal_range!r}")
+            nominal_range = (lo, hi)
+        self.nominal_range = nominal_range
         self.model = model
         self.threshold = float(threshold)
         self.warmup = int(warmup)
@@ -153,7 +162,12 @@ class ForwardGradientDetector:
             raise DataError(f"a nominal model needs >= {min_runs} nominal runs (the paper's rule), "
                             f"got {len(nominal_sequences)}")
         grads = nominal_gradients(model, nominal_sequences, warmup, window)
-        return cls(model, (rule or PaperRule()).threshold(grads), warmup, window)
+        rule = rule or PaperRule()
+        span = None
+        if isinstance(rule, PaperRule):           # what relaxed() needs to re-apply the rule
+            g = np.concatenate(grads)
+            span = (float(g.min()), float(g.max()))
+        return cls(model, rule.threshold(grads), warmup, window, nominal_range=span)
 
     def conservative(self, factor=0.5, demonstration=None):
         """A fresh detector on the same model for an adaptive node without a nominal model of
@@ -178,6 +192,23 @@ class ForwardGradientDetector:
     def with_threshold(self, threshold):
         """A fresh detector on the same model with another threshold."""
         return ForwardGradientDetector(self.model, float(threshold), self.warmup, self.window)
+
+    def relaxed(self, score):
+        """The detector after a flag at statistic ``score`` was judged a false alarm (the
+        classifier's false-alarm class, the critic resumed it): the paper's rule re-applied with
+        that execution as one more nominal run -- ``∇L_min`` becomes ``min(∇L_min, score)``, so
+        the threshold is ``min(threshold, ∇L_min' - (∇L_max - ∇L_min') / 2)`` (the execution's
+        own maximum is not known; it is taken as not above ``∇L_max``, the smaller step).
+        Returns a new detector (its running state carried over) or None when the rule cannot be
+        re-applied: no nominal range (another rule, an old bundle) or a non-finite score."""
+        if self.nominal_range is None or not np.isfinite(score):
+            return None
+        lo, hi = self.nominal_range
+        lo = min(lo, float(score))
+        new = ForwardGradientDetector(self.model, min(self.threshold, lo - (hi - lo) / 2.0), self.warmup,
+                                      self.window, nominal_range=(lo, hi))
+        new._filter, new._ring, new.t, new.flagged_at = self._filter, self._ring, self.t, self.flagged_at
+        return new
 
     def reset(self):
         self._filter.reset()

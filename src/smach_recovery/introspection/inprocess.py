@@ -134,6 +134,13 @@ class InProcessIntrospection:
                 self.detector.detectors[int(node_id)] = det
         self.collector = ExecutionCollector(lambda n: n not in trainer.trained and is_adaptive(n), on_execution)
 
+    def accept_false_alarm(self, flag):
+        """``flag`` was a false alarm (the critic resumed it): its node's detector re-applies the
+        paper's rule with that execution as one more nominal run
+        (:meth:`~.online.NodeSwitchingDetector.accept_false_alarm`).  Returns ``(old, new)``
+        threshold or None (no detector for the node, or no nominal range in the bundle)."""
+        return self.detector.accept_false_alarm(int(flag.node_id), float(flag.score))
+
     def rows_of(self, node_id):
         """Feature rows (X) of the last contiguous run of ``node_id`` (e.g. the teaching tag)."""
         _t, X, nodes = self.rows()
@@ -164,7 +171,8 @@ class InProcessIntrospection:
         c = self.bundle.classifier.classify(X[sel])
         # the node's statistic, its filter started where the node's rows start inside the window
         value, returned = float("nan"), False
-        det = self.bundle.detectors.get(int(flag.node_id)) or self.detector.detectors.get(int(flag.node_id))
+        # the live detector (a node relaxed after a false alarm judges the return by its threshold now)
+        det = self.detector.detectors.get(int(flag.node_id)) or self.bundle.detectors.get(int(flag.node_id))
         if det is not None:
             own = np.flatnonzero(sel & (nodes == int(flag.node_id)))
             if len(own):

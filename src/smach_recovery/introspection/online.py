@@ -33,6 +33,7 @@ class NodeSwitchingDetector:
         self.active = None
         self.last_flag = -np.inf
         self.skipped_nonfinite = 0               # rows with a NaN/inf (never fed to a filter)
+        self._relaxed = None                     # (node, its own detector) while a false alarm relaxes it
 
     def step(self, t, x, node):
         """One row; returns a :class:`Flag` or None.  A row with a non-finite value is
@@ -43,6 +44,10 @@ class NodeSwitchingDetector:
             return None
         node = int(node)
         if node != self.active_node:
+            if self._relaxed is not None and node != self._relaxed[0] and node in self.detectors:
+                n0, own = self._relaxed              # another scored node runs: the relaxation ends
+                self.detectors[n0] = own
+                self._relaxed = None
             self.active_node = node
             self.active = self.detectors.get(node)
             if self.active is not None:
@@ -58,6 +63,35 @@ class NodeSwitchingDetector:
             return None
         self.last_flag = float(t)
         return Flag(float(t), node, float(grad), float(det.threshold))
+
+    def accept_false_alarm(self, node, score):
+        """A flag of node ``node`` at statistic ``score`` was a false alarm (resumed): until
+        another scored node runs, that node is watched by its
+        :meth:`~.detector.ForwardGradientDetector.relaxed` detector -- at once, mid-execution
+        too, its filter state carried over -- so the resumed execution is not flagged again for
+        the same dip; the next execution of the node has its own threshold again (a false alarm
+        says something about this execution, and a lasting relaxation would blunt the node for
+        every later object).  Returns ``(old threshold, new threshold)``, or None when the node
+        has no detector or its rule cannot be re-applied (no nominal range).  The replaced
+        detector object is left as it was (it may be a bundle's, shared)."""
+        node = int(node)
+        det = self.detectors.get(node)
+        new = None if det is None else det.relaxed(score)
+        if new is None:
+            return None
+        if self._relaxed is None or self._relaxed[0] != node:
+            if self._relaxed is not None:            # (cannot happen: a switch ended it) restore it
+                self.detectors[self._relaxed[0]] = self._relaxed[1]
+            self._relaxed = (node, det)
+        self.detectors[node] = new
+        if self.active is det:
+            self.active = new
+        return det.threshold, new.threshold
+
+    @property
+    def relaxed_node(self):
+        """The node watched by a relaxed detector now, or None."""
+        return None if self._relaxed is None else self._relaxed[0]
 
     def run(self, stamps, X, nodes):
         """All flags of a recording's rows (in order)."""

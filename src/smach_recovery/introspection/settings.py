@@ -23,7 +23,7 @@ import os
 from dataclasses import dataclass
 from typing import Optional
 
-from ..config import (Section, check_mapping, choice, deep_update, default_config_path, load_yaml, nonneg, number,
+from ..config import (Section, boolean, check_mapping, choice, deep_update, default_config_path, load_yaml, nonneg, number,
                       optional, positive, section, string)
 from ..errors import ConfigError
 
@@ -78,11 +78,14 @@ class WindowSettings(Section):
 
 @dataclass(frozen=True)
 class DetectorSettings(Section):
-    """Forward-gradient detectors: threshold ``rule``, ``warmup`` steps, ``gradient_window`` (s)."""
+    """Forward-gradient detectors: threshold ``rule``, ``warmup`` steps, ``gradient_window`` (s),
+    ``relax_on_false_alarm`` (a resumed false alarm re-applies the rule with its execution as nominal)."""
     rule: str
     warmup: int
     gradient_window: float
-    _CHECKS = {"rule": choice("paper", "quantile"), "warmup": _count(0, 100000), "gradient_window": nonneg(2.0)}
+    relax_on_false_alarm: bool
+    _CHECKS = {"rule": choice("paper", "quantile"), "warmup": _count(0, 100000), "gradient_window": nonneg(2.0),
+               "relax_on_false_alarm": boolean}
 
 
 @dataclass(frozen=True)

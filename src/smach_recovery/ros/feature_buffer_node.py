@@ -25,6 +25,9 @@ overrides its value.
                                        detector on the rows and publish flags (none: buffer only)
 ~store_dir : str, default ""           the learned task graph's store: adaptive nodes taught into it get
                                        their conservative detectors (checked once a second)
+~relax_on_false_alarm : bool          a false alarm the task resumed (/smach_recovery/false_alarm) relaxes
+                                       its node's detector by the paper's rule until another node runs
+                                       (default: detector.relax_on_false_alarm of the settings file)
 ~own_adaptive_detectors : bool, default false   with ~store_dir: keep adaptive nodes' nominal executions
                                        there and after 7 fit and use the node's own detector (in a
                                        background thread; introspection.adaptive_detectors) -- off: measured
@@ -33,7 +36,7 @@ overrides its value.
 Subscribes
 ----------
 /robotiq_force_torque_wrench, /TactileSensor4/StaticData, /robot/limb/right/endpoint_state,
-/smach_recovery/skill_tag
+/smach_recovery/skill_tag, /smach_recovery/false_alarm (smach_recovery/AnomalySignal: resumed false alarms)
 
 Publishes
 ---------
@@ -49,8 +52,10 @@ a reason, counted in ``~stats`` and logged (at most once per 10 s per reason); n
 message can stop a stream or the node.
 """
 
+import collections
 import json
 import logging
+import math
 import os
 import threading
 import time
@@ -63,7 +68,7 @@ from geometry_msgs.msg import WrenchStamped
 from smach_recovery.msg import AnomalySignal, EndpointState, SkillTag, StaticData
 from smach_recovery.srv import GetJson, GetJsonResponse
 
-from ..config import check_number, check_string, checked_overrides, positive
+from ..config import check_boolean, check_number, check_string, checked_overrides, positive
 from ..errors import SmachRecoveryError
 from ..introspection import FeatureStream, RedisFeatureBuffer, default_spec
 from ..introspection.settings import load_settings
@@ -82,6 +87,7 @@ OPTION_CHECKS = {
     "redis_host": lambda v, k: check_string(v, k, nonempty=True),
     "redis_port": lambda v, k: check_number(v, k, 1, 65535, integer=True),
     "redis_key": lambda v, k: check_string(v, k, nonempty=True),
+    "relax_on_false_alarm": lambda v, k: check_boolean(v, k),
 }
 
 
@@ -92,7 +98,8 @@ def node_options(settings, overrides=None):
     b = settings.buffer
     opts = {"rate": settings.features.rate, "redis_host": b.redis_host, "redis_port": b.redis_port,
             "redis_key": b.redis_key, "retention": b.retention, "max_latency": b.max_latency,
-            "loop_rate": b.loop_rate, "max_future": b.max_future, "max_age": b.max_age}
+            "loop_rate": b.loop_rate, "max_future": b.max_future, "max_age": b.max_age,
+            "relax_on_false_alarm": settings.detector.relax_on_false_alarm}
     return checked_overrides(opts, overrides, OPTION_CHECKS)
 
 
@@ -130,6 +137,10 @@ class FeatureBufferNode:
         rate, redis_host, redis_port, redis_key = o["rate"], o["redis_host"], o["redis_port"], o["redis_key"]
         retention, max_latency, loop_rate = o["retention"], o["max_latency"], o["loop_rate"]
         max_future, max_age = o["max_future"], o["max_age"]
+        self.relax_on_false_alarm = bool(o["relax_on_false_alarm"])
+        self._false_alarms = collections.deque(maxlen=100)   # (node, score) from the callback, for the loop
+        self.relaxations = []                # what the resumed false alarms did (last 20)
+        self.false_alarms_malformed = 0
         self.clock = clock or rospy.get_time
         self.spec = default_spec(rate)
         window = StampWindow(clock=self.clock, max_future_s=max_future, max_age_s=max_age)
@@ -165,6 +176,7 @@ class FeatureBufferNode:
         rospy.Subscriber(names.TACTILE_STATIC, StaticData, self._on_tactile, queue_size=2000, tcp_nodelay=True)
         rospy.Subscriber(names.ENDPOINT_STATE, EndpointState, self._on_endpoint, queue_size=500, tcp_nodelay=True)
         rospy.Subscriber(names.SKILL_TAG, SkillTag, self._on_tag, queue_size=50)
+        rospy.Subscriber(names.FALSE_ALARM, AnomalySignal, self._on_false_alarm, queue_size=10)
         rospy.Service("~stats", GetJson, lambda _r: GetJsonResponse(json.dumps(self.stats())))
 
     # callbacks: copy plain numbers only; a message that cannot be read is counted, never raised --
@@ -212,12 +224,36 @@ class FeatureBufferNode:
         with self.tag_lock:
             self.tags.add(stamp, tag)        # in stamp order; bad stamps rejected and counted
 
+    def _on_false_alarm(self, m):
+        try:
+            node, score = int(m.node_id), float(m.score)
+            if node <= 0 or not math.isfinite(score):
+                raise ValueError(f"node {node}, score {score!r}")
+        except _MALFORMED as exc:
+            self.false_alarms_malformed += 1
+            self.log.warn(("malformed", "false_alarm"), f"feature_buffer: dropped a malformed false-alarm message ({exc})")
+            return
+        self._false_alarms.append((node, score))          # applied by the loop thread (it owns the detectors)
+
+    def apply_false_alarms(self):
+        """Relax the nodes of the false alarms received since the last loop (loop thread)."""
+        while self._false_alarms:
+            node, score = self._false_alarms.popleft()
+            change = self.online.accept_false_alarm(node, score) if self.relax_on_false_alarm else None
+            self.relaxations.append({"node_id": node, "score": round(score, 6),
+                                     "threshold": None if change is None else [round(v, 6) for v in change]})
+            del self.relaxations[:-20]
+            if change is not None:
+                rospy.loginfo("introspection: node %d resumed after a false alarm (grad %.1f): watched with threshold "
+                              "%.1f instead of %.1f until another node runs", node, score, change[1], change[0])
+
     # loop ----------------------------------------------------------------------------------
     def node_ids_at(self, stamps):
         with self.tag_lock:
             return self.tags.ids_at(stamps)
 
     def step(self):
+        self.apply_false_alarms()
         data = self.inbox.drain()
         now = time.monotonic()
         for name, push in self._push.items():
@@ -358,6 +394,8 @@ class FeatureBufferNode:
                 "redis": dict(self.buffer.stats),
                 "redis_connected": self.buffer.connected, "redis_length": self.buffer.length(),
                 "flags": self.flags[-20:], "rows_skipped_nonfinite": self.online.skipped_nonfinite,
+                "false_alarm_relaxations": list(self.relaxations), "relaxed_node": self.online.relaxed_node,
+                "false_alarms_malformed": self.false_alarms_malformed,
                 "filter_us_median": round(1e6 * float(np.median(self.filter_times)), 1) if self.filter_times else None,
                 "filter_us_p99": round(1e6 * float(np.percentile(self.filter_times, 99)), 1) if self.filter_times else None,
                 "loop_ms_median": round(1000 * float(np.median(lt)), 3),

@@ -48,7 +48,7 @@ from ..io import write_json
 from ..skills import SkillLibrary
 from ..task.graph import TASK_DONE, TaskGraph
 from ..task.kitting import kitting_graph
-from ..task.anomaly import FlagWatch, true_label_of
+from ..task.anomaly import FlagWatch, true_label_of, true_label_of_flag
 from ..task.recovery_state import RecoveryRuntime, timeline_line
 from ..task.runner import recovery_options, run_graph, runtime_from_config
 from . import names
@@ -174,14 +174,13 @@ def _attach_recovery(runtime, robot, opts):
     if opts["modality"] == "perfect":
         def oracle(flag):
             truth = _get_json(names.ANOMALY_GROUND_TRUTH) or []
-            return true_label_of(float(flag.stamp), [{"onset": a["stamp"], "label": a["label"]} for a in truth])
+            return true_label_of_flag(flag, [{"onset": a["stamp"], "label": a["label"]} for a in truth])
     runtime.recovery = RecoveryRuntime(
         watch=watch, classifier=ClassificationClient(), critic=CriticClient(), modality=opts["modality"],
         oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"],
         max_resumes_in_a_row=opts["max_resumes_in_a_row"], hold_timeout=opts["hold_timeout"],
         retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event,
-        store_false_alarm=lambda flag, c: flags.false_alarms.append(
-            {"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id), "window_rows": int(c.window_rows)}))
+        store_false_alarm=lambda flag, c: flags.report_false_alarm(flag, c.window_rows))
     return flags
 
 

@@ -9,6 +9,8 @@ GRIPPER_COMMAND = "/robot/end_effector/right_gripper/command"
 GRIPPER_STATE = "/robot/end_effector/right_gripper/state"
 SKILL_TAG = "/smach_recovery/skill_tag"
 ANOMALY_SIGNAL = "/anomaly_detection_signal"
+#: a flag the task resumed as a false alarm (AnomalySignal: its node and score; feature_buffer relaxes the node)
+FALSE_ALARM = "/smach_recovery/false_alarm"
 WORLD_SUMMARY = "/mock_baxter/world_summary"
 SENSOR_TOPICS = (ENDPOINT_STATE, WRENCH, TACTILE_STATIC, TACTILE_DYNAMIC)
 RATE_MONITOR_RATES = "/topic_rate_monitor/rates"

@@ -41,6 +41,19 @@ class FlagSubscriber:
         self.rejected = 0
         self._lock = threading.Lock()
         self._sub = rospy.Subscriber(topic, AnomalySignal, self._on_flag, queue_size=20)
+        # resumed false alarms go out on their own topic: the feature buffer relaxes the node's
+        # detector for the resumed execution (introspection.online.NodeSwitchingDetector.accept_false_alarm)
+        self._pub_false_alarm = rospy.Publisher(names.FALSE_ALARM, AnomalySignal, queue_size=10)
+
+    def report_false_alarm(self, flag, window_rows):
+        """The task resumed ``flag`` as a false alarm: keep it and publish it on ``/smach_recovery/false_alarm``."""
+        with self._lock:
+            self.false_alarms.append({"stamp": round(float(flag.stamp), 6), "node_id": int(flag.node_id),
+                                      "window_rows": int(window_rows)})
+        msg = AnomalySignal()
+        msg.header.stamp = rospy.Time.from_sec(float(flag.stamp))
+        msg.node_id, msg.score, msg.threshold = int(flag.node_id), float(flag.score), float(flag.threshold)
+        self._pub_false_alarm.publish(msg)
 
     def _on_flag(self, msg):
         try:

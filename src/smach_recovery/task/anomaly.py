@@ -24,7 +24,7 @@ from typing import Callable, List, Optional, Protocol
 
 from ..errors import SmachRecoveryError
 
-__all__ = ["true_label_of", "EARLY", "LATE", "AnomalyFlag", "FlagWatch", "ClassifiedAnomaly", "Classifier", "Critic", "ClassificationError",
+__all__ = ["true_label_of", "true_label_of_flag", "EARLY", "LATE", "AnomalyFlag", "FlagWatch", "ClassifiedAnomaly", "Classifier", "Critic", "ClassificationError",
            "ANOMALY_TAG"]
 
 #: the skill tag while the robot handles an anomaly (the original stack's -1)
@@ -46,6 +46,18 @@ def true_label_of(flag_stamp, anomalies, early=EARLY, late=LATE):
     return None if best is None else best[1]
 
 
+def true_label_of_flag(flag, anomalies, early=EARLY, late=LATE):
+    """:func:`true_label_of` for an :class:`AnomalyFlag`.  A blocked trajectory's flag comes when
+    the trajectory times out, long after what stopped it began (a finger pressing on a neighbour
+    for the whole time-out), so for it the latest true anomaly since its node execution began
+    (``flag.since``: when the node's execution began, its transits included) counts too."""
+    label = true_label_of(float(flag.stamp), anomalies, early, late)
+    since = float(getattr(flag, "since", float("nan")))
+    if label is not None or getattr(flag, "source", None) != "blocked_trajectory" or not math.isfinite(since):
+        return label
+    return true_label_of(float(flag.stamp), anomalies, early, max(late, float(flag.stamp) - since + early))
+
+
 class ClassificationError(SmachRecoveryError):
     """The classification of a flag failed or timed out (the message says why)."""
 
@@ -60,6 +72,7 @@ class AnomalyFlag:
     score: float
     threshold: float
     source: str = "detector"
+    since: float = float("nan")        # blocked trajectories: when the node execution that could not finish began
 
     def __post_init__(self):
         if not (isinstance(self.stamp, (int, float)) and math.isfinite(self.stamp)):

@@ -209,7 +209,9 @@ class NominalNode(smach.State):
             return False
         now = rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
         rec.watch.arm(self.node_id)           # the node is still the armed one; a fresh trip
-        rec.watch.post(AnomalyFlag(float(now), self.node_id, float("nan"), float("nan"), source="blocked_trajectory"))
+        since = float(getattr(self, "_execution_started", float("nan")))
+        rec.watch.post(AnomalyFlag(float(now), self.node_id, float("nan"), float("nan"), source="blocked_trajectory",
+                                   since=since))
         rt.logger.warning("node %d '%s': trajectory %s (%s): handled as an anomaly", self.node_id, self.name,
                           result.status, result.message)
         return rec.watch.tripped()
@@ -222,6 +224,9 @@ class NominalNode(smach.State):
 
     def _run(self, ctx):
         rt = self.runtime
+        # when this execution began (its transits included): a blocked trajectory's flag looks
+        # for the true anomaly since then (task.anomaly.true_label_of_flag)
+        self._execution_started = rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
         if rt.shutdown_requested():
             return FAILED, "shutdown requested", None
         if ctx.released_by == self.name:

@@ -21,6 +21,22 @@ def test_a_flag_takes_the_label_of_the_latest_anomaly_in_its_window():
     assert true_label_of(13.0, anomalies) is None          # > 2 s late: a false positive
 
 
+def test_a_blocked_trajectory_takes_the_label_of_the_anomaly_since_its_execution_began():
+    from smach_recovery.task.anomaly import AnomalyFlag, true_label_of_flag
+
+    anomalies = [{"onset": 5.0, "label": "HC"}, {"onset": 40.0, "label": "TC"}]
+    nan = float("nan")
+    # pressed on a neighbour from 40 s on, timed out at 52 s: the TC, not a false positive
+    blocked = AnomalyFlag(52.0, 6, nan, nan, source="blocked_trajectory", since=38.0)
+    assert true_label_of_flag(blocked, anomalies) == "TC"
+    # nothing since the execution began (the HC was before it): none
+    assert true_label_of_flag(AnomalyFlag(52.0, 6, nan, nan, source="blocked_trajectory", since=41.0), anomalies) is None
+    # a detector flag keeps the ±window rule, and so does a blocked one without a start
+    assert true_label_of_flag(AnomalyFlag(52.0, 6, -90.0, -50.0, since=38.0), anomalies) is None
+    assert true_label_of_flag(AnomalyFlag(52.0, 6, nan, nan, source="blocked_trajectory"), anomalies) is None
+    assert true_label_of_flag(AnomalyFlag(41.0, 6, -90.0, -50.0), anomalies) == "TC"
+
+
 def test_wilson_interval():
     assert wilson(0, 0) is None
     lo, hi = wilson(95, 100)

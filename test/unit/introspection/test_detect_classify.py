@@ -9,7 +9,7 @@ from smach_recovery.hmm.synth import random_var_params, sample_switching_var
 from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
 from smach_recovery.introspection.classifier import UNKNOWN, AnomalyClassifier
 from smach_recovery.introspection.detector import (ForwardGradientDetector, PaperRule, QuantileRule,
-                                                  windowed_gradient)
+                                                  nominal_gradients, windowed_gradient)
 from smach_recovery.io import write_npz
 
 D = 4
@@ -410,3 +410,73 @@ def test_scored_rows_classify_the_anomaly_given_the_skill_before_it(tmp_path):
     assert IntrospectionBundle.load(str(tmp_path / "b")).classifier.scored_rows == 31
     with pytest.raises(DataError, match="score_lead"):
         train_bundle(str(ds), str(tmp_path / "c"), hmm_params=FAST, window=(1.0, 1.0), score_lead=2.0)
+
+
+def test_a_false_alarm_relaxes_the_detector_by_the_papers_rule_with_it_as_a_nominal_run(world):
+    rng, params, train, model = world
+    det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup=5, window=5)
+    lo, hi = det.nominal_range
+    grads = np.concatenate(nominal_gradients(model, train, 5, 5))
+    assert (lo, hi) == (grads.min(), grads.max()) and det.threshold == pytest.approx(lo - (hi - lo) / 2)
+    score = det.threshold - 3.0                        # a flag 3 nats below the threshold, judged nominal
+    new = det.relaxed(score)
+    assert new is not det and det.threshold == pytest.approx(lo - (hi - lo) / 2)      # the old one untouched
+    assert new.nominal_range == (score, hi)
+    assert new.threshold == pytest.approx(score - (hi - score) / 2)   # the rule over the runs plus that one
+    assert new.threshold < score < det.threshold
+    # a score above the nominal minimum changes nothing; the running state is carried over
+    seq = nominal(rng, 1, params=params)[0]
+    for x in seq[:40]:
+        det.step(x)
+    same = det.relaxed(lo + 1.0)
+    assert same.threshold == det.threshold and same.t == det.t == 40
+    assert same.step(seq[40])[0] == pytest.approx(det.with_threshold(det.threshold).run(seq[:41])[0][-1])
+    # no range (another rule, an old bundle), or a non-finite score: nothing to re-apply
+    assert ForwardGradientDetector.fit(model, train, QuantileRule(), warmup=5).relaxed(score) is None
+    assert det.with_threshold(-5.0).relaxed(score) is None and det.relaxed(float("nan")) is None
+    with pytest.raises(Exception, match="nominal gradient range"):
+        ForwardGradientDetector(model, -1.0, nominal_range=(2.0, 1.0))
+
+
+def test_a_relaxed_node_stays_relaxed_while_it_is_resumed_and_not_after_another_node_ran(world):
+    from smach_recovery.introspection.online import NodeSwitchingDetector
+    rng, params, train, model = world
+    det = ForwardGradientDetector.fit(model, train, PaperRule(), warmup=5, window=5)
+    shared = {1: det, 2: det}
+    online = NodeSwitchingDetector(shared, min_flag_gap=0.0)
+    a, b = nominal(rng, 2, params=params)
+    for i, x in enumerate(a[:30]):
+        online.step(i * 0.005, x, 2)
+    old, new = online.accept_false_alarm(2, det.threshold - 2.0)
+    assert old == det.threshold and new < old and online.relaxed_node == 2
+    assert online.active is online.detectors[2] and online.active.t == 30        # mid-execution, state kept
+    assert shared[2] is det and det.threshold == old                             # the caller's detectors untouched
+    online.step(1.0, a[30], -1)                      # the anomaly handling (no detector) ...
+    online.step(1.1, a[31], 2)                       # ... then the resumed node: still relaxed
+    assert online.active.threshold == new and online.relaxed_node == 2
+    online.step(2.0, b[0], 1)                        # another scored node runs: the relaxation ends
+    assert online.detectors[2] is det and online.relaxed_node is None
+    assert online.accept_false_alarm(3, -1e3) is None                            # no detector for node 3
+    assert NodeSwitchingDetector({2: det.with_threshold(-9.0)}).accept_false_alarm(2, -20.0) is None
+
+
+def test_a_bundle_keeps_the_nominal_range_of_its_detectors(tmp_path, world):
+    import json
+    rng, params, train, _ = world
+    ds = tmp_path / "dataset"
+    write_npz(ds / "nominal_node_2.npz", {f"t{i:02d}": s for i, s in enumerate(train)})
+    out = tmp_path / "bundle"
+    manifest = train_bundle(str(ds), str(out), hmm_params=FAST, folds=2)
+    lo, hi = manifest["nodes"]["2"]["gradient_range"]
+    assert manifest["nodes"]["2"]["threshold"] == pytest.approx(lo - (hi - lo) / 2)
+    assert IntrospectionBundle.load(str(out)).detectors[2].nominal_range == (lo, hi)
+    mpath = out / "manifest.json"
+    good = json.loads(mpath.read_text())
+    old = json.loads(mpath.read_text())
+    del old["nodes"]["2"]["gradient_range"]              # a bundle from before: loads, cannot relax
+    mpath.write_text(json.dumps(old))
+    assert IntrospectionBundle.load(str(out)).detectors[2].relaxed(-1e3) is None
+    good["nodes"]["2"]["gradient_range"] = [1.0, "x"]
+    mpath.write_text(json.dumps(good))
+    with pytest.raises(ModelFileError, match="manifest.json: node 2"):
+        IntrospectionBundle.load(str(out))

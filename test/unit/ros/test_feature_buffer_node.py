@@ -209,3 +209,40 @@ def test_an_adaptive_nodes_nominal_executions_give_it_its_own_detector(make_node
     assert 6 in node.trainer.trained, "the own detector was not fitted"
     assert node.online.detectors[6] is node.trainer.trained[6]
     assert len(node.trainer.runs(6)) == 2 and (tmp_path / "detectors" / "node_6.json").exists()
+
+
+def test_a_resumed_false_alarm_relaxes_its_node_and_a_malformed_one_is_counted(make_node):
+    import os
+
+    from smach_recovery.introspection.bundle import IntrospectionBundle
+    from smach_recovery.msg import AnomalySignal
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    bundle = IntrospectionBundle.load(os.path.join(root, "test", "data", "introspection_bundle"))
+    node = make_node(Clock(EPOCH))
+    assert node.relax_on_false_alarm                  # config/introspection.yaml
+    node.bundle = bundle
+    node.online.detectors = dict(bundle.detectors)
+    own = bundle.detectors[5]
+    m = AnomalySignal()
+    m.node_id, m.score, m.threshold = 5, own.threshold - 1.0, own.threshold
+    node._on_false_alarm(m)
+    bad = AnomalySignal()
+    bad.node_id, bad.score = 5, float("nan")
+    node._on_false_alarm(bad)                         # dropped and counted: the node goes on
+    assert node.online.detectors[5] is own            # nothing happens in the callback thread
+    node.step()
+    lo, hi = own.nominal_range
+    new = node.online.detectors[5].threshold
+    assert new == pytest.approx(m.score - (hi - m.score) / 2) and new < own.threshold
+    stats = node.stats()
+    assert stats["relaxed_node"] == 5 and stats["false_alarms_malformed"] == 1
+    assert stats["false_alarm_relaxations"] == [{"node_id": 5, "score": round(m.score, 6),
+                                                 "threshold": [round(own.threshold, 6), round(new, 6)]}]
+    assert bundle.detectors[5] is own and own.threshold == bundle.manifest["nodes"]["5"]["threshold"]
+    # switched off by ~relax_on_false_alarm: the message is recorded, nothing relaxed
+    off = fbn.FeatureBufferNode(clock=Clock(EPOCH), buffer=Buffer(), max_latency=1e9, relax_on_false_alarm=False)
+    off.bundle, off.online.detectors = bundle, dict(bundle.detectors)
+    off._on_false_alarm(m)
+    off.step()
+    assert off.online.detectors[5] is own and off.relaxations[0]["threshold"] is None

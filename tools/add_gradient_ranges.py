@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Add the nominal gradient range (``gradient_range``: min and max ∇L of the nominal runs the
+paper's rule set each node's threshold from) to the manifest of an introspection bundle trained
+before bundles recorded it, without refitting anything.
+
+The range is measured with the bundle's own node models on the nominal training runs that
+``tools/retrain_fixture_detectors.py`` uses (the same seeded trials, re-run or taken from the
+``--trials`` cache), and each node's stored threshold must come out of it by the rule
+(``min - range / 2``) within ``--tolerance`` nats, else nothing is written.  With the range a
+detector can re-apply the rule after a false alarm (``ForwardGradientDetector.relaxed``).  The
+manifest is replaced atomically.
+
+    source tools/env.sh
+    python3 tools/add_gradient_ranges.py --trials /tmp/fixture_trials      # ~4 min on 2 cores with no cache
+"""
+
+import argparse
+import os
+import sys
+import tempfile
+import shutil
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "src"))
+
+
+def main():
+    import numpy as np
+
+    from smach_recovery.experiments import introspection_eval as ev
+    from smach_recovery.experiments.datasets import build_dataset
+    from smach_recovery.experiments.plan import plan_trials, split_trials
+    from smach_recovery.experiments.runner import run_trials
+    from smach_recovery.experiments.trials import TrialRecord
+    from smach_recovery.introspection.bundle import IntrospectionBundle, _dataset_files, _sequences
+    from smach_recovery.introspection.detector import PaperRule, nominal_gradients
+    from smach_recovery.io import read_json, write_json
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bundle", default=os.path.join(HERE, "..", "test", "data", "introspection_bundle"))
+    ap.add_argument("--skills", default=os.path.join(HERE, "..", "test", "data", "skills"))
+    ap.add_argument("--trials", required=True, help="trial cache directory (reused when the specs match)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--tolerance", type=float, default=0.05, help="nats the rule may miss a stored threshold by")
+    args = ap.parse_args()
+    cfg = ev.evaluation_config()
+    manifest_path = os.path.join(args.bundle, "manifest.json")
+    manifest = read_json(manifest_path, "introspection bundle manifest")
+    rule = manifest.get("rule") or {}
+    if rule.get("name", "paper") != "paper":
+        print(f"error: the bundle's threshold rule is {rule.get('name')!r}; only the paper's rule has a range",
+              file=sys.stderr)
+        return 2
+    specs = plan_trials(args.seed, 0, args.nominal, cfg["objects"])
+    run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=print)
+    train, _test = split_trials(specs, args.seed, cfg["test_fraction"])
+    records = [TrialRecord.load(args.trials, n) for n in train]
+    bundle = IntrospectionBundle.load(args.bundle)
+    work = tempfile.mkdtemp(prefix="gradient_ranges.")
+    try:
+        build_dataset(records, work, cfg["window"], cfg["max_nominal_runs"], args.seed)
+        nominal, _ = _dataset_files(work)
+        ranges = {}
+        for node, path in nominal:
+            det = bundle.detectors.get(int(node))
+            info = manifest["nodes"].get(str(node))
+            if det is None or info is None:
+                continue
+            g = np.concatenate(nominal_gradients(det.model, _sequences(path), det.warmup, det.window))
+            lo, hi = float(g.min()), float(g.max())
+            again = PaperRule().threshold([g])
+            miss = abs(again - float(info["threshold"]))
+            print(f"node {node}: range [{lo:.3f}, {hi:.3f}] -> threshold {again:.4f} (stored {info['threshold']:.4f}, "
+                  f"{miss:.2g} nats apart)")
+            if miss > args.tolerance:
+                print(f"error: node {node}: these runs do not give the stored threshold (off by {miss:.3g} nats > "
+                      f"--tolerance {args.tolerance}): not the bundle's training runs; nothing written", file=sys.stderr)
+                return 1
+            ranges[str(node)] = [lo, hi]
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    for node, span in ranges.items():
+        manifest["nodes"][node]["gradient_range"] = span
+    write_json(manifest_path, manifest)
+    IntrospectionBundle.load(args.bundle)
+    print(f"wrote gradient_range for nodes {sorted(ranges, key=int)} into {manifest_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
