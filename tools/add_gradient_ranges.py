@@ -22,27 +22,21 @@ import shutil
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
+sys.path.insert(0, HERE)
 
 
 def main():
     import numpy as np
 
+    import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
     from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.experiments.plan import plan_trials, split_trials
-    from smach_recovery.experiments.runner import run_trials
-    from smach_recovery.experiments.trials import TrialRecord
     from smach_recovery.introspection.bundle import IntrospectionBundle, _dataset_files, _sequences
     from smach_recovery.introspection.detector import PaperRule, nominal_gradients
     from smach_recovery.io import read_json, write_json
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--bundle", default=os.path.join(HERE, "..", "test", "data", "introspection_bundle"))
-    ap.add_argument("--skills", default=os.path.join(HERE, "..", "test", "data", "skills"))
-    ap.add_argument("--trials", required=True, help="trial cache directory (reused when the specs match)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
-    ap.add_argument("--jobs", type=int, default=2)
+    fixture_runs.add_arguments(ap)
     ap.add_argument("--tolerance", type=float, default=0.05, help="nats the rule may miss a stored threshold by")
     args = ap.parse_args()
     cfg = ev.evaluation_config()
@@ -53,10 +47,7 @@ def main():
         print(f"error: the bundle's threshold rule is {rule.get('name')!r}; only the paper's rule has a range",
               file=sys.stderr)
         return 2
-    specs = plan_trials(args.seed, 0, args.nominal, cfg["objects"])
-    run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=print)
-    train, _test = split_trials(specs, args.seed, cfg["test_fraction"])
-    records = [TrialRecord.load(args.trials, n) for n in train]
+    records = fixture_runs.training_records(args, cfg)
     bundle = IntrospectionBundle.load(args.bundle)
     work = tempfile.mkdtemp(prefix="gradient_ranges.")
     try:

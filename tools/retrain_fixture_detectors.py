@@ -25,24 +25,18 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
+sys.path.insert(0, HERE)
 
 
 def main():
+    import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
     from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.experiments.plan import plan_trials, split_trials
-    from smach_recovery.experiments.runner import run_trials
     from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
-    from smach_recovery.experiments.trials import TrialRecord
     from smach_recovery.io import read_json, write_json
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--bundle", default=os.path.join(HERE, "..", "test", "data", "introspection_bundle"))
-    ap.add_argument("--skills", default=os.path.join(HERE, "..", "test", "data", "skills"))
-    ap.add_argument("--trials", required=True, help="trial cache directory (reused when the specs match)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
-    ap.add_argument("--jobs", type=int, default=2)
+    fixture_runs.add_arguments(ap)
     args = ap.parse_args()
     cfg = ev.evaluation_config()          # DEFAULTS + config/introspection.yaml
     t0 = time.monotonic()
@@ -50,10 +44,7 @@ def main():
     def say(msg):
         print(f"[{time.monotonic() - t0:6.1f} s] {msg}", flush=True)
 
-    specs = plan_trials(args.seed, 0, args.nominal, cfg["objects"])
-    run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=say)
-    train, _test = split_trials(specs, args.seed, cfg["test_fraction"])
-    records = [TrialRecord.load(args.trials, n) for n in train]
+    records = fixture_runs.training_records(args, cfg, say)
     old = read_json(os.path.join(args.bundle, "manifest.json"), "introspection bundle manifest")
     work = tempfile.mkdtemp(prefix="fixture_detectors.")
     try:
@@ -75,7 +66,7 @@ def main():
             for key in ("nodes", "detector_hmm", "detector_fit", "gradient_window"):
                 manifest[key] = man[key]
             manifest["detectors_from"] = {
-                "tool": "tools/retrain_fixture_detectors.py", "seed": args.seed, "nominal_trials": len(train),
+                "tool": "tools/retrain_fixture_detectors.py", "seed": args.seed, "nominal_trials": len(records),
                 "world": "config/mock_baxter.yaml (with interface.command_latency)",
                 "runs_per_node": {k: v["runs"] for k, v in man["nodes"].items()}}
             write_json(os.path.join(merged, "manifest.json"), manifest)

@@ -190,8 +190,15 @@ class ForwardGradientDetector:
         return self.with_threshold(base - margin)
 
     def with_threshold(self, threshold):
-        """A fresh detector on the same model with another threshold."""
-        return ForwardGradientDetector(self.model, float(threshold), self.warmup, self.window)
+        """A fresh detector on the same model with another threshold (an adaptive node's
+        conservative one).  With a nominal range it keeps ``∇L_max`` and takes the ``∇L_min``
+        for which the paper's rule gives ``threshold`` (``(2 threshold + ∇L_max) / 3``), so that
+        :meth:`relaxed` works on it the same way."""
+        span = None
+        if self.nominal_range is not None and float(threshold) <= self.nominal_range[1]:
+            hi = self.nominal_range[1]
+            span = ((2.0 * float(threshold) + hi) / 3.0, hi)
+        return ForwardGradientDetector(self.model, float(threshold), self.warmup, self.window, nominal_range=span)
 
     def relaxed(self, score):
         """The detector after a flag at statistic ``score`` was judged a false alarm (the

@@ -162,8 +162,17 @@ def _4a1_story(r):
     return s
 
 
+def _spec_rate(tmp_path, exp, story):
+    """``story(result, store)`` over trials 0..TRIALS-1 of ``exp``, each learning into a store of its own."""
+    stories = []
+    for i in range(TRIALS):
+        store = tmp_path / f"store{i}"
+        stories.append((i, story(_spec_trial(store, exp, index=i), store)))
+    return _rate(exp, stories)
+
+
 def test_a_neighbour_left_standing_makes_the_pick_collision_persistent_and_the_turned_pick_handles_both(tmp_path):
-    _rate("4a1", [(i, _4a1_story(_spec_trial(tmp_path / f"store{i}", "4a1", index=i))) for i in range(TRIALS)])
+    _spec_rate(tmp_path, "4a1", lambda r, _store: _4a1_story(r))
 
 
 def _4c_story(r, store):
@@ -186,11 +195,7 @@ def _4c_story(r, store):
 
 
 def test_an_object_left_in_the_place_slot_is_taught_around_and_the_next_slot_taken_is_handled(tmp_path):
-    stories = []
-    for i in range(TRIALS):
-        store = tmp_path / f"store{i}"
-        stories.append((i, _4c_story(_spec_trial(store, "4c", index=i), store)))
-    _rate("4c", stories)
+    _spec_rate(tmp_path, "4c", _4c_story)
 
 
 def _6aoa_story(r, store):
@@ -206,7 +211,8 @@ def _6aoa_story(r, store):
         return s
     s.check(r["teachings"][0]["gripper_width"] is None, "the turn: fingers not fully open")
     s.check(0.07 < r["teachings"][1]["gripper_width"] < 0.08, "the slide: fingers not just open enough")
-    at6 = [a for a in r["anomalies"] if a["label"] == "TC" and a["node_id"] == 6]
+    # node 6's executions, its re-entry transit (tag 1006) included: the neighbour may be met there
+    at6 = [a for a in r["anomalies"] if a["label"] == "TC" and a["node_id"] in (6, 1006)]
     s.check([a["params"].get("persisting") for a in at6[:3]] == [None, True, True], "node 6's TC did not persist")
     decisions = [(e["node_id"], e["decision"], e.get("target")) for e in r["recoveries"]]
     if s.check((6, "teach", slid) in decisions, "the slide was not taught at node 6"):
@@ -227,8 +233,4 @@ def _6aoa_story(r, store):
 
 
 def test_an_adaptation_over_an_adaptation_grows_a_second_layer_that_the_next_object_runs(tmp_path):
-    stories = []
-    for i in range(TRIALS):
-        store = tmp_path / f"store{i}"
-        stories.append((i, _6aoa_story(_spec_trial(store, "6aoa", index=i), store)))
-    _rate("6aoa", stories)
+    _spec_rate(tmp_path, "6aoa", _6aoa_story)

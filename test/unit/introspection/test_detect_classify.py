@@ -433,7 +433,14 @@ def test_a_false_alarm_relaxes_the_detector_by_the_papers_rule_with_it_as_a_nomi
     assert same.step(seq[40])[0] == pytest.approx(det.with_threshold(det.threshold).run(seq[:41])[0][-1])
     # no range (another rule, an old bundle), or a non-finite score: nothing to re-apply
     assert ForwardGradientDetector.fit(model, train, QuantileRule(), warmup=5).relaxed(score) is None
-    assert det.with_threshold(-5.0).relaxed(score) is None and det.relaxed(float("nan")) is None
+    assert det.relaxed(float("nan")) is None
+    # an adaptive node's conservative threshold: the range that gives it by the rule, same maximum
+    cons = det.conservative(0.5)
+    clo, chi = cons.nominal_range
+    assert chi == hi and cons.threshold == pytest.approx(clo - (chi - clo) / 2)
+    worse = cons.threshold - 4.0
+    assert cons.relaxed(worse).threshold == pytest.approx(worse - (hi - worse) / 2)
+    assert ForwardGradientDetector(model, -1.0).with_threshold(-5.0).relaxed(score) is None
     with pytest.raises(Exception, match="nominal gradient range"):
         ForwardGradientDetector(model, -1.0, nominal_range=(2.0, 1.0))
 
@@ -457,7 +464,7 @@ def test_a_relaxed_node_stays_relaxed_while_it_is_resumed_and_not_after_another_
     online.step(2.0, b[0], 1)                        # another scored node runs: the relaxation ends
     assert online.detectors[2] is det and online.relaxed_node is None
     assert online.accept_false_alarm(3, -1e3) is None                            # no detector for node 3
-    assert NodeSwitchingDetector({2: det.with_threshold(-9.0)}).accept_false_alarm(2, -20.0) is None
+    assert NodeSwitchingDetector({2: ForwardGradientDetector(model, -9.0)}).accept_false_alarm(2, -20.0) is None
 
 
 def test_a_bundle_keeps_the_nominal_range_of_its_detectors(tmp_path, world):

@@ -1,0 +1,34 @@
+"""The fixture bundle's nominal training runs, shared by the fixture tools
+(``retrain_fixture_detectors.py``, ``add_gradient_ranges.py``): the seeded nominal trials that
+``evaluate introspection --seed SEED`` plans, run on the current mock world (or taken from a
+trial cache), and the training share of them."""
+
+import os
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "src"))
+
+
+def add_arguments(ap):
+    """The tools' common options: ``--bundle``, ``--skills``, ``--trials``, ``--seed``, ``--nominal``, ``--jobs``."""
+    from smach_recovery.experiments import introspection_eval as ev
+
+    ap.add_argument("--bundle", default=os.path.join(HERE, "..", "test", "data", "introspection_bundle"))
+    ap.add_argument("--skills", default=os.path.join(HERE, "..", "test", "data", "skills"))
+    ap.add_argument("--trials", required=True, help="trial cache directory (reused when the specs match)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--nominal", type=int, default=ev.DEFAULTS["n_nominal"])
+    ap.add_argument("--jobs", type=int, default=2)
+
+
+def training_records(args, cfg, say=print):
+    """The :class:`TrialRecord` of every nominal training trial (run into ``args.trials`` if missing)."""
+    from smach_recovery.experiments.plan import plan_trials, split_trials
+    from smach_recovery.experiments.runner import run_trials
+    from smach_recovery.experiments.trials import TrialRecord
+
+    specs = plan_trials(args.seed, 0, args.nominal, cfg["objects"])
+    run_trials(specs, args.trials, os.path.abspath(args.skills), jobs=args.jobs, say=say)
+    train, _test = split_trials(specs, args.seed, cfg["test_fraction"])
+    return [TrialRecord.load(args.trials, n) for n in train]
