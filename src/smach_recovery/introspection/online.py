@@ -71,12 +71,24 @@ class NodeSwitchingDetector:
         too, its filter state carried over -- so the resumed execution is not flagged again for
         the same dip; the next execution of the node has its own threshold again (a false alarm
         says something about this execution, and a lasting relaxation would blunt the node for
-        every later object).  Returns ``(old threshold, new threshold)``, or None when the node
-        has no detector or its rule cannot be re-applied (no nominal range).  The replaced
-        detector object is left as it was (it may be a bundle's, shared)."""
+        every later object).  A ``score`` more than one nominal range (``∇L_max - ∇L_min``) below
+        the node's own threshold is not taken as nominal, so a collision the classifier keeps
+        reading as a false alarm cannot walk the threshold away.  Returns ``(old threshold, new
+        threshold)``, or None when the node has no detector, its rule cannot be re-applied (no
+        nominal range) or the score is too deep.  The replaced detector object is left as it
+        was (it may be a bundle's, shared)."""
         node = int(node)
         det = self.detectors.get(node)
-        new = None if det is None else det.relaxed(score)
+        if det is None:
+            return None
+        own = self._relaxed[1] if self._relaxed is not None and self._relaxed[0] == node else det
+        if own.nominal_range is not None:
+            lo, hi = own.nominal_range
+            if float(score) < own.threshold - (hi - lo):
+                # deeper than a whole nominal range below the node's own threshold: not evidence of
+                # a nominal execution, whatever the classifier said (it is resumed, not learned from)
+                return None
+        new = det.relaxed(score)
         if new is None:
             return None
         if self._relaxed is None or self._relaxed[0] != node:

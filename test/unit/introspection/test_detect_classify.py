@@ -464,6 +464,13 @@ def test_a_relaxed_node_stays_relaxed_while_it_is_resumed_and_not_after_another_
     online.step(2.0, b[0], 1)                        # another scored node runs: the relaxation ends
     assert online.detectors[2] is det and online.relaxed_node is None
     assert online.accept_false_alarm(3, -1e3) is None                            # no detector for node 3
+    # a dip deeper than one nominal range below the node's own threshold is not learned from, also
+    # not after an earlier relaxation (a collision read as a false alarm again and again)
+    lo, hi = det.nominal_range
+    assert online.accept_false_alarm(2, det.threshold - (hi - lo) - 1.0) is None
+    first = online.accept_false_alarm(2, det.threshold - 1.0)
+    assert first is not None and online.accept_false_alarm(2, first[1] - 1.0) is None
+    assert online.detectors[2].threshold == first[1]
     assert NodeSwitchingDetector({2: ForwardGradientDetector(model, -9.0)}).accept_false_alarm(2, -20.0) is None
 
 
