@@ -45,9 +45,7 @@ class NodeSwitchingDetector:
         node = int(node)
         if node != self.active_node:
             if self._relaxed is not None and node != self._relaxed[0] and node in self.detectors:
-                n0, own = self._relaxed              # another scored node runs: the relaxation ends
-                self.detectors[n0] = own
-                self._relaxed = None
+                self._end_relaxation()               # another scored node runs: the relaxation ends
             self.active_node = node
             self.active = self.detectors.get(node)
             if self.active is not None:
@@ -81,7 +79,8 @@ class NodeSwitchingDetector:
         det = self.detectors.get(node)
         if det is None:
             return None
-        own = self._relaxed[1] if self._relaxed is not None and self._relaxed[0] == node else det
+        holds = self._relaxed is not None and self._relaxed[0] == node and self._relaxed[2] is det
+        own = self._relaxed[1] if holds else det         # the node's own detector, unrelaxed
         if own.nominal_range is not None:
             lo, hi = own.nominal_range
             if float(score) < own.threshold - (hi - lo):
@@ -91,14 +90,21 @@ class NodeSwitchingDetector:
         new = det.relaxed(score)
         if new is None:
             return None
-        if self._relaxed is None or self._relaxed[0] != node:
-            if self._relaxed is not None:            # (cannot happen: a switch ended it) restore it
-                self.detectors[self._relaxed[0]] = self._relaxed[1]
-            self._relaxed = (node, det)
+        if self._relaxed is not None and self._relaxed[0] != node:
+            self._end_relaxation()                   # (a switch has ended it already)
+        self._relaxed = (node, own, new)
         self.detectors[node] = new
         if self.active is det:
             self.active = new
         return det.threshold, new.threshold
+
+    def _end_relaxation(self):
+        """Give the relaxed node its own detector back -- unless someone replaced the relaxed
+        one meanwhile (an adaptive node's detector from a new graph revision): that one stays."""
+        node, own, installed = self._relaxed
+        if self.detectors.get(node) is installed:
+            self.detectors[node] = own
+        self._relaxed = None
 
     @property
     def relaxed_node(self):

@@ -471,6 +471,12 @@ def test_a_relaxed_node_stays_relaxed_while_it_is_resumed_and_not_after_another_
     first = online.accept_false_alarm(2, det.threshold - 1.0)
     assert first is not None and online.accept_false_alarm(2, first[1] - 1.0) is None
     assert online.detectors[2].threshold == first[1]
+    # a detector put in by someone else meanwhile (a new graph revision's) is not undone
+    fresh = det.with_threshold(det.threshold - 5.0)
+    online.detectors[2] = fresh
+    online.step(3.0, b[1], 2)
+    online.step(3.1, b[2], 1)
+    assert online.detectors[2] is fresh and online.relaxed_node is None
     assert NodeSwitchingDetector({2: ForwardGradientDetector(model, -9.0)}).accept_false_alarm(2, -20.0) is None
 
 
