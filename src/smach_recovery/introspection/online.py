@@ -33,7 +33,7 @@ class NodeSwitchingDetector:
         self.active = None
         self.last_flag = -np.inf
         self.skipped_nonfinite = 0               # rows with a NaN/inf (never fed to a filter)
-        self._relaxed = None                     # (node, its own detector) while a false alarm relaxes it
+        self._relaxed = None                     # (node, its own detector, the relaxed one put in) while relaxed
 
     def step(self, t, x, node):
         """One row; returns a :class:`Flag` or None.  A row with a non-finite value is
