@@ -21,8 +21,7 @@ import tempfile
 import shutil
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "src"))
-sys.path.insert(0, HERE)
+sys.path.insert(0, HERE)                 # fixture_runs (which puts src/ on the path too)
 
 
 def main():

@@ -24,8 +24,7 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "src"))
-sys.path.insert(0, HERE)
+sys.path.insert(0, HERE)                 # fixture_runs (which puts src/ on the path too)
 
 
 def main():

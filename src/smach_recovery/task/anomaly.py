@@ -51,11 +51,10 @@ def true_label_of_flag(flag, anomalies, early=EARLY, late=LATE):
     the trajectory times out, long after what stopped it began (a finger pressing on a neighbour
     for the whole time-out), so for it the latest true anomaly since its node execution began
     (``flag.since``: when the node's execution began, its transits included) counts too."""
-    label = true_label_of(float(flag.stamp), anomalies, early, late)
-    since = float(getattr(flag, "since", float("nan")))
-    if label is not None or getattr(flag, "source", None) != "blocked_trajectory" or not math.isfinite(since):
-        return label
-    return true_label_of(float(flag.stamp), anomalies, early, max(late, float(flag.stamp) - since + early))
+    stamp, since = float(flag.stamp), float(flag.since)
+    if flag.source == "blocked_trajectory" and math.isfinite(since):
+        late = max(late, stamp - since + early)      # onsets from ``since - early`` on
+    return true_label_of(stamp, anomalies, early, late)
 
 
 class ClassificationError(SmachRecoveryError):

@@ -94,6 +94,7 @@ class NominalNode(smach.State):
         self.name = spec.name
         self.runtime = runtime
         self._skill = None
+        self._execution_started = float("nan")        # robot clock; set when an execution begins (_run)
         self.lineage = [(spec.name, spec.node_id)]     # build_state_machine adds an adaptive node's parents
         # the goal transforms from the outermost adaptive ancestor down to this node (an N_ijk's
         # parent's live goal is N_ij's: the rule's goal turned by N_ij's transform, then its own)
@@ -207,14 +208,18 @@ class NominalNode(smach.State):
         rec = rt.recovery
         if rec is None or rt.shutdown_requested():
             return False
-        now = rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
+        now = self._robot_now()
         rec.watch.arm(self.node_id)           # the node is still the armed one; a fresh trip
-        since = float(getattr(self, "_execution_started", float("nan")))
         rec.watch.post(AnomalyFlag(float(now), self.node_id, float("nan"), float("nan"), source="blocked_trajectory",
-                                   since=since))
+                                   since=float(self._execution_started)))
         rt.logger.warning("node %d '%s': trajectory %s (%s): handled as an anomaly", self.node_id, self.name,
                           result.status, result.message)
         return rec.watch.tripped()
+
+    def _robot_now(self):
+        """Now on the robot's clock (the stamps flags carry), else the runtime's clock."""
+        rt = self.runtime
+        return rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
 
     def _trajectory(self, times, poses, timeout):
         rt = self.runtime
@@ -224,9 +229,9 @@ class NominalNode(smach.State):
 
     def _run(self, ctx):
         rt = self.runtime
-        # when this execution began (its transits included): a blocked trajectory's flag looks
-        # for the true anomaly since then (task.anomaly.true_label_of_flag)
-        self._execution_started = rt.robot.robot_time() if hasattr(rt.robot, "robot_time") else rt.clock()
+        # a blocked trajectory's flag looks for the true anomaly since this execution began, its
+        # transits included (task.anomaly.true_label_of_flag)
+        self._execution_started = self._robot_now()
         if rt.shutdown_requested():
             return FAILED, "shutdown requested", None
         if ctx.released_by == self.name:
