@@ -48,14 +48,17 @@ def cluster(tmp_path_factory):
                 env=_env(), stdout=logs, stderr=subprocess.STDOUT, start_new_session=True))
         yield address, procs
     finally:
-        for p in procs:
+        # the workers first (a worker whose scheduler is gone retries before it exits), then the
+        # scheduler; whatever has not exited after SIGTERM is killed and reaped, so no process
+        # outlives the fixture (an unreaped Popen is a ResourceWarning, an error under -W error)
+        for p in reversed(procs):
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
             try:
                 p.wait(20)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
+                p.wait(30)
         logs.close()
 
 
