@@ -27,6 +27,7 @@ def main():
     from smach_recovery.experiments.datasets import build_dataset
     from smach_recovery.introspection.bundle import IntrospectionBundle, _dataset_files, _sequences
     from smach_recovery.introspection.detector import nominal_gradients
+    from smach_recovery.io import read_npz
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     fixture_runs.add_arguments(ap)
@@ -42,11 +43,15 @@ def main():
             det = bundle.detectors.get(int(node))
             if det is None:
                 continue
+            keys = sorted(read_npz(path, what="dataset file"))      # the order _sequences reads them in
             grads = nominal_gradients(det.model, _sequences(path), det.warmup, det.window)
-            mins = np.sort([float(g.min()) for g in grads])
+            run_min = np.array([float(g.min()) for g in grads])
+            order = np.argsort(run_min)
+            mins = run_min[order]
             hi = max(float(g.max()) for g in grads)
             print(f"node {node}: threshold {det.threshold:.1f}, range [{mins[0]:.1f}, {hi:.1f}], {len(mins)} runs; "
                   f"lowest run minima {np.round(mins[:args.worst], 1).tolist()}, median {float(np.median(mins)):.1f}")
+            print("    lowest runs: " + ", ".join(f"{keys[i]} {run_min[i]:.1f}" for i in order[:args.worst]))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0
