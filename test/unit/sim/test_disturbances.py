@@ -72,6 +72,10 @@ def test_reduced_grip_friction_makes_the_object_slip_out():
     sim.gripper.slip_gain = 0.2                                       # e.g. a greasy bottle
     robot.wait(1.5)
     assert not sim.gripper_state().gripping
+    for _ in range(15):                          # a dropped bottle may rock for a while before it settles
+        if sim.world.objects["juice_bottle"].status != "falling":
+            break
+        robot.wait(0.1)
     pose = sim.object_poses()["juice_bottle"]
     assert pose[2] == pytest.approx(sim.cfg.world.table_z + sim.object_info("juice_bottle").size[2] / 2, abs=2e-3)
     assert sim.world_summary()["objects_in_bin"] == ["juice_bottle"]   # fell back into the bin
