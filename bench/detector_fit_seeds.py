@@ -26,8 +26,6 @@ def main():
 
     import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
-    from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.introspection.bundle import train_bundle
     from smach_recovery.io import read_json
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -36,18 +34,15 @@ def main():
     ap.add_argument("--restarts", type=int, default=None, help="fits per split (default: the settings file's)")
     args = ap.parse_args()
     cfg = ev.evaluation_config()
-    records = fixture_runs.training_records(args, cfg)
     old = read_json(os.path.join(args.bundle, "manifest.json"), "introspection bundle manifest")
     work = tempfile.mkdtemp(prefix="fit_seeds.")
     per_node = {}
     try:
-        build_dataset(records, os.path.join(work, "dataset"), cfg["window"], cfg["max_nominal_runs"], args.seed)
+        ds_dir = os.path.join(work, "dataset")
+        fixture_runs.nominal_dataset(args, cfg, ds_dir)
         for fit_seed in args.fit_seeds:
-            man = train_bundle(os.path.join(work, "dataset"), os.path.join(work, f"fit_{fit_seed}"),
-                               hmm_params=old["hmm"], rule=old["rule"], warmup=cfg["warmup"], folds=cfg["folds"],
-                               restarts=args.restarts or cfg["restarts"], seed=fit_seed, min_nominal_runs=cfg["min_nominal_runs"],
-                               window=tuple(cfg["window"]), progress=lambda _m: None,
-                               gradient_window=old["gradient_window"]["seconds"], calibrate=False)
+            man = fixture_runs.train_detectors(ds_dir, os.path.join(work, f"fit_{fit_seed}"), old, cfg, fit_seed,
+                                               restarts=args.restarts)
             nodes = sorted(man["nodes"].items(), key=lambda kv: int(kv[0]))
             for node, info in nodes:
                 per_node.setdefault(node, []).append(info["threshold"])

@@ -24,27 +24,23 @@ def main():
 
     import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
-    from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.introspection.bundle import IntrospectionBundle, _dataset_files, _sequences
+    from smach_recovery.introspection.bundle import IntrospectionBundle
     from smach_recovery.introspection.detector import nominal_gradients
-    from smach_recovery.io import read_npz
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     fixture_runs.add_arguments(ap)
     ap.add_argument("--worst", type=int, default=6, help="lowest run minima printed per node")
     args = ap.parse_args()
     cfg = ev.evaluation_config()
-    records = fixture_runs.training_records(args, cfg)
     bundle = IntrospectionBundle.load(args.bundle)
     work = tempfile.mkdtemp(prefix="run_minima.")
     try:
-        build_dataset(records, work, cfg["window"], cfg["max_nominal_runs"], args.seed)
-        for node, path in _dataset_files(work)[0]:
-            det = bundle.detectors.get(int(node))
+        fixture_runs.nominal_dataset(args, cfg, work)
+        for node, keys, seqs in fixture_runs.nominal_runs(work):
+            det = bundle.detectors.get(node)
             if det is None:
                 continue
-            keys = sorted(read_npz(path, what="dataset file"))      # the order _sequences reads them in
-            grads = nominal_gradients(det.model, _sequences(path), det.warmup, det.window)
+            grads = nominal_gradients(det.model, seqs, det.warmup, det.window)
             run_min = np.array([float(g.min()) for g in grads])
             order = np.argsort(run_min)
             mins = run_min[order]

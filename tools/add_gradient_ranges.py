@@ -29,8 +29,7 @@ def main():
 
     import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
-    from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.introspection.bundle import IntrospectionBundle, _dataset_files, _sequences
+    from smach_recovery.introspection.bundle import IntrospectionBundle
     from smach_recovery.introspection.detector import PaperRule, nominal_gradients
     from smach_recovery.io import read_json, write_json
 
@@ -46,19 +45,17 @@ def main():
         print(f"error: the bundle's threshold rule is {rule.get('name')!r}; only the paper's rule has a range",
               file=sys.stderr)
         return 2
-    records = fixture_runs.training_records(args, cfg)
     bundle = IntrospectionBundle.load(args.bundle)
     work = tempfile.mkdtemp(prefix="gradient_ranges.")
     try:
-        build_dataset(records, work, cfg["window"], cfg["max_nominal_runs"], args.seed)
-        nominal, _ = _dataset_files(work)
+        fixture_runs.nominal_dataset(args, cfg, work)
         ranges = {}
-        for node, path in nominal:
-            det = bundle.detectors.get(int(node))
+        for node, _names, seqs in fixture_runs.nominal_runs(work):
+            det = bundle.detectors.get(node)
             info = manifest["nodes"].get(str(node))
             if det is None or info is None:
                 continue
-            g = np.concatenate(nominal_gradients(det.model, _sequences(path), det.warmup, det.window))
+            g = np.concatenate(nominal_gradients(det.model, seqs, det.warmup, det.window))
             lo, hi = float(g.min()), float(g.max())
             again = PaperRule().threshold([g])
             miss = abs(again - float(info["threshold"]))

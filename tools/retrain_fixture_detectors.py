@@ -30,8 +30,7 @@ sys.path.insert(0, HERE)                 # fixture_runs (which puts src/ on the 
 def main():
     import fixture_runs
     from smach_recovery.experiments import introspection_eval as ev
-    from smach_recovery.experiments.datasets import build_dataset
-    from smach_recovery.introspection.bundle import IntrospectionBundle, train_bundle
+    from smach_recovery.introspection.bundle import IntrospectionBundle
     from smach_recovery.io import read_json, write_json
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -43,18 +42,14 @@ def main():
     def say(msg):
         print(f"[{time.monotonic() - t0:6.1f} s] {msg}", flush=True)
 
-    records = fixture_runs.training_records(args, cfg, say)
     old = read_json(os.path.join(args.bundle, "manifest.json"), "introspection bundle manifest")
     work = tempfile.mkdtemp(prefix="fixture_detectors.")
     try:
         ds_dir = os.path.join(work, "dataset")
-        ds = build_dataset(records, ds_dir, cfg["window"], cfg["max_nominal_runs"], args.seed)
+        records, ds = fixture_runs.nominal_dataset(args, cfg, ds_dir, say)
         say("dataset: " + ", ".join(f"{k.split('.')[0]} {v['sequences']}" for k, v in sorted(ds["files"].items())))
         new_dir = os.path.join(work, "detectors")
-        man = train_bundle(ds_dir, new_dir, hmm_params=old["hmm"], rule=old["rule"], warmup=cfg["warmup"],
-                           folds=cfg["folds"], restarts=cfg["restarts"], seed=args.seed,
-                           min_nominal_runs=cfg["min_nominal_runs"], window=tuple(cfg["window"]),
-                           progress=say, gradient_window=old["gradient_window"]["seconds"], calibrate=False)
+        man = fixture_runs.train_detectors(ds_dir, new_dir, old, cfg, args.seed, progress=say)
         # the merged bundle (new nodes/, old classes/), checked to load, then swapped in as one unit
         from smach_recovery.io import atomic_directory
         with atomic_directory(os.path.abspath(args.bundle), marker="manifest.json") as merged:
