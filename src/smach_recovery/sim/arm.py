@@ -142,6 +142,16 @@ class Trajectory:
         self.t_end = self.t[-1]
         self._lists = (self.p.tolist(), self.q.tolist(), self.v.tolist(), self.w.tolist())
         self.final_pose = np.concatenate([self.p[-1], q[-1]])
+        self._packed, self._packed_t = None, None
+
+    def packed(self):
+        """The waypoints as one float64 array ``[t (n), p (n, 3), q (n, 4), v (n, 3), w (n, 3)]``
+        (what the compiled control law samples; rebuilt after a :meth:`shift`)."""
+        if self._packed_t is not self.t:
+            self._packed = np.concatenate([np.asarray(self.t, dtype=float), self.p.ravel(), self.q.ravel(),
+                                           self.v.ravel(), self.w.ravel()])
+            self._packed_t = self.t
+        return self._packed
 
     def shift(self, dt):
         """Delay the whole schedule by ``dt`` seconds (a protective pause)."""
@@ -241,11 +251,17 @@ class CartesianArm:
 
     def reference(self, t):
         """(position, quaternion, velocity, angular velocity) lists of the reference at ``t``."""
+        src = self.reference_source(t)
+        return src.sample(t) if isinstance(src, Trajectory) else src
+
+    def reference_source(self, t):
+        """Where the reference at ``t`` comes from: the running :class:`Trajectory`, or the held
+        pose as :meth:`reference`'s tuple of lists (paused, or no trajectory)."""
         if t < self.paused_until:
             return self._pause_hold
         if self.trajectory is None:
             return self._hold
-        return self.trajectory.sample(t)
+        return self.trajectory
 
     def settled(self, t):
         """True once a trajectory's last point is due, reached and the arm is still.

@@ -172,7 +172,7 @@ class MjEngine:
         """The controller carries ``weight`` N (a held object) as a feed-forward force on the
         carriage's z slide, as Baxter's controller settles a payload onto its set-point."""
         self.payload = float(weight)
-        self.data.qfrc_applied[self.arm_dadr[2]] = self.payload
+        self._qfrc_arm[2] = self.payload              # qfrc_applied at the z slide's dof
 
     def set_arm(self, pose):
         """Put the arm at tool ``pose`` (7,) at rest (start-up / tests)."""

@@ -25,9 +25,10 @@ import shutil
 import subprocess
 import tempfile
 
-__all__ = ["C_SOURCE", "load", "status"]
+__all__ = ["C_SOURCE", "load", "arm_law", "contact_sorter", "status"]
 
 C_SOURCE = r"""
+#include <math.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
 
@@ -55,9 +56,206 @@ int smr_step_period(const mjModel* m, mjData* d, int n, int k0, int K,
   }
   return 0;
 }
+
+/* ---- the period's contacts, sorted as MjSimulator._classify_contacts sorts them (elliptic
+   cones; the contact order and Python's sums).  robot[ngeom]: 1 for the robot's geoms; owner[ngeom]:
+   the object index of a geom or -1; held: the held object's index or -1.  f (6) out: the
+   environment's force on the robot, then on the held object (base frame); touch (2) out: bit i
+   set when pad 0 / pad 1 presses on object i with more than sqrt(touch2) N. */
+int smr_contacts(const mjData* d, const int* robot, const int* owner, int pad0, int pad1, int held,
+                 double touch2, double* f, int* touch) {
+  double t0 = 0.0, t1 = 0.0, t2 = 0.0, s0 = 0.0, s1 = 0.0, s2 = 0.0;
+  touch[0] = touch[1] = 0;
+  for (int i = 0; i < d->ncon; i++) {
+    const mjContact* c = d->contact + i;
+    const int a = c->efc_address;
+    if (a < 0 || c->exclude != 0) continue;
+    const double fn = d->efc_force[a];
+    double ta = 0.0, tb = 0.0;
+    if (c->dim > 1) { ta = d->efc_force[a + 1]; tb = d->efc_force[a + 2]; }
+    const double* r = c->frame;                 /* rows: normal, tangent 1, tangent 2 */
+    const double f0 = r[0] * fn + r[3] * ta + r[6] * tb;
+    const double f1 = r[1] * fn + r[4] * ta + r[7] * tb;
+    const double f2 = r[2] * fn + r[5] * ta + r[8] * tb;
+    const int g1 = c->geom[0], g2 = c->geom[1];
+    const int r1 = robot[g1], r2 = robot[g2];
+    if (r1 && r2) continue;
+    if (r1 || r2) {
+      int rg, og;
+      double x, y, z;                           /* the force on the robot geom */
+      if (r1) { rg = g1; og = g2; x = -f0; y = -f1; z = -f2; }
+      else { rg = g2; og = g1; x = f0; y = f1; z = f2; }
+      const int o = owner[og];
+      if (o >= 0 && (rg == pad0 || rg == pad1) && x * x + y * y + z * z > touch2)
+        touch[rg == pad0 ? 0 : 1] |= 1 << o;
+      if (o < 0 || o != held) { t0 += x; t1 += y; t2 += z; }
+    } else if (held >= 0) {
+      const int n1 = owner[g1], n2 = owner[g2];
+      if (n2 == held && n1 != held) { s0 += f0; s1 += f1; s2 += f2; }
+      else if (n1 == held && n2 != held) { s0 -= f0; s1 -= f1; s2 -= f2; }
+    }
+  }
+  f[0] = t0; f[1] = t1; f[2] = t2; f[3] = s0; f[4] = s1; f[5] = s2;
+  return 0;
+}
+
+/* ---- the arm's control law of one period: CartesianArm.step_setpoint (sim/arm.py) and then
+   MjEngine.arm_ctrl (sim/mj_engine.py), operation for operation as Python evaluates them
+   (left to right, no fused multiply-add; Python's min / max / float %). */
+static double py_min(double a, double b) { return (b < a) ? b : a; }
+static double py_max(double a, double b) { return (b > a) ? b : a; }
+static double py_mod(double a, double b) {          /* CPython's float_rem */
+  double r = fmod(a, b);
+  if (r != 0.0) { if ((b < 0) != (r < 0)) r += b; } else r = copysign(0.0, b);
+  return r;
+}
+static void qmul(const double* a, const double* b, double* o) {
+  o[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+  o[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+  o[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+  o[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+}
+static void clip_norm(double* v, double limit) {
+  double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (n > limit) { double k = limit / n; v[0] = v[0] * k; v[1] = v[1] * k; v[2] = v[2] * k; }
+}
+static void rotvec(const double* q, double* o) {
+  double w = q[0], x = q[1], y = q[2], z = q[3];
+  if (w < 0) { w = -w; x = -x; y = -y; z = -z; }
+  double s = sqrt(x * x + y * y + z * z);
+  if (s < 1e-12) { o[0] = 2 * x; o[1] = 2 * y; o[2] = 2 * z; return; }
+  double k = 2 * atan2(s, w) / s;
+  o[0] = k * x; o[1] = k * y; o[2] = k * z;
+}
+
+/* io (44): in ref p_r q_r v_r w_r [0:13]; in/out set-point pc vc qc wc [13:26]; in the previous
+   actuator set-points [26:32]; in/out the last rates [32:38] (in only if has_last); out the
+   actuator set-points [38:44].  prm (37): kp kd ff amax vmax aamax avmax dt | L wrist_home(3)
+   q_home_inv(4) R_home(9, row-major) ff(6) fa(6). */
+static void slerp(const double* a, const double* b, double s, double* q) {   /* arm.py _slerp */
+  const double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+  int i;
+  if (d > 0.9995) {
+    for (i = 0; i < 4; i++) q[i] = a[i] + s * (b[i] - a[i]);
+  } else {
+    const double th = acos(py_max(-1.0, py_min(1.0, d)));
+    const double sa = sin((1 - s) * th), sb = sin(s * th);
+    for (i = 0; i < 4; i++) q[i] = sa * a[i] + sb * b[i];
+  }
+  const double n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  for (i = 0; i < 4; i++) q[i] = q[i] / n;
+}
+
+/* Trajectory.sample (sim/arm.py) at t into ref (13): traj = t[n] p[n][3] q[n][4] v[n][3] w[n][3]. */
+static void traj_sample(const double* traj, int n, double t_end, double t, double* ref) {
+  const double *T = traj, *P = traj + n, *Q = traj + 4 * n, *V = traj + 8 * n, *W = traj + 11 * n;
+  int i, j;
+  if (t >= t_end || n < 2) {
+    i = n - 1;
+    for (j = 0; j < 3; j++) ref[j] = P[3 * i + j];
+    for (j = 0; j < 4; j++) ref[3 + j] = Q[4 * i + j];
+    for (j = 0; j < 3; j++) { ref[7 + j] = V[3 * i + j]; ref[10 + j] = W[3 * i + j]; }
+    return;
+  }
+  int lo = 0, hi = n;                           /* bisect_right(T, t) */
+  while (lo < hi) { int mid = (lo + hi) / 2; if (t < T[mid]) hi = mid; else lo = mid + 1; }
+  i = lo - 1;
+  if (i < 0) {
+    for (j = 0; j < 3; j++) ref[j] = P[j];
+    for (j = 0; j < 4; j++) ref[3 + j] = Q[j];
+    for (j = 0; j < 3; j++) { ref[7 + j] = V[3 * (n - 1) + j]; ref[10 + j] = W[3 * (n - 1) + j]; }
+    return;
+  }
+  const double s = (t - T[i]) / (T[i + 1] - T[i]);
+  for (j = 0; j < 3; j++) ref[j] = P[3 * i + j] + s * (P[3 * (i + 1) + j] - P[3 * i + j]);
+  slerp(Q + 4 * i, Q + 4 * (i + 1), s, ref + 3);
+  for (j = 0; j < 3; j++) { ref[7 + j] = V[3 * i + j]; ref[10 + j] = W[3 * i + j]; }
+}
+
+/* traj: NULL (the reference is in io[0:13]) or a trajectory of n waypoints sampled at t. */
+int smr_arm_period(double* io, const double* prm, int has_last, const double* traj, int n, double t_end,
+                   double t) {
+  if (traj) traj_sample(traj, n, t_end, t, io);
+  const double *pr = io, *qr = io + 3, *vr = io + 7, *wr = io + 10;
+  double *pc = io + 13, *vc = io + 16, *qc = io + 19, *wc = io + 23;
+  const double kp = prm[0], kd = prm[1], ff = prm[2], dt = prm[7];
+  double a[3], e[3], cq[4], t4[4];
+  int i;
+  for (i = 0; i < 3; i++) a[i] = kp * (pr[i] - pc[i]) + kd * (ff * vr[i] - vc[i]);
+  clip_norm(a, prm[3]);
+  for (i = 0; i < 3; i++) vc[i] = vc[i] + a[i] * dt;
+  clip_norm(vc, prm[4]);
+  for (i = 0; i < 3; i++) pc[i] = pc[i] + vc[i] * dt;
+  cq[0] = qc[0]; cq[1] = -qc[1]; cq[2] = -qc[2]; cq[3] = -qc[3];
+  qmul(qr, cq, t4);
+  rotvec(t4, e);
+  for (i = 0; i < 3; i++) a[i] = kp * e[i] + kd * (ff * wr[i] - wc[i]);
+  clip_norm(a, prm[5]);
+  for (i = 0; i < 3; i++) wc[i] = wc[i] + a[i] * dt;
+  clip_norm(wc, prm[6]);
+  {                                                    /* _exp_step(qc, wc, dt) */
+    double wx = wc[0] * dt, wy = wc[1] * dt, wz = wc[2] * dt;
+    double ang = sqrt(wx * wx + wy * wy + wz * wz);
+    if (!(ang < 1e-12)) {
+      double s = sin(ang / 2) / ang, dq[4], o[4];
+      dq[0] = cos(ang / 2); dq[1] = wx * s; dq[2] = wy * s; dq[3] = wz * s;
+      qmul(dq, qc, o);
+      double n = sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3]);
+      qc[0] = o[0] / n; qc[1] = o[1] / n; qc[2] = o[2] / n; qc[3] = o[3] / n;
+    }
+  }
+  /* arm_ctrl(pc, qc, vc, wc, previous, dt) */
+  const double L = prm[8], *wh = prm + 9, *hi = prm + 12, *Rh = prm + 16, *ffv = prm + 25, *fa = prm + 31;
+  const double qw = qc[0], qx = qc[1], qy = qc[2], qz = qc[3];
+  const double r0 = L * 2 * (qx * qz + qw * qy);
+  const double r1 = L * 2 * (qy * qz - qw * qx);
+  const double r2 = L * (1 - 2 * (qx * qx + qy * qy));
+  const double hw = hi[0], hx = hi[1], hy = hi[2], hz = hi[3];
+  const double mw = hw * qw - hx * qx - hy * qy - hz * qz;
+  const double mx = hw * qx + hx * qw + hy * qz - hz * qy;
+  const double my = hw * qy - hx * qz + hy * qw + hz * qx;
+  const double mz = hw * qz + hx * qy - hy * qx + hz * qw;
+  const double m20 = 2 * (mx * mz - mw * my);
+  double b = asin(py_max(-1.0, py_min(1.0, -m20)));
+  double aa = atan2(2 * (mx * my + mw * mz), 1 - 2 * (my * my + mz * mz));
+  double c = atan2(2 * (my * mz + mw * mx), 1 - 2 * (mx * mx + my * my));
+  const double *prev = io + 26, pi = 3.141592653589793, two_pi = 2 * 3.141592653589793;
+  aa = prev[3] + py_mod(aa - prev[3] + pi, two_pi) - pi;
+  b = prev[4] + py_mod(b - prev[4] + pi, two_pi) - pi;
+  c = prev[5] + py_mod(c - prev[5] + pi, two_pi) - pi;
+  const double w0 = wc[0], w1 = wc[1], w2 = wc[2];
+  const double wl0 = Rh[0] * w0 + Rh[3] * w1 + Rh[6] * w2;
+  const double wl1 = Rh[1] * w0 + Rh[4] * w1 + Rh[7] * w2;
+  const double wl2 = Rh[2] * w0 + Rh[5] * w1 + Rh[8] * w2;
+  const double ca = cos(aa), sa = sin(aa), cb = cos(b), sb = sin(b);
+  double da, db, dc;
+  if (fabs(cb) > 1e-6) {
+    dc = (ca * wl0 + sa * wl1) / cb;
+    db = -sa * wl0 + ca * wl1;
+    da = wl2 + sb * dc;
+  } else {
+    da = db = dc = 0.0;
+  }
+  double pos[6], rates[6];
+  pos[0] = pc[0] - r0 - wh[0]; pos[1] = pc[1] - r1 - wh[1]; pos[2] = pc[2] - r2 - wh[2];
+  pos[3] = aa; pos[4] = b; pos[5] = c;
+  rates[0] = vc[0] - (w1 * r2 - w2 * r1);
+  rates[1] = vc[1] - (w2 * r0 - w0 * r2);
+  rates[2] = vc[2] - (w0 * r1 - w1 * r0);
+  rates[3] = da; rates[4] = db; rates[5] = dc;
+  double *last = io + 32, *out = io + 38;
+  for (i = 0; i < 6; i++) {
+    if (has_last && dt != 0.0)
+      out[i] = pos[i] + ffv[i] * rates[i] + fa[i] * (rates[i] - last[i]) / dt;
+    else
+      out[i] = pos[i] + ffv[i] * rates[i];
+    last[i] = rates[i];
+  }
+  return 0;
+}
 """
 
-_STATE = {"fn": None, "tried": False, "why": "not loaded yet"}
+_STATE = {"fn": None, "arm": None, "contacts": None, "tried": False, "why": "not loaded yet"}
 
 
 def status():
@@ -70,7 +268,8 @@ def _cache_dir():
     return os.path.join(base, "smach_recovery")
 
 
-_CFLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+# no fused multiply-add, and sin / cos not merged into sincos: Python's operations, one by one
+_CFLAGS = ("-O2", "-ffp-contract=off", "-fno-builtin-sin", "-fno-builtin-cos", "-shared", "-fPIC")
 
 
 def _library_path(mujoco_dir, version):
@@ -90,7 +289,7 @@ def _build(target, mujoco_dir, libname):
             f.write(C_SOURCE)
         out = os.path.join(tmp, "mj_loop.so")
         cmd = [cc, *_CFLAGS, "-I", os.path.join(mujoco_dir, "include"),
-               src, "-o", out, "-L", mujoco_dir, f"-l:{libname}", f"-Wl,-rpath,{mujoco_dir}"]
+               src, "-o", out, "-L", mujoco_dir, f"-l:{libname}", "-lm", f"-Wl,-rpath,{mujoco_dir}"]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if res.returncode != 0:
             raise OSError(f"compiling the C step loop failed: {res.stderr.strip()[:500]}")
@@ -120,9 +319,31 @@ def load():
         p, i = ctypes.c_void_p, ctypes.c_int
         fn.argtypes = [p, p, i, i, i, p, p, p, i, i, p, i, p, p]
         fn.restype = i
+        arm = lib.smr_arm_period
+        arm.argtypes = [p, p, i, p, i, ctypes.c_double, ctypes.c_double]
+        arm.restype = i
+        con = lib.smr_contacts
+        con.argtypes = [p, p, p, i, i, i, ctypes.c_double, p, p]
+        con.restype = i
     except (OSError, subprocess.SubprocessError, AttributeError) as e:
         _STATE["why"] = f"Python step loop ({e})"
         return None
-    _STATE["fn"] = fn
+    _STATE["fn"], _STATE["arm"], _STATE["contacts"] = fn, arm, con
     _STATE["why"] = f"C step loop ({target})"
     return fn
+
+
+def arm_law():
+    """The compiled control law of one period (``smr_arm_period``: the arm's set-point filter
+    and impedance set-points, the numbers of :meth:`CartesianArm.step_setpoint` and
+    :meth:`MjEngine.arm_ctrl`), or None when the C loop is not in use."""
+    load()
+    return _STATE.get("arm")
+
+
+def contact_sorter():
+    """The compiled contact sort of one period (``smr_contacts``: the numbers of
+    :meth:`MjEngine.contacts` and :meth:`MjSimulator._classify_contacts` for elliptic cones), or
+    None when the C loop is not in use."""
+    load()
+    return _STATE.get("contacts")

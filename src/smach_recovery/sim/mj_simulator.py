@@ -26,14 +26,15 @@ from ..errors import ConfigError
 from .anomalies import AnomalyInjector
 from .api import (ACC, ANG, CX, GFORCE, GRASP, GRIPPING, MOVING, N_COLS, POS, QUAT, RNG_STREAMS, VEL, WIDTH,
                   SimulatorAPI, held_patch)
-from .arm import CartesianArm, quat_matrix
+from .arm import CartesianArm, Trajectory, quat_matrix
 from .config import SimConfig
 from .forces import ARM, HELD_OBJECT, TOOL
 from .coworker import Coworker
 from .gripper import KINETIC_RATIO, GripperState, HeldObject, tool_extents
+from . import mj_loop
 from .mj_engine import MjEngine
 from .streams import SensorBatch, quats_to_matrices
-from .world import FALLING, HELD, IN_BIN, IN_BOX, ON_TABLE, PENDING, REMOVED, World
+from .world import FALLING, HELD, IN_BIN, IN_BOX, IN_WORLD, ON_TABLE, PENDING, REMOVED, World
 
 __all__ = ["MjSimulator", "RNG_STREAMS"]
 
@@ -42,11 +43,21 @@ __all__ = ["MjSimulator", "RNG_STREAMS"]
 FT, EPW = slice(16, 22), slice(22, 28)          # FT sensor true wrench (sensor frame); endpoint wrench (base)
 
 _ZERO3 = np.zeros(3)
+_ZERO6 = [0.0] * 6
+_IN_WORLD = frozenset(IN_WORLD)
 _ZERO3.setflags(write=False)
 #: N: a pad touches an object when its normal force passes this
 TOUCH_FORCE = 0.3
 #: m/s: an object moving faster than this is not at rest (falling, sliding, pushed)
 REST_SPEED = 0.03
+
+
+def _as_slice(index):
+    """``index`` (ints) as the equal slice when it is a run of consecutive ints, else as it is."""
+    idx = [int(i) for i in index]
+    if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return np.asarray(index)
 
 
 class MjWorld(World):
@@ -235,6 +246,14 @@ class MjSimulator(SimulatorAPI):
         self.anomalies = AnomalyInjector(self, config.anomalies, self.rngs["anomalies"])
         self._c_from = self.engine.ctrl.copy()
         self._c_to = self.engine.ctrl.copy()
+        self._arm_c = mj_loop.arm_law() if self.engine._c_loop is not None else None
+        self._contacts_c = self._contact_sorter()
+        # index arrays as slices where they are runs (a slice indexes a few times faster)
+        self._arm_ctrl_idx, self._finger_ctrl_idx, self._finger_dofs = (
+            _as_slice(self.engine.arm_act), _as_slice(self.engine.finger_act), _as_slice(self.engine.finger_dadr))
+        if self._arm_c is not None:                 # the arrays the compiled law works in
+            self._arm_prm, self._arm_io = self._arm_law_parameters(), np.zeros(44)
+            self._arm_prm_ptr, self._arm_io_ptr = self._arm_prm.ctypes.data, self._arm_io.ctypes.data
         a = config.arm
         self._vib_phi = math.exp(-self.dt / a.vibration_time_constant)
         std = np.array([a.vibration_accel_std] * 3 + [a.vibration_angular_accel_std] * 3)
@@ -289,11 +308,10 @@ class MjSimulator(SimulatorAPI):
         t = self.time
         eng, grip, world = self.engine, self.gripper, self.world
         self._sync_objects()
-        contacts = eng.contacts()
-        pad_objects, f_tool, f_sup = self._classify_contacts(contacts)
+        pad_objects, f_tool, f_sup = self._sorted_contacts()
         sd = eng.data.sensordata
         pad_force = sd[eng.sensor["pad_touch"]].tolist()
-        finger_speed = max(abs(v) for v in eng.data.qvel[eng.finger_dadr].tolist())
+        finger_speed = max(abs(v) for v in eng.data.qvel[self._finger_dofs].tolist())
         w0, w1 = sd[eng.sensor["finger_pos"]].tolist()
         # the tool and object poses matter only to a grasp being made or held
         if grip.held is not None or (pad_objects[0] and pad_objects[1]):
@@ -317,11 +335,85 @@ class MjSimulator(SimulatorAPI):
                 self._hand_over(placed)
         if t >= self.anomalies.next_time:
             self.anomalies.update(t)
-        pc, vc, qc, wc = self.arm.step_setpoint(t + self.period, self.period)
         c = self._c_to.copy()
-        c[eng.arm_act] = eng.arm_ctrl(pc, qc, vc, wc, previous=self._c_to[eng.arm_act], dt=self.period)
-        c[eng.finger_act] = grip.control(self.period)
+        c[self._arm_ctrl_idx] = self._arm_setpoints(t + self.period)
+        c[self._finger_ctrl_idx] = grip.control(self.period)
         self._c_from, self._c_to = self._c_to, c
+
+    def _arm_setpoints(self, t):
+        """The arm's actuator set-points (6,) for the end of the period due at ``t``: the
+        set-point filter one period on (:meth:`CartesianArm.step_setpoint`), then Baxter's
+        impedance set-points (:meth:`MjEngine.arm_ctrl`) -- in C when the compiled loop is in
+        use (:func:`.mj_loop.arm_law`: the same numbers, a tenth of the time)."""
+        arm, eng = self.arm, self.engine
+        prev = self._c_to[self._arm_ctrl_idx]
+        if self._arm_c is None:
+            pc, vc, qc, wc = arm.step_setpoint(t, self.period)
+            return eng.arm_ctrl(pc, qc, vc, wc, previous=prev, dt=self.period)
+        src = arm.reference_source(t)
+        io = self._arm_io
+        last = eng._last_rates
+        io[13:38] = arm._pc + arm._vc + arm._qc + arm._wc + prev.tolist() + (list(last) if last is not None else _ZERO6)
+        if isinstance(src, Trajectory):              # sampled in C
+            buf = src.packed()
+            self._arm_c(self._arm_io_ptr, self._arm_prm_ptr, last is not None, buf.ctypes.data, len(src.t),
+                        src.t_end, t)
+        else:
+            p_r, q_r, v_r, w_r = src
+            io[:13] = p_r + q_r + v_r + w_r
+            self._arm_c(self._arm_io_ptr, self._arm_prm_ptr, last is not None, None, 0, 0.0, 0.0)
+        v = io.tolist()
+        arm._pc, arm._vc, arm._qc, arm._wc = v[13:16], v[16:19], v[19:23], v[23:26]
+        eng._last_rates = tuple(v[32:38])
+        return io[38:44].copy()
+
+    def _arm_law_parameters(self):
+        """The constants of the compiled control law (see ``smr_arm_period`` in :mod:`.mj_loop`)."""
+        arm, eng, c = self.arm, self.engine, self.cfg.arm
+        om = arm.omega
+        prm = [om * om, 2 * om, c.velocity_feedforward, c.max_linear_acceleration, c.max_linear_velocity,
+               c.max_angular_acceleration, c.max_angular_velocity, self.period, eng.L]
+        prm += [float(x) for x in eng.wrist_home] + list(eng.q_home_inv)
+        prm += [x for row in eng.R_home_list for x in row] + list(eng.ff_list) + list(eng.ff_acc)
+        return np.array(prm, dtype=np.float64)
+
+    def _sorted_contacts(self):
+        """This period's contacts as :meth:`_classify_contacts` sorts them -- in C when the
+        compiled loop is in use and the cones are elliptic (:func:`.mj_loop.contact_sorter`: the
+        same numbers)."""
+        if self._contacts_c is None:
+            return self._classify_contacts(self.engine.contacts())
+        held = self.gripper.held
+        self._contacts_c(self.engine._data_ptr, *self._contacts_args,
+                         self._obj_index[held.name] if held is not None else -1, TOUCH_FORCE ** 2,
+                         self._con_f_ptr, self._con_touch_ptr)
+        names = self._obj_names
+        touching = tuple({names[i] for i in range(len(names)) if mask >> i & 1} if mask else set()
+                         for mask in self._con_touch.tolist())
+        f = self._con_f
+        return touching, f[:3].copy(), f[3:].copy()
+
+    def _contact_sorter(self):
+        """The compiled contact sort and its constant arguments (None: sort in Python)."""
+        eng = self.engine
+        fn = mj_loop.contact_sorter() if eng._c_loop is not None and eng._elliptic else None
+        if fn is None:
+            return None
+        self._obj_names = list(eng.obj_geoms)
+        if len(self._obj_names) > 30:
+            return None                               # the touch masks hold 30 objects
+        self._obj_index = {n: i for i, n in enumerate(self._obj_names)}
+        ngeom = eng.model.ngeom
+        robot = np.zeros(ngeom, dtype=np.intc)
+        robot[sorted(eng.robot_geoms)] = 1
+        owner = np.full(ngeom, -1, dtype=np.intc)
+        for i, n in enumerate(self._obj_names):
+            owner[list(eng.obj_geoms[n])] = i
+        self._con_arrays = (robot, owner)             # kept alive: C reads them every period
+        self._contacts_args = (robot.ctypes.data, owner.ctypes.data, int(eng.pad_geom[0]), int(eng.pad_geom[1]))
+        self._con_f, self._con_touch = np.zeros(6), np.zeros(2, dtype=np.intc)
+        self._con_f_ptr, self._con_touch_ptr = self._con_f.ctypes.data, self._con_touch.ctypes.data
+        return fn
 
     def _classify_contacts(self, contacts):
         """(objects touching pad 0 / pad 1 (sets), environment force on the robot (3,), on the
@@ -375,16 +467,19 @@ class MjSimulator(SimulatorAPI):
         box / bin / on the table).  Sleeping objects have not moved."""
         eng, w = self.engine, self.world
         held = self.gripper.held
-        awake = eng.data.body_awake
+        held_name = held.name if held is not None else None
+        awake = eng.data.body_awake.tolist()
+        body = eng.obj_body
         wall_top = w.box_origin[2] + self.cfg.world.box.wall_height
-        for name in w.placed():
-            obj = w.objects[name]
-            if held is not None and held.name == name:
+        for name, obj in w.objects.items():              # World.placed(), in its order
+            if obj.status not in _IN_WORLD:
+                continue
+            if held_name == name:
                 obj.pose = eng.object_pose(name)
                 if obj.status != HELD:
                     w.set_status(name, HELD, teleport=False)
                 continue
-            if not awake[eng.obj_body[name]] and obj.status != FALLING:
+            if not awake[body[name]] and obj.status != FALLING:
                 continue
             pose = obj.pose = eng.object_pose(name)
             if w.in_box_footprint(pose[:2]) and pose[2] < wall_top + 0.05:

@@ -29,13 +29,15 @@ from .config import ObjectSpec
 __all__ = [
     "ObjectState",
     "World",
-    "PENDING", "IN_BIN", "HELD", "FALLING", "IN_BOX", "ON_TABLE", "REMOVED",
+    "PENDING", "IN_BIN", "HELD", "FALLING", "IN_BOX", "ON_TABLE", "REMOVED", "IN_WORLD",
     "yaw_quat",
     "quat_yaw",
 ]
 
 PENDING, IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE, REMOVED = (
     "pending", "bin", "held", "falling", "box", "table", "removed")
+#: the statuses of an object that is in the world (not pending, not removed)
+IN_WORLD = (IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE)
 
 
 def _rotz(yaw):
@@ -109,7 +111,7 @@ class World:
     # ------------------------------------------------------------------ objects
     def placed(self, statuses=None):
         """Names of objects currently in the world (optionally only the given statuses)."""
-        keep = statuses or (IN_BIN, HELD, FALLING, IN_BOX, ON_TABLE)
+        keep = statuses or IN_WORLD
         return [n for n, o in self.objects.items() if o.status in keep]
 
     def set_status(self, name, status, pose=None):

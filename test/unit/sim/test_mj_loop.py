@@ -6,7 +6,7 @@ import pytest
 
 import mujoco
 
-from smach_recovery.sim import SimConfig, mj_loop
+from smach_recovery.sim import SimConfig, Simulator, mj_loop
 from smach_recovery.sim.mj_engine import MjEngine
 
 
@@ -77,3 +77,89 @@ def test_a_failed_build_falls_back_with_the_reason(monkeypatch, tmp_path):
     assert mj_loop.load() is None
     assert "compiling the C step loop failed" in mj_loop.status()
     assert not list(tmp_path.rglob("*.so"))                    # nothing half-written is left
+
+
+# ---------------------------------------------------------------- the compiled control period
+def _python_periods(sim):
+    """``sim`` made to run its control periods' arm law and contact sort in Python."""
+    sim._arm_c = None
+    sim._contacts_c = None
+    return sim
+
+
+def _pick_and_place(sim):
+    """A grasp, a lift with a squish-free carry, a pause, a hold and a release: every batch."""
+    from sim_scenarios import above, grasp_pose, move_over_box_and_release, pick
+    from smach_recovery.sim import SimRobot
+    robot = SimRobot(sim, keep_batches=True)
+    pick(robot, "tea_box")
+    sim.arm.pause(sim.time, 0.15)                   # the squish reaction's hold, then on
+    robot.execute_trajectory([0.6], [above(sim.endpoint_pose(), 0.03)])
+    move_over_box_and_release(robot)
+    robot.execute_trajectory([0.5], [above(grasp_pose(sim, "tea_box"), 0.2)])
+    return robot.recorded()
+
+
+def test_the_compiled_control_period_gives_the_python_numbers():
+    """Arm set-point filter, impedance set-points and contact sort in C: every stream of a
+    pick-and-place bit for bit as in Python, and the same world."""
+    from sim_scenarios import sim_with_object
+    fast, _ = sim_with_object("tea_box", seed=5)
+    slow, _ = sim_with_object("tea_box", seed=5)
+    if fast._arm_c is None or fast._contacts_c is None:
+        pytest.fail(f"the compiled control period should be in use on this machine: {mj_loop.status()}")
+    _python_periods(slow)
+    a, b = _pick_and_place(fast), _pick_and_place(slow)
+    assert a.gripper_gripping.any() and a.gripper_force.max() > 5.0        # the grasp happened
+    for name, arr in a.arrays().items():
+        assert np.array_equal(arr, b.arrays()[name]), name
+    assert np.array_equal(_state(fast.engine), _state(slow.engine))
+    assert fast.world_summary() == slow.world_summary()
+
+
+def test_the_compiled_arm_law_matches_python_on_random_states():
+    """``smr_arm_period`` against CartesianArm.step_setpoint + MjEngine.arm_ctrl, on random
+    references and set-points (saturating and not, a still set-point, hold and trajectory
+    references, near-equal and distant slerp ends), bit for bit."""
+    from smach_recovery.sim.arm import Trajectory
+    rng = np.random.default_rng(7)
+    sim = Simulator(SimConfig(seed=0))
+    if sim._arm_c is None:
+        pytest.fail(f"the compiled control law should be in use on this machine: {mj_loop.status()}")
+    ref = Simulator(SimConfig(seed=0))
+    _python_periods(ref)
+
+    def unit(q):
+        return (np.asarray(q) / np.linalg.norm(q)).tolist()
+
+    for trial in range(300):
+        home = np.array(sim.cfg.arm.home_pose, dtype=float)
+        pc = (home[:3] + rng.normal(0, 0.05, 3)).tolist()
+        qc = unit(home[3:] + rng.normal(0, 0.3 if trial % 3 else 1e-9, 4))
+        scale = 10.0 if trial % 4 == 0 else 0.1          # every 4th: beyond the saturations
+        vc, wc = rng.normal(0, scale, 3).tolist(), rng.normal(0, scale, 3).tolist()
+        if trial % 5 == 0:
+            vc, wc = [0.0] * 3, [0.0] * 3
+        prev = rng.normal(0, 1.0, 8)
+        last = None if trial % 7 == 0 else tuple(rng.normal(0, 1.0, 6).tolist())
+        t = 10.0 + rng.uniform(0, 3)
+        if trial % 2:
+            p0 = np.concatenate([pc, qc])
+            goal = np.concatenate([home[:3] + rng.normal(0, 0.1, 3),
+                                   unit(np.asarray(qc) + rng.normal(0, 1e-3 if trial % 6 == 1 else 0.5, 4))])
+            traj = Trajectory(9.5 + rng.uniform(0, 1), p0, np.array([rng.uniform(0.2, 2.5)]), goal[None])
+        else:
+            traj = None
+        for s in (sim, ref):
+            s.arm._pc, s.arm._qc, s.arm._vc, s.arm._wc = list(pc), list(qc), list(vc), list(wc)
+            s.arm.trajectory = traj
+            s.arm._hold = (list(pc), list(qc), [0.0] * 3, [0.0] * 3)
+            s.arm.paused_until = t + 0.5 if trial % 9 == 0 else -np.inf        # a squish pause
+            s.arm._pause_hold = (list(pc), list(qc), [0.0] * 3, [0.0] * 3)
+            s.engine._last_rates = last
+            s._c_to = prev.copy()
+        got, want = sim._arm_setpoints(t), ref._arm_setpoints(t)
+        assert np.array_equal(got, want), trial
+        for attr in ("_pc", "_qc", "_vc", "_wc"):
+            assert getattr(sim.arm, attr) == getattr(ref.arm, attr), (trial, attr)
+        assert sim.engine._last_rates == ref.engine._last_rates, trial
