@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import DataError
 from ..geometry import as_pose, quat_to_matrix, quat_yaw
 from .anomalies import DISTURBANCE_KINDS
+from . import mj_loop
 from .arm import Trajectory, validate_trajectory
 from .forces import ExternalForce
 from .streams import StreamClock, interp_index, interp_rows
@@ -95,13 +96,16 @@ class SimulatorAPI:
 
     def _init_readouts(self, config):
         """The sensor read-out models, stream clocks and the bookkeeping both worlds keep."""
+        # the compiled read-out helpers (mj_loop: the same numbers as numpy / scipy), or None
+        c_filter = mj_loop.first_order_filter()
+        self._interp_c = mj_loop.interpolator()
         self.ft = FTSensor(config.wrench_noise, config.gripper, self.rngs["wrench"])
-        self.endpoint_model = EndpointWrenchModel(config.endpoint_noise, self.rngs["endpoint"])
+        self.endpoint_model = EndpointWrenchModel(config.endpoint_noise, self.rngs["endpoint"], c_filter=c_filter)
         self.tactile = TactileModel(config.tactile, config.gripper, self.rngs["tactile"])
         # a left pad dead for the whole run, as in some of the real recordings (its own stream:
         # drawing it changes no other random number of the world)
         self.tactile.dead[0] = bool(self.rngs["sensor_faults"].uniform() < config.tactile.dead_pad_probability)
-        self.dynamic = DynamicModel(config.dynamic, self.dt, self.rngs["dynamic"])
+        self.dynamic = DynamicModel(config.dynamic, self.dt, self.rngs["dynamic"], c_filter=c_filter)
         r = config.rates
         self.clocks = {"endpoint": StreamClock(r.endpoint_state), "wrench": StreamClock(r.wrench),
                        "tactile": StreamClock(r.tactile_static), "dynamic": StreamClock(r.tactile_dynamic),
@@ -327,13 +331,20 @@ class SimulatorAPI:
                 takes[k] = hit[0].copy()              # each batch field its own array
         cache = {}
         dt = self.dt
+        interp = self._interp_c
 
         def at(stream):
             ts = takes[stream]
             key = self.clocks[stream].rate
             if key not in cache:
-                i, f = interp_index(ts, t0, dt, len(table))
-                cache[key] = interp_rows(table, i, f)
+                if interp is not None and table.flags.c_contiguous:
+                    out = np.empty((len(ts), table.shape[1]))
+                    interp(table.ctypes.data, len(table), table.shape[1], ts.ctypes.data, len(ts), t0, dt,
+                           out.ctypes.data)
+                    cache[key] = out
+                else:
+                    i, f = interp_index(ts, t0, dt, len(table))
+                    cache[key] = interp_rows(table, i, f)
             return ts, cache[key]
         return at
 

@@ -25,7 +25,8 @@ import shutil
 import subprocess
 import tempfile
 
-__all__ = ["C_SOURCE", "load", "arm_law", "contact_sorter", "status"]
+__all__ = ["C_SOURCE", "load", "arm_law", "contact_sorter", "record_rows", "interpolator", "first_order_filter",
+           "status"]
 
 C_SOURCE = r"""
 #include <math.h>
@@ -53,6 +54,89 @@ int smr_step_period(const mjModel* m, mjData* d, int n, int k0, int K,
       memcpy(d->xfrc_applied + 6 * (size_t)xbody[b], xfrc + ((size_t)b * n + k) * 6, sizeof(double) * 6);
     mj_step(m, d);
     memcpy(rows + (size_t)k * ns, d->sensordata, sizeof(double) * ns);
+  }
+  return 0;
+}
+
+/* ---- the record rows of an advance call (MjSimulator._rows, then the ACC columns), in the
+   same operations: table (n + 1 rows of `stride` doubles; row 0 is the previous call's last row)
+   gets rows 1..n from the sensor rows sd (n, ns).  so: the sensor layout's offsets (tool state 13,
+   ft_force 3 + ft_torque 3, finger_pos 2, pad_touch 2, arm_force 3 used); grip (n, ng): the
+   gripper's columns MOVING..GRASP; gate (n); the columns: POS..ANG 0-12, ACC 13-15, FT 16-21,
+   EPW 22-27, WIDTH 28, GFORCE 29, MOVING.. 30.  The endpoint torque rotates the FT torque about
+   the tool by R(q) = (the quadratic form of q) / |q|^2, its sums in the order of the products
+   q_i q_j (ww xx yy zz wx wy wz xy xz yz), then R tau as ((R0 t0 + R1 t1) + R2 t2). */
+int smr_rows(const double* sd, int n, int ns, const int* so, const double* grip, int ng, const double* gate,
+             double payload, double off, double dt, double* table, int stride) {
+  const int st = so[0], ftf = so[1], fgp = so[2], pad = so[3], arm = so[4];
+  for (int k = 0; k < n; k++) {
+    const double* s = sd + (size_t)k * ns;
+    double* r = table + (size_t)(k + 1) * stride;
+    const double* prev = r - stride;
+    int i;
+    for (i = 0; i < 13; i++) r[i] = s[st + i];
+    for (i = 0; i < 3; i++) r[13 + i] = (r[7 + i] - prev[7 + i]) / dt;
+    for (i = 0; i < 6; i++) r[16 + i] = -s[ftf + i];
+    r[22] = -s[arm]; r[23] = -s[arm + 1]; r[24] = -s[arm + 2];
+    r[24] = r[24] - payload;
+    const double w = s[st + 3], x = s[st + 4], y = s[st + 5], z = s[st + 6];
+    const double ww = w * w, xx = x * x, yy = y * y, zz = z * z, wx = w * x, wy = w * y, wz = w * z,
+                 xy = x * y, xz = x * z, yz = y * z;
+    const double n2 = ((ww + xx) + yy) + zz;
+    double R[9];
+    R[0] = (((ww + xx) - yy) - zz) / n2;
+    R[1] = (-2 * wz + 2 * xy) / n2;
+    R[2] = (2 * wy + 2 * xz) / n2;
+    R[3] = (2 * wz + 2 * xy) / n2;
+    R[4] = (((ww - xx) + yy) - zz) / n2;
+    R[5] = (-2 * wx + 2 * yz) / n2;
+    R[6] = (-2 * wy + 2 * xz) / n2;
+    R[7] = (2 * wx + 2 * yz) / n2;
+    R[8] = (((ww - xx) - yy) + zz) / n2;
+    const double* ft = r + 16;
+    const double t0 = ft[3] + off * ft[1], t1 = ft[4] - off * ft[0], t2 = ft[5];
+    for (i = 0; i < 3; i++) r[25 + i] = (R[3 * i] * t0 + R[3 * i + 1] * t1) + R[3 * i + 2] * t2;
+    r[28] = s[fgp] + s[fgp + 1];
+    r[29] = (s[pad] + s[pad + 1]) / 2.0;
+    r[29] = r[29] * gate[k];
+    for (i = 0; i < ng; i++) r[30 + i] = grip[(size_t)k * ng + i];
+  }
+  return 0;
+}
+
+/* ---- read-out helpers: streams.interp_index + interp_rows, and scipy's lfilter of order 1 ----
+   out (k, ncols): the rows of table (nrows, ncols) interpolated at stamps ts (k), rows at t0 + j dt:
+   x = (ts - t0) / dt, i = clip(floor(x + 1e-9), 0, nrows - 2), f = clip(x - i, 0, 1) (numpy's
+   maximum / minimum: NaN passes), a + (b - a) f. */
+int smr_interp(const double* table, int nrows, int ncols, const double* ts, int k, double t0, double dt,
+               double* out) {
+  for (int j = 0; j < k; j++) {
+    const double x = (ts[j] - t0) / dt;
+    long i = (long)floor(x + 1e-9);
+    if (i < 0) i = 0;
+    if (i > nrows - 2) i = nrows - 2;
+    double f = x - (double)i;
+    f = (f >= 0.0 || f != f) ? f : 0.0;
+    f = (f <= 1.0 || f != f) ? f : 1.0;
+    const double *a = table + (size_t)i * ncols, *b = a + ncols;
+    double* o = out + (size_t)j * ncols;
+    for (int c = 0; c < ncols; c++) o[c] = a[c] + (b[c] - a[c]) * f;
+  }
+  return 0;
+}
+
+/* y = lfilter([b0, b1], [1, a1], x, axis=0, zi=z) on the ncol columns of x (n, ncol), as scipy's
+   direct form II transposed does it: y = z + b0 x; z = x b1 - y a1.  z (ncol) in/out. */
+int smr_lfilter1(const double* x, int n, int ncol, double b0, double b1, double a1, double* z, double* y) {
+  for (int c = 0; c < ncol; c++) {
+    double zc = z[c];
+    for (int k = 0; k < n; k++) {
+      const double xk = x[(size_t)k * ncol + c];
+      const double yk = zc + b0 * xk;
+      zc = xk * b1 - yk * a1;
+      y[(size_t)k * ncol + c] = yk;
+    }
+    z[c] = zc;
   }
   return 0;
 }
@@ -255,7 +339,7 @@ int smr_arm_period(double* io, const double* prm, int has_last, const double* tr
 }
 """
 
-_STATE = {"fn": None, "arm": None, "contacts": None, "tried": False, "why": "not loaded yet"}
+_STATE = {"fn": None, "tried": False, "why": "not loaded yet"}
 
 
 def status():
@@ -322,13 +406,22 @@ def load():
         arm = lib.smr_arm_period
         arm.argtypes = [p, p, i, p, i, ctypes.c_double, ctypes.c_double]
         arm.restype = i
+        rows = lib.smr_rows
+        rows.argtypes = [p, i, i, p, p, i, p, ctypes.c_double, ctypes.c_double, ctypes.c_double, p, i]
+        rows.restype = i
+        interp = lib.smr_interp
+        interp.argtypes = [p, i, i, p, i, ctypes.c_double, ctypes.c_double, p]
+        interp.restype = i
+        filt = lib.smr_lfilter1
+        filt.argtypes = [p, i, i, ctypes.c_double, ctypes.c_double, ctypes.c_double, p, p]
+        filt.restype = i
         con = lib.smr_contacts
         con.argtypes = [p, p, p, i, i, i, ctypes.c_double, p, p]
         con.restype = i
     except (OSError, subprocess.SubprocessError, AttributeError) as e:
         _STATE["why"] = f"Python step loop ({e})"
         return None
-    _STATE["fn"], _STATE["arm"], _STATE["contacts"] = fn, arm, con
+    _STATE.update(fn=fn, arm=arm, contacts=con, rows=rows, interp=interp, lfilter1=filt)
     _STATE["why"] = f"C step loop ({target})"
     return fn
 
@@ -347,3 +440,24 @@ def contact_sorter():
     None when the C loop is not in use."""
     load()
     return _STATE.get("contacts")
+
+
+def record_rows():
+    """The compiled record-row builder of an ``advance`` call (``smr_rows``: the numbers of
+    :meth:`MjSimulator._rows` and the acceleration columns), or None when the C loop is not in use."""
+    load()
+    return _STATE.get("rows")
+
+
+def interpolator():
+    """The compiled row interpolation of the read-outs (``smr_interp``: the numbers of
+    :func:`.streams.interp_index` + :func:`.streams.interp_rows`), or None."""
+    load()
+    return _STATE.get("interp")
+
+
+def first_order_filter():
+    """The compiled first-order filter (``smr_lfilter1``: the numbers of ``scipy.signal.lfilter``
+    with two coefficients each, along axis 0), or None."""
+    load()
+    return _STATE.get("lfilter1")

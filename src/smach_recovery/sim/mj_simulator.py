@@ -261,7 +261,22 @@ class MjSimulator(SimulatorAPI):
         self._vib_gain = np.array([a.effective_mass] * 3 + [a.effective_inertia] * 3)
         self._vib_state = np.zeros((1, 6))
         self._vib_buf, self._vib_at = None, 0
+        sn = self.engine.sensor
+        if not (sn["tool_pos"].stop == sn["tool_quat"].start and sn["tool_quat"].stop == sn["tool_linvel"].start
+                and sn["tool_linvel"].stop == sn["tool_angvel"].start):
+            raise RuntimeError("scene: the tool's pose and twist sensors are not adjacent")
+        self._tool_state = slice(sn["tool_pos"].start, sn["tool_angvel"].stop)
+        self._rows_c = None
+        if self.engine._c_loop is not None:
+            if sn["ft_force"].stop != sn["ft_torque"].start or (FT.start, EPW.start, WIDTH, GFORCE, MOVING) != (
+                    16, 22, 28, 29, 30):
+                raise RuntimeError("the record layout is not the one smr_rows (mj_loop) writes")
+            self._rows_c = mj_loop.record_rows()
+            self._rows_layout = np.array([sn["tool_pos"].start, sn["ft_force"].start, sn["finger_pos"].start,
+                                          sn["pad_touch"].start, sn["arm_force"].start], dtype=np.intc)
+            self._rows_layout_ptr = self._rows_layout.ctypes.data
         self._sync_arm(self.engine.data.sensordata, None)
+        self._grip_key = None
         g, gate = self._grip_columns()
         self._last_row = self._rows(self.engine.data.sensordata[None].copy(), g[None], np.array([gate]))[0]
 
@@ -293,9 +308,14 @@ class MjSimulator(SimulatorAPI):
         rows = table[:, :N_COLS]
         rows[0] = self._last_row
         if n:
-            self._rows(sd, grip_cols, gate, out=rows[1:])
-            np.subtract(rows[1:, VEL], rows[:-1, VEL], out=rows[1:, ACC])
-            rows[1:, ACC] /= self.dt
+            if self._rows_c is not None:             # the same numbers in C
+                self._rows_c(sd.ctypes.data, n, eng.n_sensor, self._rows_layout_ptr, grip_cols.ctypes.data,
+                             GRASP - MOVING + 1, gate.ctypes.data, eng.payload, self.cfg.gripper.sensor_offset,
+                             self.dt, table.ctypes.data, N_COLS + 2)
+            else:
+                self._rows(sd, grip_cols, gate, out=rows[1:])
+                np.subtract(rows[1:, VEL], rows[:-1, VEL], out=rows[1:, ACC])
+                rows[1:, ACC] /= self.dt
             self._last_row = rows[n].copy()
             self._sync_arm(eng.data.sensordata, rows[n, ACC])
             self._sync_objects()
@@ -456,11 +476,11 @@ class MjSimulator(SimulatorAPI):
         return touching, np.array([t0, t1, t2]), np.array([s0, s1, s2])
 
     def _sync_arm(self, sd, acc):
-        s = self.engine.sensor
-        qw, qx, qy, qz = sd[s["tool_quat"]].tolist()
+        v = sd[self._tool_state].tolist()        # tool_pos, tool_quat, tool_linvel, tool_angvel
+        qw, qx, qy, qz = v[3:7]
         n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        self.arm.sync(sd[s["tool_pos"]].tolist(), [qw / n, qx / n, qy / n, qz / n], sd[s["tool_linvel"]].tolist(),
-                      sd[s["tool_angvel"]].tolist(), [0.0, 0.0, 0.0] if acc is None else acc.tolist())
+        self.arm.sync(v[0:3], [qw / n, qx / n, qy / n, qz / n], v[7:10], v[10:13],
+                      [0.0, 0.0, 0.0] if acc is None else acc.tolist())
 
     def _sync_objects(self):
         """World poses from the physics; moving objects reclassified (falling, or resting in the
@@ -565,12 +585,18 @@ class MjSimulator(SimulatorAPI):
         """The gripper's record columns MOVING..GRASP (one row) and the squeeze gate, now."""
         grip = self.gripper
         held = grip.held
+        # the same until the gripper's state or the held object's seat changes (HeldObject.moves)
+        key = (grip.moving, grip.blocked, -1 if held is None else held.grasp_id, -1 if held is None else held.moves)
+        if key == self._grip_key:
+            return self._grip_cols
         out = np.zeros(GRASP - MOVING + 1)
         out[0] = grip.moving
         out[GRIPPING - MOVING] = held is not None
         if held is not None:
             out[CX - MOVING:] = held_patch(held, self.cfg.tactile.line_width)
-        return out, float(held is not None or grip.blocked)
+        out.flags.writeable = False                   # shared by the calls until the key changes
+        self._grip_key, self._grip_cols = key, (out, float(held is not None or grip.blocked))
+        return self._grip_cols
 
     def _rows(self, sd, grip_cols, gate, out=None):
         """Record rows (n, N_COLS) of sensor rows ``sd`` (n, n_sensor) and the gripper's columns
@@ -611,7 +637,9 @@ class MjSimulator(SimulatorAPI):
         tau_tool = ft[:, 3:6].copy()                  # - off x f
         tau_tool[:, 0] += off * ft[:, 1]
         tau_tool[:, 1] -= off * ft[:, 0]
-        np.einsum("mij,mj->mi", R, tau_tool, out=out[:, 3:6])
+        # R tau as ((R_i0 t0 + R_i1 t1) + R_i2 t2), the order smr_rows (mj_loop) computes it in
+        np.add(R[:, :, 0] * tau_tool[:, 0:1] + R[:, :, 1] * tau_tool[:, 1:2], R[:, :, 2] * tau_tool[:, 2:3],
+               out=out[:, 3:6])
         return out
 
     # ------------------------------------------------------------------ queries

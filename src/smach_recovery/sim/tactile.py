@@ -160,7 +160,9 @@ class TactileModel:
         k = len(ts)
         if k == 0:
             return np.zeros((0, 2, N_TAXELS))
-        out = self.offsets[None] + rng.standard_normal((k, 2, N_TAXELS)) * c.noise_std
+        out = rng.standard_normal((k, 2, N_TAXELS))
+        out *= c.noise_std                                          # offsets + noise, in place
+        np.add(self.offsets[None], out, out=out)
         if np.any(force > 1e-6):
             gid = int(grasp_id[np.argmax(force)])
             out += self.pressure(force, cx, cz, hx, hz, gid)
@@ -210,11 +212,15 @@ class DynamicModel:
     dt : float
         Physics step of the input records (s).
     rng : numpy.random.Generator
+    c_filter : callable or None
+        :func:`.mj_loop.first_order_filter` (the low-pass in C, the same numbers) or None
+        (``scipy.signal.lfilter``).
     """
 
-    def __init__(self, cfg, dt, rng):
+    def __init__(self, cfg, dt, rng, c_filter=None):
         self.cfg = cfg
         self.rng = rng
+        self._c_filter = c_filter            # mj_loop.first_order_filter() or None (scipy)
         self.alpha = cfg.highpass_time_constant / (cfg.highpass_time_constant + dt)
         self.offset = np.asarray(cfg.offset_mv, dtype=float) + rng.normal(0.0, cfg.offset_std, 2)
         self._x = None
@@ -234,7 +240,11 @@ class DynamicModel:
         # y[i] = a (y[i-1] + x[i] - x[i-1]) as a linear filter (in C), from the carried state,
         # both fingers in one call (column by column, as two calls would)
         zi = np.array([[a * self._y[0] - a * self._x[0], a * self._y[1] - a * self._x[1]]])
-        out, _ = lfilter([a, -a], [1.0, -a], x, axis=0, zi=zi)
+        if self._c_filter is not None:                # the same numbers, compiled (mj_loop)
+            out = np.empty((n, 2))
+            self._c_filter(x.ctypes.data, n, 2, a, -a, -a, zi.ctypes.data, out.ctypes.data)
+        else:
+            out, _ = lfilter([a, -a], [1.0, -a], x, axis=0, zi=zi)
         self._x = [float(x[-1, 0]), float(x[-1, 1])]
         self._y = [float(out[-1, 0]), float(out[-1, 1])]
         return out

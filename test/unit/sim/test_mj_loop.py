@@ -88,15 +88,19 @@ def _python_periods(sim):
 
 
 def _pick_and_place(sim):
+    return _pick_and_place_named(sim, "tea_box")
+
+
+def _pick_and_place_named(sim, name):
     """A grasp, a lift with a squish-free carry, a pause, a hold and a release: every batch."""
     from sim_scenarios import above, grasp_pose, move_over_box_and_release, pick
     from smach_recovery.sim import SimRobot
     robot = SimRobot(sim, keep_batches=True)
-    pick(robot, "tea_box")
+    pick(robot, name)
     sim.arm.pause(sim.time, 0.15)                   # the squish reaction's hold, then on
     robot.execute_trajectory([0.6], [above(sim.endpoint_pose(), 0.03)])
     move_over_box_and_release(robot)
-    robot.execute_trajectory([0.5], [above(grasp_pose(sim, "tea_box"), 0.2)])
+    robot.execute_trajectory([0.5], [above(grasp_pose(sim, name), 0.2)])
     return robot.recorded()
 
 
@@ -163,3 +167,55 @@ def test_the_compiled_arm_law_matches_python_on_random_states():
         for attr in ("_pc", "_qc", "_vc", "_wc"):
             assert getattr(sim.arm, attr) == getattr(ref.arm, attr), (trial, attr)
         assert sim.engine._last_rates == ref.engine._last_rates, trial
+
+
+# ---------------------------------------------------------------- the compiled read-out helpers
+def test_the_compiled_interpolation_gives_numpys_numbers():
+    from smach_recovery.sim.streams import interp_index, interp_rows
+    interp = mj_loop.interpolator()
+    if interp is None:
+        pytest.fail(f"the compiled read-out helpers should be in use on this machine: {mj_loop.status()}")
+    rng = np.random.default_rng(3)
+    for trial in range(50):
+        n, cols = int(rng.integers(2, 60)), int(rng.integers(1, 40))
+        table = rng.normal(0, 10.0 ** rng.integers(-3, 3), (n, cols))
+        t0, dt = float(rng.uniform(0, 100)), 0.001 * (1 + trial % 2)
+        # stamps inside, on the rows, on the round-off edge and outside the table's span
+        ts = np.sort(np.concatenate([t0 + rng.uniform(-0.01, n * dt + 0.01, 20), t0 + dt * np.arange(n),
+                                     t0 + dt * np.arange(n) - 1e-12]))
+        out = np.empty((len(ts), cols))
+        interp(table.ctypes.data, n, cols, ts.ctypes.data, len(ts), t0, dt, out.ctypes.data)
+        i, f = interp_index(ts, t0, dt, n)
+        assert np.array_equal(out, interp_rows(table, i, f)), trial
+
+
+def test_the_compiled_first_order_filter_gives_scipys_numbers():
+    from scipy.signal import lfilter
+    filt = mj_loop.first_order_filter()
+    if filt is None:
+        pytest.fail(f"the compiled read-out helpers should be in use on this machine: {mj_loop.status()}")
+    rng = np.random.default_rng(4)
+    for b, a in (([0.3, -0.3], [1.0, -0.3]), ([0.05], [1.0, -0.95]), ([0.9, 0.1], [1.0, 0.2])):
+        x = rng.normal(0, 5.0, (37, 6))
+        zi = rng.normal(0, 1.0, (1, 6))
+        want, zf = lfilter(b, a, x, axis=0, zi=zi)
+        z, got = zi.copy(), np.empty_like(x)
+        b1 = b[1] if len(b) > 1 else 0.0
+        filt(x.ctypes.data, len(x), 6, b[0], b1, a[1], z.ctypes.data, got.ctypes.data)
+        assert np.array_equal(got, want) and np.array_equal(z, zf), (b, a)
+
+
+def test_the_compiled_read_outs_give_the_python_streams():
+    """Records, interpolation and both low-passes in C: every stream of a pick-and-place as with
+    the numpy / scipy paths, bit for bit."""
+    from sim_scenarios import sim_with_object
+    fast, _ = sim_with_object("juice_bottle", seed=8)
+    slow, _ = sim_with_object("juice_bottle", seed=8)
+    if None in (fast._rows_c, fast._interp_c, fast.dynamic._c_filter, fast.endpoint_model._c_filter):
+        pytest.fail(f"the compiled read-outs should be in use on this machine: {mj_loop.status()}")
+    slow._rows_c = slow._interp_c = slow.dynamic._c_filter = slow.endpoint_model._c_filter = None
+    _python_periods(slow)
+    a, b = _pick_and_place_named(fast, "juice_bottle"), _pick_and_place_named(slow, "juice_bottle")
+    assert a.gripper_gripping.any()
+    for name, arr in a.arrays().items():
+        assert np.array_equal(arr, b.arrays()[name]), name
