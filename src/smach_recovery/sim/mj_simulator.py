@@ -266,6 +266,9 @@ class MjSimulator(SimulatorAPI):
                 and sn["tool_linvel"].stop == sn["tool_angvel"].start):
             raise RuntimeError("scene: the tool's pose and twist sensors are not adjacent")
         self._tool_state = slice(sn["tool_pos"].start, sn["tool_angvel"].stop)
+        if sn["finger_pos"].stop != sn["pad_touch"].start:
+            raise RuntimeError("scene: the finger position and pad touch sensors are not adjacent")
+        self._fingers_pads = slice(sn["finger_pos"].start, sn["pad_touch"].stop)
         self._rows_c = None
         if self.engine._c_loop is not None:
             if sn["ft_force"].stop != sn["ft_torque"].start or (FT.start, EPW.start, WIDTH, GFORCE, MOVING) != (
@@ -329,10 +332,9 @@ class MjSimulator(SimulatorAPI):
         eng, grip, world = self.engine, self.gripper, self.world
         self._sync_objects()
         pad_objects, f_tool, f_sup = self._sorted_contacts()
-        sd = eng.data.sensordata
-        pad_force = sd[eng.sensor["pad_touch"]].tolist()
+        w0, w1, p0, p1 = eng._sensordata[self._fingers_pads].tolist()     # finger_pos, pad_touch
+        pad_force = [p0, p1]
         finger_speed = max(abs(v) for v in eng.data.qvel[self._finger_dofs].tolist())
-        w0, w1 = sd[eng.sensor["finger_pos"]].tolist()
         # the tool and object poses matter only to a grasp being made or held
         if grip.held is not None or (pad_objects[0] and pad_objects[1]):
             tool_pose = eng.tool_pose()
@@ -407,9 +409,12 @@ class MjSimulator(SimulatorAPI):
         self._contacts_c(self.engine._data_ptr, *self._contacts_args,
                          self._obj_index[held.name] if held is not None else -1, TOUCH_FORCE ** 2,
                          self._con_f_ptr, self._con_touch_ptr)
-        names = self._obj_names
-        touching = tuple({names[i] for i in range(len(names)) if mask >> i & 1} if mask else set()
-                         for mask in self._con_touch.tolist())
+        m0, m1 = self._con_touch.tolist()
+        if m0 or m1:
+            names = self._obj_names
+            touching = tuple({names[i] for i in range(len(names)) if mask >> i & 1} for mask in (m0, m1))
+        else:
+            touching = (set(), set())
         f = self._con_f
         return touching, f[:3].copy(), f[3:].copy()
 
