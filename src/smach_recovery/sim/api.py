@@ -361,8 +361,8 @@ class SimulatorAPI:
         ``resp_col``: the table column of the dynamic channel's high-passed response."""
         tt, r = at("tactile")
         acc_norm = np.sqrt((r[:, ACC] ** 2).sum(axis=1))
-        tactile = self.tactile.sample(tt, span, r[:, GFORCE] * (r[:, GRIPPING] > 0.5), r[:, CX], r[:, CZ],
-                                      r[:, HX], r[:, HZ], np.round(r[:, GRASP]), acc_norm)
+        tactile = self.tactile.sample(tt, span, r[:, GFORCE] * (r[:, GRIPPING] > 0.5), r[:, CX:HZ + 1],
+                                      np.round(r[:, GRASP]), acc_norm)
         td, r = at("dynamic")
         dynamic = self.dynamic.sample(r[:, resp_col:resp_col + 2])
         tg, r = at("gripper")

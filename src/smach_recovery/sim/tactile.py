@@ -103,33 +103,32 @@ class TactileModel:
             self._textures = {grasp_id: tex}          # only the current grasp is needed
         return tex
 
-    def pressure(self, force, cx, cz, hx, hz, grasp_id):
-        """Contact pressure (m, 2, 28) for a grip ``force`` (m,) on patches (pad coords)."""
+    def pressure(self, force, patch, grasp_id, out=None):
+        """Contact pressure (m, 2, 28) for a grip ``force`` (m,) on patches ``patch`` (m, 4)
+        ``[cx cz hx hz]`` (pad coords); added into ``out`` (m, 2, 28) if given (and returned)."""
         c = self.cfg
         on = force > 1e-6
+        if out is None:
+            out = np.zeros((len(force), 2, N_TAXELS))
         if not on.any():
-            return np.zeros((len(force), 2, N_TAXELS))
+            return out
         every = bool(on.all())                    # the usual case while holding: no masking
-        if every:
-            f, px, pz, qx, qz = force, cx, cz, hx, hz
-        else:
-            f, px, pz, qx, qz = force[on], cx[on], cz[on], hx[on], hz[on]
+        f, pt = (force, patch) if every else (force[on], patch[on])
         # the patch changes far more slowly than the samples come (once per control period at
         # most): its pressure shape once per distinct patch, kept while it stays the same;
         # runs of equal patches (a patch that comes back is a cache hit in _shape)
-        change = (px[1:] != px[:-1]) | (pz[1:] != pz[:-1]) | (qx[1:] != qx[:-1]) | (qz[1:] != qz[:-1])
-        cols = (px.tolist(), pz.tolist(), qx.tolist(), qz.tolist())
-        starts = [0] + (np.flatnonzero(change) + 1).tolist()
-        shapes = [self._shape((cols[0][i], cols[1][i], cols[2][i], cols[3][i]), grasp_id) for i in starts]
+        change = (pt[1:] != pt[:-1]).any(axis=1)
         load = (c.pressure_gain * f)[:, None, None]
-        if len(shapes) == 1:
-            pressure = load * shapes[0][None]
+        if not change.any():
+            pressure = load * self._shape(tuple(pt[0].tolist()), grasp_id)[None]
         else:
+            starts = [0] + (np.flatnonzero(change) + 1).tolist()
+            shapes = [self._shape(tuple(row), grasp_id) for row in pt[starts].tolist()]
             pressure = load * np.stack(shapes)[np.concatenate([[0], np.cumsum(change)])]   # (u, 2, 28)
         if every:
-            return pressure
-        out = np.zeros((len(force), 2, N_TAXELS))
-        out[on] = pressure
+            out += pressure
+        else:
+            out[on] += pressure
         return out
 
     def _shape(self, patch, grasp_id):
@@ -153,9 +152,9 @@ class TactileModel:
         self._shapes[key] = out
         return out
 
-    def sample(self, ts, span, force, cx, cz, hx, hz, grasp_id, accel_norm):
+    def sample(self, ts, span, force, patch, grasp_id, accel_norm):
         """Raw readings (k, 2, 28) at stamps ``ts`` (k,) of an interval ``span`` s long;
-        the other arguments are (k,) per stamp."""
+        ``patch`` (k, 4) ``[cx cz hx hz]``, the other arguments (k,) per stamp."""
         c, rng = self.cfg, self.rng
         k = len(ts)
         if k == 0:
@@ -165,7 +164,7 @@ class TactileModel:
         np.add(self.offsets[None], out, out=out)
         if np.any(force > 1e-6):
             gid = int(grasp_id[np.argmax(force)])
-            out += self.pressure(force, cx, cz, hx, hz, gid)
+            self.pressure(force, patch, gid, out=out)
         self._new_bursts(ts, span, accel_norm)
         keep = []
         for burst in self._bursts:
