@@ -196,18 +196,18 @@ class MjEngine:
         vibration), added to the payload feed-forward.  Returns the sensor rows (n, n_sensor)
         (into ``out`` if given)."""
         rows = np.empty((n, self.n_sensor)) if out is None else out
-        if arm_force is not None:                   # the vibration on top of the payload feed-forward
-            arm_force = np.array(arm_force, dtype=np.float64)
-            arm_force[:, 2] += self.payload
-        if self._c_loop is not None and n:
+        if self._c_loop is not None and n:          # adds the payload, resets the forces itself
             self._loop_c(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
         else:
+            if arm_force is not None:               # the vibration on top of the payload feed-forward
+                arm_force = np.array(arm_force, dtype=np.float64)
+                arm_force[:, 2] += self.payload
             self._loop_py(n, c_from, c_to, k0, K, xfrc, rows, arm_force)
-        for b, _ in xfrc or ():
-            self._xfrc_view[b] = 0.0
-        if arm_force is not None:
-            self._qfrc_arm[:] = 0.0
-            self._qfrc_arm[2] = self.payload
+            for b, _ in xfrc or ():
+                self._xfrc_view[b] = 0.0
+            if arm_force is not None:
+                self._qfrc_arm[:] = 0.0
+                self._qfrc_arm[2] = self.payload
         self.ctrl[:] = self._ctrl_view
         return rows
 
@@ -246,7 +246,11 @@ class MjEngine:
         c_to = np.ascontiguousarray(c_to, dtype=f64)
         if not (rows.flags.c_contiguous and rows.dtype == f64 and rows.shape == (n, self.n_sensor)):
             raise ValueError(f"step: out must be a C-contiguous float64 ({n}, {self.n_sensor}) array")
-        qptr = None if arm_force is None else arm_force.ctypes.data      # a fresh contiguous copy
+        if arm_force is not None:                   # (n, 6) read in place: contiguous float64 rows
+            arm_force = np.ascontiguousarray(arm_force, dtype=f64)
+            if arm_force.shape != (n, len(self.arm_dadr)):
+                raise ValueError(f"step: arm_force must be ({n}, {len(self.arm_dadr)}), got {arm_force.shape}")
+        qptr = None if arm_force is None else arm_force.ctypes.data
         if xfrc:
             ids = np.array([b for b, _ in xfrc], dtype=np.intc)
             wr = np.ascontiguousarray(np.stack([np.asarray(w, dtype=f64)[:n] for _, w in xfrc]))
@@ -255,7 +259,7 @@ class MjEngine:
             xptr = iptr = None
             nb = 0
         self._c_loop(self._model_ptr, self._data_ptr, n, k0, K, c_from.ctypes.data, c_to.ctypes.data,
-                     qptr, self._arm_dof0, len(self.arm_dadr), iptr, nb, xptr, rows.ctypes.data)
+                     qptr, self._arm_dof0, len(self.arm_dadr), self.payload, iptr, nb, xptr, rows.ctypes.data)
 
     # ------------------------------------------------------------------ objects
     def object_pose(self, name):

@@ -34,11 +34,13 @@ C_SOURCE = r"""
 #include <mujoco/mujoco.h>
 
 /* n steps of a control period of K steps, from its step k0.  ctrl ramps from c_from to c_to
-   (nu each); qfrc: NULL or (n, na) generalised forces written at dof a0; xfrc: NULL or
-   (nb, n, 6) wrenches on the bodies xbody[nb]; rows: (n, nsensordata) out. */
+   (nu each); qfrc: NULL or (n, na) generalised forces written at dof a0, the payload
+   feed-forward added to its entry 2 (the carriage's z slide), and afterwards the dofs are left
+   at 0 but for the payload; xfrc: NULL or (nb, n, 6) wrenches on the bodies xbody[nb], zeroed
+   afterwards; rows: (n, nsensordata) out. */
 int smr_step_period(const mjModel* m, mjData* d, int n, int k0, int K,
                     const double* c_from, const double* c_to,
-                    const double* qfrc, int a0, int na,
+                    const double* qfrc, int a0, int na, double payload,
                     const int* xbody, int nb, const double* xfrc,
                     double* rows) {
   const int nu = m->nu, ns = m->nsensordata;
@@ -49,11 +51,19 @@ int smr_step_period(const mjModel* m, mjData* d, int n, int k0, int K,
       const double ramp = f * step;
       d->ctrl[i] = c_from[i] + ramp;
     }
-    if (qfrc) memcpy(d->qfrc_applied + a0, qfrc + (size_t)k * na, sizeof(double) * na);
+    if (qfrc) {
+      memcpy(d->qfrc_applied + a0, qfrc + (size_t)k * na, sizeof(double) * na);
+      d->qfrc_applied[a0 + 2] = qfrc[(size_t)k * na + 2] + payload;
+    }
     for (int b = 0; b < nb; b++)
       memcpy(d->xfrc_applied + 6 * (size_t)xbody[b], xfrc + ((size_t)b * n + k) * 6, sizeof(double) * 6);
     mj_step(m, d);
     memcpy(rows + (size_t)k * ns, d->sensordata, sizeof(double) * ns);
+  }
+  for (int b = 0; b < nb; b++) memset(d->xfrc_applied + 6 * (size_t)xbody[b], 0, sizeof(double) * 6);
+  if (qfrc) {
+    memset(d->qfrc_applied + a0, 0, sizeof(double) * na);
+    d->qfrc_applied[a0 + 2] = payload;
   }
   return 0;
 }
@@ -401,7 +411,7 @@ def load():
         lib = ctypes.CDLL(target)
         fn = lib.smr_step_period
         p, i = ctypes.c_void_p, ctypes.c_int
-        fn.argtypes = [p, p, i, i, i, p, p, p, i, i, p, i, p, p]
+        fn.argtypes = [p, p, i, i, i, p, p, p, i, i, ctypes.c_double, p, i, p, p]
         fn.restype = i
         arm = lib.smr_arm_period
         arm.argtypes = [p, p, i, p, i, ctypes.c_double, ctypes.c_double]
