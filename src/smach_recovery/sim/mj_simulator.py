@@ -496,6 +496,7 @@ class MjSimulator(SimulatorAPI):
         awake = eng.data.body_awake.tolist()
         body = eng.obj_body
         wall_top = w.box_origin[2] + self.cfg.world.box.wall_height
+        box = None                                       # the box and bin frames, read when needed
         for name, obj in w.objects.items():              # World.placed(), in its order
             if obj.status not in _IN_WORLD:
                 continue
@@ -507,14 +508,23 @@ class MjSimulator(SimulatorAPI):
             if not awake[body[name]] and obj.status != FALLING:
                 continue
             pose = obj.pose = eng.object_pose(name)
-            if w.in_box_footprint(pose[:2]) and pose[2] < wall_top + 0.05:
+            if box is None:                            # World.in_box_footprint / in_bin, in floats
+                (r00, r01), (r10, r11) = w.box_R[:2, :2].tolist()
+                ox, oy = w.box_origin[:2].tolist()
+                hx, hy = (w.box_inner / 2 + self.cfg.world.box.wall_thickness).tolist()
+                (bx0, by0), (bx1, by1) = w.bin_min.tolist(), w.bin_max.tolist()
+                box = True
+            x, y, z = pose[:3].tolist()
+            dx, dy = x - ox, y - oy
+            if abs(r00 * dx + r10 * dy) <= hx and abs(r01 * dx + r11 * dy) <= hy and z < wall_top + 0.05:
                 where = IN_BOX
-            elif w.in_bin(pose[:2]):
+            elif bx0 <= x <= bx1 and by0 <= y <= by1:
                 where = IN_BIN
             else:
                 where = ON_TABLE
-            v = eng.object_velocity(name)
-            status = FALLING if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > REST_SPEED ** 2 else where
+            a = eng.obj_dadr[name]
+            v0, v1, v2 = eng.data.qvel[a:a + 3].tolist()
+            status = FALLING if v0 * v0 + v1 * v1 + v2 * v2 > REST_SPEED ** 2 else where
             if status == FALLING:
                 obj.fall_status = where
             if status != obj.status:
