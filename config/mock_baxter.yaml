@@ -114,6 +114,8 @@ dynamic:                          # Dynamic: capacitive mV per finger
 
 world:
   table_z: -0.20                  # table top
+  table_min: [0.15, -1.00]        # the table top's edges (x, y): an object that rolls or slides past
+  table_max: [1.25, 0.75]         # them drops to the floor (out of the world; the co-worker brings it back)
   bin_min: [0.50, -0.12]          # collection bin rectangle (x, y) in front of the robot
   bin_max: [0.85, 0.40]
   box:                            # packaging box, to the robot's right

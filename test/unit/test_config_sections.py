@@ -59,3 +59,10 @@ def test_config_reader_uses_the_same_checkers():
     with pytest.raises(ConfigError, match=r"task: arm\.missing: missing required key"):
         r.float("arm.missing")
     assert r.sub("arm").int("speed", 0) == -1
+
+
+def test_the_bin_must_lie_on_the_table():
+    from smach_recovery.errors import ConfigError
+    from smach_recovery.sim.config import SimConfig
+    with pytest.raises(ConfigError, match="must lie on the table"):
+        SimConfig.from_dict({"world": {"table_max": [0.80, 0.75]}})

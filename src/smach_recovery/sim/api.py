@@ -113,6 +113,7 @@ class SimulatorAPI:
         self.external_forces = []
         self.active_tag = 0
         self.squish_log = []                 # sim times the squish detection paused the arm
+        self.off_table_log = []              # (sim time, name): objects that rolled off the table
         self._squish_time = 0.0
         self._steps = 0
         self._pending = 0.0                  # requested time not yet integrated (< dt)

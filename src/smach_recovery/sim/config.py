@@ -333,6 +333,8 @@ class BoxConfig(_Section):
 class WorldConfig(_Section):
     """Table, collection bin (a rectangle on the table) and packaging box."""
     table_z: float = -0.20
+    table_min: Tuple[float, ...] = (0.15, -1.00)
+    table_max: Tuple[float, ...] = (1.25, 0.75)
     bin_min: Tuple[float, ...] = (0.50, -0.12)
     bin_max: Tuple[float, ...] = (0.85, 0.40)
     box: BoxConfig = field(default_factory=BoxConfig)
@@ -340,6 +342,8 @@ class WorldConfig(_Section):
 
     _CHECKS = {
         "table_z": lambda v, k: _number(v, k, -2.0, 2.0),
+        "table_min": lambda v, k: _vector(v, k, 2),
+        "table_max": lambda v, k: _vector(v, k, 2),
         "bin_min": lambda v, k: _vector(v, k, 2),
         "bin_max": lambda v, k: _vector(v, k, 2),
         "box": lambda v, k: BoxConfig.from_dict(v, k),
@@ -351,6 +355,9 @@ class WorldConfig(_Section):
             if self.bin_min[i] >= self.bin_max[i]:
                 raise ConfigError(f"{path}.bin_min[{i}] must be < bin_max[{i}], got "
                                   f"{self.bin_min[i]} >= {self.bin_max[i]}")
+            if not self.table_min[i] <= self.bin_min[i] < self.bin_max[i] <= self.table_max[i]:
+                raise ConfigError(f"{path}: the bin [{self.bin_min[i]}, {self.bin_max[i]}] (axis {i}) must lie "
+                                  f"on the table [{self.table_min[i]}, {self.table_max[i]}] (table_min / table_max)")
 
 
 @dataclass(frozen=True)

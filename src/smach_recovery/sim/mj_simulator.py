@@ -497,6 +497,7 @@ class MjSimulator(SimulatorAPI):
         body = eng.obj_body
         wall_top = w.box_origin[2] + self.cfg.world.box.wall_height
         box = None                                       # the box and bin frames, read when needed
+        off_table = []
         for name, obj in w.objects.items():              # World.placed(), in its order
             if obj.status not in _IN_WORLD:
                 continue
@@ -513,8 +514,12 @@ class MjSimulator(SimulatorAPI):
                 ox, oy = w.box_origin[:2].tolist()
                 hx, hy = (w.box_inner / 2 + self.cfg.world.box.wall_thickness).tolist()
                 (bx0, by0), (bx1, by1) = w.bin_min.tolist(), w.bin_max.tolist()
+                (tx0, ty0), (tx1, ty1) = self.cfg.world.table_min, self.cfg.world.table_max
                 box = True
             x, y, z = pose[:3].tolist()
+            if not (tx0 <= x <= tx1 and ty0 <= y <= ty1):   # past the table's edge: it drops off
+                off_table.append(name)
+                continue
             dx, dy = x - ox, y - oy
             if abs(r00 * dx + r10 * dy) <= hx and abs(r01 * dx + r11 * dy) <= hy and z < wall_top + 0.05:
                 where = IN_BOX
@@ -529,6 +534,20 @@ class MjSimulator(SimulatorAPI):
                 obj.fall_status = where
             if status != obj.status:
                 w.set_status(name, status, teleport=False)
+        for name in off_table:
+            self._off_the_table(name)
+
+    def _off_the_table(self, name):
+        """``name`` rolled or slid past the table's edge (``world.table_min`` / ``table_max``; the
+        physics' table is an unbounded plane, on which a bottle on its side rolls on for good):
+        it falls to the floor, out of the world -- parked, logged in :attr:`off_table_log` -- and
+        the co-worker picks it up and puts it back in the bin later (as ``remove_object(name,
+        requeue=True)``)."""
+        self.off_table_log.append((self.time, name))
+        self.world.set_status(name, REMOVED)              # parked
+        self.world.objects[name].pose = None
+        self.world.set_status(name, PENDING)
+        self.coworker.requeue(name, self.time)
 
     # ------------------------------------------------------------------ nominal vibration
     #: physics steps of vibration drawn and filtered at once (the same numbers as step by step)

@@ -165,3 +165,40 @@ def test_an_object_dropped_onto_the_box_wall_lands_beside_it_clear_of_the_wall()
     box_geoms = sim.engine.box_geoms
     mine = set(sim.engine.obj_geoms["cracker_box"])
     assert not any((a in box_geoms and b in mine) or (b in box_geoms and a in mine) for a, b in zip(g1, g2))
+
+
+def test_an_object_rolling_past_the_tables_edge_drops_off_and_comes_back_later():
+    """The physics' table is an unbounded plane; the world's table ends at ``world.table_min`` /
+    ``table_max``: a bottle rolling towards the far edge leaves the world there (it would roll
+    on for good on the plane) and goes back into the co-worker's queue."""
+    sim = Simulator(quiet_config(seed=2))
+    spec = sim.object_info("water_bottle")
+    r = float(spec.size[0]) / 2
+    edge = sim.cfg.world.table_max[0]
+    lying = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])     # axis along base y
+    sim.place_object("water_bottle", np.concatenate([[edge - 0.15, 0.1, sim.cfg.world.table_z + r], lying]))
+    eng = sim.engine
+    a = eng.obj_dadr["water_bottle"]
+    eng.data.qvel[a:a + 6] = [0.6, 0.0, 0.0, 0.0, 0.6 / r, 0.0]             # rolling in +x
+    seen_on_table = False
+    for _ in range(30):
+        sim.advance(0.05)
+        pose = sim.world.objects["water_bottle"].pose
+        if pose is not None:
+            seen_on_table = True
+            assert pose[0] <= edge + 1e-9                 # never beyond the edge while in the world
+    assert seen_on_table
+    assert [n for _, n in sim.off_table_log] == ["water_bottle"]
+    assert sim.world.objects["water_bottle"].status == "pending"             # the co-worker's again
+    assert sim.world.objects["water_bottle"].pose is None
+    assert "water_bottle" in sim.coworker.order
+
+
+def test_a_bottle_at_rest_near_the_edge_stays():
+    sim = Simulator(quiet_config(seed=2))
+    spec = sim.object_info("water_bottle")
+    edge = sim.cfg.world.table_max[0]
+    sim.place_object("water_bottle", np.array([edge - 0.05, 0.1, sim.cfg.world.table_z + spec.size[2] / 2,
+                                               1.0, 0.0, 0.0, 0.0]))
+    sim.advance(1.0)
+    assert sim.off_table_log == [] and sim.world.objects["water_bottle"].status == "table"
