@@ -11,11 +11,19 @@ source and MuJoCo version, into a per-user cache (``$XDG_CACHE_HOME/smach_recove
 first uses never see a partial file), and calls it through ``ctypes`` on the pointers of the
 Python objects (``MjModel._address``).
 
-The arithmetic is the Python loop's, operation for operation (``c_from + (j / K) (c_to -
-c_from)``, compiled with ``-ffp-contract=off`` so no multiply-add is fused): the sensor rows are
-bit-identical (``test/unit/sim/test_mj_loop.py``).  Without a compiler, headers or a writable
-cache the engine keeps the Python loop (``SMACH_RECOVERY_NO_C=1`` forces it); :func:`load`
-returns None and :func:`status` says why.
+The same library holds the simulator's other hot paths, each the numbers of a Python / numpy /
+scipy version that stays as the fallback: the control period's arm law (:func:`arm_law`: the
+trajectory sample, the set-point filter and the impedance set-points), its contact sort
+(:func:`contact_sorter`), the record rows of an ``advance`` call (:func:`record_rows`), the
+read-outs' row interpolation (:func:`interpolator`) and their first-order low-passes
+(:func:`first_order_filter`).
+
+The arithmetic is the Python code's, operation for operation (``c_from + (j / K) (c_to -
+c_from)``, compiled with ``-ffp-contract=off`` so no multiply-add is fused, and without merging
+``sin`` / ``cos`` into ``sincos``): the sensor rows and streams are bit-identical
+(``test/unit/sim/test_mj_loop.py``).  Without a compiler, headers or a writable cache the
+simulator keeps the Python paths (``SMACH_RECOVERY_NO_C=1`` forces them); :func:`load` returns
+None and :func:`status` says why.
 """
 
 import ctypes
