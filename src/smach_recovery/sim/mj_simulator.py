@@ -366,7 +366,7 @@ class MjSimulator(SimulatorAPI):
         """The arm's actuator set-points (6,) for the end of the period due at ``t``: the
         set-point filter one period on (:meth:`CartesianArm.step_setpoint`), then Baxter's
         impedance set-points (:meth:`MjEngine.arm_ctrl`) -- in C when the compiled loop is in
-        use (:func:`.mj_loop.arm_law`: the same numbers, a tenth of the time)."""
+        use (:func:`.mj_loop.arm_law`: the same numbers, ~9 µs a period instead of ~24)."""
         arm, eng = self.arm, self.engine
         prev = self._c_to[self._arm_ctrl_idx]
         if self._arm_c is None:
