@@ -97,8 +97,8 @@ class SimulatorAPI:
     def _init_readouts(self, config):
         """The sensor read-out models, stream clocks and the bookkeeping both worlds keep."""
         # the compiled read-out helpers (mj_loop: the same numbers as numpy / scipy), or None
-        c_filter = mj_loop.first_order_filter()
-        self._interp_c = mj_loop.interpolator()
+        c_filter = mj_loop.function("smr_lfilter1")
+        self._interp_c = mj_loop.function("smr_interp")
         self.ft = FTSensor(config.wrench_noise, config.gripper, self.rngs["wrench"])
         self.endpoint_model = EndpointWrenchModel(config.endpoint_noise, self.rngs["endpoint"], c_filter=c_filter)
         self.tactile = TactileModel(config.tactile, config.gripper, self.rngs["tactile"])
@@ -198,13 +198,14 @@ class SimulatorAPI:
         """Ground truth: the :class:`AnomalyRecord` of every anomaly so far (onset order)."""
         return sorted(self.anomalies.log, key=lambda r: r.onset)
 
-    def remove_object(self, name, requeue=False):
+    def remove_object(self, name, requeue=False, by_hand=True):
         """Take object ``name`` out of the world (e.g. the co-worker grabs it back).
 
         ``requeue``: the co-worker puts it back into the bin later (last in its queue, after its
-        usual delay); otherwise it is gone for good."""
+        usual delay); otherwise it is gone for good.  ``by_hand``: the co-worker's hand is seen
+        taking it (the hand camera); False for an object that left by itself (off the table)."""
         obj = self._object(name)
-        if obj.pose is not None:
+        if obj.pose is not None and by_hand:
             self._hand_over(name)
         if self.gripper.held is not None and self.gripper.held.name == name:
             self.gripper.drop_held()

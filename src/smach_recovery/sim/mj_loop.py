@@ -12,11 +12,11 @@ first uses never see a partial file), and calls it through ``ctypes`` on the poi
 Python objects (``MjModel._address``).
 
 The same library holds the simulator's other hot paths, each the numbers of a Python / numpy /
-scipy version that stays as the fallback: the control period's arm law (:func:`arm_law`: the
+scipy version that stays as the fallback: the control period's arm law (``smr_arm_period``: the
 trajectory sample, the set-point filter and the impedance set-points), its contact sort
-(:func:`contact_sorter`), the record rows of an ``advance`` call (:func:`record_rows`), the
-read-outs' row interpolation (:func:`interpolator`) and their first-order low-passes
-(:func:`first_order_filter`).
+(``smr_contacts``), the record rows of an ``advance`` call (``smr_rows``), the read-outs' row
+interpolation (``smr_interp``) and their first-order low-passes (``smr_lfilter1``, through
+:func:`lfilter_order1`); :func:`function` returns each by name.
 
 The arithmetic is the Python code's, operation for operation (``c_from + (j / K) (c_to -
 c_from)``, compiled with ``-ffp-contract=off`` so no multiply-add is fused, and without merging
@@ -33,8 +33,10 @@ import shutil
 import subprocess
 import tempfile
 
-__all__ = ["C_SOURCE", "load", "arm_law", "contact_sorter", "record_rows", "interpolator", "first_order_filter",
-           "status"]
+import numpy as np
+from scipy.signal import lfilter
+
+__all__ = ["C_SOURCE", "load", "function", "lfilter_order1", "status"]
 
 C_SOURCE = r"""
 #include <math.h>
@@ -359,6 +361,17 @@ int smr_arm_period(double* io, const double* prm, int has_last, const double* tr
 
 _STATE = {"fn": None, "tried": False, "why": "not loaded yet"}
 
+_P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+#: the compiled functions and their argument types
+_SIGNATURES = {
+    "smr_step_period": [_P, _P, _I, _I, _I, _P, _P, _P, _I, _I, _D, _P, _I, _P, _P],
+    "smr_arm_period": [_P, _P, _I, _P, _I, _D, _D],
+    "smr_contacts": [_P, _P, _P, _I, _I, _I, _D, _P, _P],
+    "smr_rows": [_P, _I, _I, _P, _P, _I, _P, _D, _D, _D, _P, _I],
+    "smr_interp": [_P, _I, _I, _P, _I, _D, _D, _P],
+    "smr_lfilter1": [_P, _I, _I, _D, _D, _D, _P, _P],
+}
+
 
 def status():
     """Why the C loop is or is not in use (a sentence)."""
@@ -417,65 +430,39 @@ def load():
         if not os.path.isfile(target):
             _build(target, mujoco_dir, sorted(libs)[0])
         lib = ctypes.CDLL(target)
-        fn = lib.smr_step_period
-        p, i = ctypes.c_void_p, ctypes.c_int
-        fn.argtypes = [p, p, i, i, i, p, p, p, i, i, ctypes.c_double, p, i, p, p]
-        fn.restype = i
-        arm = lib.smr_arm_period
-        arm.argtypes = [p, p, i, p, i, ctypes.c_double, ctypes.c_double]
-        arm.restype = i
-        rows = lib.smr_rows
-        rows.argtypes = [p, i, i, p, p, i, p, ctypes.c_double, ctypes.c_double, ctypes.c_double, p, i]
-        rows.restype = i
-        interp = lib.smr_interp
-        interp.argtypes = [p, i, i, p, i, ctypes.c_double, ctypes.c_double, p]
-        interp.restype = i
-        filt = lib.smr_lfilter1
-        filt.argtypes = [p, i, i, ctypes.c_double, ctypes.c_double, ctypes.c_double, p, p]
-        filt.restype = i
-        con = lib.smr_contacts
-        con.argtypes = [p, p, p, i, i, i, ctypes.c_double, p, p]
-        con.restype = i
+        fns = {}
+        for name, args in _SIGNATURES.items():
+            fn = fns[name] = getattr(lib, name)
+            fn.argtypes = args
+            fn.restype = ctypes.c_int
     except (OSError, subprocess.SubprocessError, AttributeError) as e:
         _STATE["why"] = f"Python step loop ({e})"
         return None
-    _STATE.update(fn=fn, arm=arm, contacts=con, rows=rows, interp=interp, lfilter1=filt)
+    _STATE["fns"] = fns
+    _STATE["fn"] = fns["smr_step_period"]
     _STATE["why"] = f"C step loop ({target})"
-    return fn
+    return _STATE["fn"]
 
 
-def arm_law():
-    """The compiled control law of one period (``smr_arm_period``: the arm's set-point filter
-    and impedance set-points, the numbers of :meth:`CartesianArm.step_setpoint` and
-    :meth:`MjEngine.arm_ctrl`), or None when the C loop is not in use."""
+def function(name):
+    """The compiled function ``name`` of :data:`C_SOURCE` (one of :data:`_SIGNATURES`: the step
+    loop ``smr_step_period``, the control law ``smr_arm_period``, the contact sort
+    ``smr_contacts``, the record rows ``smr_rows``, the read-outs' ``smr_interp`` and
+    ``smr_lfilter1``), or None when the C loop is not in use."""
+    if name not in _SIGNATURES:
+        raise KeyError(f"mj_loop has no function {name!r}; known: {sorted(_SIGNATURES)}")
     load()
-    return _STATE.get("arm")
+    return _STATE.get("fns", {}).get(name)
 
 
-def contact_sorter():
-    """The compiled contact sort of one period (``smr_contacts``: the numbers of
-    :meth:`MjEngine.contacts` and :meth:`MjSimulator._classify_contacts` for elliptic cones), or
-    None when the C loop is not in use."""
-    load()
-    return _STATE.get("contacts")
-
-
-def record_rows():
-    """The compiled record-row builder of an ``advance`` call (``smr_rows``: the numbers of
-    :meth:`MjSimulator._rows` and the acceleration columns), or None when the C loop is not in use."""
-    load()
-    return _STATE.get("rows")
-
-
-def interpolator():
-    """The compiled row interpolation of the read-outs (``smr_interp``: the numbers of
-    :func:`.streams.interp_index` + :func:`.streams.interp_rows`), or None."""
-    load()
-    return _STATE.get("interp")
-
-
-def first_order_filter():
-    """The compiled first-order filter (``smr_lfilter1``: the numbers of ``scipy.signal.lfilter``
-    with two coefficients each, along axis 0), or None."""
-    load()
-    return _STATE.get("lfilter1")
+def lfilter_order1(fn, b, a, x, zi):
+    """``scipy.signal.lfilter(b, a, x, axis=0, zi=zi)[0]`` for a first-order filter (``a = [1,
+    a1]``, ``b = [b0]`` or ``[b0, b1]``) on the columns of a float64 ``x`` (n, c), through the
+    compiled ``smr_lfilter1`` ``fn`` when given (the same numbers) or scipy."""
+    if fn is None or not x.flags.c_contiguous or x.dtype != np.float64:
+        return lfilter(b, a, x, axis=0, zi=zi)[0]
+    z = np.array(zi, dtype=np.float64).reshape(-1)          # a copy: the filter carries it on
+    out = np.empty_like(x)
+    fn(x.ctypes.data, x.shape[0], x.shape[1], float(b[0]), float(b[1]) if len(b) > 1 else 0.0, float(a[1]),
+       z.ctypes.data, out.ctypes.data)
+    return out

@@ -34,7 +34,7 @@ from .gripper import KINETIC_RATIO, GripperState, HeldObject, tool_extents
 from . import mj_loop
 from .mj_engine import MjEngine
 from .streams import SensorBatch, quats_to_matrices
-from .world import FALLING, HELD, IN_BIN, IN_BOX, IN_WORLD, ON_TABLE, PENDING, REMOVED, World
+from .world import FALLING, HELD, IN_WORLD, PENDING, REMOVED, World
 
 __all__ = ["MjSimulator", "RNG_STREAMS"]
 
@@ -43,11 +43,12 @@ __all__ = ["MjSimulator", "RNG_STREAMS"]
 FT, EPW = slice(16, 22), slice(22, 28)          # FT sensor true wrench (sensor frame); endpoint wrench (base)
 
 _ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
 _ZERO6 = [0.0] * 6
 _IN_WORLD = frozenset(IN_WORLD)
-_ZERO3.setflags(write=False)
 #: N: a pad touches an object when its normal force passes this
 TOUCH_FORCE = 0.3
+_TOUCH2 = TOUCH_FORCE ** 2
 #: m/s: an object moving faster than this is not at rest (falling, sliding, pushed)
 REST_SPEED = 0.03
 
@@ -246,7 +247,7 @@ class MjSimulator(SimulatorAPI):
         self.anomalies = AnomalyInjector(self, config.anomalies, self.rngs["anomalies"])
         self._c_from = self.engine.ctrl.copy()
         self._c_to = self.engine.ctrl.copy()
-        self._arm_c = mj_loop.arm_law() if self.engine._c_loop is not None else None
+        self._arm_c = mj_loop.function("smr_arm_period") if self.engine._c_loop is not None else None
         self._contacts_c = self._contact_sorter()
         # index arrays as slices where they are runs (a slice indexes a few times faster)
         self._arm_ctrl_idx, self._finger_ctrl_idx, self._finger_dofs = (
@@ -274,7 +275,7 @@ class MjSimulator(SimulatorAPI):
             if sn["ft_force"].stop != sn["ft_torque"].start or (FT.start, EPW.start, WIDTH, GFORCE, MOVING) != (
                     16, 22, 28, 29, 30):
                 raise RuntimeError("the record layout is not the one smr_rows (mj_loop) writes")
-            self._rows_c = mj_loop.record_rows()
+            self._rows_c = mj_loop.function("smr_rows")
             self._rows_layout = np.array([sn["tool_pos"].start, sn["ft_force"].start, sn["finger_pos"].start,
                                           sn["pad_touch"].start, sn["arm_force"].start], dtype=np.intc)
             self._rows_layout_ptr = self._rows_layout.ctypes.data
@@ -366,7 +367,7 @@ class MjSimulator(SimulatorAPI):
         """The arm's actuator set-points (6,) for the end of the period due at ``t``: the
         set-point filter one period on (:meth:`CartesianArm.step_setpoint`), then Baxter's
         impedance set-points (:meth:`MjEngine.arm_ctrl`) -- in C when the compiled loop is in
-        use (:func:`.mj_loop.arm_law`: the same numbers, ~9 µs a period instead of ~24)."""
+        use (``smr_arm_period`` of :mod:`.mj_loop`: the same numbers, ~9 µs a period instead of ~24)."""
         arm, eng = self.arm, self.engine
         prev = self._c_to[self._arm_ctrl_idx]
         if self._arm_c is None:
@@ -401,13 +402,13 @@ class MjSimulator(SimulatorAPI):
 
     def _sorted_contacts(self):
         """This period's contacts as :meth:`_classify_contacts` sorts them -- in C when the
-        compiled loop is in use and the cones are elliptic (:func:`.mj_loop.contact_sorter`: the
+        compiled loop is in use and the cones are elliptic (``smr_contacts`` of :mod:`.mj_loop`: the
         same numbers)."""
         if self._contacts_c is None:
             return self._classify_contacts(self.engine.contacts())
         held = self.gripper.held
         self._contacts_c(self.engine._data_ptr, *self._contacts_args,
-                         self._obj_index[held.name] if held is not None else -1, TOUCH_FORCE ** 2,
+                         self._obj_index[held.name] if held is not None else -1, _TOUCH2,
                          self._con_f_ptr, self._con_touch_ptr)
         m0, m1 = self._con_touch.tolist()
         if m0 or m1:
@@ -421,7 +422,7 @@ class MjSimulator(SimulatorAPI):
     def _contact_sorter(self):
         """The compiled contact sort and its constant arguments (None: sort in Python)."""
         eng = self.engine
-        fn = mj_loop.contact_sorter() if eng._c_loop is not None and eng._elliptic else None
+        fn = mj_loop.function("smr_contacts") if eng._c_loop is not None and eng._elliptic else None
         if fn is None:
             return None
         self._obj_names = list(eng.obj_geoms)
@@ -495,8 +496,6 @@ class MjSimulator(SimulatorAPI):
         held_name = held.name if held is not None else None
         awake = eng.data.body_awake.tolist()
         body = eng.obj_body
-        wall_top = w.box_origin[2] + self.cfg.world.box.wall_height
-        box = None                                       # the box and bin frames, read when needed
         off_table = []
         for name, obj in w.objects.items():              # World.placed(), in its order
             if obj.status not in _IN_WORLD:
@@ -509,26 +508,11 @@ class MjSimulator(SimulatorAPI):
             if not awake[body[name]] and obj.status != FALLING:
                 continue
             pose = obj.pose = eng.object_pose(name)
-            if box is None:                            # World.in_box_footprint / in_bin, in floats
-                (r00, r01), (r10, r11) = w.box_R[:2, :2].tolist()
-                ox, oy = w.box_origin[:2].tolist()
-                hx, hy = (w.box_inner / 2 + self.cfg.world.box.wall_thickness).tolist()
-                (bx0, by0), (bx1, by1) = w.bin_min.tolist(), w.bin_max.tolist()
-                (tx0, ty0), (tx1, ty1) = self.cfg.world.table_min, self.cfg.world.table_max
-                box = True
-            x, y, z = pose[:3].tolist()
-            if not (tx0 <= x <= tx1 and ty0 <= y <= ty1):   # past the table's edge: it drops off
+            where = w.resting_place(pose[:3].tolist())
+            if where is None:                            # past the table's edge: it drops off
                 off_table.append(name)
                 continue
-            dx, dy = x - ox, y - oy
-            if abs(r00 * dx + r10 * dy) <= hx and abs(r01 * dx + r11 * dy) <= hy and z < wall_top + 0.05:
-                where = IN_BOX
-            elif bx0 <= x <= bx1 and by0 <= y <= by1:
-                where = IN_BIN
-            else:
-                where = ON_TABLE
-            a = eng.obj_dadr[name]
-            v0, v1, v2 = eng.data.qvel[a:a + 3].tolist()
+            v0, v1, v2 = eng.object_velocity(name)[:3].tolist()
             status = FALLING if v0 * v0 + v1 * v1 + v2 * v2 > REST_SPEED ** 2 else where
             if status == FALLING:
                 obj.fall_status = where
@@ -541,13 +525,9 @@ class MjSimulator(SimulatorAPI):
         """``name`` rolled or slid past the table's edge (``world.table_min`` / ``table_max``; the
         physics' table is an unbounded plane, on which a bottle on its side rolls on for good):
         it falls to the floor, out of the world -- parked, logged in :attr:`off_table_log` -- and
-        the co-worker picks it up and puts it back in the bin later (as ``remove_object(name,
-        requeue=True)``)."""
+        the co-worker picks it up and puts it back in the bin later."""
         self.off_table_log.append((self.time, name))
-        self.world.set_status(name, REMOVED)              # parked
-        self.world.objects[name].pose = None
-        self.world.set_status(name, PENDING)
-        self.coworker.requeue(name, self.time)
+        self.remove_object(name, requeue=True, by_hand=False)
 
     # ------------------------------------------------------------------ nominal vibration
     #: physics steps of vibration drawn and filtered at once (the same numbers as step by step)

@@ -30,7 +30,8 @@ Dynamic channel (``/TactileSensor4/Dynamic``)
 """
 
 import numpy as np
-from scipy.signal import lfilter
+
+from .mj_loop import lfilter_order1
 
 __all__ = ["TactileModel", "DynamicModel", "N_TAXELS", "contact_coverage"]
 
@@ -212,14 +213,14 @@ class DynamicModel:
         Physics step of the input records (s).
     rng : numpy.random.Generator
     c_filter : callable or None
-        :func:`.mj_loop.first_order_filter` (the low-pass in C, the same numbers) or None
+        ``mj_loop.function("smr_lfilter1")`` (the low-pass in C, the same numbers) or None
         (``scipy.signal.lfilter``).
     """
 
     def __init__(self, cfg, dt, rng, c_filter=None):
         self.cfg = cfg
         self.rng = rng
-        self._c_filter = c_filter            # mj_loop.first_order_filter() or None (scipy)
+        self._c_filter = c_filter            # smr_lfilter1 (mj_loop) or None (scipy)
         self.alpha = cfg.highpass_time_constant / (cfg.highpass_time_constant + dt)
         self.offset = np.asarray(cfg.offset_mv, dtype=float) + rng.normal(0.0, cfg.offset_std, 2)
         self._x = None
@@ -239,11 +240,7 @@ class DynamicModel:
         # y[i] = a (y[i-1] + x[i] - x[i-1]) as a linear filter (in C), from the carried state,
         # both fingers in one call (column by column, as two calls would)
         zi = np.array([[a * self._y[0] - a * self._x[0], a * self._y[1] - a * self._x[1]]])
-        if self._c_filter is not None:                # the same numbers, compiled (mj_loop)
-            out = np.empty((n, 2))
-            self._c_filter(x.ctypes.data, n, 2, a, -a, -a, zi.ctypes.data, out.ctypes.data)
-        else:
-            out, _ = lfilter([a, -a], [1.0, -a], x, axis=0, zi=zi)
+        out = lfilter_order1(self._c_filter, [a, -a], [1.0, -a], x, zi)
         self._x = [float(x[-1, 0]), float(x[-1, 1])]
         self._y = [float(out[-1, 0]), float(out[-1, 1])]
         return out

@@ -101,12 +101,33 @@ class World:
 
     def in_box_footprint(self, xy, outer=True):
         """True if base-frame point ``xy`` is inside the box (outer walls or inner floor)."""
-        d = self.box_R[:2, :2].T @ (np.asarray(xy[:2]) - self.box_origin[:2])
-        half = self.box_inner / 2 + (self.cfg.box.wall_thickness if outer else 0.0)
-        return bool(np.all(np.abs(d) <= half))
+        (r00, r01), (r10, r11) = self.box_R[:2, :2].tolist()
+        dx, dy = float(xy[0]) - float(self.box_origin[0]), float(xy[1]) - float(self.box_origin[1])
+        hx, hy = (self.box_inner / 2 + (self.cfg.box.wall_thickness if outer else 0.0)).tolist()
+        return abs(r00 * dx + r10 * dy) <= hx and abs(r01 * dx + r11 * dy) <= hy     # R^T d, box frame
 
     def in_bin(self, xy):
-        return bool(np.all(xy[:2] >= self.bin_min) and np.all(xy[:2] <= self.bin_max))
+        x, y = float(xy[0]), float(xy[1])
+        return bool(self.bin_min[0] <= x <= self.bin_max[0] and self.bin_min[1] <= y <= self.bin_max[1])
+
+    def on_table(self, xy):
+        """True if base-frame point ``xy`` is over the table top (``table_min`` / ``table_max``)."""
+        (x0, y0), (x1, y1) = self.cfg.table_min, self.cfg.table_max
+        return x0 <= float(xy[0]) <= x1 and y0 <= float(xy[1]) <= y1
+
+    #: m: an object in the box footprint counts as in the box while its centre is below the
+    #: wall top plus this (higher up it is passing over the box)
+    BOX_TOP_MARGIN = 0.05
+
+    def resting_place(self, position):
+        """Where an object centred at ``position`` (x, y, z) would rest: ``IN_BOX``, ``IN_BIN``,
+        ``ON_TABLE``, or None when it is beyond the table's edge."""
+        if not self.on_table(position):
+            return None
+        if (self.in_box_footprint(position)
+                and position[2] < self.box_origin[2] + self.box_wall_height + self.BOX_TOP_MARGIN):
+            return IN_BOX
+        return IN_BIN if self.in_bin(position) else ON_TABLE
 
     # ------------------------------------------------------------------ objects
     def placed(self, statuses=None):

@@ -22,7 +22,8 @@ Endpoint wrench (``/robot/limb/right/endpoint_state``)
 """
 
 import numpy as np
-from scipy.signal import lfilter
+
+from .mj_loop import lfilter_order1
 
 __all__ = ["FTSensor", "EndpointWrenchModel", "GRAVITY_VEC"]
 
@@ -136,14 +137,14 @@ class EndpointWrenchModel:
     noise : EndpointNoiseConfig
     rng : numpy.random.Generator
     c_filter : callable or None
-        :func:`.mj_loop.first_order_filter` (the low-pass in C, the same numbers) or None
+        ``mj_loop.function("smr_lfilter1")`` (the low-pass in C, the same numbers) or None
         (``scipy.signal.lfilter``).
     """
 
     def __init__(self, noise, rng, c_filter=None):
         self.noise = noise
         self.rng = rng
-        self._c_filter = c_filter            # mj_loop.first_order_filter() or None (scipy)
+        self._c_filter = c_filter            # smr_lfilter1 (mj_loop) or None (scipy)
         self.bias = np.concatenate([rng.normal(0.0, noise.bias_force_std, 3),
                                     rng.normal(0.0, noise.bias_torque_std, 3)])
         self.state = None
@@ -169,13 +170,7 @@ class EndpointWrenchModel:
             alpha = 1.0 - np.exp(-_gaps(ts, self._last_t) / tau)
             if float(alpha.max() - alpha.min()) < 1e-12:            # evenly spaced stamps: one C filter
                 a = float(alpha[0])
-                zi = ((1.0 - a) * y0)[None]
-                if self._c_filter is not None and x.flags.c_contiguous:     # the same numbers, compiled
-                    out = np.empty_like(x)
-                    zi = np.ascontiguousarray(zi)
-                    self._c_filter(x.ctypes.data, n, 6, a, 0.0, a - 1.0, zi.ctypes.data, out.ctypes.data)
-                else:
-                    out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=zi)
+                out = lfilter_order1(self._c_filter, [a], [1.0, a - 1.0], x, ((1.0 - a) * y0)[None])
             else:
                 out = np.empty_like(x)
                 y = y0

@@ -172,7 +172,7 @@ def test_the_compiled_arm_law_matches_python_on_random_states():
 # ---------------------------------------------------------------- the compiled read-out helpers
 def test_the_compiled_interpolation_gives_numpys_numbers():
     from smach_recovery.sim.streams import interp_index, interp_rows
-    interp = mj_loop.interpolator()
+    interp = mj_loop.function("smr_interp")
     if interp is None:
         pytest.fail(f"the compiled read-out helpers should be in use on this machine: {mj_loop.status()}")
     rng = np.random.default_rng(3)
@@ -191,7 +191,7 @@ def test_the_compiled_interpolation_gives_numpys_numbers():
 
 def test_the_compiled_first_order_filter_gives_scipys_numbers():
     from scipy.signal import lfilter
-    filt = mj_loop.first_order_filter()
+    filt = mj_loop.function("smr_lfilter1")
     if filt is None:
         pytest.fail(f"the compiled read-out helpers should be in use on this machine: {mj_loop.status()}")
     rng = np.random.default_rng(4)
