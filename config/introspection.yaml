@@ -39,8 +39,10 @@ model:                        # the sHDP-HMMs (hmm/params.py lists every key and
   # The forward-gradient detector needs the full Gaussian penalty of an unexpected reading (the
   # paper's anomalies drive grad L to -100s..-1000s): the robust scoring's outlier contamination
   # caps every step at ~log(1/eps) and hides them.  Nominal (detector) models therefore keep the
-  # dead-sensor handling but no contamination; class models keep the default contamination,
-  # which protects a window's score from one bad reading.
+  # dead-sensor handling but no contamination (since 2026-12-25 the estimator's default too,
+  # measured on the real recordings: docs/realdata.md, "The outlier floor"); the class models
+  # here keep a contamination of 1e-4 (class_overrides below), which protects a window's score
+  # from one bad reading -- the setting every figure of this bundle was measured with.
   detector_overrides: {outlier_rate: 0.0}
   # Class models are sticky HDP-HMMs with Gaussian (not VAR(1)) emissions.  Measured on the
   # evaluation's windows (docs/introspection.md, "Class models"): VAR(1) class models fitted on
@@ -62,7 +64,7 @@ model:                        # the sHDP-HMMs (hmm/params.py lists every key and
   # accuracy is 96.3 % with K = 20, 95.2 % with K = 10 and 94.1 % with a finite K = 5 HMM (plain
   # arg-max 94.3 / 94.5 / 87.1 %): within the noise of 135 windows, but the same direction on
   # both seeds.  Twice the training time of K = 10.
-  class_overrides: {obs: gauss, n_states: 20}
+  class_overrides: {obs: gauss, n_states: 20, outlier_rate: 1.0e-4}
   folds: 3                    # Algorithm 1's k (node models) and the class calibration's cross-fitting folds
   restarts: 1                 # fits per split
   class_fit_splits: 1         # 1: each class on all its windows (the calibration's fold fits do the same, and

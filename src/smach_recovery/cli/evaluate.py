@@ -88,6 +88,9 @@ def add_parser(sub):
                    help="the prior's scatter (default: ar1 firstdiff, gauss covdata; docs/realdata.md)")
     e.add_argument("--var-floor", type=float, default=None, metavar="V",
                    help="the scoring variance floor in standardised units (default: the model's, 1e-6; docs/realdata.md)")
+    e.add_argument("--outlier-rate", type=float, default=None, metavar="EPS",
+                   help="the scoring's outlier contamination (default: the model's, 0 = none; the default until "
+                        "2026-12-25 was 1e-4; docs/realdata.md, \"The outlier floor\")")
     e.add_argument("--score-lead", type=float, default=None, metavar="S",
                    help="ac: score a window from S s before its alarm on, given the rows before (default 0.5: "
                         "docs/realdata.md)")
@@ -356,6 +359,11 @@ def _run_real(args):
                 print(f"error: --var-floor must be a number > 0, got {args.var_floor}", file=sys.stderr)
                 return 2
             params["var_floor"] = args.var_floor
+        if args.outlier_rate is not None:
+            if not (np.isfinite(args.outlier_rate) and 0 <= args.outlier_rate < 1):
+                print(f"error: --outlier-rate must be a number in [0, 1), got {args.outlier_rate}", file=sys.stderr)
+                return 2
+            params["outlier_rate"] = args.outlier_rate
 
     t0 = time.monotonic()
     runs = []
@@ -383,7 +391,8 @@ def _run_real(args):
         p = out["pooled"]
         if args.protocol == "ad":
             print(f"seeds {seeds}: AD accuracy / precision / recall mean {p['mean']['accuracy']} / "
-                  f"{p['mean']['precision']} / {p['mean']['recall']}")
+                  f"{p['mean']['precision']} / {p['mean']['recall']}; bound {p['bound_mean']['accuracy']} / "
+                  f"{p['bound_mean']['precision']} / {p['bound_mean']['recall']}")
         else:
             print(f"seeds {seeds}: AC accuracy " + " / ".join(f"{100 * a:.1f}" for a in p["accuracy"])
                   + f" %, mean {100 * p['mean_accuracy']:.1f} %; pooled confusion (rows true): " + " ".join(p["labels"]))
@@ -415,6 +424,9 @@ def _print_real(args, res, seed):
         print(f"seed {seed}: AD accuracy / precision / recall {t['accuracy']} / {t['precision']} / {t['recall']} "
               f"(TP {t['TP']} FP {t['FP']} FN {t['FN']} TN {t['TN']}; flagged before the alarm {t['early']}); "
               f"skipped skills {res['skipped'] or 'none'}")
+        b = res["bound"]
+        print(f"  bound (the best threshold per skill chosen on these test executions -- not a detector: "
+              f"what any threshold on this model's lowest ∇L could give): {b['accuracy']} / {b['precision']} / {b['recall']}")
         for tag, v in res["per_skill"].items():
             print(f"  skill {tag}: trained on {v['trained_on']}{' (< 7)' if v['below_paper_runs'] else ''}, "
                   f"acc {v['accuracy']} prec {v['precision']} rec {v['recall']} "

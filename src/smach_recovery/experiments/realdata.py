@@ -260,7 +260,7 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
     ``"train"`` (the paper) takes the threshold's ∇L curves of the training executions under the
     model fitted on them; ``"loo"`` takes each training execution's curve under a model fitted on
     the others (leave-one-out: held-out curves, ``n_train`` more fits per skill)."""
-    from ..introspection.detector import ForwardGradientDetector, PaperRule, nominal_gradients
+    from ..introspection.detector import ForwardGradientDetector, PaperRule, blind_steps, nominal_gradients
 
     if curves not in THRESHOLD_CURVES:
         raise ConfigError(f"identify: curves must be one of {THRESHOLD_CURVES}, got {curves!r}")
@@ -291,24 +291,51 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
             grads = nominal_gradients(model, train, warmup, window)
         det = ForwardGradientDetector(model, PaperRule().threshold(grads), warmup, window)
         c = Counter()
+        lows = {True: [], False: []}          # each test execution's lowest ∇L (for the bound)
+        skip = blind_steps(warmup, window)
         for w in anomalous:
-            _g, at = det.run(scale(w.X))
+            g, at = det.run(scale(w.X))
+            lows[True].append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
             c["TP" if at is not None else "FN"] += 1
             if at is not None and w.anomaly_row is not None and at < w.anomaly_row - 10:
                 c["early"] += 1
         for w in held:
-            _g, at = det.run(scale(w.X))
+            g, at = det.run(scale(w.X))
+            lows[False].append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
             c["FP" if at is not None else "TN"] += 1
+        bound_thr, bound = best_threshold(lows[True], lows[False])
         per[str(tag)] = dict(_ad_ratios(c), trained_on=n_train, below_paper_runs=n_train < 7,
-                             threshold=round(float(det.threshold), 4), fit_seconds=round(fit_s, 2))
+                             threshold=round(float(det.threshold), 4), fit_seconds=round(fit_s, 2),
+                             bound=dict(_ad_ratios(bound), threshold=round(bound_thr, 4) if np.isfinite(bound_thr) else None))
         if say:
             say(f"  skill {tag}: trained on {n_train}, {dict(c)}")
-    total = Counter()
+    total, bound = Counter(), Counter()
     for v in per.values():
         for k in ("TP", "FP", "FN", "TN", "early"):
             total[k] += v[k]
-    return {"per_skill": per, "total": _ad_ratios(total), "skipped": skipped, "train_runs": int(train_runs),
+            bound[k] += v["bound"][k]
+    return {"per_skill": per, "total": _ad_ratios(total), "bound": _ad_ratios(bound), "skipped": skipped,
+            "train_runs": int(train_runs),
             "seed": int(seed), "warmup": int(warmup), "window": int(window), "threshold_curves": curves}
+
+
+def best_threshold(positive, negative):
+    """The separability bound of a per-execution score (lower = more anomalous): the threshold
+    ``thr`` flagging ``score < thr`` with the fewest errors on these very executions (ties: the
+    lowest such threshold), and its counts ``Counter(TP, FP, FN, TN)``.  Chosen on the test
+    executions themselves, it is not a detector: it says how much any threshold rule on this
+    score could give, i.e. whether the model or the rule limits identification."""
+    pos = np.sort(np.asarray(positive, dtype=float))
+    neg = np.sort(np.asarray(negative, dtype=float))
+    cands = np.unique(np.concatenate([pos, neg, [np.inf]]))
+    best = None
+    for thr in cands:                      # flag score < thr: every distinct split is one of these
+        tp = int(np.searchsorted(pos, thr, side="left"))
+        fp = int(np.searchsorted(neg, thr, side="left"))
+        err = (len(pos) - tp) + fp
+        if best is None or err < best[0]:
+            best = (err, float(thr), Counter(TP=tp, FP=fp, FN=len(pos) - tp, TN=len(neg) - fp))
+    return best[1], best[2]
 
 
 def pool_runs(protocol, runs):
@@ -317,9 +344,13 @@ def pool_runs(protocol, runs):
     if protocol == "ad":
         keys = ("accuracy", "precision", "recall")
         vals = {k: [r["total"][k] for r in runs] for k in keys}
-        return {"totals": [r["total"] for r in runs],
-                "mean": {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
-                         for k, v in vals.items()}}
+        out = {"totals": [r["total"] for r in runs],
+               "mean": {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
+                        for k, v in vals.items()}}
+        if all("bound" in r for r in runs):
+            out["bound_mean"] = {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
+                                 for k, v in ((k, [r["bound"][k] for r in runs]) for k in keys)}
+        return out
     labels = runs[0]["labels"]
     if any(r["labels"] != labels for r in runs):
         raise DataError("the seeds' runs have different class sets; pool only runs on the same data")
@@ -390,9 +421,16 @@ class HmmlearnPeer:
 class _FullGaussKernel:
     """Per-state full-covariance Gaussian log densities for :class:`OnlineFilter` (no memory)."""
 
-    def __init__(self, means, covars):
+    def __init__(self, means, covars, floor=1e-4):
         self.means = np.asarray(means, float)
-        chol = np.linalg.cholesky(np.asarray(covars, float))
+        covars = np.asarray(covars, float)
+        covars = 0.5 * (covars + np.swapaxes(covars, 1, 2))
+        try:
+            chol = np.linalg.cholesky(covars)
+        except np.linalg.LinAlgError:
+            # a state EM left without data can come back singular to rounding (seen: an eigenvalue
+            # of -3e-16); the peer's own diagonal floor (min_covar) makes it a proper density
+            chol = np.linalg.cholesky(covars + float(floor) * np.eye(covars.shape[-1]))
         self.chol_inv = np.linalg.inv(chol)
         D = self.means.shape[1]
         self.const = -0.5 * D * np.log(2 * np.pi) - np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)

@@ -25,10 +25,11 @@ class PointKernel:
     * a live value of a feature that had no live training value (``known[d]`` False) is
       scored by a standard Cauchy in standardised units (the model knows nothing about
       the live sensor: heavy-tailed, log-penalty in the deviation, not quadratic);
-    * every step is a contaminated density
-      ``(1 - eps) N_S(...) prod_U Cauchy + eps prod_live Cauchy`` (``eps = outlier_rate``):
-      a single corrupted step (e.g. the jump of a sensor death, before it is detectably
-      stuck) costs at most ``log(1/eps)`` plus Cauchy tails, not ``deviation^2 / sigma^2``;
+    * with ``outlier_rate = eps > 0`` every step is a contaminated density
+      ``(1 - eps) N_S(...) prod_U Cauchy + eps prod_live Cauchy``: a single corrupted step
+      (e.g. the jump of a sensor death, before it is detectably stuck) costs at most
+      ``log(1/eps)`` plus Cauchy tails, not ``deviation^2 / sigma^2``; the default ``eps = 0``
+      keeps the full penalty (an anomaly's depth is what the detector and the classes read);
     * ``var_floor`` (in standardised units, where a feature spans [-1, 1]) is added to
       every covariance's diagonal.
 
@@ -40,7 +41,7 @@ class PointKernel:
     """
 
     def __init__(self, W, Sigma, init_cov, shift, scale, ar, robust=False, known=None,
-                 outlier_rate=1e-4, var_floor=1e-6, min_run=2):
+                 outlier_rate=0.0, var_floor=1e-6, min_run=2):
         W = np.asarray(W, float)
         K, D, P = W.shape
         self.K, self.D, self.P, self.ar = K, D, P, bool(ar)

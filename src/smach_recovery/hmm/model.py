@@ -122,8 +122,12 @@ class IntrospectionHMM:
         the feature ever was in training; the standardisation uses live values only; each step's
         emission is contaminated by an outlier density, and covariances are floored.
         ``False``: the plain Gaussian model on all values.
-    outlier_rate : float, default 1e-4
-        ``eps`` of the contaminated emission (robust scoring only).
+    outlier_rate : float, default 0.0
+        ``eps`` of the contaminated emission (robust scoring only).  0 (the default since
+        issue 12): no contamination -- the outlier density caps every step near ``log(eps)``
+        and hides how far an anomaly is from the model (docs/realdata.md, "The outlier
+        floor"); a class model that must not be swung by one bad reading can set e.g. 1e-4
+        (the mock-world bundle's class models do, ``config/introspection.yaml``).
     var_floor : float, default 1e-6
         Added to the diagonal of every scoring covariance, in standardised units
         (robust scoring only).
@@ -147,7 +151,7 @@ class IntrospectionHMM:
                  alpha=None, gamma=None, kappa=None, start_alpha=None, sF=1.0, nu=None,
                  cov_floor=1e-3, prior_cov=None, n_batches=2, max_iter=100, tol=1e-5,
                  moves=("birth", "merge", "delete"), standardize=True, robust=True,
-                 outlier_rate=1e-4, var_floor=1e-6, random_state=None, verbose=False):
+                 outlier_rate=0.0, var_floor=1e-6, random_state=None, verbose=False):
         self.alloc = alloc
         self.obs = obs
         self.algo = algo

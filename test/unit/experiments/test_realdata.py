@@ -221,6 +221,28 @@ def test_identification_flags_the_unsuccessful_executions_and_not_the_held_out_n
     assert (s3["TP"], s3["FN"]) == (4, 0) and s3["TN"] + s3["FP"] == 5 and s3["FP"] <= 1
     assert s3["early"] == 0                                 # nothing flagged before the step
     assert res["total"]["recall"] == 1.0
+    # the bound: the best threshold on these executions is at least as good as the paper's rule
+    b = s3["bound"]
+    assert b["TP"] + b["FN"] == 4 and b["TP"] + b["FN"] + b["FP"] + b["TN"] == 9
+    assert b["FP"] + b["FN"] <= s3["FP"] + s3["FN"]
+    assert res["bound"]["TP"] == b["TP"] and res["bound"]["accuracy"] >= res["total"]["accuracy"]
+
+
+def test_best_threshold_is_the_fewest_errors_split():
+    from smach_recovery.experiments.realdata import best_threshold
+    # separable: every anomalous execution dips below every nominal one
+    thr, c = best_threshold([-900.0, -400.0, -50.0], [-20.0, -3.0, 5.0, 8.0])
+    assert dict(c) == {"TP": 3, "FP": 0, "FN": 0, "TN": 4} and -50.0 < thr <= -20.0
+    # overlapping: one nominal dip below an anomaly; the best split costs one error
+    thr, c = best_threshold([-30.0, -10.0], [-20.0, 1.0, 2.0])
+    assert c["FP"] + c["FN"] == 1
+    # an anomaly the score cannot see (above every nominal execution): missed at any threshold
+    # that keeps the nominal ones
+    thr, c = best_threshold([-100.0, 12.0], [0.0, 3.0, 4.0, 5.0])
+    assert dict(c) == {"TP": 1, "FP": 0, "FN": 1, "TN": 4}
+    # no executions of one kind
+    thr, c = best_threshold([], [1.0, 2.0])
+    assert dict(c) == {"TP": 0, "FP": 0, "FN": 0, "TN": 2}
 
 
 def test_leave_one_out_threshold_curves_fit_once_per_training_execution_and_sit_lower(tmp_path):

@@ -45,6 +45,20 @@ def test_fit_and_score(npz, tmp_path, capsys):
     assert "--context 100000" in capsys.readouterr().err
 
 
+def test_fit_outlier_rate_is_kept_in_the_model(npz, tmp_path, capsys):
+    from smach_recovery.hmm import IntrospectionHMM
+    tr, _ = npz
+    for eps, name in ((None, "default"), ("1e-4", "eps")):
+        out = tmp_path / name
+        extra = [] if eps is None else ["--outlier-rate", eps]
+        assert main(["hmm", "fit", "--data", str(tr), "--out", str(out), "--K", "3"] + extra) == 0
+        want = 0.0 if eps is None else 1e-4
+        assert json.loads((out / "fit.json").read_text())["outlier_rate"] == want
+        assert IntrospectionHMM.load(str(out)).outlier_rate == want
+    assert main(["hmm", "fit", "--data", str(tr), "--out", str(tmp_path / "bad"), "--outlier-rate", "1.5"]) == 2
+    assert "outlier_rate = 1.5 is out of range" in capsys.readouterr().err
+
+
 def test_bad_inputs_exit_2(npz, tmp_path, capsys):
     tr, _ = npz
     bad_nan = tmp_path / "nan.npz"

@@ -37,7 +37,12 @@ def data():
     return train, train_dead, test
 
 
+#: the contaminated scoring these tests are about (the estimator's default is no contamination)
+EPS = 1e-4
+
+
 def _fit(train, **kw):
+    kw.setdefault("outlier_rate", EPS)
     return [IntrospectionHMM(random_state=0, max_iter=30, **kw).fit(tr) for tr in train]
 
 
@@ -132,6 +137,24 @@ def test_death_mid_window(models, data, kind, value):
             g = m.forward_gradient(x)[0]
             assert np.all(np.isfinite(g)) and g.min() > -200
     assert np.all(np.isfinite(S))
+
+
+def test_default_keeps_an_anomaly_s_depth(data):
+    """The estimator's default scores without contamination (docs/realdata.md, "The outlier
+    floor"): a step far off the model costs its full Gaussian penalty, where the contaminated
+    density caps it near log(eps) -- the cap that hid how deep real anomalies go."""
+    m0 = IntrospectionHMM(random_state=0, max_iter=30).fit(data[0][0])
+    assert m0.outlier_rate == 0.0
+    m1 = IntrospectionHMM(random_state=0, max_iter=30, outlier_rate=EPS).fit(data[0][0])
+    x = data[2][0][1].copy()
+    t0 = 40
+    x[t0:t0 + 3, 1] += 40 * (x[:, 1].max() - x[:, 1].min())      # a three-step push on one channel
+    g0, g1 = m0.forward_gradient(x)[0], m1.forward_gradient(x)[0]
+    clean = m0.forward_gradient(data[2][0][1])[0]
+    np.testing.assert_allclose(g0[:t0], clean[:t0], rtol=1e-9, atol=1e-9)   # same model before the push
+    floor = np.log(EPS) - 3 * x.shape[1]                # log eps plus the Cauchy terms, roughly
+    assert g1[t0] > floor - 60                          # contaminated: bounded
+    assert g0[t0] < g1[t0] - 500                        # default: the push's full depth
 
 
 def test_sensor_revives_and_all_dead_window(models, data):

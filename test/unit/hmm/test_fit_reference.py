@@ -44,13 +44,13 @@ def _data(dead=False):
 
 CASES = {
     "shdp_ar1_memovb": (dict(alloc="shdp", obs="ar1", algo="memovb", n_states=4, max_states=6,
-                             n_batches=3, max_iter=15, random_state=0, prior_cov="covdata"), False),
+                             n_batches=3, max_iter=15, random_state=0, prior_cov="covdata", outlier_rate=1e-4), False),
     "shdp_ar1_memovb_firstdiff": (dict(alloc="shdp", obs="ar1", algo="memovb", n_states=4, max_states=6,
-                                       n_batches=3, max_iter=15, random_state=0), False),
+                                       n_batches=3, max_iter=15, random_state=0, outlier_rate=1e-4), False),
     "hmm_gauss_vb_raw": (dict(alloc="hmm", obs="gauss", algo="vb", n_states=3, max_iter=20,
                               standardize=False, robust=False, random_state=1), False),
     "shdp_ar1_vb_dead": (dict(alloc="shdp", obs="ar1", algo="vb", n_states=3, max_iter=12,
-                              random_state=2), True),
+                              random_state=2, outlier_rate=1e-4), True),
 }
 
 
