@@ -52,8 +52,9 @@ MODELS = {
     "naive": None,
 }
 #: class-model overrides per model (None: the bundle default, ``bundle.CLASS_OVERRIDES``);
-#: the finite-HMM baseline keeps its own K = 5 for the classes too
-CLASS_MODELS = {"hmm-gauss": {"obs": "gauss"}}
+#: the finite-HMM baseline keeps its own K = 5 for the classes too (and the bundle's class
+#: contamination, 1e-4, that its figures were measured with)
+CLASS_MODELS = {"hmm-gauss": {"obs": "gauss", "outlier_rate": 1e-4}}
 
 #: the experiment's own settings (trials, split); the introspection settings (rate, window,
 #: detector, training) come from config/introspection.yaml: see :func:`evaluation_config`
