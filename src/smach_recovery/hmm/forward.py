@@ -19,12 +19,15 @@ and the per-step curve of the forward-gradient detector is
 Training uses :func:`forward_backward`, the equivalent *scaled* recursion
 (normalised :math:`\hat\alpha_t`, scale factors accumulated in log space,
 emissions shifted by their per-step maximum), run on all sequences of a batch
-at once so that the Python loop is over time steps only.  Transition and
+at once so that the loop is over time steps only (that loop in C when a compiler is there:
+:mod:`.cfb`; the numpy loop otherwise, the same numbers to rounding).  Transition and
 initial probabilities are floored at ``exp(LOG_FLOOR)`` so that a scaled step
 can never underflow to an all-zero vector.
 """
 
 import numpy as np
+
+from . import cfb
 
 __all__ = [
     "ChunkScorer",
@@ -41,6 +44,8 @@ __all__ = [
 LOG_FLOOR = -640.0
 #: posterior probabilities below this are set to 0 (changes nothing measurable)
 TINY = 1e-150
+#: run the forward-backward loops in C when :func:`.cfb.functions` has them (tests switch it off)
+_USE_C = True
 
 
 def _lse_rows(a, axis):
@@ -269,28 +274,41 @@ def _forward_backward(log_startprob, log_transmat, log_b, lengths):
     a0 = np.exp(lpi)[None, :] * b[0]
     c[0] = a0.sum(axis=1)
     alpha[0] = a0 / c[0][:, None]
-    matmul, multiply, add_reduce = np.matmul, np.multiply, np.add.reduce
-    for t in range(1, Tmax):
-        n = n_run[t]
-        at = alpha[t, :n]
-        matmul(alpha[t - 1, :n], P, out=at)
-        multiply(at, b[t, :n], out=at)
-        ct = c[t, :n]
-        add_reduce(at, 1, out=ct)
-        at /= ct[:, None]
+    n_back = (np.arange(Tmax)[:, None] < (Ls - 1)[None, :]).sum(axis=1)
+    cfns = cfb.functions() if _USE_C else None
+    if cfns is not None:                      # the same two loops in C (hmm/cfb.py)
+        P = np.ascontiguousarray(P)
+        b = np.ascontiguousarray(b)
+        cfns["smr_fb_forward"](Tmax, N, K, P.ctypes.data, b.ctypes.data,
+                               np.ascontiguousarray(n_run, dtype=np.int64).ctypes.data,
+                               alpha.ctypes.data, c.ctypes.data)
+    else:
+        matmul, multiply, add_reduce = np.matmul, np.multiply, np.add.reduce
+        for t in range(1, Tmax):
+            n = n_run[t]
+            at = alpha[t, :n]
+            matmul(alpha[t - 1, :n], P, out=at)
+            multiply(at, b[t, :n], out=at)
+            ct = c[t, :n]
+            add_reduce(at, 1, out=ct)
+            at /= ct[:, None]
     cinv = 1.0 / c
     beta = np.ones((Tmax, N, K))
     bc = b * cinv[:, :, None]                                        # b_t beta_t / c_t, beta = 1
-    n_back = (np.arange(Tmax)[:, None] < (Ls - 1)[None, :]).sum(axis=1)
-    for t in range(Tmax - 2, -1, -1):
-        n = n_back[t]
-        if n == 0:
-            continue
-        bt = beta[t, :n]
-        matmul(bc[t + 1, :n], PT, out=bt)
-        bct = bc[t, :n]
-        multiply(b[t, :n], bt, out=bct)
-        bct *= cinv[t, :n, None]
+    if cfns is not None:
+        cfns["smr_fb_backward"](Tmax, N, K, P.ctypes.data, b.ctypes.data, cinv.ctypes.data,
+                                np.ascontiguousarray(n_back, dtype=np.int64).ctypes.data,
+                                beta.ctypes.data, bc.ctypes.data)
+    else:
+        for t in range(Tmax - 2, -1, -1):
+            n = n_back[t]
+            if n == 0:
+                continue
+            bt = beta[t, :n]
+            matmul(bc[t + 1, :n], PT, out=bt)
+            bct = bc[t, :n]
+            multiply(b[t, :n], bt, out=bct)
+            bct *= cinv[t, :n, None]
     resp = alpha * beta
     resp[~valid] = 0.0
     logZs = np.where(valid, np.log(c) + m, 0.0).sum(axis=0)

@@ -27,14 +27,13 @@ None and :func:`status` says why.
 """
 
 import ctypes
-import hashlib
 import os
-import shutil
 import subprocess
-import tempfile
 
 import numpy as np
 from scipy.signal import lfilter
+
+from .. import cbuild
 
 __all__ = ["C_SOURCE", "load", "function", "lfilter_order1", "status"]
 
@@ -378,37 +377,19 @@ def status():
     return _STATE["why"]
 
 
-def _cache_dir():
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "smach_recovery")
-
-
 # no fused multiply-add, and sin / cos not merged into sincos: Python's operations, one by one
 _CFLAGS = ("-O2", "-ffp-contract=off", "-fno-builtin-sin", "-fno-builtin-cos", "-shared", "-fPIC")
 
 
 def _library_path(mujoco_dir, version):
     # the source, the flags and the MuJoCo install it links to (its path is the library's rpath)
-    digest = hashlib.sha256("\0".join((C_SOURCE, version, mujoco_dir) + _CFLAGS).encode()).hexdigest()[:16]
-    return os.path.join(_cache_dir(), f"mj_loop-{version}-{digest}.so")
+    return cbuild.library_path(f"mj_loop-{version}", C_SOURCE, version, mujoco_dir, *_CFLAGS)
 
 
 def _build(target, mujoco_dir, libname):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        raise OSError("no C compiler (cc / gcc) on PATH")
-    os.makedirs(os.path.dirname(target), exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=os.path.dirname(target)) as tmp:
-        src = os.path.join(tmp, "mj_loop.c")
-        with open(src, "w") as f:
-            f.write(C_SOURCE)
-        out = os.path.join(tmp, "mj_loop.so")
-        cmd = [cc, *_CFLAGS, "-I", os.path.join(mujoco_dir, "include"),
-               src, "-o", out, "-L", mujoco_dir, f"-l:{libname}", "-lm", f"-Wl,-rpath,{mujoco_dir}"]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-        if res.returncode != 0:
-            raise OSError(f"compiling the C step loop failed: {res.stderr.strip()[:500]}")
-        os.replace(out, target)                  # atomic: others see no file or the whole one
+    cbuild.compile_shared(target, C_SOURCE, _CFLAGS + ("-I", os.path.join(mujoco_dir, "include")),
+                          ("-L", mujoco_dir, f"-l:{libname}", "-lm", f"-Wl,-rpath,{mujoco_dir}"),
+                          what="C step loop")
 
 
 def load():
@@ -416,7 +397,7 @@ def load():
     if _STATE["tried"]:
         return _STATE["fn"]
     _STATE["tried"] = True
-    if os.environ.get("SMACH_RECOVERY_NO_C"):
+    if cbuild.disabled():
         _STATE["why"] = "Python step loop (SMACH_RECOVERY_NO_C is set)"
         return None
     try:
@@ -429,12 +410,7 @@ def load():
         target = _library_path(mujoco_dir, version)
         if not os.path.isfile(target):
             _build(target, mujoco_dir, sorted(libs)[0])
-        lib = ctypes.CDLL(target)
-        fns = {}
-        for name, args in _SIGNATURES.items():
-            fn = fns[name] = getattr(lib, name)
-            fn.argtypes = args
-            fn.restype = ctypes.c_int
+        fns = cbuild.load_functions(target, _SIGNATURES)
     except (OSError, subprocess.SubprocessError, AttributeError) as e:
         _STATE["why"] = f"Python step loop ({e})"
         return None
