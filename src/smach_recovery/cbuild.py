@@ -17,7 +17,7 @@ import shutil
 import subprocess
 import tempfile
 
-__all__ = ["cache_dir", "disabled", "library_path", "compile_shared", "load_functions"]
+__all__ = ["cache_dir", "disabled", "library_path", "compile_shared", "load_functions", "load_once"]
 
 
 def disabled():
@@ -66,4 +66,27 @@ def load_functions(target, signatures):
         fn = fns[name] = getattr(lib, name)
         fn.argtypes = args
         fn.restype = ctypes.c_int
+    return fns
+
+
+def load_once(state, fallback, compiled, make):
+    """The compiled functions of one library, built and loaded at the first call only.
+
+    ``state``: the caller's dict (``tried``, ``fns``, ``why``); ``make()`` returns ``(fns,
+    target)`` (it builds the library when missing) or raises.  Returns ``fns``, or None when
+    ``SMACH_RECOVERY_NO_C`` is set or the build / load failed; ``state["why"]`` then says
+    ``"<fallback> (<reason>)"``, else ``"<compiled> (<target>)"``."""
+    if state.get("tried"):
+        return state.get("fns")
+    state["tried"] = True
+    if disabled():
+        state["why"] = f"{fallback} (SMACH_RECOVERY_NO_C is set)"
+        return None
+    try:
+        fns, target = make()
+    except (OSError, AttributeError, subprocess.SubprocessError) as e:
+        state["why"] = f"{fallback} ({e})"
+        return None
+    state["fns"] = fns
+    state["why"] = f"{compiled} ({target})"
     return fns

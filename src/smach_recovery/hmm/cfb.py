@@ -13,7 +13,6 @@ propagates the same way (the caller's log-space fallback still sees it).
 
 import ctypes
 import os
-import subprocess
 
 from .. import cbuild
 
@@ -82,22 +81,12 @@ _STATE = {"tried": False, "fns": None, "why": "not loaded yet"}
 
 def functions():
     """``{"smr_fb_forward": fn, "smr_fb_backward": fn}``, or None (numpy loops; :func:`status`)."""
-    if _STATE["tried"]:
-        return _STATE["fns"]
-    _STATE["tried"] = True
-    if cbuild.disabled():
-        _STATE["why"] = "numpy recursion (SMACH_RECOVERY_NO_C is set)"
-        return None
-    try:
+    def make():
         target = cbuild.library_path("hmm_fb", C_SOURCE, *_CFLAGS)
         if not os.path.isfile(target):
             cbuild.compile_shared(target, C_SOURCE, _CFLAGS, ("-lm",), what="forward-backward recursion")
-        _STATE["fns"] = cbuild.load_functions(target, _SIGNATURES)
-    except (OSError, AttributeError, subprocess.SubprocessError) as e:
-        _STATE["why"] = f"numpy recursion ({e})"
-        return None
-    _STATE["why"] = f"C recursion ({target})"
-    return _STATE["fns"]
+        return cbuild.load_functions(target, _SIGNATURES), target
+    return cbuild.load_once(_STATE, "numpy recursion", "C recursion", make)
 
 
 def status():

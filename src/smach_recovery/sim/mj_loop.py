@@ -28,7 +28,6 @@ None and :func:`status` says why.
 
 import ctypes
 import os
-import subprocess
 
 import numpy as np
 from scipy.signal import lfilter
@@ -358,7 +357,7 @@ int smr_arm_period(double* io, const double* prm, int has_last, const double* tr
 }
 """
 
-_STATE = {"fn": None, "tried": False, "why": "not loaded yet"}
+_STATE = {"tried": False, "fns": None, "why": "not loaded yet"}
 
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
 #: the compiled functions and their argument types
@@ -394,13 +393,7 @@ def _build(target, mujoco_dir, libname):
 
 def load():
     """The compiled step function, or None (the Python loop is used; :func:`status` says why)."""
-    if _STATE["tried"]:
-        return _STATE["fn"]
-    _STATE["tried"] = True
-    if cbuild.disabled():
-        _STATE["why"] = "Python step loop (SMACH_RECOVERY_NO_C is set)"
-        return None
-    try:
+    def make():
         import mujoco
         mujoco_dir = os.path.dirname(mujoco.__file__)
         version = mujoco.__version__
@@ -410,14 +403,9 @@ def load():
         target = _library_path(mujoco_dir, version)
         if not os.path.isfile(target):
             _build(target, mujoco_dir, sorted(libs)[0])
-        fns = cbuild.load_functions(target, _SIGNATURES)
-    except (OSError, subprocess.SubprocessError, AttributeError) as e:
-        _STATE["why"] = f"Python step loop ({e})"
-        return None
-    _STATE["fns"] = fns
-    _STATE["fn"] = fns["smr_step_period"]
-    _STATE["why"] = f"C step loop ({target})"
-    return _STATE["fn"]
+        return cbuild.load_functions(target, _SIGNATURES), target
+    fns = cbuild.load_once(_STATE, "Python step loop", "C step loop", make)
+    return None if fns is None else fns["smr_step_period"]
 
 
 def function(name):
@@ -428,7 +416,7 @@ def function(name):
     if name not in _SIGNATURES:
         raise KeyError(f"mj_loop has no function {name!r}; known: {sorted(_SIGNATURES)}")
     load()
-    return _STATE.get("fns", {}).get(name)
+    return (_STATE.get("fns") or {}).get(name)
 
 
 def lfilter_order1(fn, b, a, x, zi):

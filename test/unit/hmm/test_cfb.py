@@ -99,3 +99,21 @@ def test_no_c_forces_the_numpy_loops(monkeypatch, switching_var):
     finally:
         cfb._STATE.clear()
         cfb._STATE.update(saved)
+
+
+def test_a_failed_build_falls_back_with_the_reason(monkeypatch, tmp_path):
+    saved = dict(cfb._STATE)
+    try:
+        monkeypatch.delenv("SMACH_RECOVERY_NO_C", raising=False)
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+        monkeypatch.setattr(cfb, "C_SOURCE", cfb.C_SOURCE + "\nthis is not C;\n")
+        cfb._STATE.update(tried=False, fns=None)
+        assert cfb.functions() is None
+        assert "compiling the forward-backward recursion failed" in cfb.status()
+        assert not list(tmp_path.rglob("*.so"))              # nothing half-written is left
+        rng = np.random.default_rng(5)
+        r, t, z, h = forward_backward(*_random_case(rng, 3, 2, 30))   # the numpy loop runs
+        assert np.all(np.isfinite(r)) and np.isfinite(h)
+    finally:
+        cfb._STATE.clear()
+        cfb._STATE.update(saved)
