@@ -1,7 +1,7 @@
 """``python -m smach_recovery hmm …``: fit and score introspection HMMs (numpy/scipy only).
 
 * ``hmm fit --data TRAIN.npz --out MODEL_DIR [--alloc shdp|hmm] [--obs ar1|gauss]
-  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 1] [--seed S] [--no-robust]`` — fit on all
+  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 1] [--seed S] [--no-robust] [--outlier-rate EPS]`` — fit on all
   sequences, best restart by ELBO (``--folds k``: the paper's Algorithm 1, k-fold × restarts, the
   fold model with the best held-out log-likelihood -- trained on (k-1)/k of the data); writes the model
   (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
