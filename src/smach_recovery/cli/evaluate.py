@@ -426,7 +426,8 @@ def _print_real(args, res, seed):
               f"skipped skills {res['skipped'] or 'none'}")
         b = res["bound"]
         print(f"  bound (the best threshold per skill chosen on these test executions -- not a detector: "
-              f"what any threshold on this model's lowest ∇L could give): {b['accuracy']} / {b['precision']} / {b['recall']}")
+              f"what any threshold on this model's lowest ∇L could give): "
+              f"{b['accuracy']} / {b['precision']} / {b['recall']}")
         for tag, v in res["per_skill"].items():
             print(f"  skill {tag}: trained on {v['trained_on']}{' (< 7)' if v['below_paper_runs'] else ''}, "
                   f"acc {v['accuracy']} prec {v['precision']} rec {v['recall']} "

@@ -304,9 +304,10 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
             lows[False].append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
             c["FP" if at is not None else "TN"] += 1
         bound_thr, bound = best_threshold(lows[True], lows[False])
+        bound_thr = round(bound_thr, 4) if np.isfinite(bound_thr) else None
         per[str(tag)] = dict(_ad_ratios(c), trained_on=n_train, below_paper_runs=n_train < 7,
                              threshold=round(float(det.threshold), 4), fit_seconds=round(fit_s, 2),
-                             bound=dict(_ad_ratios(bound), threshold=round(bound_thr, 4) if np.isfinite(bound_thr) else None))
+                             bound=dict(_ad_ratios(bound), threshold=bound_thr))
         if say:
             say(f"  skill {tag}: trained on {n_train}, {dict(c)}")
     total, bound = Counter(), Counter()
@@ -321,8 +322,8 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
 
 def best_threshold(positive, negative):
     """The separability bound of a per-execution score (lower = more anomalous): the threshold
-    ``thr`` flagging ``score < thr`` with the fewest errors on these very executions (ties: the
-    lowest such threshold), and its counts ``Counter(TP, FP, FN, TN)``.  Chosen on the test
+    ``thr`` flagging ``score < thr`` with the fewest errors on these very executions (candidates:
+    the executions' own scores and +inf; ties: the lowest candidate), and its counts ``Counter(TP, FP, FN, TN)``.  Chosen on the test
     executions themselves, it is not a detector: it says how much any threshold rule on this
     score could give, i.e. whether the model or the rule limits identification."""
     pos = np.sort(np.asarray(positive, dtype=float))
