@@ -43,8 +43,8 @@ def add_parser(sub):
     f.add_argument("--no-robust", action="store_true",
                    help="turn off dead-sensor handling (stuck values as data, no outlier density); "
                         "see docs/hmm.md")
-    f.add_argument("--outlier-rate", type=float, default=0.0, metavar="EPS",
-                   help="robust scoring's outlier contamination per step (default 0: none; e.g. 1e-4 caps one "
+    f.add_argument("--outlier-rate", type=float, default=None, metavar="EPS",
+                   help="robust scoring's outlier contamination per step (default: the model's, 0 = none; e.g. 1e-4 caps one "
                         "bad reading's cost near log(1/EPS); docs/hmm.md, \"Dead sensors\")")
     f.add_argument("--prior-cov", choices=("covdata", "firstdiff"), default=None,
                    help="the prior's scatter: of the levels (covdata) or of one step's change (firstdiff); "
@@ -124,8 +124,9 @@ def _fit(args):
     check_n_states_for_data(args.K, sum(s.shape[0] for s in seqs), source=f"--K for {args.data}")
     t0 = time.perf_counter()
     params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,
-              "max_iter": args.max_iter, "robust": not args.no_robust, "prior_cov": args.prior_cov,
-              "outlier_rate": args.outlier_rate}
+              "max_iter": args.max_iter, "robust": not args.no_robust, "prior_cov": args.prior_cov}
+    if args.outlier_rate is not None:
+        params["outlier_rate"] = args.outlier_rate
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
     model, report = fit_algorithm1(seqs, params, k_splits=args.folds, n_restarts=args.restarts,
                                    seed=args.seed, log=log)

@@ -291,19 +291,19 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
             grads = nominal_gradients(model, train, warmup, window)
         det = ForwardGradientDetector(model, PaperRule().threshold(grads), warmup, window)
         c = Counter()
-        lows = {True: [], False: []}          # each test execution's lowest ∇L (for the bound)
+        low_anomalous, low_held = [], []      # each test execution's lowest ∇L (for the bound)
         skip = blind_steps(warmup, window)
         for w in anomalous:
             g, at = det.run(scale(w.X))
-            lows[True].append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
+            low_anomalous.append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
             c["TP" if at is not None else "FN"] += 1
             if at is not None and w.anomaly_row is not None and at < w.anomaly_row - 10:
                 c["early"] += 1
         for w in held:
             g, at = det.run(scale(w.X))
-            lows[False].append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
+            low_held.append(float(np.min(g[skip:])) if len(g) > skip else np.inf)
             c["FP" if at is not None else "TN"] += 1
-        bound_thr, bound = best_threshold(lows[True], lows[False])
+        bound_thr, bound = best_threshold(low_anomalous, low_held)
         bound_thr = round(bound_thr, 4) if np.isfinite(bound_thr) else None
         per[str(tag)] = dict(_ad_ratios(c), trained_on=n_train, below_paper_runs=n_train < 7,
                              threshold=round(float(det.threshold), 4), fit_seconds=round(fit_s, 2),
@@ -323,9 +323,10 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
 def best_threshold(positive, negative):
     """The separability bound of a per-execution score (lower = more anomalous): the threshold
     ``thr`` flagging ``score < thr`` with the fewest errors on these very executions (candidates:
-    the executions' own scores and +inf; ties: the lowest candidate), and its counts ``Counter(TP, FP, FN, TN)``.  Chosen on the test
-    executions themselves, it is not a detector: it says how much any threshold rule on this
-    score could give, i.e. whether the model or the rule limits identification."""
+    the executions' own scores and +inf; ties: the lowest candidate), and its counts
+    ``Counter(TP, FP, FN, TN)``.  Chosen on the test executions themselves, it is not a
+    detector: it says how much any threshold rule on this score could give, i.e. whether the
+    model or the rule limits identification."""
     pos = np.sort(np.asarray(positive, dtype=float))
     neg = np.sort(np.asarray(negative, dtype=float))
     cands = np.unique(np.concatenate([pos, neg, [np.inf]]))
@@ -341,17 +342,14 @@ def best_threshold(positive, negative):
 
 def pool_runs(protocol, runs):
     """Several seeds' results of one protocol: ``ac`` -> per-seed accuracies, their mean and the
-    summed confusion; ``ad`` -> per-seed totals and the mean of accuracy / precision / recall."""
+    summed confusion; ``ad`` -> per-seed totals and the mean of accuracy / precision / recall (of
+    the paper's rule and of the bound)."""
     if protocol == "ad":
-        keys = ("accuracy", "precision", "recall")
-        vals = {k: [r["total"][k] for r in runs] for k in keys}
-        out = {"totals": [r["total"] for r in runs],
-               "mean": {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
-                        for k, v in vals.items()}}
-        if all("bound" in r for r in runs):
-            out["bound_mean"] = {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
-                                 for k, v in ((k, [r["bound"][k] for r in runs]) for k in keys)}
-        return out
+        def mean_of(part):
+            vals = {k: [r[part][k] for r in runs] for k in ("accuracy", "precision", "recall")}
+            return {k: round(float(np.mean(v)), 4) if all(x is not None for x in v) else None
+                    for k, v in vals.items()}
+        return {"totals": [r["total"] for r in runs], "mean": mean_of("total"), "bound_mean": mean_of("bound")}
     labels = runs[0]["labels"]
     if any(r["labels"] != labels for r in runs):
         raise DataError("the seeds' runs have different class sets; pool only runs on the same data")

@@ -276,6 +276,7 @@ def _forward_backward(log_startprob, log_transmat, log_b, lengths):
     alpha[0] = a0 / c[0][:, None]
     n_back = (np.arange(Tmax)[:, None] < (Ls - 1)[None, :]).sum(axis=1)
     cfns = cfb.functions() if _USE_C else None
+    matmul, multiply, add_reduce = np.matmul, np.multiply, np.add.reduce
     if cfns is not None:                      # the same two loops in C (hmm/cfb.py)
         P = np.ascontiguousarray(P)
         b = np.ascontiguousarray(b)
@@ -283,7 +284,6 @@ def _forward_backward(log_startprob, log_transmat, log_b, lengths):
                                np.ascontiguousarray(n_run, dtype=np.int64).ctypes.data,
                                alpha.ctypes.data, c.ctypes.data)
     else:
-        matmul, multiply, add_reduce = np.matmul, np.multiply, np.add.reduce
         for t in range(1, Tmax):
             n = n_run[t]
             at = alpha[t, :n]
