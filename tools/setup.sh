@@ -62,4 +62,6 @@ fi
 # 4. the physics' compiled step loop (src/smach_recovery/sim/mj_loop.py): built once into the
 # user cache; without a compiler the simulator steps in Python (same numbers, slower)
 log "$(PYTHONPATH="$ROOT/src" "$VENV/bin/python" -c 'from smach_recovery.sim import mj_loop; mj_loop.load(); print(mj_loop.status())' 2>&1 | tail -1)"
+# and the HMM's forward-backward recursion (src/smach_recovery/hmm/cfb.py; numpy loop without it)
+log "$(PYTHONPATH="$ROOT/src" "$VENV/bin/python" -c 'from smach_recovery.hmm import cfb; cfb.functions(); print(cfb.status())' 2>&1 | tail -1)"
 log "ready (venv: $VENV, workspace: $WS)"
