@@ -91,6 +91,9 @@ def add_parser(sub):
     e.add_argument("--outlier-rate", type=float, default=None, metavar="EPS",
                    help="the scoring's outlier contamination (default: the model's, 0 = none; the default until "
                         "2026-12-25 was 1e-4; docs/realdata.md, \"The outlier floor\")")
+    e.add_argument("--increments", action="store_true",
+                   help="model the one-step increments instead of the levels (IntrospectionHMM(increments=True); "
+                        "docs/realdata.md, \"Where the false alarms come from\")")
     e.add_argument("--score-lead", type=float, default=None, metavar="S",
                    help="ac: score a window from S s before its alarm on, given the rows before (default 0.5: "
                         "docs/realdata.md)")
@@ -364,6 +367,8 @@ def _run_real(args):
                 print(f"error: --outlier-rate must be a number in [0, 1), got {args.outlier_rate}", file=sys.stderr)
                 return 2
             params["outlier_rate"] = args.outlier_rate
+        if args.increments:
+            params["increments"] = True
 
     t0 = time.monotonic()
     runs = []

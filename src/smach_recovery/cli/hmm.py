@@ -1,7 +1,7 @@
 """``python -m smach_recovery hmm …``: fit and score introspection HMMs (numpy/scipy only).
 
 * ``hmm fit --data TRAIN.npz --out MODEL_DIR [--alloc shdp|hmm] [--obs ar1|gauss]
-  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 1] [--seed S] [--no-robust] [--outlier-rate EPS]`` — fit on all
+  [--algo memovb|vb] [--K 10] [--restarts N] [--folds 1] [--seed S] [--no-robust] [--outlier-rate EPS] [--increments]`` — fit on all
   sequences, best restart by ELBO (``--folds k``: the paper's Algorithm 1, k-fold × restarts, the
   fold model with the best held-out log-likelihood -- trained on (k-1)/k of the data); writes the model
   (``model.npz`` + ``model.json``) and ``fit.json`` (wall time, final ELBO,
@@ -49,6 +49,9 @@ def add_parser(sub):
     f.add_argument("--prior-cov", choices=("covdata", "firstdiff"), default=None,
                    help="the prior's scatter: of the levels (covdata) or of one step's change (firstdiff); "
                         "default: the observation model's (ar1 firstdiff, gauss covdata)")
+    f.add_argument("--increments", action="store_true",
+                   help="model the one-step increments x_t - x_{t-1} instead of the levels (with ar1: a VAR(1) "
+                        "of the increments; docs/realdata.md, \"Where the false alarms come from\")")
     f.add_argument("--verbose", action="store_true")
     c = s.add_parser("score", help="log-likelihood of each sequence of an .npz")
     c.add_argument("--model", required=True, help="model directory written by `hmm fit`")
@@ -127,6 +130,8 @@ def _fit(args):
               "max_iter": args.max_iter, "robust": not args.no_robust, "prior_cov": args.prior_cov}
     if args.outlier_rate is not None:
         params["outlier_rate"] = args.outlier_rate
+    if args.increments:
+        params["increments"] = True
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
     model, report = fit_algorithm1(seqs, params, k_splits=args.folds, n_restarts=args.restarts,
                                    seed=args.seed, log=log)
@@ -140,6 +145,7 @@ def _fit(args):
         "restarts": args.restarts, "folds": report["k_splits"], "seed": args.seed,
         "robust": not args.no_robust, "prior_cov": model.observation_.prior_cov,
         "outlier_rate": float(model.outlier_rate),
+        "increments": bool(model.increments),
         "wall_time": wall,
         "final_elbo": float(model.elbo_),
         "iterations": int(model.n_iter_),

@@ -182,3 +182,38 @@ class PointKernel:
         self._first = False
         self._prev_x, self._prev_z, self._prev_live = x, z, live
         return out
+
+
+class IncrementKernel:
+    """A kernel of the increments: row ``t >= 1`` of a raw sequence is scored by ``inner``'s
+    density of ``x_t - x_{t-1}`` (the inner kernel sees the increment sequence, its own
+    standardisation and dead-sensor masks included); row 0 has no increment and carries no
+    density (0 for every state).  Batch (:meth:`log_b`) and online (:meth:`step_log_b`) agree
+    as the inner kernel's do (``IntrospectionHMM(increments=True)``)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.K, self.D = inner.K, inner.D
+        self.reset()
+
+    def log_b(self, X):
+        X = np.asarray(X, float)
+        out = np.zeros((X.shape[0], self.K))
+        if X.shape[0] > 1:
+            out[1:] = self.inner.log_b(np.diff(X, axis=0))
+        return out
+
+    def reset(self):
+        self.inner.reset()
+        self._prev_x = None
+
+    def step_log_b(self, x, out):
+        x = np.array(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"observation is not finite: {x!r}")
+        if self._prev_x is None:
+            out[:] = 0.0
+        else:
+            self.inner.step_log_b(x - self._prev_x, out)
+        self._prev_x = x
+        return out

@@ -28,6 +28,7 @@ from ._blas import single_threaded_blas
 from .alloc import AllocGlobal, FiniteHMM, StickyHDPHMM
 from .ar1_obs import AR1Obs
 from .files import JSON_NAME, read_model_files, save_model
+from .kernel import IncrementKernel
 from .forward import ChunkScorer, forward_curve, LOG_FLOOR, OnlineFilter, log_forward, loglik_after, viterbi
 from .gauss_obs import GaussObs
 from .memovb import MemoVB
@@ -85,6 +86,15 @@ def check_sequences(X, lengths=None, n_features=None, what="X"):
     return seqs
 
 
+def increments_of(seqs, what="X"):
+    """The one-step increments ``x[1:] - x[:-1]`` of each sequence (``increments=True``); a
+    sequence needs two rows."""
+    short = [i for i, s in enumerate(seqs) if s.shape[0] < 2]
+    if short:
+        raise DataError(f"{what}: a model of increments needs sequences of >= 2 rows; sequence {short[0]} has 1")
+    return [np.diff(s, axis=0) for s in seqs]
+
+
 class IntrospectionHMM:
     """Sticky HDP-HMM (or finite HMM) with VAR(1) or Gaussian emissions.
 
@@ -131,6 +141,15 @@ class IntrospectionHMM:
     var_floor : float, default 1e-6
         Added to the diagonal of every scoring covariance, in standardised units
         (robust scoring only).
+    increments : bool, default False
+        Model the one-step increments ``dx_t = x_t - x_{t-1}`` instead of the levels: every
+        state's emission is then a density of ``dx_t`` (with VAR(1), ``dx_t = A_k dx_{t-1} +
+        e_t``: a unit root, so a sequence at another level than the training ones is not
+        penalised for it, and a ramp is predicted to go on), the first row of a sequence carries
+        no density (log b = 0), and the standardisation, dead-sensor rule and learned
+        parameters (``means_``, ``covars_``) are those of the increments.  Measured on the real
+        recordings (docs/realdata.md, "Where the false alarms come from"): better
+        identification, worse classification (a class told by its level).
     random_state : int, Generator or None
     verbose : bool
 
@@ -151,7 +170,7 @@ class IntrospectionHMM:
                  alpha=None, gamma=None, kappa=None, start_alpha=None, sF=1.0, nu=None,
                  cov_floor=1e-3, prior_cov=None, n_batches=2, max_iter=100, tol=1e-5,
                  moves=("birth", "merge", "delete"), standardize=True, robust=True,
-                 outlier_rate=0.0, var_floor=1e-6, random_state=None, verbose=False):
+                 outlier_rate=0.0, var_floor=1e-6, increments=False, random_state=None, verbose=False):
         self.alloc = alloc
         self.obs = obs
         self.algo = algo
@@ -173,6 +192,7 @@ class IntrospectionHMM:
         self.robust = robust
         self.outlier_rate = outlier_rate
         self.var_floor = var_floor
+        self.increments = increments
         self.random_state = random_state
         self.verbose = verbose
 
@@ -180,7 +200,7 @@ class IntrospectionHMM:
         return {k: getattr(self, k) for k in (
             "alloc", "obs", "algo", "n_states", "max_states", "alpha", "gamma", "kappa",
             "start_alpha", "sF", "nu", "cov_floor", "prior_cov", "n_batches", "max_iter", "tol", "moves",
-            "standardize", "robust", "outlier_rate", "var_floor", "random_state", "verbose")}
+            "standardize", "robust", "outlier_rate", "var_floor", "increments", "random_state", "verbose")}
 
     # ------------------------------------------------------------ building
     def _make_allocation(self):
@@ -220,6 +240,9 @@ class IntrospectionHMM:
         self._check_hyper()
         t0 = time.perf_counter()
         seqs = check_sequences(X, lengths)
+        n_features = int(seqs[0].shape[1])
+        if self.increments:
+            seqs = increments_of(seqs)
         rng = np.random.default_rng(self.random_state)
         allocation, observation = self._make_allocation(), self._make_observation()
         stuck_run, stuck = self._init_missing(seqs)
@@ -237,7 +260,7 @@ class IntrospectionHMM:
         self.globals_ = glob
         self.state_counts_ = ss["N"].copy() if observation.first_step_modelled else ss["N"] + ss["start"]
         self.elbo_, self.elbo_history_ = float(mon.history[-1]), list(mon.history)
-        self.n_features_in_ = int(seqs[0].shape[1])
+        self.n_features_in_ = n_features
         self.fit_time_ = time.perf_counter() - t0
         self._set_point()
         return self
@@ -350,10 +373,11 @@ class IntrospectionHMM:
         self._kernel = self._make_kernel()
 
     def _make_kernel(self):
-        return self.observation_.point_kernel(
+        kernel = self.observation_.point_kernel(
             self.globals_.obs, self.init_cov_, self.shift_, self.scale_, robust=bool(self.robust),
             known=self.known_, outlier_rate=float(self.outlier_rate), var_floor=float(self.var_floor),
             min_run=self.stuck_run_)
+        return IncrementKernel(kernel) if self.increments else kernel
 
     def _check_fitted(self):
         if not hasattr(self, "globals_"):
@@ -460,7 +484,8 @@ class IntrospectionHMM:
         """A fresh :class:`~smach_recovery.hmm.forward.ChunkScorer` (incremental ``score``)."""
         self._check_fitted()
         run = np.max(self.stuck_run_)
-        return ChunkScorer(*self._log_params(), self._kernel, int(run) + 2)
+        # the causal stuck rule and the VAR lag; one row more for the increments' difference
+        return ChunkScorer(*self._log_params(), self._kernel, int(run) + 2 + int(bool(self.increments)))
 
     def online_filter(self):
         """A fresh :class:`~smach_recovery.hmm.forward.OnlineFilter` on this model."""

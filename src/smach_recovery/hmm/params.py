@@ -94,6 +94,7 @@ RANGES = {
     "verbose": _BOOL,
     "outlier_rate": Range(0, 1, high_open=True),
     "var_floor": _FLOOR,
+    "increments": _BOOL,
     # allocation models (None in IntrospectionHMM: the model's default)
     "alpha": _POS,
     "gamma": _POS,
