@@ -69,6 +69,8 @@ recovery:                  # the recovery loop (task.recovery_state; docs/recove
                            # makes a pair persistent after 2 unresolved re-enactments, so 4 leaves room for
                            # one misread label before the teach (3 halted those: Exp. 4b, docs/recovery.md)
   max_resumes_in_a_row: 5  # false alarms resumed with no node reaching its milestone before the task halts
+  reenact_after_false_alarms: 2  # false alarms resumed in one run of a node; its next `unknown` is re-enacted, not
+                           # resumed (what keeps coming back is not a transient; 0: always resume)
   hold_timeout: 30.0       # s the robot holds while the classifier / critic service is away, then halts
   retry_period: 1.0        # s between retries of an unavailable service
   flag_grace: 0.5          # s a flag for the node that just ended still preempts the next one

@@ -178,7 +178,8 @@ def _attach_recovery(runtime, robot, opts):
     runtime.recovery = RecoveryRuntime(
         watch=watch, classifier=ClassificationClient(), critic=CriticClient(), modality=opts["modality"],
         oracle=oracle, max_rounds_per_object=opts["max_rounds_per_object"],
-        max_resumes_in_a_row=opts["max_resumes_in_a_row"], hold_timeout=opts["hold_timeout"],
+        max_resumes_in_a_row=opts["max_resumes_in_a_row"],
+        reenact_after_false_alarms=opts["reenact_after_false_alarms"], hold_timeout=opts["hold_timeout"],
         retry_period=opts["retry_period"], clock=rospy.get_time, sleep=rospy.sleep, on_event=_log_event,
         store_false_alarm=lambda flag, c: flags.report_false_alarm(flag, c.window_rows))
     return flags

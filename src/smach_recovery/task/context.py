@@ -42,6 +42,7 @@ class TaskContext:
     unresolved: Dict[str, str] = field(default_factory=dict)   # node name -> label being recovered
     rounds_this_object: int = 0                  # recovery rounds since the current object was chosen
     resumes_in_a_row: int = 0                    # false alarms resumed since a node last reached its milestone
+    false_alarms_this_run: Dict[str, int] = field(default_factory=dict)   # node name -> false alarms resumed since its milestone
     released_by: Optional[str] = None            # the node that has released the object and not yet ended
     node_starts: Dict[str, tuple] = field(default_factory=dict)   # node name -> (goal, start pose) of its last run
     restart_at: Optional[str] = None             # after teaching grew the graph: the node to go on with

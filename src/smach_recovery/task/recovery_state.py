@@ -15,7 +15,11 @@ where the flag stopped it and the skill tag shows anomaly handling (−1).  :cla
    loop that is not converging); a resumed false alarm is not a round, nor is a dispatch to an
    adaptive node already learned for the pair (the graph's own path, bounded by the critic's
    per-pair ``max_rounds``), but more than ``max_resumes_in_a_row`` false alarms without any
-   node reaching its milestone halt too;
+   node reaching its milestone halt too.  A false alarm is a transient: once one run of a node
+   (since it last reached its milestone) has had ``reenact_after_false_alarms`` false alarms
+   resumed, its next ``unknown`` is not taken for one -- the critic is told the signal has not
+   returned and re-enacts the node's own behaviour (a cause that stays, e.g. a wall the label
+   missed, is met again by the re-run and may be named there; docs/recovery.md);
 3. asks the :class:`~.anomaly.Critic` (retried like the classifier) and dispatches:
    Before ``reenact`` / ``adapt`` / ``resume`` into a node that carries the object (the lift,
    move-to-box, place) the gripper is asked (``robot.gripper_state()``, with ``check_grip``):
@@ -44,6 +48,7 @@ import smach
 
 from ..errors import SmachRecoveryError
 from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
+from ..introspection.classifier import UNKNOWN
 from ..labels import ANOMALY_LABELS
 from .graph import TASK_DONE, adaptive_key
 
@@ -96,6 +101,7 @@ class RecoveryRuntime:
     oracle: Optional[Callable[[AnomalyFlag], Optional[str]]] = None
     max_rounds_per_object: int = 4
     max_resumes_in_a_row: int = 5        # false alarms resumed without a node reaching its milestone
+    reenact_after_false_alarms: int = 2  # false alarms resumed in one run of a node before its next is re-enacted (0: never)
     hold_timeout: float = 30.0
     retry_period: float = 1.0
     clock: Callable[[], float] = None
@@ -114,6 +120,8 @@ class RecoveryRuntime:
             raise SmachRecoveryError("the perfect modality needs an oracle (the simulator's true anomaly classes)")
         if isinstance(self.max_rounds_per_object, bool) or int(self.max_rounds_per_object) < 1:
             raise SmachRecoveryError(f"max_rounds_per_object must be >= 1, got {self.max_rounds_per_object!r}")
+        if isinstance(self.reenact_after_false_alarms, bool) or int(self.reenact_after_false_alarms) < 0:
+            raise SmachRecoveryError(f"reenact_after_false_alarms must be >= 0, got {self.reenact_after_false_alarms!r}")
         import time
         self.clock = self.clock or time.monotonic
         self.sleep = self.sleep or time.sleep
@@ -124,6 +132,7 @@ class RecoveryRuntime:
         for an adaptive node, its parents' (the adaptive node reached their milestone for them)."""
         ctx.resumes_in_a_row = 0
         for name, node_id in getattr(node, "lineage", None) or [(node.name, node.node_id)]:
+            ctx.false_alarms_this_run.pop(name, None)
             label = ctx.unresolved.pop(name, None)
             for event in ctx.recoveries:
                 if event["node"] == name and event.get("result") is None:
@@ -218,6 +227,13 @@ class AnomalyHandling(smach.State):
             # the arm could not finish: the statistic is back only because the arm stands still
             # against what stopped it -- never a false alarm to resume into
             signal_returned = False
+        repeated = ctx.false_alarms_this_run.get(anomaly["node"], 0)
+        if (label == UNKNOWN and signal_returned and rec.reenact_after_false_alarms
+                and repeated >= rec.reenact_after_false_alarms):
+            # the same run of the node flagged again after its false alarms were resumed (and its
+            # detector relaxed): what keeps coming back is not a transient
+            signal_returned = False
+            event["repeated_false_alarm"] = repeated
         # 2. the per-object cap ----------------------------------------------------
         learned = label in ANOMALY_LABELS and adaptive_key(int(anomaly["node_id"]), label) in self.graph.nodes
         if ctx.rounds_this_object > rec.max_rounds_per_object and not learned:   # (a dispatch to a learned node is not a round)
@@ -233,6 +249,10 @@ class AnomalyHandling(smach.State):
             event["reason"] = f"recovery critic: {exc}"
             return HALT
         event.update(decision=d.action, target=d.target, reason=d.reason, key=d.key, failures=d.failures)
+        if event.get("repeated_false_alarm"):
+            event["reason"] = (f"{repeated} false alarms of this run of '{anomaly['node']}' resumed already "
+                               f"(reenact_after_false_alarms {rec.reenact_after_false_alarms}): not a transient; "
+                               f"{d.reason}")
         return self._dispatch(ctx, anomaly, flag, c, d, label, rec)
 
     def _fell_into_box(self, ctx, target):
@@ -307,6 +327,7 @@ class AnomalyHandling(smach.State):
             # not converge); a robot that keeps resuming without a milestone stops all the same
             ctx.rounds_this_object -= 1
             ctx.resumes_in_a_row += 1
+            ctx.false_alarms_this_run[node] = ctx.false_alarms_this_run.get(node, 0) + 1
             if ctx.resumes_in_a_row > rec.max_resumes_in_a_row:
                 ctx.recoveries[-1]["reason"] = (f"{ctx.resumes_in_a_row} false alarms resumed in a row without a "
                                                 f"node reaching its milestone (max_resumes_in_a_row "

@@ -57,6 +57,7 @@ def recovery_options(task_cfg, enabled=None, modality=None, source="task config"
     opts = {"enabled": r.bool("enabled", False), "modality": r.str("modality", "imperfect", choices=MODALITIES),
             "max_rounds_per_object": r.int("max_rounds_per_object", 4, min=1),
             "max_resumes_in_a_row": r.int("max_resumes_in_a_row", 5, min=1),
+            "reenact_after_false_alarms": r.int("reenact_after_false_alarms", 2, min=0),
             "hold_timeout": r.float("hold_timeout", 30.0, min=0.0), "retry_period": r.float("retry_period", 1.0, min=0.01),
             "flag_grace": r.float("flag_grace", 0.5, min=0.0)}
     if enabled is not None:

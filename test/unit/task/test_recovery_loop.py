@@ -73,7 +73,7 @@ def own_behaviour(question):
 
 
 def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=None, hold_timeout=2.0,
-            asking=own_behaviour):
+            asking=own_behaviour, reenact_after_false_alarms=2):
     frames, robot, runtime = make_world(1)
     watch = FlagWatch()
     frobot = FlaggingRobot(robot, watch, script)
@@ -87,7 +87,8 @@ def machine(script, answers, modality="imperfect", oracle=None, cap=3, critic=No
         watch=watch, classifier=ScriptedClassifier(answers), critic=critic or RecoveryCritic(graph),
         modality=modality, oracle=oracle, max_rounds_per_object=cap, hold_timeout=hold_timeout, retry_period=0.5,
         clock=lambda: clock[0], sleep=lambda s: clock.__setitem__(0, clock[0] + s),
-        store_false_alarm=lambda f, c: stored.append(f), asking=asking)
+        store_false_alarm=lambda f, c: stored.append(f), asking=asking,
+        reenact_after_false_alarms=reenact_after_false_alarms)
     sm = build_state_machine(graph, runtime)
     ctx = TaskContext(objects_total=1)
     ud = smach.UserData()
@@ -205,17 +206,49 @@ def test_flag_rejects_a_non_finite_stamp():
 
 
 def test_resumed_false_alarms_are_not_recovery_rounds_but_a_storm_of_them_halts():
+    # (re-enacting repeated false alarms off: every `unknown` with its signal back is resumed)
     # three false alarms resumed on the way to the box, then a real push: still recovered (the
     # per-object cap of 3 counts recoveries, not resumes)
     sm, ud, ctx, robot, _, stored = machine([(4, 0), (4, 1), (4, 2), (4, 3)],
-                                            [("unknown", True)] * 3 + ["HC"], cap=3)
+                                            [("unknown", True)] * 3 + ["HC"], cap=3, reenact_after_false_alarms=0)
     assert sm.execute(ud) == TASK_DONE, ctx.error
     assert [e["decision"] for e in ctx.recoveries] == ["resume"] * 3 + ["reenact"] and len(stored) == 3
     # false alarms without end: after max_resumes_in_a_row (5) resumes with no milestone, halt
-    sm, ud, ctx, robot, _, _ = machine([(4, v) for v in range(10)], [("unknown", True)] * 10, cap=3)
+    sm, ud, ctx, robot, _, _ = machine([(4, v) for v in range(10)], [("unknown", True)] * 10, cap=3,
+                                       reenact_after_false_alarms=0)
     assert sm.execute(ud) == TASK_FAILED
     assert [e["decision"] for e in ctx.recoveries] == ["resume"] * 5 + ["halt"]
     assert "max_resumes_in_a_row 5" in ctx.recoveries[-1]["reason"]
+
+
+def test_a_false_alarm_that_keeps_coming_back_in_one_run_is_re_enacted():
+    # the default: after 2 resumed false alarms in this run of move-to-box, its third `unknown`
+    # (signal back) is not a transient -- the critic re-enacts the node; the re-run succeeds
+    sm, ud, ctx, robot, runtime, stored = machine([(4, 0), (4, 1), (4, 2)], [("unknown", True)] * 3, cap=3)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [e["decision"] for e in ctx.recoveries] == ["resume", "resume", "reenact"] and len(stored) == 2
+    last = ctx.recoveries[-1]
+    assert last["repeated_false_alarm"] == 2 and last["target"] == "move_to_box"
+    assert "not a transient" in last["reason"] and "reenact_after_false_alarms 2" in last["reason"]
+    assert last["result"] == "resolved"
+    assert ctx.false_alarms_this_run == {}                         # the milestone cleared the count
+    # false alarms counted per node: one at pick-to-pre-pick, two in the run of move-to-box, one at
+    # place -- each resumed
+    sm, ud, ctx, robot, _, stored = machine([(3, 0), (4, 0), (4, 1), (5, 0)], [("unknown", True)] * 4, cap=3)
+    assert sm.execute(ud) == TASK_DONE, ctx.error
+    assert [e["decision"] for e in ctx.recoveries] == ["resume", "resume", "resume", "resume"]
+    # a re-enacted `unknown` that keeps coming back is persistent (the paper's rule: two unresolved
+    # re-enactments): a demonstration is asked for -- here nobody can teach, so the task stops
+    sm, ud, ctx, robot, _, _ = machine([(4, v) for v in range(10)], [("unknown", True)] * 10, cap=3)
+    assert sm.execute(ud) == TASK_FAILED
+    assert [e["decision"] for e in ctx.recoveries] == ["resume", "resume", "reenact", "reenact", "teach"]
+    assert "nominal_node_4_anomaly_type_unknown" in ctx.recoveries[-1]["reason"]
+
+
+def test_reenact_after_false_alarms_must_be_a_count():
+    for bad in (-1, True):
+        with pytest.raises(Exception, match="reenact_after_false_alarms"):
+            RecoveryRuntime(watch=FlagWatch(), classifier=None, critic=None, reenact_after_false_alarms=bad)
 
 
 class BlockedRobot(FlaggingRobot):
