@@ -353,6 +353,14 @@ def _run_real(args):
         print(f"error: --seeds must be distinct, got {seeds}", file=sys.stderr)
         return 2
     if args.peer == "hmmlearn":
+        ours_only = [flag for flag, given in (("--no-robust", args.no_robust), ("--prior-cov", args.prior_cov is not None),
+                                              ("--var-floor", args.var_floor is not None),
+                                              ("--outlier-rate", args.outlier_rate is not None),
+                                              ("--increments", args.increments)) if given]
+        if ours_only:
+            print(f"error: {', '.join(ours_only)} configure the project's HMM; --peer hmmlearn fits hmmlearn's "
+                  f"GaussianHMM (only --K and --restarts apply to it)", file=sys.stderr)
+            return 2
         params = {"peer": "hmmlearn GaussianHMM", "covariance_type": "full", "n_states": args.K}
     else:
         params = {"alloc": args.alloc, "obs": args.obs, "algo": args.algo, "n_states": args.K,

@@ -181,6 +181,9 @@ def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_pat
     assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--K", "2", "--restarts", "1",
                  "--var-floor", "1e-3", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["model"]["var_floor"] == 1e-3
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--K", "2", "--restarts", "1",
+                 "--increments", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["model"]["increments"] is True
 
 
 def _with_ad(tmp_path, seed=0):
@@ -284,6 +287,11 @@ def test_the_hmmlearn_peer_filters_online_to_its_own_likelihood_and_classifies(t
                  "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res["model"]["peer"].startswith("hmmlearn") and res["accuracy"] >= 0.9
+    capsys.readouterr()
+    # the project's model flags do not silently fall away on the peer
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--peer", "hmmlearn", "--increments", "--no-robust"]) == 2
+    err = capsys.readouterr().err
+    assert "--no-robust, --increments" in err and "hmmlearn" in err
 
 
 def test_several_seeds_in_one_run_are_pooled(tmp_path, capsys):
