@@ -155,13 +155,15 @@ class PointKernel:
     def step_log_b(self, x, out):
         """Write the K log densities of the next raw observation ``x`` (D,) into ``out``."""
         x = np.array(x, dtype=float)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise ValueError(f"observation is not finite: {x!r}")
         z = (x - self.shift) * self.inv_scale
         if self.robust and not self._first:
+            run = self._run
             same = x == self._prev_x
-            self._run = np.where(same, self._run + 1, 1)
-            live = self._run < self.min_run
+            run[same] += 1
+            run[~same] = 1
+            live = run < self.min_run
         else:
             live = self._all
         S = live & self.known
@@ -175,14 +177,37 @@ class PointKernel:
         elif idx.size == 0:
             g = np.zeros(self.K)
         else:
-            u = self._prev_z * (self._prev_live & live & self.known) if self.ar else np.ones(1)
-            w = G @ np.concatenate([z[idx], u])
-            g = const - 0.5 * (w * w).reshape(self.K, idx.size).sum(axis=1)
-        out[:] = self._combine(g[None, :], z[None, :], live[None, :])[0]
+            if self.ar:
+                u = self._prev_z * (self._prev_live & live & self.known)
+                y = np.concatenate((z[idx], u))
+            else:
+                y = np.append(z[idx], 1.0)
+            w = G @ y
+            w *= w
+            g = const - 0.5 * w.reshape(self.K, idx.size).sum(axis=1)
+        self._combine_row(g, z, live, out)
         self._first = False
         self._prev_x, self._prev_z, self._prev_live = x, z, live
         return out
 
+    def _combine_row(self, g, z, live, out):
+        """:meth:`_combine` of one row into ``out`` (K,): the same terms, fewer array passes."""
+        logjac = -float(np.dot(live, self.log_scale))
+        if self.robust:
+            unk = live & ~self.known
+            if unk.any() or self.log_eps is not None:
+                lc = -LOGPI - np.log1p(z * z)
+                if unk.any():
+                    g = g + float(lc[unk].sum())
+                if self.log_eps is not None:
+                    out_c = self.log_eps + float(lc[live].sum())
+                    g = np.logaddexp(self.log_1meps + g, out_c)
+        np.add(g, logjac, out=out)
+        if not np.isfinite(out).all():
+            np.copyto(out, np.nan_to_num(out, nan=-1e300, neginf=-1e300, posinf=1e300))
+        if out.min() < -1e300:
+            np.maximum(out, -1e300, out=out)        # absurd inputs: very unlikely, never -inf/NaN
+        return out
 
 class IncrementKernel:
     """A kernel of the increments: row ``t >= 1`` of a raw sequence is scored by ``inner``'s
