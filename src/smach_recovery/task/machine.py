@@ -306,6 +306,7 @@ class NominalNode(smach.State):
                 ctx.grasp_turn = 0.0
                 ctx.held_object_size = None
                 ctx.rounds_this_object = 0
+                ctx.false_alarms_this_run.clear()
             ctx.released_by = self.name
             return self._after_release(ctx, goal)
         return self.determine_successor(ctx), "", goal

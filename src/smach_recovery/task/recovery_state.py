@@ -269,6 +269,7 @@ class AnomalyHandling(smach.State):
         ctx.current_object = ctx.grasp_pose = ctx.held_object_size = None
         ctx.grasp_turn = 0.0
         ctx.rounds_this_object = 0
+        ctx.false_alarms_this_run.clear()        # the next object's runs start afresh
         ctx.recoveries[-1]["reason"] += f"; '{name}' dropped into the box: counted as packed"
         ctx.recoveries[-1]["result"] = "resolved"
         ctx.unresolved.pop(ctx.recoveries[-1]["node"], None)
