@@ -96,19 +96,25 @@ class PointKernel:
 
     def _combine(self, g, Z, live):
         """Mixture with the outlier density and the Cauchy terms of unknown live features,
-        plus the log-Jacobian of the live features.  g (T, K), Z/live (T, D)."""
-        logjac = -(live * self.log_scale).sum(axis=1)
+        plus the log-Jacobian of the live features.  g (T, K), Z/live (T, D).  The Cauchy
+        terms are computed only when a feature needs them and the clean-up of absurd values
+        only when one occurs (the online filter calls this once per row)."""
+        logjac = -(live @ self.log_scale)
         if self.robust:
-            lc = -LOGPI - np.log1p(Z * Z)
             unk = live & ~self.known
-            if np.any(unk):
-                g = g + np.where(unk, lc, 0.0).sum(axis=1)[:, None]
-            if self.log_eps is not None:
-                out_c = self.log_eps + np.where(live, lc, 0.0).sum(axis=1)
-                g = np.logaddexp(self.log_1meps + g, out_c[:, None])
+            has_unk = bool(unk.any())
+            if has_unk or self.log_eps is not None:
+                lc = -LOGPI - np.log1p(Z * Z)
+                if has_unk:
+                    g = g + np.where(unk, lc, 0.0).sum(axis=1)[:, None]
+                if self.log_eps is not None:
+                    out_c = self.log_eps + np.where(live, lc, 0.0).sum(axis=1)
+                    g = np.logaddexp(self.log_1meps + g, out_c[:, None])
         out = g + logjac[:, None]
-        out = np.nan_to_num(out, nan=-1e300, neginf=-1e300, posinf=1e300)
-        np.maximum(out, -1e300, out=out)        # absurd inputs: very unlikely, never -inf/NaN
+        if not np.isfinite(out).all():
+            out = np.nan_to_num(out, nan=-1e300, neginf=-1e300, posinf=1e300)
+        if out.min() < -1e300:
+            np.maximum(out, -1e300, out=out)    # absurd inputs: very unlikely, never -inf/NaN
         return out
 
     def log_b(self, X):
@@ -185,29 +191,11 @@ class PointKernel:
             w = G @ y
             w *= w
             g = const - 0.5 * w.reshape(self.K, idx.size).sum(axis=1)
-        self._combine_row(g, z, live, out)
+        out[:] = self._combine(g[None, :], z[None, :], live[None, :])[0]
         self._first = False
         self._prev_x, self._prev_z, self._prev_live = x, z, live
         return out
 
-    def _combine_row(self, g, z, live, out):
-        """:meth:`_combine` of one row into ``out`` (K,): the same terms, fewer array passes."""
-        logjac = -float(np.dot(live, self.log_scale))
-        if self.robust:
-            unk = live & ~self.known
-            if unk.any() or self.log_eps is not None:
-                lc = -LOGPI - np.log1p(z * z)
-                if unk.any():
-                    g = g + float(lc[unk].sum())
-                if self.log_eps is not None:
-                    out_c = self.log_eps + float(lc[live].sum())
-                    g = np.logaddexp(self.log_1meps + g, out_c)
-        np.add(g, logjac, out=out)
-        if not np.isfinite(out).all():
-            np.copyto(out, np.nan_to_num(out, nan=-1e300, neginf=-1e300, posinf=1e300))
-        if out.min() < -1e300:
-            np.maximum(out, -1e300, out=out)        # absurd inputs: very unlikely, never -inf/NaN
-        return out
 
 class IncrementKernel:
     """A kernel of the increments: row ``t >= 1`` of a raw sequence is scored by ``inner``'s
@@ -234,7 +222,7 @@ class IncrementKernel:
 
     def step_log_b(self, x, out):
         x = np.array(x, dtype=float)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise ValueError(f"observation is not finite: {x!r}")
         if self._prev_x is None:
             out[:] = 0.0

@@ -48,6 +48,16 @@ class TaskContext:
     restart_at: Optional[str] = None             # after teaching grew the graph: the node to go on with
     graph_revisions: int = 0                     # times the machine was rebuilt from a grown graph
 
+    def object_packed(self, name):
+        """``name`` is in the box: counted, and the per-object state starts afresh for the next
+        one (grasp, recovery rounds, the per-run false-alarm counts)."""
+        self.objects_packed += 1
+        self.packed_objects.append(name)
+        self.current_object = self.grasp_pose = self.held_object_size = None
+        self.grasp_turn = 0.0
+        self.rounds_this_object = 0
+        self.false_alarms_this_run.clear()
+
     def summary(self):
         return {
             "objects_total": self.objects_total,

@@ -299,14 +299,7 @@ class NominalNode(smach.State):
         elif self.spec.on_exit_gripper == "open":
             self._gripper("open")
             if self.spec.goal_rule == "place":
-                ctx.objects_packed += 1
-                ctx.packed_objects.append(ctx.current_object)
-                ctx.current_object = None
-                ctx.grasp_pose = None
-                ctx.grasp_turn = 0.0
-                ctx.held_object_size = None
-                ctx.rounds_this_object = 0
-                ctx.false_alarms_this_run.clear()
+                ctx.object_packed(ctx.current_object)
             ctx.released_by = self.name
             return self._after_release(ctx, goal)
         return self.determine_successor(ctx), "", goal

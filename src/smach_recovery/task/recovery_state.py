@@ -264,12 +264,7 @@ class AnomalyHandling(smach.State):
         if name is None or rule not in ("pick", "pre_pick") or not hasattr(goals, "object_in_box") \
                 or not goals.object_in_box(name):
             return None
-        ctx.objects_packed += 1
-        ctx.packed_objects.append(name)
-        ctx.current_object = ctx.grasp_pose = ctx.held_object_size = None
-        ctx.grasp_turn = 0.0
-        ctx.rounds_this_object = 0
-        ctx.false_alarms_this_run.clear()        # the next object's runs start afresh
+        ctx.object_packed(name)
         ctx.recoveries[-1]["reason"] += f"; '{name}' dropped into the box: counted as packed"
         ctx.recoveries[-1]["result"] = "resolved"
         ctx.unresolved.pop(ctx.recoveries[-1]["node"], None)
