@@ -43,10 +43,21 @@ def main():
     ap.add_argument("--bait", type=float, default=DEFAULT_BAIT)
     ap.add_argument("--max-per-class", type=int, default=60)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--class-hmm", default=None, metavar="JSON",
+                    help="the class models' HMM settings instead of config/introspection.yaml's class_overrides, "
+                         "e.g. '{\"obs\": \"ar1\", \"n_states\": 10, \"outlier_rate\": 1e-4}'")
     ap.add_argument("--keep-dataset", default=None, metavar="DIR",
                     help="also write the class dataset here (anomaly_<LABEL>.npz + manifest.json, e.g. for "
                          "bench/class_model_crossfit.py)")
     args = ap.parse_args()
+    class_hmm = None
+    if args.class_hmm is not None:
+        try:
+            class_hmm = json.loads(args.class_hmm)
+        except ValueError as e:
+            ap.error(f"--class-hmm: not JSON ({e})")
+        if not isinstance(class_hmm, dict):
+            ap.error(f"--class-hmm: expected a JSON object of HMM settings, got {args.class_hmm!r}")
     bundle = os.path.abspath(args.bundle)
     out = os.path.abspath(args.out or args.bundle)
     t0 = time.monotonic()
@@ -71,8 +82,8 @@ def main():
             with atomic_directory(os.path.abspath(args.keep_dataset), marker="manifest.json") as kept:
                 shutil.copytree(ds_dir, kept, dirs_exist_ok=True)
         new_dir = os.path.join(work, "classes")
-        man = train_bundle(ds_dir, new_dir, seed=args.seeds[0], progress=say, window=(old["window"]["pre"],
-                                                                                      old["window"]["post"]))
+        man = train_bundle(ds_dir, new_dir, seed=args.seeds[0], progress=say, class_hmm_params=class_hmm,
+                           window=(old["window"]["pre"], old["window"]["post"]))
         with atomic_directory(out, marker="manifest.json") as merged:
             shutil.copytree(bundle, merged, dirs_exist_ok=True)
             shutil.rmtree(os.path.join(merged, "classes"), ignore_errors=True)
