@@ -72,9 +72,10 @@ def add_parser(sub):
     e.add_argument("--warmup", type=int, default=5, help="ad: steps not flagged at an execution's start")
     e.add_argument("--gradient-window", type=int, default=1, metavar="W",
                    help="ad: rows of the log-likelihood gradient window (default 1: the paper's one-step gradient)")
-    e.add_argument("--threshold-curves", choices=("train", "loo"), default="train",
-                   help="ad: the threshold's nominal curves: the training executions under their own model "
-                        "(train, the paper) or each under a model fitted on the others (loo)")
+    e.add_argument("--threshold-curves", choices=("train", "loo"), default=None,
+                   help="ad: the threshold's nominal curves: each training execution under a model fitted on the "
+                        "others (loo, the default since 2026-12-25) or under the model fitted on all of them "
+                        "(train, the paper); docs/realdata.md, \"Held-out threshold curves\"")
     e.add_argument("--peer", choices=["ours", "hmmlearn"], default="ours",
                    help="ours: the project's HMM (the flags below); hmmlearn: GaussianHMM, full covariance, "
                         "--K states (default 5 for it), --restarts seeded restarts")
@@ -91,9 +92,12 @@ def add_parser(sub):
     e.add_argument("--outlier-rate", type=float, default=None, metavar="EPS",
                    help="the scoring's outlier contamination (default: the model's, 0 = none; the default until "
                         "2026-12-25 was 1e-4; docs/realdata.md, \"The outlier floor\")")
-    e.add_argument("--increments", action="store_true",
-                   help="model the one-step increments instead of the levels (IntrospectionHMM(increments=True); "
-                        "docs/realdata.md, \"Where the false alarms come from\")")
+    lv = e.add_mutually_exclusive_group()
+    lv.add_argument("--increments", dest="levels", action="store_false", default=None,
+                    help="model the one-step increments x_t - x_{t-1} (IntrospectionHMM(increments=True); the "
+                         "default since 2026-12-25: docs/realdata.md, \"Held-out threshold curves\")")
+    lv.add_argument("--levels", dest="levels", action="store_true", default=None,
+                    help="model the levels x_t (the default until 2026-12-25)")
     e.add_argument("--score-lead", type=float, default=None, metavar="S",
                    help="ac: score a window from S s before its alarm on, given the rows before (default 0.5: "
                         "docs/realdata.md)")
@@ -330,11 +334,14 @@ def _run_real(args):
     from ..errors import SmachRecoveryError
     import numpy as np
 
-    from ..experiments.realdata import SCORE_LEAD_S, classify_cv, identify, load_realdata, pool_runs
+    from ..experiments.realdata import (DEFAULT_MODEL, DEFAULT_THRESHOLD_CURVES, SCORE_LEAD_S, classify_cv, identify,
+                                        load_realdata, pool_runs)
     from ..io import write_json
 
     if args.K is None:
-        args.K = 5 if args.peer == "hmmlearn" else 10
+        args.K = 5 if args.peer == "hmmlearn" else DEFAULT_MODEL["n_states"]
+    if args.threshold_curves is None:
+        args.threshold_curves = DEFAULT_THRESHOLD_CURVES
     if args.K < 1 or args.restarts < 1 or args.folds < 2:
         print("error: --K and --restarts must be >= 1 and --folds >= 2", file=sys.stderr)
         return 2
@@ -356,7 +363,8 @@ def _run_real(args):
         ours_only = [flag for flag, given in (("--no-robust", args.no_robust), ("--prior-cov", args.prior_cov is not None),
                                               ("--var-floor", args.var_floor is not None),
                                               ("--outlier-rate", args.outlier_rate is not None),
-                                              ("--increments", args.increments)) if given]
+                                              ("--increments" if args.levels is False else "--levels",
+                                               args.levels is not None)) if given]
         if ours_only:
             print(f"error: {', '.join(ours_only)} configure the project's HMM; --peer hmmlearn fits hmmlearn's "
                   f"GaussianHMM (only --K and --restarts apply to it)", file=sys.stderr)
@@ -375,8 +383,7 @@ def _run_real(args):
                 print(f"error: --outlier-rate must be a number in [0, 1), got {args.outlier_rate}", file=sys.stderr)
                 return 2
             params["outlier_rate"] = args.outlier_rate
-        if args.increments:
-            params["increments"] = True
+        params["increments"] = DEFAULT_MODEL["increments"] if args.levels is None else not args.levels
 
     t0 = time.monotonic()
     runs = []
@@ -460,13 +467,13 @@ def _print_real(args, res, seed):
 def _run_mock_vs_real(args):
     from ..errors import SmachRecoveryError
     from ..experiments.mock_vs_real import compare, markdown
-    from ..experiments.realdata import load_realdata
+    from ..experiments.realdata import DEFAULT_MODEL, load_realdata
     from ..io import atomic_write_text, write_json
 
     if args.nominal < 1 or args.anomaly < 1 or args.restarts < 1 or args.jobs < 1:
         print("error: --nominal, --anomaly, --restarts and --jobs must be >= 1", file=sys.stderr)
         return 2
-    fit = _class_fitter({"n_states": 10}, args.restarts, args.seed)     # the default model, as evaluate real
+    fit = _class_fitter(dict(DEFAULT_MODEL), args.restarts, args.seed)     # the default model, as evaluate real
     try:
         real = load_realdata(args.data)
         res = compare(real, args.out, seed=args.seed, n_nominal=args.nominal, n_anomaly=args.anomaly,

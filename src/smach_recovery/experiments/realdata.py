@@ -30,7 +30,7 @@ from .metrics import ratios
 
 __all__ = ["RealWindow", "RealData", "load_realdata", "LABEL_CODES", "folds_by_recording", "classify_cv",
            "window_score_start", "window_score", "SCORE_LEAD_S", "RATE_HZ",
-           "identify", "pool_runs", "MaxAbsScaler", "HmmlearnPeer"]
+           "identify", "pool_runs", "MaxAbsScaler", "HmmlearnPeer", "DEFAULT_MODEL", "DEFAULT_THRESHOLD_CURVES"]
 
 #: the recordings' label names -> the paper's class codes (HC with or without a held object is HC)
 LABEL_CODES = {"human_collision": "HC", "human_collision_with_object": "HC", "tool_collision": "TC",
@@ -244,6 +244,13 @@ def classify_cv(windows, fit, k=3, seed=0, min_per_class=None, say=None, lead=SC
 
 #: where the identification threshold's nominal ∇L curves come from
 THRESHOLD_CURVES = ("train", "loo")
+
+#: the real-data protocols' default model beside IntrospectionHMM's own defaults (sHDP, VAR(1),
+#: memoVB, robust): K = 10 and the one-step increments, and the identification threshold from
+#: held-out curves (``evaluate real``, ``evaluate mock-vs-real``; docs/realdata.md, "Held-out
+#: threshold curves": measured on the development split and on perturbed copies of it)
+DEFAULT_MODEL = {"n_states": 10, "increments": True}
+DEFAULT_THRESHOLD_CURVES = "loo"
 
 
 def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None, curves="train"):

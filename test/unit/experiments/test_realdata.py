@@ -21,7 +21,7 @@ def _folder(tmp_path, n_per=6, seed=0):
     for c, lab in enumerate(LABELS):
         for i in range(n_per if lab != "false_positive" else 2):
             k = f"w{c}{i:02d}"
-            X = rng.normal(0, 0.1, (81, 6)) + c          # class c: mean c on every feature
+            X = rng.normal(0, 0.1 * 3.0 ** c, (81, 6)) + c   # class c: mean c, noise 0.1 * 3^c on every feature
             X[:, 4] *= 1000.0                             # scales differ by orders of magnitude
             arrays[k] = X
             meta.append({"key": k, "label": lab, "skill_tag": 7, "experiment": f"rec{c}{i // 2}"})
@@ -181,9 +181,13 @@ def test_the_cli_runs_the_protocol_with_a_real_hmm_and_writes_its_result(tmp_pat
     assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--K", "2", "--restarts", "1",
                  "--var-floor", "1e-3", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["model"]["var_floor"] == 1e-3
+    assert json.loads(out.read_text())["model"]["increments"] is True        # the default: the increments
     assert main(["evaluate", "real", "--data", str(tmp_path), "--obs", "gauss", "--K", "2", "--restarts", "1",
-                 "--increments", "--out", str(out)]) == 0
-    assert json.loads(out.read_text())["model"]["increments"] is True
+                 "--levels", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["model"]["increments"] is False
+    with pytest.raises(SystemExit):                                           # one or the other
+        main(["evaluate", "real", "--data", str(tmp_path), "--levels", "--increments"])
+    assert "not allowed with" in capsys.readouterr().err
 
 
 def _with_ad(tmp_path, seed=0):
@@ -292,6 +296,8 @@ def test_the_hmmlearn_peer_filters_online_to_its_own_likelihood_and_classifies(t
     assert main(["evaluate", "real", "--data", str(tmp_path), "--peer", "hmmlearn", "--increments", "--no-robust"]) == 2
     err = capsys.readouterr().err
     assert "--no-robust, --increments" in err and "hmmlearn" in err
+    assert main(["evaluate", "real", "--data", str(tmp_path), "--peer", "hmmlearn", "--levels"]) == 2
+    assert "--levels configure" in capsys.readouterr().err
 
 
 def test_several_seeds_in_one_run_are_pooled(tmp_path, capsys):
@@ -311,7 +317,10 @@ def test_several_seeds_in_one_run_are_pooled(tmp_path, capsys):
     out2 = tmp_path / "seeds_ad.json"
     assert main(["evaluate", "real", "--data", str(tmp_path), "--protocol", "ad", "--obs", "gauss", "--no-robust",
                  "--K", "2", "--restarts", "1", "--seeds", "0", "1", "--out", str(out2)]) == 0
-    ad = json.loads(out2.read_text())["pooled"]
+    whole = json.loads(out2.read_text())
+    assert [r["threshold_curves"] for r in whole["runs"]] == ["loo", "loo"]      # the defaults: held-out curves,
+    assert whole["model"]["increments"] is True                                 # the increments
+    ad = whole["pooled"]
     assert len(ad["totals"]) == 2
     assert ad["mean"]["recall"] == pytest.approx(np.mean([t["recall"] for t in ad["totals"]]), abs=1e-4)
     assert main(["evaluate", "real", "--data", str(tmp_path), "--seeds", "1", "1"]) == 2
