@@ -11,6 +11,11 @@ For an anomaly of class ``x`` during node ``i`` the critic decides, in this orde
    a row for the same (node, anomaly) pair (``persist_after``): then it is persistent and the
    critic asks for a demonstration of an adaptive skill (``teach``).  "Resolved" means the
    milestone was reached: :meth:`RecoveryCritic.node_succeeded` for that node clears its counts.
+   With ``persistence="node"`` a re-enactment that was flagged again counts as unresolved
+   whatever the next flag's label, and the *node's* unresolved re-enactments in a row make the
+   anomaly persistent; the pair taught is the one of the label seen most often in that streak
+   (ties: the latest) -- a persistent cause read as TC on one re-run and HC on the next is still
+   one persistent cause.  ``"pair"`` (the paper's rule) needs one label every time.
 3. **No policy.**  A pair the :class:`~.policy.ReenactmentPolicy` has no counts for (the paper
    halted there, Exp. 5) is handled by ``no_policy``: ``ask`` (default) -- the critic answers
    ``ask`` and the operator's choice, given back through :meth:`RecoveryCritic.answer` (a target
@@ -54,12 +59,12 @@ from ..errors import ConfigError, DataError, ModelFileError
 from ..introspection.classifier import UNKNOWN
 from ..labels import ANOMALY_LABELS
 from ..task.errors import GraphError
-from ..task.graph import adaptive_key
+from ..task.graph import adaptive_key, adaptive_key_parts
 from .policy import ReenactmentPolicy
 from .state import PairCounts, load_state, move_aside, save_state
 
 __all__ = ["RecoveryCritic", "DEFAULT_REENACT_FROM_ENTRY", "NO_POLICY_CHOICES", "Decision", "adaptive_key", "check_label", "REENACT", "ADAPT", "RESUME", "TEACH",
-           "ASK", "HALT", "DECISIONS", "FALSE_ALARM", "CRITIC_LABELS"]
+           "ASK", "HALT", "DECISIONS", "FALSE_ALARM", "CRITIC_LABELS", "PERSISTENCE_CHOICES"]
 
 REENACT, ADAPT, RESUME, TEACH, ASK, HALT = "reenact", "adapt", "resume", "teach", "ask", "halt"
 #: every decision the critic can name
@@ -72,6 +77,8 @@ CRITIC_LABELS = tuple(ANOMALY_LABELS) + (FALSE_ALARM,)
 DEFAULT_REENACT_FROM_ENTRY = ("OS", "NO")
 #: what the critic does for a pair its policy has no counts for (see the module docs)
 NO_POLICY_CHOICES = ("ask", "reenact", "halt")
+#: what makes an anomaly persistent (see the module docs)
+PERSISTENCE_CHOICES = ("pair", "node")
 
 
 def check_label(label):
@@ -151,11 +158,15 @@ class RecoveryCritic:
         answer and recorded outcome.  A corrupt one is handled like the state file.
     learn_outcomes : bool
         Record every re-enactment's outcome and weigh targets by their success (module docs).
+    persistence : ``"pair"`` or ``"node"``
+        ``persist_after`` unresolved re-enactments of one (node, anomaly) pair (the paper), or
+        of one node whatever the labels (module docs).
     """
 
     def __init__(self, graph, policy=None, persist_after=2, rng=None, max_rounds=3, state_path=None,
                  on_corrupt_state="raise", warn=None, reenact_from_entry=DEFAULT_REENACT_FROM_ENTRY,
-                 resume_false_alarms=True, no_policy="ask", policy_path=None, learn_outcomes=False):
+                 resume_false_alarms=True, no_policy="ask", policy_path=None, learn_outcomes=False,
+                 persistence="pair"):
         for name, value in (("persist_after", persist_after), ("max_rounds", max_rounds)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
@@ -169,7 +180,10 @@ class RecoveryCritic:
                 raise ConfigError(f"reenact_from_entry: unknown label {label!r}; expected some of {list(CRITIC_LABELS)}")
         if no_policy not in NO_POLICY_CHOICES:
             raise ConfigError(f"no_policy must be one of {list(NO_POLICY_CHOICES)}, got {no_policy!r}")
+        if persistence not in PERSISTENCE_CHOICES:
+            raise ConfigError(f"persistence must be one of {list(PERSISTENCE_CHOICES)}, got {persistence!r}")
         self.no_policy = no_policy
+        self.persistence = persistence
         self.learn_outcomes = bool(learn_outcomes)
         self.reenact_from_entry = frozenset(reenact_from_entry)
         self.resume_false_alarms = bool(resume_false_alarms)
@@ -270,9 +284,19 @@ class RecoveryCritic:
         if c.pending:                              # the last re-enactment did not resolve it
             c.failures += 1
             c.pending = False
-        decision = self._decide(spec, label, key, c)   # on an error the counts stay as they were
+        others = {}                                # persistence "node": the node's other pairs, updated
+        if self.persistence == "node":
+            for p, o in self._pairs.items():
+                if p[0] == spec.name and p != pair:
+                    # a re-enactment for another label that was flagged again did not resolve it either
+                    others[p] = PairCounts(o.failures + int(o.pending), False, o.rounds)
+        decision = self._decide(spec, label, key, c, others)   # on an error the counts stay as they were
         if failed:
             self._learn(pair, False)
+        for p, o in others.items():
+            if self._pairs[p].pending:
+                self._learn(p, False)
+            self._pairs[p] = o
         if decision.action == REENACT:
             self._targets[pair] = decision.target_behavior
         self._asked.discard(pair)
@@ -282,7 +306,7 @@ class RecoveryCritic:
         self._save()
         return decision
 
-    def _decide(self, spec, label, key, c):
+    def _decide(self, spec, label, key, c, others=None):
         if c.rounds >= self.max_rounds:
             return Decision(HALT, None, key, spec.name, label, c.failures, reason=(
                 f"({spec.name}, {label}) had {c.rounds} recovery rounds without the node succeeding "
@@ -296,6 +320,25 @@ class RecoveryCritic:
             return Decision(TEACH, None, key, spec.name, label, c.failures, reason=(
                 f"{c.failures} re-enactments did not resolve it: persistent, demonstrate an adaptive node "
                 f"named {key}"))
+        if others:
+            streak = c.failures + sum(o.failures for o in others.values())
+            if streak >= self.persist_after:
+                # the node's re-enactments kept being flagged, under more than one label: the label
+                # seen most often names the adaptive node (ties: this anomaly's)
+                votes = {p[1]: o.failures for p, o in others.items()}
+                votes[label] = c.failures + 1
+                taught = max(votes, key=lambda l: (votes[l], l == label))
+                taught_key = adaptive_key(spec.node_id, taught)
+                if taught_key in self.graph.nodes:
+                    target = self.graph.nodes[taught_key]
+                    return Decision(ADAPT, taught_key, taught_key, spec.name, taught, streak,
+                                    target.behavior or None, target.node_id,
+                                    f"{streak} re-enactments of '{spec.name}' did not resolve it (labels "
+                                    f"{dict(sorted(votes.items()))}): the adaptive node learned for "
+                                    f"({spec.name}, {taught}) exists")
+                return Decision(TEACH, None, taught_key, spec.name, taught, streak, reason=(
+                    f"{streak} re-enactments of '{spec.name}' did not resolve it (labels "
+                    f"{dict(sorted(votes.items()))}): persistent, demonstrate an adaptive node named {taught_key}"))
         behaviour = spec.behavior
         if behaviour < 1:
             raise GraphError(f"node '{spec.name}' has no behaviour number (NodeSpec.behavior), "
@@ -404,8 +447,13 @@ class RecoveryCritic:
             self._save()
 
     def adaptive_learned(self, key):
-        """A demonstration for ``key`` was turned into a graph node: the pair starts afresh."""
-        gone = [p for p in self._pairs if adaptive_key(self.graph.node(p[0]).node_id, p[1]) == key]
+        """A demonstration for ``key`` was turned into a graph node: the pair starts afresh (with
+        ``persistence="node"`` every pair of its node: the streak ended in the teaching)."""
+        if self.persistence == "node":
+            parts = adaptive_key_parts(key)
+            gone = [p for p in self._pairs if parts is not None and self.graph.node(p[0]).node_id == parts[0]]
+        else:
+            gone = [p for p in self._pairs if adaptive_key(self.graph.node(p[0]).node_id, p[1]) == key]
         for pair in gone:
             del self._pairs[pair]
         if gone:

@@ -14,7 +14,7 @@ import numpy as np
 from ..config import Section, boolean, check_choice, check_mapping, check_number, choice, default_config_path, load_yaml, number, section
 from ..errors import ConfigError
 from ..labels import ANOMALY_LABELS
-from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, NO_POLICY_CHOICES, RecoveryCritic
+from .critic import CRITIC_LABELS, DEFAULT_REENACT_FROM_ENTRY, NO_POLICY_CHOICES, PERSISTENCE_CHOICES, RecoveryCritic
 from .policy import PAPER_COUNTS, ReenactmentPolicy
 
 __all__ = ["RecoverySettings", "PolicyEntry", "load_recovery_settings", "POLICY_MODES", "DEFAULT_FILE"]
@@ -79,8 +79,10 @@ class RecoverySettings(Section):
     reenact_from_entry: Tuple[str, ...] = DEFAULT_REENACT_FROM_ENTRY
     no_policy: str = "ask"          # a pair without a policy: ask the operator, reenact its own behaviour, halt
     learn_outcomes: bool = False    # recovery outcomes weigh the targets (off: the paper's fixed table)
+    persistence: str = "pair"       # pair: one (node, anomaly) unresolved persist_after times (the paper); node: the node's, any labels
 
-    _CHECKS = {"no_policy": choice(*NO_POLICY_CHOICES), "learn_outcomes": boolean,"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
+    _CHECKS = {"no_policy": choice(*NO_POLICY_CHOICES), "learn_outcomes": boolean,
+               "persistence": choice(*PERSISTENCE_CHOICES),"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
                "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
                "policies": _entries, "extra_policies": lambda v, k: _entries(v, k) if v else (),
                "reenact_from_entry": _labels}
@@ -109,7 +111,8 @@ class RecoverySettings(Section):
         rng = np.random.default_rng(self.seed if seed is None else seed) if self.policy_mode == "sample" else None
         return RecoveryCritic(graph, self.policy(), persist_after=self.persist_after, rng=rng,
                               max_rounds=self.max_rounds, reenact_from_entry=self.reenact_from_entry,
-                              **dict(dict(no_policy=self.no_policy, learn_outcomes=self.learn_outcomes), **kwargs))
+                              **dict(dict(no_policy=self.no_policy, learn_outcomes=self.learn_outcomes,
+                                          persistence=self.persistence), **kwargs))
 
 
 def load_recovery_settings(path=None):

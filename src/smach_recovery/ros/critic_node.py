@@ -3,7 +3,7 @@
 Parameters
 ----------
 ~policies : str, default config/recovery.yaml    the critic's settings: policy_mode (sample | mode),
-    seed, persist_after, max_rounds and the re-enactment table (RecoverySettings)
+    seed, persist_after, max_rounds, persistence (pair | node) and the re-enactment table (RecoverySettings)
 ~state_path : str, default $ROS_HOME/smach_recovery/recovery_critic_state.json
     the unresolved counts per (node, anomaly), written atomically after every change and read at
     start, so a respawned critic continues where it was.  A corrupt file is moved aside to

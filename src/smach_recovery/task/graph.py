@@ -6,6 +6,7 @@ and the SMACH machine is rebuilt from it (:func:`smach_recovery.task.machine.bui
 It checks itself before the robot moves (:meth:`TaskGraph.validate`).
 """
 
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Dict, Iterable, List, Optional
 
@@ -13,7 +14,7 @@ from ..io import check_schema_version, read_json, write_json
 from ..errors import ModelFileError
 from .errors import GraphError, UnknownNodeError
 
-__all__ = ["NodeSpec", "TaskGraph", "TASK_DONE", "TASK_FAILED", "GRAPH_SCHEMA_VERSION", "adaptive_key"]
+__all__ = ["NodeSpec", "TaskGraph", "TASK_DONE", "TASK_FAILED", "GRAPH_SCHEMA_VERSION", "adaptive_key", "adaptive_key_parts"]
 
 TASK_DONE = "task_done"
 TASK_FAILED = "task_failed"
@@ -33,6 +34,13 @@ def adaptive_key(node_id, label):
     if not isinstance(label, str) or not label.isidentifier():
         raise ConfigError(f"adaptive_key: anomaly label must be an identifier such as 'TC', got {label!r}")
     return f"nominal_node_{node_id}_anomaly_type_{label}"
+
+
+def adaptive_key_parts(key):
+    """``(node_id, label)`` of a compound key made by :func:`adaptive_key`, or None for any other
+    string."""
+    m = re.fullmatch(r"nominal_node_([1-9][0-9]*)_anomaly_type_([A-Za-z_][A-Za-z0-9_]*)", str(key))
+    return None if m is None else (int(m.group(1)), m.group(2))
 
 
 @dataclass

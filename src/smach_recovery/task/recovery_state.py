@@ -50,7 +50,7 @@ from ..errors import SmachRecoveryError
 from .anomaly import ANOMALY_TAG, AnomalyFlag, FlagWatch
 from ..introspection.classifier import UNKNOWN
 from ..labels import ANOMALY_LABELS
-from .graph import TASK_DONE, adaptive_key
+from .graph import TASK_DONE, adaptive_key, adaptive_key_parts
 
 __all__ = ["RecoveryRuntime", "AnomalyHandling", "Unavailable", "HALT", "GRAPH_GROWN", "MODALITIES",
            "timeline_line"]
@@ -297,6 +297,12 @@ class AnomalyHandling(smach.State):
 
     def _dispatch(self, ctx, anomaly, flag, c, d, label, rec):
         node = anomaly["node"]
+        parts = adaptive_key_parts(d.key) if d.action in ("adapt", "teach") else None
+        if parts is not None and parts[1] != label:
+            # a persistent cause seen under several labels: the critic's key names the pair
+            # (RecoveryCritic persistence "node"); it is taught, dispatched and resolved as that
+            ctx.recoveries[-1]["decided_label"] = parts[1]
+            label = parts[1]
         if d.action in ("resume", "reenact", "adapt"):
             repick = self._empty_hand(ctx, d.target, rec)
             if repick is not None:

@@ -145,3 +145,58 @@ def test_critic_errors_name_the_cause():
     pol = ReenactmentPolicy({(1, "HC"): {7: 1}})
     with pytest.raises(GraphError, match="no nominal node of behaviour 7"):
         RecoveryCritic(kitting_graph(), pol).decide(1, "HC")
+
+
+# ----------------------------------------------------------------------------- persistence by node
+def test_by_pair_a_label_that_changes_between_reruns_never_becomes_persistent():
+    critic = RecoveryCritic(kitting_graph())                           # the paper's rule
+    acts = [critic.decide(2, lab).action for lab in ("TC", "HC", "TC")]
+    assert acts == [REENACT, REENACT, REENACT]
+
+
+def test_by_node_a_persistent_cause_read_under_two_labels_is_taught_under_the_most_seen():
+    graph = kitting_graph()
+    critic = RecoveryCritic(graph, persistence="node")
+    first, second, third = (critic.decide(2, lab) for lab in ("TC", "HC", "TC"))
+    assert [first.action, second.action] == [REENACT, REENACT]
+    assert (third.action, third.key, third.label, third.failures) == (TEACH, adaptive_key(2, "TC"), "TC", 2)
+    assert "labels {'HC': 1, 'TC': 2}" in third.reason
+    # the third flag read HC instead: TC and HC were seen once each before it -> its own label wins the tie
+    c2 = RecoveryCritic(kitting_graph(), persistence="node")
+    d = [c2.decide(2, lab) for lab in ("TC", "HC", "HC")][-1]
+    assert (d.action, d.key) == (TEACH, adaptive_key(2, "HC"))
+    c3 = RecoveryCritic(kitting_graph(), persistence="node")
+    d = [c3.decide(2, lab) for lab in ("TC", "TC", "HC")][-1]
+    assert (d.action, d.key, d.label) == (TEACH, adaptive_key(2, "TC"), "TC")      # TC twice, HC once
+    # the teaching ends the node's streak: every pair of the node starts afresh
+    parent = graph.node(2)
+    graph.add(NodeSpec(graph.next_node_id(), third.key, "adaptive_skill", parent.goal_rule, list(parent.successors),
+                       behavior=parent.behavior, kind="adaptive", parent=parent.name))
+    critic.adaptive_learned(third.key)
+    assert critic.counts() == {}
+    # the next object: the cause misread as HC is re-enacted, read as TC the learned node is used
+    assert critic.decide(2, "HC").action == REENACT
+    d = critic.decide(2, "TC")
+    assert (d.action, d.target) == (ADAPT, third.key)
+    # a streak whose most seen label already has its adaptive node (a graph learned while these
+    # counts were kept, e.g. by a critic that was respawned): that node runs, nothing is taught twice
+    graph2 = kitting_graph()
+    c4 = RecoveryCritic(graph2, persistence="node")
+    c4.decide(2, "TC")
+    c4.decide(2, "TC")
+    graph2.add(NodeSpec(graph2.next_node_id(), adaptive_key(2, "TC"), "adaptive_skill", parent.goal_rule,
+                        list(parent.successors), behavior=parent.behavior, kind="adaptive", parent=parent.name))
+    d = c4.decide(2, "HC")
+    assert (d.action, d.target, d.label) == (ADAPT, adaptive_key(2, "TC"), "TC")
+
+
+def test_by_node_a_resolved_node_and_other_nodes_count_apart_and_bad_values_are_refused():
+    critic = RecoveryCritic(kitting_graph(), persistence="node")
+    critic.decide(2, "TC")
+    critic.decide(3, "HC")                                             # another node: its own streak
+    assert critic.decide(2, "HC").action == REENACT
+    critic.node_succeeded(2)                                           # resolved: afresh
+    assert [critic.decide(2, lab).action for lab in ("HC", "TC")] == [REENACT, REENACT]
+    assert critic.failures(3, "HC") == 0
+    with pytest.raises(ConfigError, match="persistence"):
+        RecoveryCritic(kitting_graph(), persistence="label")

@@ -400,3 +400,50 @@ def test_dispatches_to_a_learned_adaptive_node_and_a_teaching_do_not_use_up_the_
     # re-enacted, re-enacted, then persistent -> teach
     # (nobody to teach here: the robot holds)
     assert [o[1] for o in outcomes] == ["adapt", "reenact", "adapt", "reenact", "adapt", "teach"]
+
+
+def test_a_cause_misread_between_reruns_is_taught_under_the_label_seen_most_with_node_persistence():
+    """RecoveryCritic(persistence="node"): pick's flags read TC, TC, HC -- the third is persistent
+    and the demonstration is requested (and the node named, the outcome kept) for TC, not for
+    the anomaly's own reading of the moment."""
+    from smach_recovery.task.recovery_state import GRAPH_GROWN, AnomalyHandling
+
+    graph = kitting_graph()
+    requests = []
+
+    class Teaching:
+        def request(self, node, label, parent_goal, pose, reason):
+            requests.append((node, label))
+            return (node, label)
+
+        def teach(self, request):
+            return graph.add_adaptive(request[0], request[1], "pre_pick_to_pick", [0, 0, 0, 1, 0, 0, 0])
+
+    rec = RecoveryRuntime(watch=FlagWatch(), classifier=ScriptedClassifier(["TC", "HC", "HC"]),
+                          critic=RecoveryCritic(graph, persistence="node"), modality="imperfect",
+                          max_rounds_per_object=4, clock=lambda: 0.0, sleep=lambda s: None, teaching=Teaching())
+
+    class _Runtime:
+        recovery = rec
+        goals = None
+        robot = type("R", (), {"set_active_tag": lambda self, t: None, "current_pose": lambda self: np.zeros(7)})()
+
+        def shutdown_requested(self):
+            return False
+
+    handling = AnomalyHandling(graph, _Runtime())
+    ud = smach.UserData()
+    ctx = ud.context = TaskContext(objects_total=1)
+    spec = graph.nodes["pre_pick_to_pick"]
+    outs = []
+    for label in ("TC", "TC", "HC"):
+        rec.classifier.answers = [label]
+        ctx.anomaly = {"flag": AnomalyFlag(1.0, spec.node_id, -50.0, -10.0), "node": spec.name,
+                       "node_id": spec.node_id, "goal": np.zeros(7), "time": 1.0}
+        outs.append(handling.execute(ud))
+    assert [e["decision"] for e in ctx.recoveries] == ["reenact", "reenact", "teach"]
+    assert outs[-1] == GRAPH_GROWN
+    assert requests == [("pre_pick_to_pick", "TC")]
+    assert ctx.recoveries[-1]["label"] == "HC" and ctx.recoveries[-1]["decided_label"] == "TC"
+    assert ctx.unresolved["pre_pick_to_pick"] == "TC"
+    assert "nominal_node_2_anomaly_type_TC" in graph.nodes
