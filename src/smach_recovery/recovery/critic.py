@@ -327,7 +327,9 @@ class RecoveryCritic:
                 # seen most often names the adaptive node (ties: this anomaly's)
                 votes = {p[1]: o.failures for p, o in others.items()}
                 votes[label] = c.failures + 1
-                taught = max(votes, key=lambda l: (votes[l], l == label))
+                named = {l: n for l, n in votes.items() if l != FALSE_ALARM and n > 0}
+                # an anomaly class names the node when one was seen (an unknown only when none was)
+                taught = max(named or votes, key=lambda l: (votes[l], l == label))
                 taught_key = adaptive_key(spec.node_id, taught)
                 if taught_key in self.graph.nodes:
                     target = self.graph.nodes[taught_key]

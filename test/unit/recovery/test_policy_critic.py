@@ -200,3 +200,14 @@ def test_by_node_a_resolved_node_and_other_nodes_count_apart_and_bad_values_are_
     assert critic.failures(3, "HC") == 0
     with pytest.raises(ConfigError, match="persistence"):
         RecoveryCritic(kitting_graph(), persistence="label")
+
+
+def test_by_node_an_unknown_in_the_streak_counts_but_a_class_names_the_taught_node():
+    critic = RecoveryCritic(kitting_graph(), persistence="node")
+    critic.decide(3, "unknown", signal_returned=False)      # an anomaly of no known class: re-enacted
+    critic.decide(3, "unknown", signal_returned=False)
+    d = critic.decide(3, "OS")
+    assert (d.action, d.key, d.failures) == (TEACH, adaptive_key(3, "OS"), 2)
+    only = RecoveryCritic(kitting_graph(), persistence="node")
+    d = [only.decide(3, "unknown", signal_returned=False) for _ in range(3)][-1]
+    assert (d.action, d.key) == (TEACH, adaptive_key(3, "unknown"))   # as the pair rule does
