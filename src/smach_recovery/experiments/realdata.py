@@ -253,7 +253,7 @@ DEFAULT_MODEL = {"n_states": 10, "increments": True}
 DEFAULT_THRESHOLD_CURVES = "loo"
 
 
-def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None, curves="train"):
+def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, say=None, curves=DEFAULT_THRESHOLD_CURVES):
     """Anomaly identification per skill (the paper's protocol): a nominal model per skill tag
     from ``train_runs`` of its successful executions (seeded choice; fewer when the skill has
     fewer, down to ``min_runs``, said in the result), the paper's threshold (min ∇L − range/2 over
@@ -264,9 +264,10 @@ def identify(data, fit, train_runs=7, min_runs=2, warmup=5, window=1, seed=0, sa
     Executions of skills without enough nominal runs are counted in ``skipped``.
 
     ``window``: rows of the gradient window (1: the paper's one-step gradient).  ``curves``:
-    ``"train"`` (the paper) takes the threshold's ∇L curves of the training executions under the
-    model fitted on them; ``"loo"`` takes each training execution's curve under a model fitted on
-    the others (leave-one-out: held-out curves, ``n_train`` more fits per skill)."""
+    ``"loo"`` (the default, :data:`DEFAULT_THRESHOLD_CURVES`) takes each training execution's
+    curve under a model fitted on the others (leave-one-out: held-out curves, ``n_train`` more
+    fits per skill); ``"train"`` (the paper) the training executions' curves under the model
+    fitted on them."""
     from ..introspection.detector import ForwardGradientDetector, PaperRule, blind_steps, nominal_gradients
 
     if curves not in THRESHOLD_CURVES:

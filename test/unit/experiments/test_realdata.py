@@ -222,7 +222,7 @@ def test_identification_flags_the_unsuccessful_executions_and_not_the_held_out_n
         return fit_algorithm1(seqs, {"alloc": "hmm", "obs": "gauss", "n_states": 3, "robust": False},
                               k_splits=1, n_restarts=1, seed=0)[0]
 
-    res = identify(data, fit, train_runs=7, seed=0)
+    res = identify(data, fit, train_runs=7, seed=0, curves="train")
     s3 = res["per_skill"]["3"]
     assert s3["trained_on"] == 7 and not s3["below_paper_runs"]
     assert (s3["TP"], s3["FN"]) == (4, 0) and s3["TN"] + s3["FP"] == 5 and s3["FP"] <= 1
@@ -264,10 +264,10 @@ def test_leave_one_out_threshold_curves_fit_once_per_training_execution_and_sit_
         return fit_algorithm1(seqs, {"alloc": "hmm", "obs": "gauss", "n_states": 3, "robust": False},
                               k_splits=1, n_restarts=1, seed=0)[0]
 
-    paper = identify(data, fit, train_runs=7, seed=0)
+    paper = identify(data, fit, train_runs=7, seed=0, curves="train")
     assert sizes == [7]
     sizes.clear()
-    loo = identify(data, fit, train_runs=7, seed=0, curves="loo")
+    loo = identify(data, fit, train_runs=7, seed=0)                # the default: held-out curves
     assert sizes == [7] + [6] * 7                            # the model, then one fit per left-out run
     assert loo["threshold_curves"] == "loo" and paper["threshold_curves"] == "train"
     # held-out curves dip deeper than the training executions' own: a looser threshold
