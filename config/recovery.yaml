@@ -4,10 +4,11 @@ policy_mode: sample      # sample: draw the re-enactment target from the multino
 seed: 0                  # the draws' numpy seed (~seed of the node overrides it)
 persist_after: 2         # unresolved re-enactments of one (node, anomaly) that make it persistent: teach (the paper's 2)
 max_rounds: 3            # recovery rounds of one (node, anomaly) before the critic halts (re-enact, re-enact, teach)
-# pair: persistent when one (node, anomaly) pair stays unresolved persist_after times (the paper);
-# node: when the node's re-enactments stay unresolved persist_after times in a row whatever the
-# labels (a persistent cause misread as TC once and HC once), the label seen most often is taught.
-persistence: pair
+# node: persistent when the node's re-enactments stay unresolved persist_after times in a row
+# whatever the labels (a persistent cause misread as TC once and HC once); the label seen most
+# often is taught. pair: one (node, anomaly) pair unresolved persist_after times (the paper's
+# rule). node is measured better under the imperfect modality (docs/recovery.md, "Persistence").
+persistence: node
 # After these labels a re-enactment of the node's own behaviour restarts the behaviour at its entry
 # node (the grasp is lost: a re-pick re-opens the gripper and descends again); after the others it
 # re-runs the current node from where the arm stopped (the paper's self-transition).

@@ -79,7 +79,7 @@ class RecoverySettings(Section):
     reenact_from_entry: Tuple[str, ...] = DEFAULT_REENACT_FROM_ENTRY
     no_policy: str = "ask"          # a pair without a policy: ask the operator, reenact its own behaviour, halt
     learn_outcomes: bool = False    # recovery outcomes weigh the targets (off: the paper's fixed table)
-    persistence: str = "pair"       # pair: one (node, anomaly) unresolved persist_after times (the paper); node: the node's, any labels
+    persistence: str = "node"       # node: the node's re-enactments unresolved persist_after times, any labels; pair: one (node, anomaly) (the paper)
 
     _CHECKS = {"no_policy": choice(*NO_POLICY_CHOICES), "learn_outcomes": boolean,
                "persistence": choice(*PERSISTENCE_CHOICES),"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
