@@ -105,7 +105,8 @@ class Decision:
     ``target``, the current node), ``teach`` (pause for a demonstration; ``key`` is the name the
     new adaptive node must get), ``ask`` (no policy for the pair: hold and ask the operator, then
     :meth:`RecoveryCritic.answer`), ``halt`` (stop; ``reason`` says why).  ``failures``:
-    consecutive unresolved re-enactments of the pair before this anomaly.  ``target_node_id``:
+    consecutive unresolved re-enactments of the pair before this anomaly (of the node, when
+    persistence "node" made it persistent).  ``target_node_id``:
     the id of ``target`` (0 without one).
     """
 
@@ -313,34 +314,16 @@ class RecoveryCritic:
                 f"(max_rounds {self.max_rounds}): recovery is not converging"))
         c.rounds += 1
         if key in self.graph.nodes:
-            target = self.graph.nodes[key]
-            return Decision(ADAPT, key, key, spec.name, label, c.failures, target.behavior or None, target.node_id,
-                            f"the adaptive node learned for ({spec.name}, {label}) exists")
-        if c.failures >= self.persist_after:
-            return Decision(TEACH, None, key, spec.name, label, c.failures, reason=(
-                f"{c.failures} re-enactments did not resolve it: persistent, demonstrate an adaptive node "
-                f"named {key}"))
-        if others:
-            streak = c.failures + sum(o.failures for o in others.values())
-            if streak >= self.persist_after:
-                # the node's re-enactments kept being flagged, under more than one label: the label
-                # seen most often names the adaptive node (ties: this anomaly's)
-                votes = {p[1]: o.failures for p, o in others.items()}
-                votes[label] = c.failures + 1
-                named = {l: n for l, n in votes.items() if l != FALSE_ALARM and n > 0}
-                # an anomaly class names the node when one was seen (an unknown only when none was)
-                taught = max(named or votes, key=lambda l: (votes[l], l == label))
-                taught_key = adaptive_key(spec.node_id, taught)
-                if taught_key in self.graph.nodes:
-                    target = self.graph.nodes[taught_key]
-                    return Decision(ADAPT, taught_key, taught_key, spec.name, taught, streak,
-                                    target.behavior or None, target.node_id,
-                                    f"{streak} re-enactments of '{spec.name}' did not resolve it (labels "
-                                    f"{dict(sorted(votes.items()))}): the adaptive node learned for "
-                                    f"({spec.name}, {taught}) exists")
-                return Decision(TEACH, None, taught_key, spec.name, taught, streak, reason=(
-                    f"{streak} re-enactments of '{spec.name}' did not resolve it (labels "
-                    f"{dict(sorted(votes.items()))}): persistent, demonstrate an adaptive node named {taught_key}"))
+            return self._adapt(spec, label, key, c.failures,
+                               f"the adaptive node learned for ({spec.name}, {label}) exists")
+        persistent = self._persistent(spec, label, key, c, others)
+        if persistent is not None:
+            taught, taught_key, failures, why = persistent
+            if taught_key in self.graph.nodes:             # persistence "node": named by another label
+                return self._adapt(spec, taught, taught_key, failures,
+                                   f"{why}: the adaptive node learned for ({spec.name}, {taught}) exists")
+            return Decision(TEACH, None, taught_key, spec.name, taught, failures,
+                            reason=f"{why}: persistent, demonstrate an adaptive node named {taught_key}")
         behaviour = spec.behavior
         if behaviour < 1:
             raise GraphError(f"node '{spec.name}' has no behaviour number (NodeSpec.behavior), "
@@ -355,6 +338,29 @@ class RecoveryCritic:
         target_b = self.policy.choose(behaviour, label, self.rng, use_outcomes=self.learn_outcomes)
         return self._reenact(spec, label, key, c, target_b,
                              f"accidental ({c.failures} unresolved re-enactments so far)")
+
+    def _adapt(self, spec, label, key, failures, why):
+        target = self.graph.nodes[key]
+        return Decision(ADAPT, key, key, spec.name, label, failures, target.behavior or None, target.node_id, why)
+
+    def _persistent(self, spec, label, key, c, others):
+        """``(label, key, failures, why)`` of the pair to teach when the anomaly is persistent,
+        else None: the pair's own unresolved re-enactments (the paper), or with persistence
+        "node" (``others``: the node's other pairs) the node's, named by the label seen most
+        often in the streak (ties: this anomaly's; ``unknown`` only when no class was seen)."""
+        if c.failures >= self.persist_after:
+            return label, key, c.failures, f"{c.failures} re-enactments did not resolve it"
+        if not others:
+            return None
+        streak = c.failures + sum(o.failures for o in others.values())
+        if streak < self.persist_after:
+            return None
+        votes = {p[1]: o.failures for p, o in others.items()}
+        votes[label] = c.failures + 1
+        named = {l: n for l, n in votes.items() if l != FALSE_ALARM and n > 0}
+        taught = max(named or votes, key=lambda l: (votes[l], l == label))
+        return (taught, adaptive_key(spec.node_id, taught), streak,
+                f"{streak} re-enactments of '{spec.name}' did not resolve it (labels {dict(sorted(votes.items()))})")
 
     def _reenact(self, spec, label, key, c, target_b, why):
         own = target_b == spec.behavior and label not in self.reenact_from_entry
@@ -451,11 +457,10 @@ class RecoveryCritic:
     def adaptive_learned(self, key):
         """A demonstration for ``key`` was turned into a graph node: the pair starts afresh (with
         ``persistence="node"`` every pair of its node: the streak ended in the teaching)."""
-        if self.persistence == "node":
-            parts = adaptive_key_parts(key)
-            gone = [p for p in self._pairs if parts is not None and self.graph.node(p[0]).node_id == parts[0]]
-        else:
-            gone = [p for p in self._pairs if adaptive_key(self.graph.node(p[0]).node_id, p[1]) == key]
+        parts = adaptive_key_parts(key)
+        gone = [] if parts is None else [
+            p for p in self._pairs if self.graph.node(p[0]).node_id == parts[0]
+            and (self.persistence == "node" or p[1] == parts[1])]
         for pair in gone:
             del self._pairs[pair]
         if gone:

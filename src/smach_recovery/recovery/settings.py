@@ -82,7 +82,8 @@ class RecoverySettings(Section):
     persistence: str = "node"       # node: the node's re-enactments unresolved persist_after times, any labels; pair: one (node, anomaly) (the paper)
 
     _CHECKS = {"no_policy": choice(*NO_POLICY_CHOICES), "learn_outcomes": boolean,
-               "persistence": choice(*PERSISTENCE_CHOICES),"policy_mode": choice(*POLICY_MODES), "seed": number(0, 2**32 - 1, integer=True),
+               "persistence": choice(*PERSISTENCE_CHOICES), "policy_mode": choice(*POLICY_MODES),
+               "seed": number(0, 2**32 - 1, integer=True),
                "persist_after": number(1, integer=True), "max_rounds": number(1, integer=True),
                "policies": _entries, "extra_policies": lambda v, k: _entries(v, k) if v else (),
                "reenact_from_entry": _labels}
